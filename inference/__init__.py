@@ -1,0 +1,1 @@
+"""Inference drivers: MAP / SVI / NUTS, the planning loop, ArviZ conversion and diagnostics."""

@@ -1,0 +1,29 @@
+"""Shared test configuration: CPU only, float64, seeded, and the path to the shared mocap files."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import npimitate  # noqa: E402,F401  (enables float64 in JAX)
+
+REPO = Path(__file__).resolve().parents[1]
+MOCAP_DIR = REPO.parent / "shared" / "mocap"
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(0)
+
+
+@pytest.fixture
+def mocap_dir() -> Path:
+    """The shared motion-capture folder; tests that need it skip where it is absent."""
+    if not MOCAP_DIR.is_dir():
+        pytest.skip(f"shared mocap folder not found at ../shared/mocap (looked in {MOCAP_DIR})")
+    return MOCAP_DIR
