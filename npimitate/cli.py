@@ -7,14 +7,47 @@ status 2 and a one-line message on stderr, never a traceback.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import sys
 
 import click
 
 from npimitate import __version__
 
+# Subcommand name -> "module:attribute" of its click command. Each subcommand lives in its own
+# module under npimitate/commands/ and is imported only when it runs, so `--help` stays fast.
+COMMANDS: dict[str, str] = {
+    "demo": "npimitate.commands.demo:demo",
+    "plan": "npimitate.commands.plan:plan",
+    "fit-policy": "npimitate.commands.fit_policy:fit_policy",
+    "evaluate": "npimitate.commands.evaluate:evaluate",
+    "lift": "npimitate.commands.lift:lift",
+    "bench": "npimitate.commands.bench:bench",
+}
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+
+class LazyGroup(click.Group):
+    """A click group that imports a subcommand's module only when that subcommand is used."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        available = [
+            name
+            for name, target in COMMANDS.items()
+            if importlib.util.find_spec(target.split(":")[0]) is not None
+        ]
+        return sorted(set(super().list_commands(ctx)) | set(available))
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in COMMANDS:
+            module_name, attribute = COMMANDS[cmd_name].split(":")
+            if importlib.util.find_spec(module_name) is None:
+                return None
+            return getattr(importlib.import_module(module_name), attribute)
+        return super().get_command(ctx, cmd_name)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="npimitate")
 def cli() -> None:
     """Teach a simulated humanoid to lift objects of unseen mass from one demonstration.

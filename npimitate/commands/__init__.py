@@ -1,0 +1,1 @@
+"""One module per ``npimitate`` subcommand (registered in ``npimitate.cli.COMMANDS``)."""
