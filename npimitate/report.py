@@ -1,0 +1,184 @@
+"""The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
+
+``report.json`` carries the schema ``npimitate.lift/1``; its keys are read by tests and users:
+
+    schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
+    plans [{mass_kg, stable, trials, seconds}],
+    open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
+    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg},
+    holdout_mse {gp, linear},
+    policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
+    seed, seconds_total, versions {npimitate, jax, numpyro, mujoco, arviz}
+
+The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+SCHEMA = "npimitate.lift/1"
+
+# What the paper reports (section IV), quoted for comparison; never used as a result.
+PAPER = {
+    "open_loop_max_stable_mass_kg": 0.4,
+    "policy_stable_range_kg": [0.0, 1.2],
+    "holdout_mse": {"gp": 0.023, "linear": 0.339},
+    "latent_explained_variance": 0.98,
+}
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the packages a result depends on."""
+    out = {}
+    for name in ("npimitate", "jax", "numpyro", "mujoco", "arviz"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def max_stable_mass(masses_kg: Sequence[float], stable: Sequence[bool]) -> float | None:
+    """Largest mass up to which every swept mass, from the lightest, was stable (None if none)."""
+    order = np.argsort(masses_kg)
+    best = None
+    for i in order:
+        if not stable[i]:
+            break
+        best = float(masses_kg[i])
+    return best
+
+
+def stable_range(
+    masses_kg: Sequence[float], stable: Sequence[bool], trained_on_kg: Sequence[float]
+) -> list[float] | None:
+    """The contiguous run of stable swept masses that holds the most trained masses.
+
+    A run is a maximal block of neighbouring swept masses that were all stable. Returns
+    ``[lo, hi]`` of the run containing the most training masses (ties: the lighter run), or None
+    when no training mass lies in any stable run.
+    """
+    order = np.argsort(masses_kg)
+    m = np.asarray(masses_kg, dtype=float)[order]
+    s = np.asarray(stable, dtype=bool)[order]
+    runs, start = [], None
+    for i, ok in enumerate(s):
+        if ok and start is None:
+            start = i
+        if (not ok or i == len(s) - 1) and start is not None:
+            end = i if ok else i - 1
+            runs.append((m[start], m[end]))
+            start = None
+    best, best_count = None, 0
+    tol = 1e-9
+    for lo, hi in runs:
+        count = sum(lo - tol <= t <= hi + tol for t in trained_on_kg)
+        if count > best_count:
+            best, best_count = [float(lo), float(hi)], count
+    return best
+
+
+def _fmt(value: Any, spec: str = ".3f") -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, (list, tuple)):
+        return "–".join(_fmt(v, ".2f") for v in value)
+    if isinstance(value, float):
+        return format(value, spec)
+    return str(value)
+
+
+def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
+    """(quantity, paper, measured) rows for the summary table and report.md."""
+    return [
+        (
+            "variance explained by 2 latent dims",
+            _fmt(PAPER["latent_explained_variance"]),
+            _fmt(float(np.sum(report["latent"]["explained_variance"]))),
+        ),
+        (
+            "open-loop 0 kg plan: max stable mass (kg)",
+            _fmt(PAPER["open_loop_max_stable_mass_kg"], ".1f"),
+            _fmt(report["open_loop"]["max_stable_mass_kg"], ".2f"),
+        ),
+        (
+            "GP policy (trained 0 & 1 kg): stable range (kg)",
+            _fmt(PAPER["policy_stable_range_kg"]),
+            _fmt(report["policy"]["stable_range_kg"]),
+        ),
+        (
+            "hold-out MSE, GP policy",
+            _fmt(PAPER["holdout_mse"]["gp"]),
+            _fmt(report["holdout_mse"]["gp"]),
+        ),
+        (
+            "hold-out MSE, linear least squares",
+            _fmt(PAPER["holdout_mse"]["linear"]),
+            _fmt(report["holdout_mse"]["linear"]),
+        ),
+        (
+            "COP RMSE to the 0.5 kg plan: policy / open loop",
+            "policy ≈ plan (fig. 6)",
+            f"{_fmt(report['policy_vs_plan']['cop_rmse_policy'])} / "
+            f"{_fmt(report['policy_vs_plan']['cop_rmse_open_loop'])}",
+        ),
+    ]
+
+
+def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:
+    """``report.md``: the paper's table beside the measured one, the plans, and the figures."""
+    demo = report["demo"]
+    lines = [
+        "# npimitate lift report",
+        "",
+        f"Command: `{command}` — {date}, seed {report['seed']}, "
+        f"{report['seconds_total']:.0f} s in all.",
+        "",
+        f"Demonstration: `{demo['source']}` ({demo['frames']} frames"
+        + (", **synthetic** built-in teacher" if demo["synthetic"] else "")
+        + ").",
+        "",
+        "| quantity | paper (HOAP-2, Webots) | measured (npimitate, MuJoCo) |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {q} | {p} | {m} |" for q, p, m in comparison_rows(report)]
+    lines += ["", "## Plans", "", "| mass (kg) | stable | trials | seconds |", "|---|---|---|---|"]
+    for plan in report["plans"]:
+        mass, seconds = plan["mass_kg"], plan["seconds"]
+        lines.append(f"| {mass:.2f} | {plan['stable']} | {plan['trials']} | {seconds:.1f} |")
+    lines += [
+        "",
+        "## Mass sweeps",
+        "",
+        "| mass (kg) | open-loop 0 kg plan | GP policy |",
+        "|---|---|---|",
+    ]
+    policy = dict(zip(report["policy"]["masses_kg"], report["policy"]["stable"], strict=True))
+    for m, ok in zip(report["open_loop"]["masses_kg"], report["open_loop"]["stable"], strict=True):
+        lines.append(
+            f"| {m:.2f} | {'stable' if ok else 'fails'} | "
+            f"{'stable' if policy.get(m) else ('fails' if m in policy else '—')} |"
+        )
+    if figures:
+        lines += ["", "## Figures", ""]
+        for caption, rel in figures.items():
+            lines += [f"**{caption}**", "", f"![{caption}]({rel})", ""]
+    return "\n".join(lines) + "\n"
+
+
+def summary_table(report: dict):
+    """A one-screen rich table: the paper's numbers beside the measured ones."""
+    from rich.table import Table
+
+    table = Table(title="npimitate lift: paper vs measured")
+    table.add_column("quantity")
+    table.add_column("paper", justify="right")
+    table.add_column("measured", justify="right")
+    for row in comparison_rows(report):
+        table.add_row(*row)
+    return table
