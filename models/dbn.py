@@ -1,0 +1,150 @@
+"""The planning dynamic Bayesian network (section II-C, eq. 1 and 3) as one NumPyro model.
+
+Over t = 1..T:
+
+* imitation prior ``a_t ~ N(e_t, sigma_e^2)`` ties the latent action to the teacher path ``e_t``;
+* the learned transition ``s_{t+1} = s_t + f(s_t, a_t)`` is rolled forward with ``lax.scan``,
+  propagating the predictive mean;
+* constraint targets ``c_t = 0`` are observed through a highly peaked likelihood on the dynamics
+  sensors (COP, pitch rate): ``c_t ~ N(h(s_{t+1}), sigma_c^2 + v_t)`` where ``v_t`` is the
+  transition's predictive variance of those sensors, so that steps the model is unsure about
+  constrain the plan less (the product over t is eq. 1);
+* optional extra objective ``P(c' | s)``: the final latent posture observed at the teacher's
+  final posture ``e_T`` with scale ``sigma_final``.
+
+The MAP of ``actions`` under this model is eq. 3, ``argmax_a P(a_{1:T} | e_{1:T}, c_{1:T})``.
+
+``transition`` is any callable pytree ``(state (d_s,), action (d_a,)) -> (delta_mean (d_s,),
+delta_var (d_s,))`` such as ``npimitate.models.dynamics.SensorDynamics``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpyro
+import numpyro.distributions as dist
+
+# Indices of (cop, pitch_rate) in the state (z1, z2, cop, pitch_rate).
+DEFAULT_CONSTRAINED = (2, 3)
+
+
+def rollout_mean(transition: Callable, initial_state: jax.Array, actions: jax.Array):
+    """Propagate the mean through the transition.
+
+    Args:
+        initial_state: ``(d_s,)`` state before the first action.
+        actions: ``(T, d_a)``.
+
+    Returns:
+        ``(states (T, d_s), step_var (T, d_s))``: ``states[t]`` is the predicted state after
+        ``actions[t]``; ``step_var[t]`` the one-step predictive variance of that transition.
+    """
+
+    def step(state, action):
+        delta, var = transition(state, action)
+        nxt = state + delta
+        return nxt, (nxt, var)
+
+    _, (states, step_var) = jax.lax.scan(step, initial_state, actions)
+    return states, step_var
+
+
+def planning_dbn(
+    teacher: jax.Array,
+    initial_state: jax.Array,
+    transition: Callable,
+    *,
+    sigma_e: float | jax.Array = 0.1,
+    sigma_c: float | jax.Array = (0.02, 0.02),
+    constrained: Sequence[int] = DEFAULT_CONSTRAINED,
+    constraint_targets: jax.Array | None = None,
+    sigma_final: float | None = None,
+    use_model_variance: bool = True,
+) -> None:
+    """The planning DBN: sites ``actions (T, d_a)``, ``constraints (T, k)``, ``final_pose``.
+
+    Args:
+        teacher: ``(T, d_a)`` teacher path e_{1:T} in latent posture space.
+        initial_state: ``(d_s,)`` state before the first action.
+        transition: learned dynamics, see the module docstring.
+        sigma_e: imitation prior scale, scalar or ``(d_a,)``.
+        sigma_c: constraint likelihood scale, scalar or ``(k,)`` for the ``k`` constrained sensors;
+            small values make the likelihood highly peaked.
+        constrained: indices of the state entries observed as constraints (default COP, pitch rate).
+        constraint_targets: ``(T, k)`` targets c_t, default zeros (upright, centred pressure).
+        sigma_final: scale of the extra objective "final posture near e_T"; ``None`` leaves it out.
+        use_model_variance: add the transition's predictive variance to the constraint variance.
+
+    Deterministic sites: ``state_mean (T, d_s)``, ``state_step_var (T, d_s)``.
+    """
+    teacher = jnp.asarray(teacher)
+    if teacher.ndim != 2:
+        raise ValueError(f"teacher must have shape (T, d_a), got {tuple(teacher.shape)}")
+    initial_state = jnp.asarray(initial_state)
+    if initial_state.ndim != 1:
+        raise ValueError(f"initial_state must have shape (d_s,), got {tuple(initial_state.shape)}")
+    idx = jnp.asarray(tuple(constrained))
+    T, d_a = teacher.shape
+    if constraint_targets is None:
+        constraint_targets = jnp.zeros((T, idx.shape[0]))
+    elif jnp.shape(constraint_targets) != (T, idx.shape[0]):
+        raise ValueError(
+            f"constraint_targets must have shape {(T, idx.shape[0])}, "
+            f"got {tuple(jnp.shape(constraint_targets))}"
+        )
+
+    actions = numpyro.sample("actions", dist.Normal(teacher, sigma_e).to_event(2))
+    states, step_var = rollout_mean(transition, initial_state, actions)
+    numpyro.deterministic("state_mean", states)
+    numpyro.deterministic("state_step_var", step_var)
+
+    scale2 = jnp.square(jnp.broadcast_to(jnp.asarray(sigma_c), (idx.shape[0],)))
+    if use_model_variance:
+        scale2 = scale2 + step_var[:, idx]
+    numpyro.sample(
+        "constraints",
+        dist.Normal(states[:, idx], jnp.sqrt(scale2)).to_event(2),
+        obs=constraint_targets,
+    )
+    if sigma_final is not None:
+        numpyro.sample(
+            "final_pose",
+            dist.Normal(states[-1, :d_a], sigma_final).to_event(1),
+            obs=teacher[-1],
+        )
+
+
+def sample_paths(
+    transition: Callable,
+    initial_state: jax.Array,
+    actions: jax.Array,
+    rng_key: jax.Array,
+    num_paths: int,
+) -> jax.Array:
+    """Sample state paths from the learned transition, drawing each step from its predictive.
+
+    Unlike ``rollout_mean`` this carries the uncertainty forward (each step's Gaussian predictive is
+    evaluated at the sampled state), giving the predictive band of a plan.
+
+    Args:
+        initial_state: ``(d_s,)``; actions: ``(T, d_a)``; rng_key: a JAX PRNG key.
+
+    Returns:
+        ``(num_paths, T, d_s)`` sampled states after each action.
+    """
+
+    def one_path(key):
+        noise = jax.random.normal(key, (actions.shape[0], initial_state.shape[0]))
+
+        def step(state, inputs):
+            action, eps = inputs
+            delta, var = transition(state, action)
+            nxt = state + delta + jnp.sqrt(var) * eps
+            return nxt, nxt
+
+        return jax.lax.scan(step, initial_state, (actions, noise))[1]
+
+    return jax.vmap(one_path)(jax.random.split(rng_key, num_paths))

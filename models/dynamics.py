@@ -1,0 +1,227 @@
+"""Sensor-dynamics forward model P(s_{t+1} | s_t, a_t) as a sparse Gaussian process (section II-C).
+
+The planner of the paper learns how its sensors respond to its actions instead of using a physics
+model. The state is ``s = (z1, z2, cop, pitch_rate)`` (latent posture from the joint encoders, plus
+the dynamics sensors) and the action ``a`` is the 2-D latent target posture. The model predicts the
+change ``s_{t+1} - s_t`` from ``x = (s_t, a_t)``, one independent GP per state dimension with an ARD
+squared-exponential kernel (eq. 5).
+
+To keep every jitted function at one shape across planning trials the GP is a deterministic training
+conditional (DTC / projected process) approximation: a fixed number ``n`` of training pairs and a
+fixed number ``m`` of inducing inputs chosen among them. Its marginal likelihood costs ``O(n m^2)``
+and a prediction ``O(m^2)``, which is what makes rolling the model through 219 steps inside the
+planning DBN cheap.
+
+Two pieces live here:
+
+* ``sensor_dynamics_model(inputs, inducing, deltas)``: the NumPyro generative model whose
+  hyperparameters are fitted by MAP (in ``npimitate.inference``).
+* ``condition_sensor_dynamics(...) -> SensorDynamics``: the GP conditioned on data, a small frozen
+  pytree that the DBN calls as ``transition(state, action) -> (delta_mean, delta_var)``.
+
+Inputs and outputs are standardised by the caller-supplied scales stored in ``SensorDynamics`` so
+that the default priors (unit-scale length scales and signal variances) are sensible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpyro
+import numpyro.distributions as dist
+from npimitate.models.kernels import SquaredExponential
+
+STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")
+
+# Relative jitter on the inducing kernel matrix; float64 keeps this small.
+_JITTER = 1e-6
+
+
+def _check_2d(name: str, array: jax.Array, columns: int | None = None) -> None:
+    if array.ndim != 2 or (columns is not None and array.shape[1] != columns):
+        want = f"(n, {columns})" if columns is not None else "(n, d)"
+        raise ValueError(f"{name} must have shape {want}, got {tuple(array.shape)}")
+
+
+def _kernel_matrices(variance, lengthscale, inputs, inducing):
+    """One output's ``K_mm (m, m)`` with jitter and ``K_mn (m, n)``."""
+    kernel = SquaredExponential(variance, lengthscale)
+    k_mm = kernel(inducing, inducing) + _JITTER * variance * jnp.eye(inducing.shape[0])
+    return k_mm, kernel(inducing, inputs)
+
+
+def sensor_dynamics_model(
+    inputs: jax.Array,
+    inducing: jax.Array,
+    deltas: jax.Array | None = None,
+    *,
+    num_outputs: int | None = None,
+    lengthscale_prior: dist.Distribution | None = None,
+    variance_prior: dist.Distribution | None = None,
+    noise_prior: dist.Distribution | None = None,
+) -> None:
+    """DTC sparse-GP regression of standardised state changes on standardised ``(s_t, a_t)``.
+
+    Args:
+        inputs: ``(n, d_x)`` standardised inputs ``x = (s_t, a_t)``.
+        inducing: ``(m, d_x)`` inducing inputs (a fixed subset of ``inputs``).
+        deltas: ``(n, d_s)`` standardised state changes, or ``None`` to sample them.
+        num_outputs: ``d_s``; needed only when ``deltas`` is ``None``.
+        lengthscale_prior: prior of each ARD length scale, shape ``(d_s, d_x)`` after broadcasting;
+            default LogNormal(0, 1).
+        variance_prior: prior of each output's signal variance sigma_f^2; default LogNormal(0, 1).
+        noise_prior: prior of each output's noise variance sigma_n^2; default LogNormal(-3, 1.5).
+
+    Sites: ``lengthscale (d_s, d_x)``, ``variance (d_s,)``, ``noise (d_s,)``, ``deltas (n, d_s)``.
+    """
+    _check_2d("inputs", inputs)
+    _check_2d("inducing", inducing, inputs.shape[1])
+    if deltas is not None:
+        _check_2d("deltas", deltas)
+        if deltas.shape[0] != inputs.shape[0]:
+            raise ValueError(
+                f"deltas must have {inputs.shape[0]} rows like inputs, got {deltas.shape[0]}"
+            )
+        num_outputs = deltas.shape[1]
+    if num_outputs is None:
+        raise ValueError("num_outputs is required when deltas is None")
+    d_x = inputs.shape[1]
+    lengthscale_prior = lengthscale_prior or dist.LogNormal(0.0, 1.0)
+    variance_prior = variance_prior or dist.LogNormal(0.0, 1.0)
+    noise_prior = noise_prior or dist.LogNormal(-3.0, 1.5)
+
+    with numpyro.plate("outputs", num_outputs, dim=-1):
+        variance = numpyro.sample("variance", variance_prior)
+        noise = numpyro.sample("noise", noise_prior)
+    lengthscale = numpyro.sample(
+        "lengthscale", lengthscale_prior.expand((num_outputs, d_x)).to_event(2)
+    )
+
+    def factor(var, ls):
+        k_mm, k_mn = _kernel_matrices(var, ls, inputs, inducing)
+        chol = jnp.linalg.cholesky(k_mm)
+        # Q_nn = K_nm K_mm^-1 K_mn = W^T W with W = L^-1 K_mn, the DTC prior covariance.
+        return jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True).T
+
+    cov_factor = jax.vmap(factor)(variance, lengthscale)  # (d_s, n, m)
+    cov_diag = jnp.broadcast_to(noise[:, None], cov_factor.shape[:2])
+    observed = None if deltas is None else deltas.T
+    numpyro.sample(
+        "deltas",
+        dist.LowRankMultivariateNormal(jnp.zeros(cov_diag.shape), cov_factor, cov_diag).to_event(1),
+        obs=observed,
+    )
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SensorDynamics:
+    """A conditioned DTC GP forward model, called as ``transition(state, action)``.
+
+    Attributes (``d_x = d_s + d_a``):
+        inducing: ``(m, d_x)`` standardised inducing inputs.
+        variance: ``(d_s,)`` signal variances; lengthscale ``(d_s, d_x)``; noise ``(d_s,)``.
+        weights: ``(d_s, m)`` so that the standardised mean is ``k_m(x) @ weights[j]``.
+        precision_gap: ``(d_s, m, m)`` ``K_mm^-1 - Sigma``; the latent variance is
+            ``k(x, x) - k_m(x)^T precision_gap k_m(x)``.
+        x_mean, x_scale: ``(d_x,)`` input standardisation; y_mean, y_scale: ``(d_s,)`` outputs.
+    """
+
+    inducing: jax.Array
+    variance: jax.Array
+    lengthscale: jax.Array
+    noise: jax.Array
+    weights: jax.Array
+    precision_gap: jax.Array
+    x_mean: jax.Array
+    x_scale: jax.Array
+    y_mean: jax.Array
+    y_scale: jax.Array
+
+    @property
+    def state_dim(self) -> int:
+        return self.y_mean.shape[0]
+
+    def predict(self, inputs: jax.Array, *, include_noise: bool = True):
+        """Predictive mean and variance of the state change for ``inputs: (k, d_x)`` (raw units).
+
+        Returns ``(mean (k, d_s), var (k, d_s))``; with ``include_noise`` the variance is that of an
+        observed next state (latent variance plus the fitted noise), which is what the DBN needs.
+        """
+        x = (inputs - self.x_mean) / self.x_scale
+
+        def one_output(var, ls, noise, w, gap):
+            k_xm = SquaredExponential(var, ls)(x, self.inducing)  # (k, m)
+            mean = k_xm @ w
+            latent = var - jnp.einsum("km,mn,kn->k", k_xm, gap, k_xm)
+            latent = jnp.maximum(latent, 0.0)
+            return mean, latent + (noise if include_noise else 0.0)
+
+        mean, var = jax.vmap(one_output)(
+            self.variance, self.lengthscale, self.noise, self.weights, self.precision_gap
+        )
+        return (mean.T * self.y_scale + self.y_mean, var.T * self.y_scale**2)
+
+    def __call__(self, state: jax.Array, action: jax.Array):
+        """One step: ``state (d_s,)``, ``action (d_a,)`` -> (delta_mean, delta_var), each (d_s,)."""
+        mean, var = self.predict(jnp.concatenate([state, action])[None, :])
+        return mean[0], var[0]
+
+
+def condition_sensor_dynamics(
+    inputs: jax.Array,
+    deltas: jax.Array,
+    inducing_index: jax.Array,
+    *,
+    variance: jax.Array,
+    lengthscale: jax.Array,
+    noise: jax.Array,
+    x_mean: jax.Array,
+    x_scale: jax.Array,
+    y_mean: jax.Array,
+    y_scale: jax.Array,
+) -> SensorDynamics:
+    """Condition the DTC GP on raw training pairs and return the forward model.
+
+    Args:
+        inputs: ``(n, d_x)`` raw ``(s_t, a_t)``; deltas: ``(n, d_s)`` raw ``s_{t+1} - s_t``.
+        inducing_index: ``(m,)`` integer rows of ``inputs`` used as inducing inputs.
+        variance, lengthscale, noise: hyperparameters as sampled by ``sensor_dynamics_model``
+            (standardised units), shapes ``(d_s,)``, ``(d_s, d_x)``, ``(d_s,)``.
+        x_mean, x_scale, y_mean, y_scale: standardisation, ``(d_x,)`` and ``(d_s,)``.
+    """
+    _check_2d("inputs", inputs)
+    _check_2d("deltas", deltas)
+    x = (inputs - x_mean) / x_scale
+    y = (deltas - y_mean) / y_scale
+    z = x[inducing_index]
+    m = z.shape[0]
+
+    def one_output(var, ls, nz, y_j):
+        k_mm, k_mn = _kernel_matrices(var, ls, x, z)
+        chol = jnp.linalg.cholesky(k_mm)
+        v = jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True)  # (m, n)
+        b = jnp.eye(m) + (v @ v.T) / nz
+        chol_b = jnp.linalg.cholesky(b)
+        b_inv = jax.scipy.linalg.cho_solve((chol_b, True), jnp.eye(m))
+        chol_inv = jax.scipy.linalg.solve_triangular(chol, jnp.eye(m), lower=True)  # L^-1
+        # Sigma = L^-T B^-1 L^-1 and K_mm^-1 = L^-T L^-1, so the gap is L^-T (I - B^-1) L^-1.
+        gap = chol_inv.T @ (jnp.eye(m) - b_inv) @ chol_inv
+        weights = chol_inv.T @ (b_inv @ (v @ y_j)) / nz
+        return weights, 0.5 * (gap + gap.T)
+
+    weights, gap = jax.vmap(one_output)(variance, lengthscale, noise, y.T)
+    return SensorDynamics(
+        inducing=z,
+        variance=jnp.asarray(variance),
+        lengthscale=jnp.asarray(lengthscale),
+        noise=jnp.asarray(noise),
+        weights=weights,
+        precision_gap=gap,
+        x_mean=jnp.asarray(x_mean),
+        x_scale=jnp.asarray(x_scale),
+        y_mean=jnp.asarray(y_mean),
+        y_scale=jnp.asarray(y_scale),
+    )
