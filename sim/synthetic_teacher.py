@@ -1,0 +1,151 @@
+"""The built-in demonstration: a synthetic human "lift and offer", about 7 s, as a BVH motion.
+
+SYNTHETIC: no person was recorded. The motion is generated as joint rotations of a 16-joint human
+skeleton (the joint names of the CMU re-fit family, centimetres, Y up, facing +Z) and returned as a
+:class:`npimitate.sim.bvh.BVHMotion`, so the built-in path goes through the same forward kinematics
+and kinematic correspondence as a recorded BVH file.
+
+The motion, at 120 Hz: stand holding the object in front of the belly (upper arms down, elbows
+bent, forearms turned in so the hands meet); bend forward from the hips and the lower back and
+bend the knees, arms reaching down towards the floor; pause; come back up bringing the object to
+the chest; extend the arms forward to offer it; hold. Each transition follows a minimum-jerk
+profile (Flash & Hogan 1985), the usual model of unhurried human point-to-point movement. The seed
+jitters the timing (about 0.08 s), the amplitudes (about 4 %) and adds mocap-like noise (0.3 deg)
+that the retargeting's smoothing removes; the same seed gives the same motion.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from npimitate.sim.bvh import BVHMotion, forward_kinematics
+
+FRAME_RATE_HZ = 120.0
+DURATION_S = 7.0
+SOURCE = "builtin:synthetic-lift-and-offer"
+
+# Skeleton: (name, parent, offset in cm). Left is +X, forward +Z, up +Y; rest pose arms hanging.
+_SKELETON: tuple[tuple[str, int, tuple[float, float, float]], ...] = (
+    ("Hips", -1, (0.0, 0.0, 0.0)),
+    ("Spine", 0, (0.0, 10.0, 0.0)),
+    ("Neck", 1, (0.0, 40.0, 0.0)),
+    ("Head", 2, (0.0, 9.0, 0.0)),
+    ("Head_end", 3, (0.0, 14.0, 0.0)),
+    ("LeftArm", 1, (17.0, 37.0, 0.0)),
+    ("LeftForeArm", 5, (0.0, -29.0, 0.0)),
+    ("LeftHand", 6, (0.0, -26.0, 0.0)),
+    ("LeftHand_end", 7, (0.0, -8.0, 0.0)),
+    ("RightArm", 1, (-17.0, 37.0, 0.0)),
+    ("RightForeArm", 9, (0.0, -29.0, 0.0)),
+    ("RightHand", 10, (0.0, -26.0, 0.0)),
+    ("RightHand_end", 11, (0.0, -8.0, 0.0)),
+    ("LeftUpLeg", 0, (9.0, -5.0, 0.0)),
+    ("LeftLeg", 13, (0.0, -43.0, 0.0)),
+    ("LeftFoot", 14, (0.0, -42.0, 0.0)),
+    ("LeftFoot_end", 15, (0.0, -6.0, 14.0)),
+    ("RightUpLeg", 0, (-9.0, -5.0, 0.0)),
+    ("RightLeg", 17, (0.0, -43.0, 0.0)),
+    ("RightFoot", 18, (0.0, -42.0, 0.0)),
+    ("RightFoot_end", 19, (0.0, -6.0, 14.0)),
+)
+_ROOT_HEIGHT_CM = 95.0
+_ROTATION = ("Zrotation", "Xrotation", "Yrotation")
+
+# Key postures (degrees). pelvis: forward tilt of the pelvis; lumbar: spine flexion; neck: nod;
+# ankle: shank tilt forward over the flat foot; knee: flexion; shoulder: flexion (arm forward);
+# abduct: arm out to the side; elbow: flexion; inward: internal rotation of the upper arm (turns
+# the bent forearms towards each other).
+_CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee",
+             "shoulder", "abduct", "elbow", "inward")
+_STAND = (0.0, 3.0, 5.0, 3.0, 5.0, 15.0, 4.0, 80.0, 40.0)
+_BOTTOM = (30.0, 35.0, -12.0, 20.0, 45.0, 70.0, 4.0, 25.0, 25.0)
+_CHEST = (4.0, 4.0, 3.0, 3.0, 6.0, 35.0, 4.0, 85.0, 40.0)
+_OFFER = (3.0, 3.0, 5.0, 3.0, 5.0, 80.0, 4.0, 20.0, 35.0)
+_BODY = slice(0, 5)
+_ARMS = slice(5, 9)
+
+# (start s, end s, target) of each minimum-jerk transition; body and arms have separate tracks so
+# the offer can begin before the body is fully upright, as people do.
+_BODY_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 5.0, _OFFER))
+_ARM_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 4.6, _CHEST), (4.6, 5.9, _OFFER))
+
+
+def minimum_jerk(tau: np.ndarray) -> np.ndarray:
+    """Minimum-jerk profile ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, tau in [0, 1]."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+
+def _track(t: np.ndarray, start: np.ndarray, knots, rng: np.random.Generator) -> np.ndarray:
+    """Posture channels ``(F, k)`` through the minimum-jerk transitions ``knots``."""
+    value = np.broadcast_to(start, (len(t), len(start))).copy()
+    previous = np.asarray(start, dtype=np.float64)
+    for t0, t1, target in knots:
+        t0, t1 = t0 + rng.normal(0.0, 0.08), t1 + rng.normal(0.0, 0.08)
+        target = np.asarray(target) * (1.0 + rng.normal(0.0, 0.04, size=len(target)))
+        s = minimum_jerk((t - t0) / (t1 - t0))[:, None]
+        value += s * (target - previous)
+        previous = target
+    return value
+
+
+def lift_postures(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Times ``(F,)`` in s and posture channels ``(F, 9)`` in degrees (order ``_CHANNELS``)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(DURATION_S * FRAME_RATE_HZ)) + 1) / FRAME_RATE_HZ
+    body = _track(t, np.asarray(_STAND)[_BODY], [(a, b, c[_BODY]) for a, b, c in _BODY_TRACK], rng)
+    arms = _track(t, np.asarray(_STAND)[_ARMS], [(a, b, c[_ARMS]) for a, b, c in _ARM_TRACK], rng)
+    postures = np.concatenate([body, arms], axis=1)
+    postures += rng.normal(0.0, 0.3, size=postures.shape)
+    return t, postures
+
+
+def synthetic_lift(seed: int = 0) -> BVHMotion:
+    """The built-in demonstration as a BVH motion (120 Hz, 841 frames, 7.0 s), deterministic in
+    ``seed``. Root position channels keep the left foot planted."""
+    _, p = lift_postures(seed)
+    c = dict(zip(_CHANNELS, p.T, strict=True))
+    n = len(_SKELETON)
+    rot = {name: np.zeros((len(p), 3)) for name, _, _ in _SKELETON}  # (Z, X, Y) per joint
+    # Sagittal angles about +X (left): positive tips an upward segment forward and swings a
+    # downward one backward.
+    shank = c["ankle"]
+    thigh = c["ankle"] - c["knee"]
+    rot["Hips"][:, 1] = c["pelvis"]
+    rot["Spine"][:, 1] = c["lumbar"]
+    rot["Neck"][:, 1] = c["neck"]
+    for side, out in (("Left", 1.0), ("Right", -1.0)):
+        rot[f"{side}UpLeg"][:, 1] = thigh - c["pelvis"]
+        rot[f"{side}Leg"][:, 1] = c["knee"]
+        rot[f"{side}Foot"][:, 1] = -shank
+        # Z then X then Y: abduct, flex forward, then turn the arm about its own long axis.
+        rot[f"{side}Arm"][:, 0] = out * c["abduct"]
+        rot[f"{side}Arm"][:, 1] = -c["shoulder"]
+        rot[f"{side}Arm"][:, 2] = -out * c["inward"]
+        rot[f"{side}ForeArm"][:, 1] = -c["elbow"]
+    names = tuple(name for name, _, _ in _SKELETON)
+    parents = np.array([parent for _, parent, _ in _SKELETON], dtype=np.int64)
+    offsets = np.array([off for _, _, off in _SKELETON], dtype=np.float64)
+    channels = tuple(
+        () if name.endswith("_end") else (("Xposition", "Yposition", "Zposition") + _ROTATION
+                                          if parent < 0 else _ROTATION)
+        for name, parent, _ in _SKELETON
+    )
+    columns = []
+    root = np.zeros((len(p), 3))
+    root[:, 1] = _ROOT_HEIGHT_CM
+    for j in range(n):
+        if channels[j]:
+            if parents[j] < 0:
+                columns.append(root)
+            columns.append(rot[names[j]])
+    values = np.concatenate(columns, axis=1)
+    motion = BVHMotion(SOURCE, names, parents, offsets, channels, 1.0 / FRAME_RATE_HZ,
+                       values, 0.01)
+    # Shift the root so the left ankle stays where it stands in the first frame.
+    ankle = forward_kinematics(motion)[0][:, names.index("LeftFoot")] / motion.unit_scale
+    values = values.copy()
+    values[:, :3] -= ankle - ankle[0]
+    values.setflags(write=False)
+    parents.setflags(write=False)
+    offsets.setflags(write=False)
+    return BVHMotion(SOURCE, names, parents, offsets, channels, 1.0 / FRAME_RATE_HZ, values, 0.01)
