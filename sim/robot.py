@@ -1,0 +1,109 @@
+"""The HOAP-2-class humanoid model (``hoap2.xml``): loading, named indices, the held object's mass.
+
+Everything is looked up by name; the joint order is ``npimitate.sim.joints.JOINT_NAMES``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from npimitate.sim.joints import JOINT_NAMES, N_JOINTS
+
+MODEL_FILE = "hoap2.xml"
+OBJECT_BODY = "object"
+OBJECT_GEOM = "object_geom"
+ROOT_JOINT = "root"
+ROBOT_ROOT_BODY = "pelvis"
+SOLE_SITES = ("l_sole_site", "r_sole_site")
+PAD_GEOM_SUFFIX = "_pad"
+
+
+def load_model() -> mujoco.MjModel:
+    """Compile ``hoap2.xml`` (object mass 0 kg)."""
+    xml = resources.files("npimitate.sim").joinpath(MODEL_FILE).read_text()
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """Addresses into ``qpos``/``qvel``/``ctrl`` for the 25 named joints, by ``JOINT_NAMES`` order.
+
+    ``qpos_adr (25,)``, ``dof_adr (25,)``, ``actuator_ids (25,)``; ``root_qpos_adr`` is the first of
+    the 7 free-joint coordinates (position, then quaternion w x y z).
+    """
+
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    actuator_ids: np.ndarray
+    root_qpos_adr: int
+    root_dof_adr: int
+    object_body: int
+    sole_sites: tuple[int, int]
+    pad_geoms: np.ndarray
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> RobotIndex:
+        joints = [model.joint(name) for name in JOINT_NAMES]
+        for name, joint in zip(JOINT_NAMES, joints, strict=True):
+            if joint.type[0] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"joint {name!r}: expected a hinge in the model")
+        root = model.joint(ROOT_JOINT)
+        pads = [
+            g for g in range(model.ngeom) if model.geom(g).name.endswith(PAD_GEOM_SUFFIX)
+        ]
+        return cls(
+            qpos_adr=np.array([int(j.qposadr[0]) for j in joints]),
+            dof_adr=np.array([int(j.dofadr[0]) for j in joints]),
+            actuator_ids=np.array([model.actuator(name).id for name in JOINT_NAMES]),
+            root_qpos_adr=int(root.qposadr[0]),
+            root_dof_adr=int(root.dofadr[0]),
+            object_body=model.body(OBJECT_BODY).id,
+            sole_sites=(model.site(SOLE_SITES[0]).id, model.site(SOLE_SITES[1]).id),
+            pad_geoms=np.array(pads),
+        )
+
+
+def check_actuator_order(model: mujoco.MjModel) -> None:
+    """The actuators must be declared in ``JOINT_NAMES`` order, so ``ctrl (25,)`` is a target vector."""
+    names = tuple(model.actuator(i).name for i in range(model.nu))
+    if names != JOINT_NAMES:
+        raise ValueError(f"model actuators: expected {JOINT_NAMES}, got {names}")
+    if model.nu != N_JOINTS:
+        raise ValueError(f"model: expected {N_JOINTS} actuators, got {model.nu}")
+
+
+def validate_mass(mass: float, name: str = "mass") -> float:
+    """A held-object mass must be a finite, non-negative number of kilograms."""
+    try:
+        value = float(mass)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name}: expected a finite mass >= 0 kg, got {mass!r}") from err
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name}: expected a finite mass >= 0 kg, got {value}")
+    return value
+
+
+def set_object_mass(model: mujoco.MjModel, mass: float) -> None:
+    """Set the held object's mass (kg) in place on a compiled model, with a solid-sphere inertia.
+
+    The object is modelled as a uniform ball of the visual geom's radius, so its inertia is
+    ``2/5 m r^2`` about each axis; 0 kg is valid (the body then only carries the weld).
+    Derived constants (``mj_setConst``) are refreshed so the model equals one compiled at this mass.
+    """
+    value = validate_mass(mass)
+    body = model.body(OBJECT_BODY).id
+    radius = float(model.geom(OBJECT_GEOM).size[0])
+    model.body_mass[body] = value
+    model.body_inertia[body] = 0.4 * value * radius**2
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+
+
+def robot_mass(model: mujoco.MjModel) -> float:
+    """Total mass of the robot alone (kg), excluding the held object."""
+    body = model.body(OBJECT_BODY).id
+    return float(model.body_subtreemass[model.body(ROBOT_ROOT_BODY).id] - model.body_mass[body])

@@ -1,0 +1,191 @@
+"""Batched lift episodes: open-loop action sequences on all cores, or a feedback controller.
+
+Row ``t`` of every output is the observation after the ``t``-th action has been held for one
+control period (``CONTROL_DT``). After a row fails, its later rows repeat the values of the failing
+step, exactly as ``LiftTask.step`` does, so a batch row equals the same episode run one by one.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Callable
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from npimitate.sim.joints import N_JOINTS
+from npimitate.sim.lift_task import (
+    EPISODE_STEPS,
+    FailureBounds,
+    LiftTask,
+    Observation,
+    TaskKinematics,
+    pose_reached,
+    start_state,
+    validate_pose,
+    validate_targets,
+)
+from npimitate.sim.robot import load_model, set_object_mass, validate_mass
+
+__all__ = ["RolloutResult", "closed_loop", "rollout"]
+
+
+class RolloutResult(NamedTuple):
+    """Sensor histories of ``B`` episodes of ``T`` control steps.
+
+    ``joint_angles (B, T, 25)`` rad, ``gyro (B, T, 3)`` rad/s, ``pitch_rate (B, T)`` rad/s,
+    ``pressures (B, T, 8)`` N, ``cop (B, T)`` in [-1, 1], ``failed (B,)`` bool, ``fail_step (B,)``
+    int (-1 if none), ``success (B,)`` bool (no failure and the final pose reached).
+    """
+
+    joint_angles: np.ndarray
+    gyro: np.ndarray
+    pitch_rate: np.ndarray
+    pressures: np.ndarray
+    cop: np.ndarray
+    failed: np.ndarray
+    fail_step: np.ndarray
+    success: np.ndarray
+
+
+def _validate_masses(masses: np.ndarray) -> np.ndarray:
+    m = np.asarray(masses, dtype=np.float64)
+    if m.ndim != 1 or m.shape[0] < 1:
+        raise ValueError(f"masses: expected shape (B,) with B >= 1, got {m.shape}")
+    for i, value in enumerate(m):
+        validate_mass(value, name=f"masses[{i}]")
+    return m
+
+
+def _first_failure(flags: np.ndarray) -> np.ndarray:
+    """Index of the first True along the last axis of ``flags (B, T)``, -1 where none."""
+    any_fail = flags.any(axis=-1)
+    return np.where(any_fail, flags.argmax(axis=-1), -1)
+
+
+def _hold_after_failure(values: np.ndarray, fail_step: np.ndarray) -> np.ndarray:
+    """Repeat row ``fail_step[b]`` of ``values (B, T, ...)`` over the later rows of each failed b."""
+    T = values.shape[1]
+    t = np.arange(T)[None, :]
+    last = np.where(fail_step[:, None] >= 0, np.minimum(t, fail_step[:, None]), t)
+    return np.take_along_axis(values, last.reshape(last.shape + (1,) * (values.ndim - 2)), axis=1)
+
+
+def rollout(
+    actions: np.ndarray,
+    masses: np.ndarray,
+    *,
+    nthread: int | None = None,
+    pose: np.ndarray | None = None,
+    bounds: FailureBounds | None = None,
+) -> RolloutResult:
+    """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default: all cores).
+
+    ``actions (B, T, 25)``: joint position targets (rad) per control step; ``masses (B,)`` kg, one
+    per row (each row gets its own copy of the model). Every row starts from the settled start at
+    ``pose`` (default ``STAND_POSE``). Deterministic: equal inputs give bitwise-equal outputs, and a
+    row does not depend on the other rows or on ``nthread``. A diverged row is a failed row.
+    """
+    masses = _validate_masses(masses)
+    B = masses.shape[0]
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim != 3 or a.shape[0] != B or a.shape[2] != N_JOINTS or a.shape[1] < 1:
+        raise ValueError(f"actions: expected shape ({B}, T, {N_JOINTS}) with T >= 1, got {a.shape}")
+    a = validate_targets(a, a.shape, "actions")
+    q0 = validate_pose(pose)
+    bounds = bounds or FailureBounds()
+    if nthread is None:
+        nthread = os.cpu_count() or 1
+    if nthread < 1:
+        raise ValueError(f"nthread: expected a positive number of threads, got {nthread}")
+
+    base = load_model()
+    kin = TaskKinematics(base)
+    T, S = a.shape[1], kin.substeps
+    models, states, warmstarts = [], [], []
+    for m in masses:
+        model = copy.copy(base)
+        set_object_mass(model, m)
+        state, warmstart = start_state(m, q0)
+        models.append(model)
+        states.append(state)
+        warmstarts.append(warmstart)
+    control = np.zeros((B, T, base.nu))
+    control[:, :, kin.index.actuator_ids] = a
+    control = np.repeat(control, S, axis=1)
+    nthread = min(nthread, B)
+    datas = [mujoco.MjData(base) for _ in range(nthread)]
+    with mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0) as runner:
+        state, sensordata = runner.rollout(
+            models, datas, np.stack(states), control, initial_warmstart=np.stack(warmstarts)
+        )
+    # one sample per control period: the last physics step of each period
+    state, sensordata = state[:, S - 1 :: S], sensordata[:, S - 1 :: S]
+    fail_step = _first_failure(kin.failure(state, sensordata, bounds))
+    obs = {k: _hold_after_failure(v, fail_step) for k, v in kin.observe(state, sensordata).items()}
+    failed = fail_step >= 0
+    success = ~failed & pose_reached(obs["joint_angles"][:, -1], a[:, -1])
+    return RolloutResult(
+        joint_angles=obs["joint_angles"],
+        gyro=obs["gyro"],
+        pitch_rate=obs["pitch_rate"],
+        pressures=obs["pressures"],
+        cop=obs["cop"],
+        failed=failed,
+        fail_step=fail_step.astype(np.int64),
+        success=success,
+    )
+
+
+def closed_loop(
+    controller: Callable[[Observation], np.ndarray],
+    masses: np.ndarray,
+    steps: int = EPISODE_STEPS,
+    *,
+    pose: np.ndarray | None = None,
+    bounds: FailureBounds | None = None,
+) -> RolloutResult:
+    """Run a feedback ``controller`` (observation -> targets ``(25,)``) for each mass ``(B,)``.
+
+    The episodes run one after another (row 0 to the end, then row 1, ...), so a controller that
+    keeps internal state sees one episode at a time. The controller first gets the observation
+    after reset; once a row has failed it is no longer called for that row. Outputs as ``rollout``.
+    """
+    masses = _validate_masses(masses)
+    if int(steps) != steps or steps < 1:
+        raise ValueError(f"steps: expected a positive integer, got {steps!r}")
+    steps = int(steps)
+    task = LiftTask(bounds)
+    B = masses.shape[0]
+    out = {
+        "joint_angles": np.zeros((B, steps, N_JOINTS)),
+        "gyro": np.zeros((B, steps, 3)),
+        "pressures": np.zeros((B, steps, 8)),
+        "cop": np.zeros((B, steps)),
+        "pitch_rate": np.zeros((B, steps)),
+    }
+    failed = np.zeros(B, dtype=bool)
+    fail_step = np.full(B, -1, dtype=np.int64)
+    success = np.zeros(B, dtype=bool)
+    for b, m in enumerate(masses):
+        obs = task.reset(m, pose)
+        for t in range(steps):
+            if not task.failed:
+                target = validate_targets(controller(obs), (N_JOINTS,), "controller output")
+                obs = task.step(target)
+            for key in out:
+                out[key][b, t] = getattr(obs, key)
+        failed[b], fail_step[b], success[b] = task.failed, task.fail_step, task.success
+    return RolloutResult(
+        joint_angles=out["joint_angles"],
+        gyro=out["gyro"],
+        pitch_rate=out["pitch_rate"],
+        pressures=out["pressures"],
+        cop=out["cop"],
+        failed=failed,
+        fail_step=fail_step,
+        success=success,
+    )
