@@ -1,18 +1,19 @@
 """The lift task: the humanoid stands holding an object of a given mass and follows joint targets.
 
-One control step applies 25 position targets for ``CONTROL_DT`` (32 ms, as in the paper's section
-IV) as ``SUBSTEPS`` physics steps; an episode is ``EPISODE_STEPS`` = 219 steps (7.008 s). The mass is
-the task parameter theta: it is set on the compiled model, never observed by the learner.
+One control step applies 25 position targets for ``CONTROL_DT`` (32 ms, as in the paper's
+section IV) as 8 physics steps of 4 ms; an episode is ``EPISODE_STEPS`` = 219 steps (7.008 s). The
+mass is the task parameter theta: it is set on the compiled model, never observed by the learner.
 
 Reset: the joints are put at the pose, the pelvis is turned and lifted so that both soles lie flat
 on the floor with zero penetration, and the robot settles for ``SETTLE_S`` holding the pose while
 gravity is ramped smoothly from 0 to g over ``GRAVITY_RAMP_S`` (so robot and object weight come on
-quasi-statically), with ``SETTLE_DAMPING`` added to every hinge until ``SETTLE_FREE_STEPS`` steps after
-the ramp (damping moves no equilibrium, it only removes the sway); the settled state (clock reset
-to 0) and the solver warm start are the start, cached per (mass, pose). Failure (``FailureBounds``), checked after every
-control step: torso tilt past a bound, a sole off flat contact (foot tilt or sole height past a
-bound), or a non-finite / diverging state. After a failure the episode stops: later steps repeat the
-observation of the failing step.
+quasi-statically), with ``SETTLE_DAMPING`` added to every hinge until ``SETTLE_FREE_STEPS`` steps
+after the ramp (damping moves no equilibrium, it only removes the sway); the settled state (clock
+reset to 0) and the solver warm start are the start, cached per (mass, pose).
+
+Failure (``FailureBounds``), checked after every control step: torso tilt past a bound, a sole
+off flat contact (foot tilt or sole height past a bound), or a non-finite / diverging state. After
+a failure the episode stops: later steps repeat the observation of the failing step.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ from functools import lru_cache
 
 import mujoco
 import numpy as np
-
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
 from npimitate.sim.robot import (
     RobotIndex,
@@ -69,8 +69,14 @@ def _both(**angles: float) -> dict[str, float]:
 
 
 STAND_POSE: np.ndarray = _pose(
-    **_both(hip_pitch=0.2, knee_pitch=0.4, ankle_pitch=0.2, shoulder_pitch=0.3, elbow=-0.6,
-            hand_grip=0.5)
+    **_both(
+        hip_pitch=0.2,
+        knee_pitch=0.4,
+        ankle_pitch=0.2,
+        shoulder_pitch=0.3,
+        elbow=-0.6,
+        hand_grip=0.5,
+    )
 )
 """Standing start, ``(25,)`` rad: knees slightly bent (hip, knee, ankle 0.2, 0.4, 0.2 keep the hips
 over the ankles), forearms forward holding the object in front of the thighs."""
@@ -80,13 +86,14 @@ over the ankles), forearms forward holding the object in front of the thighs."""
 class FailureBounds:
     """When the robot counts as fallen (all angles in rad, lengths in m, speeds in rad/s or m/s).
 
-    ``torso_tilt``: angle of the chest's z axis from vertical; ``foot_tilt``: angle of either sole
+    ``torso_tilt``: angle of the chest's z axis from vertical (80 degrees: a deliberate bow of the
+    lift stays below it, so it only catches a fall); ``foot_tilt``: angle of either sole
     from horizontal (0.05 rad lifts a heel or toe by about 5 mm); ``sole_height``: height of either
     sole above its resting height; ``max_speed``: any generalised velocity beyond it means MuJoCo
     diverged.
     """
 
-    torso_tilt: float = 1.0
+    torso_tilt: float = 1.4
     foot_tilt: float = 0.05
     sole_height: float = 0.01
     max_speed: float = 100.0
@@ -127,7 +134,7 @@ class TaskKinematics:
     def failure(
         self, state: np.ndarray, sensordata: np.ndarray, bounds: FailureBounds
     ) -> np.ndarray:
-        """Failure flags ``(...)`` for ``state (..., nstate)``, ``sensordata (..., nsensordata)``."""
+        """Failure flags ``(...)`` from ``state (..., nstate)`` and ``sensordata (..., nsens)``."""
         qvel = state[..., self.qvel_start : self.qvel_start + self.nv]
         finite = np.isfinite(state).all(axis=-1) & np.isfinite(sensordata).all(axis=-1)
         with np.errstate(invalid="ignore"):
@@ -153,8 +160,9 @@ def validate_pose(pose: np.ndarray | None, name: str = "pose") -> np.ndarray:
     return q
 
 
-def place_on_floor(model: mujoco.MjModel, data: mujoco.MjData, kin: TaskKinematics,
-                   pose: np.ndarray) -> None:
+def place_on_floor(
+    model: mujoco.MjModel, data: mujoco.MjData, kin: TaskKinematics, pose: np.ndarray
+) -> None:
     """Set ``data`` to ``pose`` with both soles level and just touching the floor, at rest."""
     idx = kin.index
     mujoco.mj_resetData(model, data)
@@ -180,9 +188,10 @@ def place_on_floor(model: mujoco.MjModel, data: mujoco.MjData, kin: TaskKinemati
     mujoco.mj_forward(model, data)
 
 
-def settled_start(model: mujoco.MjModel, kin: TaskKinematics, pose: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Start state for ``pose`` on ``model`` (mass already set): ``(state (nstate,), warmstart (nv,))``.
+def settled_start(
+    model: mujoco.MjModel, kin: TaskKinematics, pose: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Start for ``pose`` on ``model`` (mass set): ``(state (nstate,), warmstart (nv,))``.
 
     The robot is placed on the floor and held at the pose for ``SETTLE_S``; the clock is then reset
     to 0. The solver warm start is returned too, so every path that starts here steps identically.

@@ -11,7 +11,6 @@ from importlib import resources
 
 import mujoco
 import numpy as np
-
 from npimitate.sim.joints import JOINT_NAMES, N_JOINTS
 
 MODEL_FILE = "hoap2.xml"
@@ -53,9 +52,7 @@ class RobotIndex:
             if joint.type[0] != mujoco.mjtJoint.mjJNT_HINGE:
                 raise ValueError(f"joint {name!r}: expected a hinge in the model")
         root = model.joint(ROOT_JOINT)
-        pads = [
-            g for g in range(model.ngeom) if model.geom(g).name.endswith(PAD_GEOM_SUFFIX)
-        ]
+        pads = [g for g in range(model.ngeom) if model.geom(g).name.endswith(PAD_GEOM_SUFFIX)]
         return cls(
             qpos_adr=np.array([int(j.qposadr[0]) for j in joints]),
             dof_adr=np.array([int(j.dofadr[0]) for j in joints]),
@@ -69,7 +66,7 @@ class RobotIndex:
 
 
 def check_actuator_order(model: mujoco.MjModel) -> None:
-    """The actuators must be declared in ``JOINT_NAMES`` order, so ``ctrl (25,)`` is a target vector."""
+    """The actuators must come in ``JOINT_NAMES`` order, so ``ctrl (25,)`` is a target vector."""
     names = tuple(model.actuator(i).name for i in range(model.nu))
     if names != JOINT_NAMES:
         raise ValueError(f"model actuators: expected {JOINT_NAMES}, got {names}")

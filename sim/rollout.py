@@ -15,7 +15,6 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
-
 from npimitate.sim.joints import N_JOINTS
 from npimitate.sim.lift_task import (
     EPISODE_STEPS,
@@ -67,7 +66,7 @@ def _first_failure(flags: np.ndarray) -> np.ndarray:
 
 
 def _hold_after_failure(values: np.ndarray, fail_step: np.ndarray) -> np.ndarray:
-    """Repeat row ``fail_step[b]`` of ``values (B, T, ...)`` over the later rows of each failed b."""
+    """Repeat row ``fail_step[b]`` of ``values (B, T, ...)`` over the later rows of failed rows."""
     T = values.shape[1]
     t = np.arange(T)[None, :]
     last = np.where(fail_step[:, None] >= 0, np.minimum(t, fail_step[:, None]), t)
@@ -82,7 +81,7 @@ def rollout(
     pose: np.ndarray | None = None,
     bounds: FailureBounds | None = None,
 ) -> RolloutResult:
-    """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default: all cores).
+    """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default all).
 
     ``actions (B, T, 25)``: joint position targets (rad) per control step; ``masses (B,)`` kg, one
     per row (each row gets its own copy of the model). Every row starts from the settled start at

@@ -14,7 +14,10 @@ import numpy as np
 
 GYRO = "torso_gyro"
 PRESSURE_SENSORS: tuple[str, ...] = tuple(
-    f"{side}_{fb}_{io}_touch" for side in "lr" for fb in ("front", "back") for io in ("outer", "inner")
+    f"{side}_{fb}_{io}_touch"
+    for side in "lr"
+    for fb in ("front", "back")
+    for io in ("outer", "inner")
 )
 """The eight sole pressure (touch) sensors, left foot first; per foot front-outer, front-inner,
 back-outer, back-inner."""
@@ -60,7 +63,7 @@ def read_sensor(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> np.nda
 
 
 class SensorLayout:
-    """Column indices of every named sensor in ``sensordata``, for batched reads ``(..., nsensordata)``."""
+    """Column indices of the named sensors in ``sensordata``, for batched reads ``(..., nsens)``."""
 
     def __init__(self, model: mujoco.MjModel):
         self.gyro = _indices(model, GYRO)
@@ -77,14 +80,19 @@ def _indices(model: mujoco.MjModel, name: str) -> np.ndarray:
 
 
 def center_of_pressure(pressures: np.ndarray) -> np.ndarray:
-    """Normalised front-back COP ``(front four - back four) / total``: ``pressures (..., 8) -> (...)``.
+    """Normalised front-back COP ``(front four - back four) / total``: ``(..., 8) -> (...)``.
 
     In [-1, 1], + toward the toes; 0 where the feet carry no load (less than ``MIN_TOTAL_FORCE``).
     """
     pressures = np.asarray(pressures, dtype=np.float64)
     if pressures.shape[-1] != len(PRESSURE_SENSORS):
         raise ValueError(f"pressures: expected shape (..., 8), got {pressures.shape}")
-    total = pressures.sum(axis=-1)
-    diff = pressures[..., FRONT].sum(axis=-1) - pressures[..., ~FRONT].sum(axis=-1)
+    # explicit, fixed-order sums: a row gives bitwise the same COP alone or inside a batch
+    front = [pressures[..., i] for i in np.flatnonzero(FRONT)]
+    back = [pressures[..., i] for i in np.flatnonzero(~FRONT)]
+    front_sum = ((front[0] + front[1]) + front[2]) + front[3]
+    back_sum = ((back[0] + back[1]) + back[2]) + back[3]
+    total = front_sum + back_sum
+    diff = front_sum - back_sum
     safe = np.where(total > MIN_TOTAL_FORCE, total, 1.0)
     return np.where(total > MIN_TOTAL_FORCE, diff / safe, 0.0)
