@@ -12,7 +12,6 @@ import dataclasses
 from collections.abc import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import optax
 from numpyro.infer import SVI, Predictive, Trace_ELBO
@@ -28,7 +27,7 @@ class PlanPosterior:
         losses: ``(num_steps,)`` negative ELBO per step.
         draws: site name -> ``(num_draws, ...)`` draws of latent sites and deterministic sites
             (``actions (num_draws, T, d_a)``, ``state_mean (num_draws, T, d_s)``, ...).
-        mean: site name -> posterior mean of the latent sites (``actions (T, d_a)``).
+        mean: site name -> the guide's location of the latent sites (``actions (T, d_a)``).
         params: the guide's fitted parameters.
     """
 
@@ -45,7 +44,7 @@ def fit_plan_posterior(
     init_values: dict | None = None,
     rank: int = 4,
     num_steps: int = 500,
-    learning_rate: float = 0.01,
+    learning_rate: float | optax.Schedule = 0.01,
     init_scale: float = 0.01,
     num_draws: int = 100,
     **kwargs,
@@ -57,7 +56,7 @@ def fit_plan_posterior(
         rng_key: JAX PRNG key.
         init_values: site -> starting location of the guide (typically the MAP plan).
         rank: rank of the covariance factor.
-        num_steps, learning_rate: Adam steps and step size.
+        num_steps, learning_rate: Adam steps and step size (a number or an optax schedule).
         init_scale: initial posterior standard deviation in the unconstrained space.
         num_draws: number of guide draws returned (with the model's deterministic sites).
 
@@ -84,7 +83,9 @@ def fit_plan_posterior(
     predictive = Predictive(model, posterior_samples=draws_latent)
     draws = predictive(jax.random.fold_in(draw_key, 1), *args, **kwargs)
     draws = {name: np.asarray(v) for name, v in {**draws, **draws_latent}.items()}
-    mean = {name: np.asarray(jnp.mean(v, 0)) for name, v in draws_latent.items()}
+    # the guide is Gaussian in unconstrained space; its median is its location (the mean for
+    # real-valued sites such as the actions)
+    mean = {name: np.asarray(v) for name, v in guide.median(result.params).items()}
     return PlanPosterior(losses=losses, draws=draws, mean=mean, params=result.params)
 
 

@@ -1,0 +1,175 @@
+"""The planning DBN against closed-form answers (linear transition, Gaussian terms)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+from npimitate.inference.map import map_estimate
+from npimitate.inference.svi import fit_plan_posterior, plan_inference_data
+from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths
+
+T, D_S, D_A = 6, 4, 2
+# a decaying step so Adam settles on the optimum instead of hovering around it
+OPTIMIZER = optax.adam(optax.exponential_decay(0.05, 1000, 0.1))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class LinearTransition:
+    """delta = A s + B a with a constant predictive variance."""
+
+    A: jax.Array
+    B: jax.Array
+    var: jax.Array
+
+    def __call__(self, state, action):
+        return self.A @ state + self.B @ action, self.var
+
+
+def _system(seed=0, var=0.0):
+    rng = np.random.default_rng(seed)
+    A = 0.1 * rng.normal(size=(D_S, D_S))
+    B = 0.5 * rng.normal(size=(D_S, D_A))
+    s0 = rng.normal(size=D_S)
+    teacher = np.cumsum(0.3 * rng.normal(size=(T, D_A)), axis=0)
+    return LinearTransition(jnp.asarray(A), jnp.asarray(B), jnp.full(D_S, var)), s0, teacher
+
+
+def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3)):
+    """States are affine in the stacked actions: s = G a + g; the MAP solves a linear system."""
+    A = np.asarray(transition.A)
+    B = np.asarray(transition.B)
+    step = np.eye(D_S) + A
+    G = np.zeros((T, D_S, T * D_A))
+    g = np.zeros((T, D_S))
+    s_lin, s_aff = np.zeros((D_S, T * D_A)), s0.copy()
+    for t in range(T):
+        s_lin = step @ s_lin
+        s_lin[:, t * D_A : (t + 1) * D_A] += B
+        s_aff = step @ s_aff
+        G[t], g[t] = s_lin, s_aff
+    Gc = G[:, list(constrained)].reshape(-1, T * D_A)
+    gc = g[:, list(constrained)].reshape(-1)
+    precision = np.eye(T * D_A) / sigma_e**2 + Gc.T @ Gc / sigma_c2
+    rhs = teacher.reshape(-1) / sigma_e**2 - Gc.T @ gc / sigma_c2
+    return np.linalg.solve(precision, rhs).reshape(T, D_A)
+
+
+def _map(transition, s0, teacher, **kwargs):
+    fit = map_estimate(
+        planning_dbn, jax.random.PRNGKey(0), jnp.asarray(teacher), jnp.asarray(s0), transition,
+        restarts=2, num_steps=3000, optimizer=OPTIMIZER,
+        init_values={"actions": jnp.asarray(teacher)}, **kwargs,
+    )  # fmt: skip
+    return fit.params["actions"]
+
+
+def test_map_with_linear_transition_matches_closed_form():
+    transition, s0, teacher = _system()
+    found = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2)
+    expected = _closed_form(transition, s0, teacher, 0.5, 0.2**2)
+    # the peaked constraint must have pulled the plan well away from the teacher
+    assert np.abs(expected - teacher).max() > 0.1
+    np.testing.assert_allclose(found, expected, atol=2e-4)
+
+
+def test_model_variance_widens_the_constraint():
+    transition, s0, teacher = _system(var=0.05)
+    found = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2)
+    expected = _closed_form(transition, s0, teacher, 0.5, 0.2**2 + 0.05)
+    np.testing.assert_allclose(found, expected, atol=2e-4)
+    ignored = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2, use_model_variance=False)
+    np.testing.assert_allclose(ignored, _closed_form(transition, s0, teacher, 0.5, 0.04), atol=2e-4)
+
+
+def test_flat_constraint_gives_the_teacher_path():
+    transition, s0, teacher = _system()
+    found = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=1e6)
+    np.testing.assert_allclose(found, teacher, atol=1e-6)
+
+
+def test_final_pose_objective_pulls_the_final_posture_to_the_teacher():
+    transition, s0, teacher = _system()
+    without = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=1e6)
+    with_final = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=1e6, sigma_final=0.01)
+    gap = lambda plan: np.abs(  # noqa: E731
+        np.asarray(rollout_mean(transition, jnp.asarray(s0), jnp.asarray(plan))[0])[-1, :D_A]
+        - teacher[-1]
+    ).max()
+    assert gap(with_final) < 0.05 < gap(without)
+
+
+def test_low_rank_posterior_mean_is_near_the_map():
+    transition, s0, teacher = _system()
+    args = (jnp.asarray(teacher), jnp.asarray(s0), transition)
+    kwargs = {"sigma_e": 0.5, "sigma_c": 0.2}
+    best = _map(transition, s0, teacher, **kwargs)
+    posterior = fit_plan_posterior(
+        planning_dbn, jax.random.PRNGKey(1), *args, init_values={"actions": jnp.asarray(best)},
+        rank=3, num_steps=1500, learning_rate=optax.exponential_decay(0.01, 500, 0.1),
+        num_draws=400, **kwargs,
+    )  # fmt: skip
+    # Gaussian posterior: its mean is the MAP; posterior sd per entry is below sigma_e = 0.5
+    np.testing.assert_allclose(posterior.mean["actions"], best, atol=0.03)
+    assert posterior.draws["actions"].shape == (400, T, D_A)
+    assert posterior.draws["state_mean"].shape == (400, T, D_S)
+    idata = plan_inference_data(posterior)
+    assert idata.posterior["actions"].shape == (1, 400, T, D_A)
+    assert idata.sample_stats["loss"].shape == (1500,)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Cliff:
+    """A transition that returns NaN where the first action coordinate exceeds ``edge``."""
+
+    edge: jax.Array
+
+    def __call__(self, state, action):
+        delta = jnp.where(action[0] > self.edge, jnp.nan, 0.1 * jnp.tanh(action[0]))
+        return delta * jnp.ones(D_S), jnp.zeros(D_S)
+
+
+def test_map_restarts_a_start_whose_loss_turns_non_finite():
+    # random starts are uniform in (-2, 2): about a quarter put one of the T = 6 first
+    # coordinates past the edge at 1.8
+    fit = map_estimate(
+        planning_dbn, jax.random.PRNGKey(0), jnp.zeros((T, D_A)), jnp.zeros(D_S), Cliff(1.8),
+        restarts=16, num_steps=50, optimizer=OPTIMIZER, sigma_e=1.0,
+    )  # fmt: skip
+    assert fit.dropped >= 1
+    assert fit.restart_losses.shape == (16,)
+    assert np.all(np.isfinite(fit.params["actions"]))
+
+
+def test_map_fails_loudly_when_every_start_turns_non_finite():
+    from npimitate.inference.map import MapEstimateError
+
+    # every start is a small perturbation of a plan beyond the edge
+    with pytest.raises(MapEstimateError):
+        map_estimate(
+            planning_dbn, jax.random.PRNGKey(0), jnp.zeros((T, D_A)), jnp.zeros(D_S),
+            Cliff(5.0), restarts=2, num_steps=20, optimizer=OPTIMIZER, sigma_e=1.0,
+            init_values={"actions": jnp.full((T, D_A), 8.0)}, init_scale=0.01,
+        )  # fmt: skip
+
+
+def test_sample_paths_with_zero_variance_equal_the_mean():
+    transition, s0, teacher = _system()
+    mean, _ = rollout_mean(transition, jnp.asarray(s0), jnp.asarray(teacher))
+    key = jax.random.PRNGKey(0)
+    paths = sample_paths(transition, jnp.asarray(s0), jnp.asarray(teacher), key, 3)
+    np.testing.assert_allclose(paths, np.broadcast_to(mean, paths.shape), atol=1e-12)
+
+
+def test_bad_teacher_shape_is_a_value_error():
+    transition, s0, _ = _system()
+    with pytest.raises(ValueError, match="teacher"):
+        from numpyro import handlers
+
+        handlers.seed(planning_dbn, 0)(jnp.zeros(T), jnp.asarray(s0), transition)
