@@ -32,6 +32,13 @@ joints a human does not move meaningfully in a lift are held at constants (``HEL
 hip yaw 0, neck pan 0, hand grip 0.5 (closed around the object, which the simulation welds to the
 hands anyway).
 
+Holding the object (``hold_object=True``, the default, as in the lift task): the object is welded
+between the hands at the robot's shoulder width, so the two hands must move as one rigid pair.
+The shoulder roll and upper-arm yaw, which would change the distance between the hands, are then
+held at 0 (``HELD_WHILE_HOLDING``), and the left and right shoulder pitch and elbow are replaced by
+their mean, so the arms move in parallel planes. With ``hold_object=False`` every arm joint is
+mapped as in the table.
+
 The series is smoothed (Gaussian, ``smooth_s`` seconds, at the file's rate), resampled to the
 control period ``CONTROL_DT`` by linear interpolation and clipped to
 :data:`npimitate.sim.joints.JOINT_LIMITS`; the joints that had to be clipped are reported.
@@ -78,6 +85,14 @@ HELD_CONSTANT: dict[str, float] = {
     "r_hand_grip": 0.5,
 }
 """Joints the human does not drive, held at these angles (radians; grip 0 open .. 1 closed)."""
+
+HELD_WHILE_HOLDING: dict[str, float] = {
+    "l_shoulder_roll": 0.0,
+    "r_shoulder_roll": 0.0,
+    "l_upperarm_yaw": 0.0,
+    "r_upperarm_yaw": 0.0,
+}
+"""Arm joints held when the hands hold the object (they would change the hands' spacing)."""
 
 # Below this elbow flexion (rad) the upper-arm yaw is undefined; it fades in up to _YAW_FULL.
 _YAW_FADE, _YAW_FULL = 0.15, 0.5
@@ -218,6 +233,17 @@ def robot_angles(positions: np.ndarray, marks: dict[str, int]) -> np.ndarray:
     return q
 
 
+def hold_object_pose(q: np.ndarray) -> np.ndarray:
+    """Make the arms of ``q (F, 25)`` a rigid pair: roll and yaw held, pitch and elbow averaged."""
+    q = np.array(q, dtype=np.float64)
+    for joint in ("shoulder_pitch", "elbow"):
+        both = [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]
+        q[:, both] = q[:, both].mean(axis=1, keepdims=True)
+    for name, value in HELD_WHILE_HOLDING.items():
+        q[:, JOINT_INDEX[name]] = value
+    return q
+
+
 def is_tpose(positions: np.ndarray, marks: dict[str, int]) -> bool:
     """Whether one frame's positions ``(J, 3)`` show both upper arms held out sideways."""
     frame = heading_frame(positions[None], marks)[0]
@@ -234,6 +260,7 @@ def retarget(
     dt: float = CONTROL_DT,
     smooth_s: float = 0.05,
     drop_tpose: bool | None = None,
+    hold_object: bool = True,
 ) -> Retargeted:
     """Map a human motion onto the robot (see the module docstring for the table).
 
@@ -242,6 +269,8 @@ def retarget(
         dt: output sampling period in seconds.
         smooth_s: standard deviation in seconds of the Gaussian smoothing (0 disables it).
         drop_tpose: drop the first frame; None drops it when it is a T-pose and others follow.
+        hold_object: keep the hands a rigid pair around the held object (see the module
+            docstring); False maps each arm on its own.
     """
     if not dt > 0:
         raise ValueError(f"dt: expected a positive period in seconds, got {dt}")
@@ -256,6 +285,8 @@ def retarget(
             raise ValueError(f"{motion.source}: nothing left after dropping the T-pose frame")
         positions = positions[1:]
     q = np.unwrap(robot_angles(positions, marks), axis=0)
+    if hold_object:
+        q = hold_object_pose(q)
     if smooth_s > 0 and q.shape[0] > 1:
         sigma = smooth_s / motion.frame_time
         q = gaussian_filter1d(q, sigma, axis=0, mode="nearest")

@@ -5,12 +5,15 @@ skeleton (the joint names of the CMU re-fit family, centimetres, Y up, facing +Z
 :class:`npimitate.sim.bvh.BVHMotion`, so the built-in path goes through the same forward kinematics
 and kinematic correspondence as a recorded BVH file.
 
-The motion, at 120 Hz: stand holding the object in front of the belly (upper arms down, elbows
-bent, forearms turned in so the hands meet); bend forward from the hips and the lower back and
-bend the knees, arms reaching down towards the floor; pause; come back up bringing the object to
-the chest; extend the arms forward to offer it; hold. Each transition follows a minimum-jerk
-profile (Flash & Hogan 1985), the usual model of unhurried human point-to-point movement. The seed
-jitters the timing (about 0.08 s), the amplitudes (about 4 %) and adds mocap-like noise (0.3 deg)
+The motion, at 120 Hz: stand with the knees slightly bent (as the robot's ``STAND_POSE``)
+holding the object in front of the thighs (upper arms down, elbows bent, forearms turned in);
+bend forward from the hips and the lower back and bend the knees, arms reaching down towards the
+floor; pause; come back up bringing the object in towards the body; extend the arms forward to
+offer it (the offer starts before the rise ends); hold. The key postures are a design, not a
+measurement: with them two principal components hold about 98 % of the joint-angle variance, the
+figure the paper reports for its recorded teacher. Each transition follows a minimum-jerk profile
+(Flash & Hogan 1985), the usual model of unhurried human point-to-point movement. The seed jitters
+the timing (about 0.08 s), the amplitudes (about 4 %) and adds mocap-like noise (0.3 deg)
 that the retargeting's smoothing removes; the same seed gives the same motion.
 """
 
@@ -56,17 +59,17 @@ _ROTATION = ("Zrotation", "Xrotation", "Yrotation")
 # the bent forearms towards each other).
 _CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee",
              "shoulder", "abduct", "elbow", "inward")
-_STAND = (0.0, 3.0, 5.0, 3.0, 5.0, 15.0, 4.0, 80.0, 40.0)
-_BOTTOM = (30.0, 35.0, -12.0, 20.0, 45.0, 70.0, 4.0, 25.0, 25.0)
-_CHEST = (4.0, 4.0, 3.0, 3.0, 6.0, 35.0, 4.0, 85.0, 40.0)
-_OFFER = (3.0, 3.0, 5.0, 3.0, 5.0, 80.0, 4.0, 20.0, 35.0)
+_STAND = (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)
+_BOTTOM = (30.0, 35.0, -12.0, 25.0, 55.0, 70.0, 4.0, 20.0, 15.0)
+_CHEST = (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)
+_OFFER = (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)
 _BODY = slice(0, 5)
 _ARMS = slice(5, 9)
 
 # (start s, end s, target) of each minimum-jerk transition; body and arms have separate tracks so
 # the offer can begin before the body is fully upright, as people do.
 _BODY_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 5.0, _OFFER))
-_ARM_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 4.6, _CHEST), (4.6, 5.9, _OFFER))
+_ARM_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 4.4, _CHEST), (4.2, 5.9, _OFFER))
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:

@@ -1,0 +1,113 @@
+"""``npimitate demo``: import and retarget a demonstration, fit its latent posture space.
+
+Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, latent_dim,
+explained_variance, clipped_joints}``), ``latent_path.nc`` (netCDF: the teacher path z, the robot
+joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
+``figures/filmstrip.png`` (human above robot at key frames). Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
+
+
+def latent_dataset(demo, latent, z):
+    """The teacher path and its latent space as an ``xarray.Dataset``."""
+    import numpy as np
+    import xarray as xr
+
+    from npimitate.sim.joints import JOINT_NAMES
+
+    t = np.arange(demo.frames) * demo.dt
+    latent_names = [f"z{i + 1}" for i in range(latent.latent_dim)]
+    return xr.Dataset(
+        {
+            "z": (("time", "latent"), np.asarray(z)),
+            "joint_angles": (("time", "joint"), np.asarray(demo.joint_angles)),
+            "mean": (("joint",), np.asarray(latent.mean)),
+            "components": (("joint", "latent"), np.asarray(latent.components)),
+            "explained_variance": (("latent",), np.asarray(latent.explained_variance)),
+        },
+        coords={"time": t, "joint": list(JOINT_NAMES), "latent": latent_names},
+        attrs={
+            "source": str(demo.source),
+            "synthetic": int(demo.synthetic),
+            "noise_variance": float(latent.noise_variance),
+            "control_dt_s": float(demo.dt),
+            "description": "teacher path e_1:T in the PPCA latent posture space (Grimes & Rao "
+            "2008, section II-B)",
+        },
+    )
+
+
+@click.command("demo")
+@click.option(
+    "--demo",
+    "source",
+    default="builtin",
+    show_default=True,
+    help="'builtin' (the synthetic lift-and-offer) or the path of a BVH file.",
+)
+@click.option("--latent-dim", type=click.IntRange(1, 24), default=2, show_default=True,
+              help="Dimension of the latent posture space (2 in the paper).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the built-in demonstration and of the fit's initialisation.")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Run folder for demo.json, latent_path.nc and figures/.")
+@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool) -> None:
+    """Import and retarget a demonstration and fit its latent posture space."""
+    if source != "builtin" and not Path(source).is_file():
+        raise FileNotFoundError(f"--demo: BVH file not found: {source}")
+    run = prepare_run_folder(out, force=force)
+
+    import jax
+
+    from npimitate.demonstration import load_demonstration
+    from npimitate.figures.latent import (
+        key_frames,
+        plot_filmstrip,
+        plot_latent_path,
+        save_figure,
+    )
+    from npimitate.inference.posture_fit import fit_latent_space
+
+    demonstration = load_demonstration(source, seed=seed)
+    latent = fit_latent_space(demonstration.joint_angles, latent_dim,
+                              rng_key=jax.random.key(seed))
+    z = latent.encode(demonstration.joint_angles)
+    with atomic_path(run / "latent_path.nc") as tmp:
+        latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
+    frames = key_frames(demonstration.frames)
+    label = "synthetic built-in demonstration" if demonstration.synthetic else Path(source).name
+    save_figure(
+        plot_latent_path(z, latent, dt=demonstration.dt, frames=frames,
+                         title=f"Teacher path in latent posture space ({label})"),
+        run / "figures" / "latent_path.png",
+    )
+    save_figure(
+        plot_filmstrip(demonstration.joint_angles, demonstration.human_positions,
+                       demonstration.human_parents, dt=demonstration.dt, frames=frames,
+                       title=f"{label}: human (top), robot kinematic playback (bottom)"),
+        run / "figures" / "filmstrip.png",
+    )
+    summary = {
+        "source": demonstration.source,
+        "synthetic": demonstration.synthetic,
+        "frames": demonstration.frames,
+        "duration_s": demonstration.duration_s,
+        "latent_dim": latent_dim,
+        "explained_variance": [float(v) for v in latent.explained_variance],
+        "clipped_joints": list(demonstration.clipped_joints),
+    }
+    write_json(run / "demo.json", summary)
+    total = sum(summary["explained_variance"])
+    click.echo(
+        f"{label}: {summary['frames']} frames ({summary['duration_s']:.2f} s), "
+        f"{latent_dim} latent dims explain {100 * total:.1f} % of the joint-angle variance; "
+        f"wrote {run}"
+    )

@@ -1,0 +1,1 @@
+"""Figures of the paper and of the package's reports (matplotlib, imported lazily)."""
