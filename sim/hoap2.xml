@@ -42,14 +42,16 @@
     <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.85 0.85 0.85"
              rgb2="0.7 0.7 0.7"/>
     <material name="grid" texture="grid" texrepeat="8 8"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.95 0.95 0.97"
+             width="64" height="64"/>
   </asset>
 
   <worldbody>
     <light name="sun" pos="0.5 -0.5 1.5" dir="-0.3 0.3 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="grid" contype="0" conaffinity="2"
           friction="1.0 0.005 0.0001"/>
-    <camera name="side" pos="0.15 -1.1 0.32" xyaxes="1 0.15 0 0 0 1"/>
-    <camera name="front_left" pos="0.9 -0.7 0.45" xyaxes="0.6 0.8 0 -0.15 0.1 1"/>
+    <camera name="side" pos="0.08 -0.75 0.3" xyaxes="1 0.1 0 0 0 1"/>
+    <camera name="front_left" pos="0.6 -0.45 0.4" xyaxes="0.6 0.8 0 -0.2 0.15 1"/>
     <!-- floating base: the pelvis origin stands about 0.29 m above the floor -->
     <body name="pelvis" pos="0 0 0.29">
       <freejoint name="root"/>
@@ -91,12 +93,12 @@
                     <joint name="l_hand_grip" class="grip" axis="1 0 0" range="0 1"/>
                     <geom name="l_finger_geom" type="capsule" fromto="0 0 0 0 0 -0.02" size="0.004" mass="0.01"/>
                   </body>
-                </body>
                 <body name="object" pos="0 -0.0995 -0.03">
                   <!-- mass and inertia are set per episode (0 kg allowed); see robot.set_object_mass -->
                   <inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/>
-                  <geom name="object_geom" type="sphere" size="0.075" mass="0" rgba="0.9 0.45 0.1 1"/>
+                  <geom name="object_geom" type="sphere" size="0.065" mass="0" rgba="0.9 0.45 0.1 1"/>
                   <site name="object_site"/>
+                </body>
                 </body>
               </body>
             </body>

@@ -319,6 +319,11 @@ class LiftTask:
         return self._obs
 
     @property
+    def state(self) -> np.ndarray:
+        """Full physics state ``(nstate,)`` after the last step (for evaluation and rendering)."""
+        return self._state.copy()
+
+    @property
     def success(self) -> bool:
         """No failure so far and the joints are at the last target (within ``POSE_TOLERANCE``)."""
         return (not self.failed) and bool(pose_reached(self._obs.joint_angles, self._last_target))

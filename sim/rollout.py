@@ -37,7 +37,9 @@ class RolloutResult(NamedTuple):
 
     ``joint_angles (B, T, 25)`` rad, ``gyro (B, T, 3)`` rad/s, ``pitch_rate (B, T)`` rad/s,
     ``pressures (B, T, 8)`` N, ``cop (B, T)`` in [-1, 1], ``failed (B,)`` bool, ``fail_step (B,)``
-    int (-1 if none), ``success (B,)`` bool (no failure and the final pose reached).
+    int (-1 if none), ``success (B,)`` bool (no failure and the final pose reached);
+    ``states (B, T, nstate)``: the full MuJoCo physics state (``mjSTATE_FULLPHYSICS``) of each row,
+    for rendering and evaluation only (never a learner input).
     """
 
     joint_angles: np.ndarray
@@ -48,6 +50,7 @@ class RolloutResult(NamedTuple):
     failed: np.ndarray
     fail_step: np.ndarray
     success: np.ndarray
+    states: np.ndarray | None = None
 
 
 def _validate_masses(masses: np.ndarray) -> np.ndarray:
@@ -127,6 +130,7 @@ def rollout(
     obs = {k: _hold_after_failure(v, fail_step) for k, v in kin.observe(state, sensordata).items()}
     failed = fail_step >= 0
     success = ~failed & pose_reached(obs["joint_angles"][:, -1], a[:, -1])
+    held_states = _hold_after_failure(state, fail_step)
     return RolloutResult(
         joint_angles=obs["joint_angles"],
         gyro=obs["gyro"],
@@ -136,6 +140,7 @@ def rollout(
         failed=failed,
         fail_step=fail_step.astype(np.int64),
         success=success,
+        states=held_states,
     )
 
 
@@ -166,6 +171,7 @@ def closed_loop(
         "cop": np.zeros((B, steps)),
         "pitch_rate": np.zeros((B, steps)),
     }
+    states = np.zeros((B, steps, task.kin.nstate))
     failed = np.zeros(B, dtype=bool)
     fail_step = np.full(B, -1, dtype=np.int64)
     success = np.zeros(B, dtype=bool)
@@ -177,6 +183,7 @@ def closed_loop(
                 obs = task.step(target)
             for key in out:
                 out[key][b, t] = getattr(obs, key)
+            states[b, t] = task.state
         failed[b], fail_step[b], success[b] = task.failed, task.fail_step, task.success
     return RolloutResult(
         joint_angles=out["joint_angles"],
@@ -187,4 +194,5 @@ def closed_loop(
         failed=failed,
         fail_step=fail_step,
         success=success,
+        states=states,
     )

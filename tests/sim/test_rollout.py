@@ -32,7 +32,7 @@ def _tip_plan(steps: int = T) -> np.ndarray:
 @pytest.fixture(scope="module")
 def batch() -> tuple[np.ndarray, np.ndarray, RolloutResult]:
     actions = np.stack([_lift_plan(), _lift_plan(), _tip_plan()])
-    masses = np.array([0.0, 0.6, 0.3])
+    masses = np.array([0.0, 0.3, 0.3])
     return actions, masses, rollout(actions, masses, nthread=2)
 
 
@@ -58,7 +58,7 @@ def test_outcomes(batch):
     frozen = np.repeat(r.joint_angles[2, s : s + 1], T - s, axis=0)
     np.testing.assert_array_equal(r.joint_angles[2, s:], frozen)
     # the heavier object loads the soles more and pushes the COP toward the toes
-    assert r.pressures[1, -1].sum() > r.pressures[0, -1].sum() + 0.5 * 9.81
+    assert r.pressures[1, -1].sum() > r.pressures[0, -1].sum() + 0.25 * 9.81
     assert r.cop[1, -1] > r.cop[0, -1] + 0.2
 
 
