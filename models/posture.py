@@ -60,9 +60,10 @@ def ppca(
     )
     mu = numpyro.sample("mu", dist.Normal(0.0, mean_scale).expand([n_joints]).to_event(1))
     sigma = numpyro.sample("sigma", dist.HalfNormal(noise_scale))
-    cov = w @ w.T + (sigma**2 + _COV_JITTER) * jnp.eye(n_joints)
+    # W W^T + sigma^2 I is exactly NumPyro's low-rank-plus-diagonal normal (Woodbury identities).
+    noise = jnp.full(n_joints, sigma**2 + _COV_JITTER)
     with numpyro.plate("frames", n_frames):
-        numpyro.sample("q", dist.MultivariateNormal(mu, covariance_matrix=cov), obs=q)
+        numpyro.sample("q", dist.LowRankMultivariateNormal(mu, w, noise), obs=q)
 
 
 @jax.tree_util.register_dataclass

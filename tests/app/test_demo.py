@@ -1,0 +1,90 @@
+"""``npimitate demo`` and ``load_demonstration``: files written, contract keys, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from npimitate.sim.lift_task import EPISODE_STEPS
+
+from npimitate.cli import main
+from npimitate.demonstration import load_demonstration
+
+DEMO_KEYS = {"source", "synthetic", "frames", "duration_s", "latent_dim", "explained_variance",
+             "clipped_joints"}
+
+
+def test_load_builtin_demonstration():
+    d = load_demonstration("builtin", seed=0)
+    assert d.source == "builtin" and d.synthetic
+    assert d.joint_angles.shape == (EPISODE_STEPS, 25) and d.frames == EPISODE_STEPS
+    assert d.duration_s == pytest.approx(7.008)
+    assert d.clipped_joints == ()
+    np.testing.assert_array_equal(d.joint_angles, load_demonstration(seed=0).joint_angles)
+    with pytest.raises(ValueError):
+        d.joint_angles[0, 0] = 1.0  # read-only
+
+
+@pytest.mark.mocap
+def test_load_file_demonstration(mocap_dir):
+    path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
+    d = load_demonstration(str(path))
+    assert not d.synthetic and d.source == str(path)
+    assert d.frames == 122 and d.dropped_tpose
+
+
+def test_demo_builtin_writes_the_run_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["demo", "--out", str(out)]) == 0
+    summary = json.loads((out / "demo.json").read_text())
+    assert set(summary) == DEMO_KEYS
+    assert summary["source"] == "builtin" and summary["synthetic"] is True
+    assert summary["frames"] == EPISODE_STEPS and summary["latent_dim"] == 2
+    assert len(summary["explained_variance"]) == 2 and sum(summary["explained_variance"]) > 0.95
+    xr = pytest.importorskip("xarray")
+    with xr.open_dataset(out / "latent_path.nc", engine="h5netcdf") as ds:
+        assert ds["z"].shape == (EPISODE_STEPS, 2)
+        assert ds["components"].shape == (25, 2)
+        assert ds.attrs["synthetic"] == 1
+        z = ds["z"].values
+    # The lift's shape in latent space: it leaves the start, is farthest from it mid-way (the
+    # bend), and ends somewhere else (the offer), not back at the start.
+    dist = np.linalg.norm(z - z[0], axis=1)
+    assert 0.25 * len(z) < np.argmax(dist) < 0.6 * len(z)
+    assert dist[-1] > 0.5 * dist.max()
+    for name in ("latent_path.png", "filmstrip.png"):
+        assert (out / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(out.rglob(".*tmp*")), "no temporary files left behind"
+    assert "explain" in capsys.readouterr().out
+    # An existing non-empty folder is refused without --force.
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "already holds files" in capsys.readouterr().err
+
+
+@pytest.mark.mocap
+def test_demo_pick_up_clip(mocap_dir, tmp_path):
+    out = tmp_path / "cmu"
+    path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
+    assert main(["demo", "--demo", str(path), "--out", str(out)]) == 0
+    summary = json.loads((out / "demo.json").read_text())
+    assert summary["synthetic"] is False and summary["frames"] == 122
+    assert 0.5 < sum(summary["explained_variance"]) <= 1.0
+
+
+def test_demo_malformed_file_names_file_and_line(tmp_path, capsys):
+    bad = tmp_path / "broken.bvh"
+    bad.write_text(
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Qrotation\n"
+        "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0\n"
+    )
+    assert main(["demo", "--demo", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "broken.bvh, line 5" in err and "unknown channel 'Qrotation'" in err
+
+
+def test_demo_missing_file(tmp_path, capsys):
+    assert main(["demo", "--demo", str(tmp_path / "none.bvh"), "--out", str(tmp_path / "o")]) == 2
+    assert "none.bvh" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
