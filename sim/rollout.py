@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Callable
+from functools import lru_cache
 from typing import NamedTuple
 
 import mujoco
@@ -51,6 +52,13 @@ class RolloutResult(NamedTuple):
     fail_step: np.ndarray
     success: np.ndarray
     states: np.ndarray | None = None
+
+
+@lru_cache(maxsize=1)
+def _base_model() -> tuple[mujoco.MjModel, TaskKinematics]:
+    """The compiled model, compiled once; rows get copies, so it is never changed."""
+    model = load_model()
+    return model, TaskKinematics(model)
 
 
 def _validate_masses(masses: np.ndarray) -> np.ndarray:
@@ -104,8 +112,7 @@ def rollout(
     if nthread < 1:
         raise ValueError(f"nthread: expected a positive number of threads, got {nthread}")
 
-    base = load_model()
-    kin = TaskKinematics(base)
+    base, kin = _base_model()
     T, S = a.shape[1], kin.substeps
     models, states, warmstarts = [], [], []
     for m in masses:
