@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-# (name, lower, upper) in radians. Order: waist, left leg, right leg, left arm, right arm, neck, hands.
+# (name, lower, upper) in radians.
+# Order: waist, left leg, right leg, left arm, right arm, neck, hands.
 _JOINTS: tuple[tuple[str, float, float], ...] = (
     ("waist_pitch", -0.017, 1.571),
     ("l_hip_yaw", -0.541, 1.588),
