@@ -109,8 +109,9 @@ class Retargeted:
         unclipped: ``(T, 25)`` the same before clipping.
         clipped_joints: names of the joints that had to be clipped (in canonical order).
         dropped_tpose: whether the file's first frame was a T-pose and was dropped.
-        human_positions: ``(T, J, 3)`` the human's joint positions in metres (file's world frame,
-            Y up), resampled to the same times, for figures.
+        human_positions: ``(T, J, 3)`` the human's joint positions in metres, resampled to the
+            same times, for figures; in the person's heading frame at the first frame (x forward,
+            y left, z up), origin on the floor below the pelvis.
     """
 
     joint_angles: np.ndarray
@@ -294,6 +295,10 @@ def retarget(
     # An upper-arm yaw past +-pi is the same posture as one inside; bring it back before clipping.
     yaw = [JOINT_INDEX["l_upperarm_yaw"], JOINT_INDEX["r_upperarm_yaw"]]
     q[:, yaw] = np.angle(np.exp(1j * q[:, yaw]))
+    start = heading_frame(positions[:1], marks)[0]
+    origin = positions[0, marks["pelvis"]].copy()
+    origin[1] = positions[0, :, 1].min()
+    positions = np.einsum("ij,fkj->fki", start, positions - origin)
     source_t = np.arange(q.shape[0]) * motion.frame_time
     n_out = int(np.floor(source_t[-1] / dt + 1e-9)) + 1
     t = np.arange(n_out) * dt

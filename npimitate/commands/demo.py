@@ -3,7 +3,8 @@
 Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, latent_dim,
 explained_variance, clipped_joints}``), ``latent_path.nc`` (netCDF: the teacher path z, the robot
 joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
-``figures/filmstrip.png`` (human above robot at key frames). Every file is written atomically.
+``figures/filmstrip.png`` (human above robot at key frames), and with ``--render``
+``figures/filmstrip_render.png`` (the robot rendered by MuJoCo). Every file is written atomically.
 """
 
 from __future__ import annotations
@@ -59,7 +60,10 @@ def latent_dataset(demo, latent, z):
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Run folder for demo.json, latent_path.nc and figures/.")
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
-def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool) -> None:
+@click.option("--render", is_flag=True,
+              help="Also write figures/filmstrip_render.png with the robot rendered by MuJoCo "
+              "(needs offscreen OpenGL: EGL or OSMesa).")
+def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool) -> None:
     """Import and retarget a demonstration and fit its latent posture space."""
     if source != "builtin" and not Path(source).is_file():
         raise FileNotFoundError(f"--demo: BVH file not found: {source}")
@@ -72,6 +76,7 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool) -> Non
         key_frames,
         plot_filmstrip,
         plot_latent_path,
+        plot_rendered_filmstrip,
         save_figure,
     )
     from npimitate.inference.posture_fit import fit_latent_space
@@ -95,6 +100,13 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool) -> Non
                        title=f"{label}: human (top), robot kinematic playback (bottom)"),
         run / "figures" / "filmstrip.png",
     )
+    if render:
+        save_figure(
+            plot_rendered_filmstrip(demonstration.joint_angles, demonstration.human_positions,
+                                    demonstration.human_parents, dt=demonstration.dt,
+                                    frames=frames, title=f"{label}: human, robot (MuJoCo)"),
+            run / "figures" / "filmstrip_render.png",
+        )
     summary = {
         "source": demonstration.source,
         "synthetic": demonstration.synthetic,

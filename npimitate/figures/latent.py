@@ -126,20 +126,20 @@ def draw_robot(ax, q: np.ndarray, *, color: str = "0.2", linewidth: float = 2.0)
 
 
 def draw_human(ax3d, positions: np.ndarray, parents: np.ndarray, *, color: str = "tab:blue"):
-    """Draw a human skeleton ``positions (J, 3)`` (metres, file frame, Y up) on a 3-D axes."""
-    # Matplotlib's 3-D axes have z up: show file (x, z, y) as (x, y, z).
-    p = np.asarray(positions)[:, [0, 2, 1]]
+    """Draw a human skeleton ``positions (J, 3)`` (metres, x forward, y left, z up) on 3-D axes,
+    seen from the person's right side."""
+    p = np.asarray(positions)
     for j, parent in enumerate(parents):
         if parent >= 0:
             seg = p[[parent, j]]
             ax3d.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=color, lw=1.5)
     centre = p.mean(axis=0)
-    half = 0.75
+    half = 0.6
     ax3d.set_xlim(centre[0] - half, centre[0] + half)
     ax3d.set_ylim(centre[1] - half, centre[1] + half)
     ax3d.set_zlim(0.0, 2 * half)
     ax3d.set_box_aspect((1, 1, 1))
-    ax3d.view_init(elev=10, azim=-30)
+    ax3d.view_init(elev=10, azim=-75)
     ax3d.set_axis_off()
 
 
@@ -213,6 +213,40 @@ def plot_filmstrip(
         ax3.set_title(f"{k * dt:.1f} s", fontsize=9)
         ax = fig.add_subplot(2, len(frames), len(frames) + i + 1)
         draw_robot(ax, q[k])
+    fig.suptitle(title)
+    return fig
+
+
+def plot_rendered_filmstrip(
+    joint_angles: np.ndarray,
+    human_positions: np.ndarray,
+    human_parents: np.ndarray,
+    *,
+    dt: float,
+    frames: Sequence[int] | None = None,
+    title: str = "Demonstration: human, robot side and front views (MuJoCo, kinematic playback)",
+) -> Figure:
+    """Like :func:`plot_filmstrip` with the robot rendered by ``npimitate.sim.render`` (needs an
+    offscreen OpenGL context: EGL or OSMesa on a headless machine)."""
+    from npimitate.sim.render import render_frames
+
+    q = np.asarray(joint_angles)
+    frames = key_frames(len(q)) if frames is None else np.asarray(frames)
+    # The renderer reads row t of a history as the posture at time (t + 1) * dt.
+    times = [(int(k) + 1) * dt for k in frames]
+    views = [render_frames(q, times, camera=c, dt=dt) for c in ("side", "front_left")]
+    fig = Figure(figsize=(2.2 * len(frames), 6.0), layout="constrained")
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+
+    n = len(frames)
+    for i, k in enumerate(frames):
+        ax3 = fig.add_subplot(3, n, i + 1, projection="3d")
+        draw_human(ax3, human_positions[k], human_parents)
+        ax3.set_title(f"{k * dt:.1f} s", fontsize=9)
+        for row, view in enumerate(views, start=1):
+            ax = fig.add_subplot(3, n, row * n + i + 1)
+            ax.imshow(view[i])
+            ax.set_axis_off()
     fig.suptitle(title)
     return fig
 
