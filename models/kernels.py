@@ -1,11 +1,17 @@
 """Covariance functions as small immutable pytrees that compose with ``+`` and ``*``.
 
 A kernel is called on two sets of points, ``k(X1, X2)`` with ``X1: (n1, d)`` and ``X2: (n2, d)``,
-and returns the ``(n1, n2)`` covariance matrix. Kernels are frozen dataclasses registered as JAX
-pytrees, so their hyperparameters can be traced, vmapped over posterior draws and jitted.
+and returns the ``(n1, n2)`` covariance matrix; ``k.diag(X)`` returns ``(n,)``. Kernels are frozen
+dataclasses registered as JAX pytrees, so their hyperparameters can be traced, vmapped over
+posterior draws and jitted.
 
-Only ``SquaredExponential`` (the paper's eq. 5, without its noise term) lives here for now; the GP
-policy issue extends this module with Matern, rational quadratic, white noise, sums and products.
+The stationary kernels take a ``lengthscale`` that is a scalar or one value per input dimension
+(ARD, the paper's ``Sigma_l`` in eq. 5). ``White`` is the ``sigma_n^2 delta_pq`` term of eq. 5: it
+adds ``variance`` where two inputs are identical, so ``k(X, X)`` carries the noise while
+``k(X_test, X_train)`` does not (for distinct points).
+
+Because the fields are plain pytree leaves, a kernel whose fields hold NumPyro distributions
+instead of numbers is a *prior over kernels*; ``npimitate.models.gp`` samples such leaves.
 """
 
 from __future__ import annotations
@@ -26,6 +32,12 @@ class Kernel:
         """Diagonal ``k(x_i, x_i)`` for ``X: (n, d)``, shape ``(n,)``."""
         return jax.vmap(lambda x: self(x[None, :], x[None, :])[0, 0])(X)
 
+    def __add__(self, other: Kernel) -> Sum:
+        return Sum(self, other)
+
+    def __mul__(self, other: Kernel) -> Product:
+        return Product(self, other)
+
 
 def _scaled_sqdist(X1: jax.Array, X2: jax.Array, lengthscale: jax.Array) -> jax.Array:
     """Squared distance after dividing each input dimension by its length scale, ``(n1, n2)``."""
@@ -33,6 +45,21 @@ def _scaled_sqdist(X1: jax.Array, X2: jax.Array, lengthscale: jax.Array) -> jax.
     B = X2 / lengthscale
     d2 = jnp.sum(A**2, -1)[:, None] + jnp.sum(B**2, -1)[None, :] - 2.0 * A @ B.T
     return jnp.maximum(d2, 0.0)
+
+
+def _scaled_dist(X1: jax.Array, X2: jax.Array, lengthscale: jax.Array) -> jax.Array:
+    """Euclidean distance of length-scaled inputs, ``(n1, n2)``.
+
+    The square root has an infinite derivative at 0; the ``where`` keeps gradients finite on the
+    diagonal, where the Matern kernels are flat anyway.
+    """
+    d2 = _scaled_sqdist(X1, X2, lengthscale)
+    positive = d2 > 1e-30
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)
+
+
+def _constant_diag(X: jax.Array, variance) -> jax.Array:
+    return jnp.full(X.shape[:1], variance, dtype=jnp.result_type(X, variance))
 
 
 @jax.tree_util.register_dataclass
@@ -52,4 +79,139 @@ class SquaredExponential(Kernel):
         return self.variance * jnp.exp(-0.5 * _scaled_sqdist(X1, X2, self.lengthscale))
 
     def diag(self, X):
-        return jnp.full(X.shape[:1], self.variance, dtype=jnp.result_type(X, self.variance))
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Matern32(Kernel):
+    """Matern nu = 3/2, ``variance * (1 + sqrt(3) r) * exp(-sqrt(3) r)``, r the scaled distance.
+
+    Attributes:
+        variance: signal variance, scalar.
+        lengthscale: scalar or ``(d,)`` (ARD).
+    """
+
+    variance: jax.Array
+    lengthscale: jax.Array
+
+    def __call__(self, X1, X2):
+        r = jnp.sqrt(3.0) * _scaled_dist(X1, X2, self.lengthscale)
+        return self.variance * (1.0 + r) * jnp.exp(-r)
+
+    def diag(self, X):
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Matern52(Kernel):
+    """Matern nu = 5/2, ``variance * (1 + sqrt(5) r + 5 r^2 / 3) * exp(-sqrt(5) r)``.
+
+    Attributes:
+        variance: signal variance, scalar.
+        lengthscale: scalar or ``(d,)`` (ARD).
+    """
+
+    variance: jax.Array
+    lengthscale: jax.Array
+
+    def __call__(self, X1, X2):
+        d2 = _scaled_sqdist(X1, X2, self.lengthscale)
+        r = jnp.sqrt(5.0) * _scaled_dist(X1, X2, self.lengthscale)
+        return self.variance * (1.0 + r + 5.0 / 3.0 * d2) * jnp.exp(-r)
+
+    def diag(self, X):
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class RationalQuadratic(Kernel):
+    """Rational quadratic, ``variance * (1 + r^2 / (2 alpha))^(-alpha)``: a scale mixture of SEs.
+
+    Attributes:
+        variance: signal variance, scalar.
+        lengthscale: scalar or ``(d,)`` (ARD).
+        alpha: shape parameter > 0; alpha -> infinity recovers the squared exponential.
+    """
+
+    variance: jax.Array
+    lengthscale: jax.Array
+    alpha: jax.Array
+
+    def __call__(self, X1, X2):
+        d2 = _scaled_sqdist(X1, X2, self.lengthscale)
+        return self.variance * (1.0 + d2 / (2.0 * self.alpha)) ** (-self.alpha)
+
+    def diag(self, X):
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Constant(Kernel):
+    """Constant covariance ``variance`` between every pair of points (an unknown offset)."""
+
+    variance: jax.Array
+
+    def __call__(self, X1, X2):
+        return jnp.full(
+            (X1.shape[0], X2.shape[0]), self.variance, jnp.result_type(X1, self.variance)
+        )
+
+    def diag(self, X):
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class White(Kernel):
+    """White noise ``variance * delta(x, x')``: the ``sigma_n^2 delta_pq`` term of eq. 5.
+
+    ``delta`` is 1 where the two input rows are exactly equal, so it acts on ``k(X, X)`` only.
+    """
+
+    variance: jax.Array
+
+    def __call__(self, X1, X2):
+        same = jnp.all(X1[:, None, :] == X2[None, :, :], axis=-1)
+        return jnp.where(same, self.variance, 0.0).astype(jnp.result_type(X1, self.variance))
+
+    def diag(self, X):
+        return _constant_diag(X, self.variance)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Sum(Kernel):
+    """``k1 + k2`` (built by ``k1 + k2``)."""
+
+    k1: Kernel
+    k2: Kernel
+
+    def __call__(self, X1, X2):
+        return self.k1(X1, X2) + self.k2(X1, X2)
+
+    def diag(self, X):
+        return self.k1.diag(X) + self.k2.diag(X)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Product(Kernel):
+    """``k1 * k2`` (built by ``k1 * k2``), e.g. a per-dimension structure."""
+
+    k1: Kernel
+    k2: Kernel
+
+    def __call__(self, X1, X2):
+        return self.k1(X1, X2) * self.k2(X1, X2)
+
+    def diag(self, X):
+        return self.k1.diag(X) * self.k2.diag(X)
+
+
+def stationary_kernels() -> tuple[type[Kernel], ...]:
+    """The stationary kernel families with ``(variance, lengthscale, ...)`` fields, for sweeps."""
+    return (SquaredExponential, Matern32, Matern52, RationalQuadratic)

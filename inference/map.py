@@ -1,0 +1,316 @@
+"""Generic MAP estimation of any NumPyro model: AutoDelta objective, optax, several restarts.
+
+``map_estimate(model, rng_key, *args, **kwargs)`` maximises ``log p(latents, observed | args)``
+over the model's continuous latent sites. This is the objective SVI optimises with an
+``AutoDelta`` guide (a point mass in constrained space, so no Jacobian term); the latents are
+optimised in unconstrained space (``biject_to(site.support)``) with any optax optimiser, for all
+restarts at once (``vmap``) inside one compiled ``lax.scan``.
+
+Compilation happens once per (model, optimiser, number of steps, restarts, static arguments,
+array shapes): array arguments (and Python floats) are traced, so calling again with new data of
+the same shapes reuses the compiled program. Pass the *same* optimiser object to reuse it.
+
+A restart whose loss becomes NaN or infinite at any step is dropped and replaced by a fresh random
+start (up to ``max_attempts`` rounds of ``restarts`` starts each); if every start fails,
+``MapEstimateError`` is raised.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from numpyro import handlers
+from numpyro.distributions.transforms import biject_to
+from numpyro.infer.util import constrain_fn, log_density
+
+DEFAULT_OPTIMIZER = optax.adam(0.02)
+"""Adam with step 0.02 in unconstrained space; one shared object so compilations are reused."""
+
+
+class MapEstimateError(RuntimeError):
+    """Every MAP restart ended with a non-finite loss."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MapResult:
+    """Outcome of ``map_estimate``.
+
+    Attributes:
+        params: site name -> constrained value at the best restart (site's own shape).
+        loss: final negative log joint of the best restart (``-log p``).
+        losses: per-step loss trace ``(restarts, num_steps)`` of the kept restarts.
+        restart_losses: final loss of every kept restart ``(restarts,)``.
+        best: index of the best restart into ``restart_losses``.
+        restart_params: site name -> constrained values of every kept restart ``(restarts, ...)``.
+        deterministic: ``numpyro.deterministic`` sites evaluated at ``params``.
+        dropped: number of starts dropped for a non-finite loss (and replaced).
+    """
+
+    params: dict[str, np.ndarray]
+    loss: float
+    losses: np.ndarray
+    restart_losses: np.ndarray
+    best: int
+    restart_params: dict[str, np.ndarray]
+    deterministic: dict[str, np.ndarray]
+    dropped: int
+
+
+# --------------------------------------------------------------------------- site discovery
+def _latent_sites(model, rng_key, args, kwargs) -> dict[str, dict]:
+    """Trace ``model`` once and return its latent (unobserved) sample sites."""
+    tr = handlers.trace(handlers.seed(model, rng_key)).get_trace(*args, **kwargs)
+    sites = {}
+    for name, site in tr.items():
+        if site["type"] != "sample" or site["is_observed"]:
+            continue
+        if site["infer"].get("is_auxiliary"):
+            continue
+        if site["fn"].support.is_discrete:
+            raise ValueError(
+                f"map_estimate needs continuous latent sites; site {name!r} has discrete support "
+                f"{site['fn'].support}; enumerate it out or observe it"
+            )
+        sites[name] = site
+    if not sites:
+        raise ValueError("model has no latent sample sites to optimise (all sites are observed)")
+    return sites
+
+
+# --------------------------------------------------------------------------- static/dynamic args
+def _is_dynamic(leaf) -> bool:
+    if isinstance(leaf, bool | np.bool_):
+        return False
+    return isinstance(leaf, np.ndarray | jax.Array | float | np.floating)
+
+
+def _hashable(x):
+    try:
+        hash(x)
+    except TypeError:
+        return ("unhashable", type(x).__name__, id(x))
+    return (type(x).__name__, x)
+
+
+_COMPILED: dict[tuple, tuple[Callable, list]] = {}
+
+
+def _compiled_runner(model, optimizer, num_steps, treedef, dyn_mask, static_leaves):
+    """The jitted ``(u0: restarts x unconstrained, dyn_leaves) -> (u, losses, final)``, cached."""
+    key = (
+        model,
+        _hashable(optimizer),
+        num_steps,
+        treedef,
+        tuple(dyn_mask),
+        tuple(_hashable(s) for s in static_leaves),
+    )
+    hit = _COMPILED.get(key)
+    if hit is not None:
+        return hit[0]
+    user_optimizer = optimizer
+    optimizer = optax.with_extra_args_support(optimizer)
+
+    def rebuild(dyn_leaves):
+        it_dyn, it_static = iter(dyn_leaves), iter(static_leaves)
+        leaves = [next(it_dyn) if d else next(it_static) for d in dyn_mask]
+        return jax.tree_util.tree_unflatten(treedef, leaves)
+
+    def run_one(u0, dyn_leaves):
+        args, kwargs = rebuild(dyn_leaves)
+
+        def loss(u):
+            constrained = constrain_fn(model, args, kwargs, u)
+            log_joint, _ = log_density(model, args, kwargs, constrained)
+            return -log_joint
+
+        state = optimizer.init(u0)
+        try:
+            uses_state = optax.tree.get(state, "value") is not None
+        except (KeyError, ValueError):
+            uses_state = False
+        value_and_grad = optax.value_and_grad_from_state(loss) if uses_state else None
+
+        def step(carry, _):
+            u, st = carry
+            if uses_state:
+                value, grad = value_and_grad(u, state=st)
+            else:
+                value, grad = jax.value_and_grad(loss)(u)
+            updates, st = optimizer.update(grad, st, u, value=value, grad=grad, value_fn=loss)
+            return (optax.apply_updates(u, updates), st), value
+
+        (u, _), losses = jax.lax.scan(step, (u0, state), None, length=num_steps)
+        return u, losses, loss(u)
+
+    runner = jax.jit(jax.vmap(run_one, in_axes=(0, None)))
+    # The static leaves are kept alive with the cache entry, so ids in the key stay unique.
+    _COMPILED[key] = (runner, [user_optimizer, *static_leaves])
+    return runner
+
+
+# --------------------------------------------------------------------------- starts
+def _initial_unconstrained(
+    sites, rng_key, restarts, init_values, init_radius, init_scale, keep_first
+) -> dict[str, jax.Array]:
+    u0 = {}
+    keys = jax.random.split(rng_key, len(sites))
+    for k, (name, site) in zip(keys, sites.items(), strict=True):
+        transform = biject_to(site["fn"].support)
+        value = jnp.asarray(site["value"])
+        shape = transform.inverse_shape(value.shape)
+        k_uniform, k_jitter = jax.random.split(k)
+        if init_values is not None and name in init_values:
+            given = jnp.asarray(init_values[name], dtype=value.dtype)
+            if given.shape != value.shape:
+                raise ValueError(
+                    f"init_values[{name!r}] has shape {given.shape}; site {name!r} has shape "
+                    f"{value.shape}"
+                )
+            centre = transform.inv(given)
+            noise = init_scale * jax.random.normal(k_jitter, (restarts,) + shape, centre.dtype)
+            if keep_first:
+                noise = noise.at[0].set(0.0)
+            u0[name] = centre + noise
+        else:
+            u0[name] = jax.random.uniform(
+                k_uniform, (restarts,) + shape, value.dtype, -init_radius, init_radius
+            )
+    return u0
+
+
+def map_estimate(
+    model: Callable,
+    rng_key: jax.Array,
+    *args,
+    restarts: int = 4,
+    num_steps: int = 1000,
+    optimizer: optax.GradientTransformation | None = None,
+    init_values: dict | None = None,
+    init_radius: float = 2.0,
+    init_scale: float = 0.1,
+    max_attempts: int = 3,
+    **kwargs,
+) -> MapResult:
+    """Maximum a posteriori values of the latent sites of ``model(*args, **kwargs)``.
+
+    Args:
+        model: a NumPyro model with continuous latent sites.
+        rng_key: PRNG key for the starts.
+        *args, **kwargs: passed to the model. Arrays and floats are traced (no recompilation for
+            new values of the same shape); everything else is static.
+        restarts: number of independent starts optimised together.
+        num_steps: optimiser steps per start.
+        optimizer: an optax transformation (default ``DEFAULT_OPTIMIZER``, Adam 0.02); line-search
+            methods such as ``optax.lbfgs()`` work (the loss is passed as ``value_fn``).
+        init_values: site -> constrained starting value; restart 0 starts exactly there, the others
+            at ``init_scale`` Gaussian perturbations of it in unconstrained space. Sites not given
+            start uniformly in ``(-init_radius, init_radius)`` in unconstrained space.
+        max_attempts: rounds of starts tried to replace non-finite restarts.
+
+    Returns:
+        ``MapResult`` with the best restart's constrained ``params`` and the loss traces.
+
+    Raises:
+        ValueError: bad arguments (discrete latents, wrong ``init_values`` shapes, restarts < 1).
+        MapEstimateError: every start ended with a non-finite loss.
+    """
+    if restarts < 1 or num_steps < 1 or max_attempts < 1:
+        raise ValueError(
+            f"restarts, num_steps and max_attempts must be >= 1; got {restarts}, {num_steps}, "
+            f"{max_attempts}"
+        )
+    optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    k_trace, k_starts = jax.random.split(rng_key)
+    sites = _latent_sites(model, k_trace, args, kwargs)
+    if init_values is not None:
+        unknown = sorted(set(init_values) - set(sites))
+        if unknown:
+            raise ValueError(
+                f"init_values names unknown latent sites {unknown}; sites: {list(sites)}"
+            )
+
+    leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
+    dyn_mask = [_is_dynamic(leaf) for leaf in leaves]
+    dyn_leaves = [jnp.asarray(leaf) for leaf, d in zip(leaves, dyn_mask, strict=True) if d]
+    static_leaves = [leaf for leaf, d in zip(leaves, dyn_mask, strict=True) if not d]
+    runner = _compiled_runner(model, optimizer, num_steps, treedef, dyn_mask, static_leaves)
+
+    kept_u, kept_losses, kept_final = [], [], []
+    dropped = 0
+    for attempt in range(max_attempts):
+        u0 = _initial_unconstrained(
+            sites,
+            jax.random.fold_in(k_starts, attempt),
+            restarts,
+            init_values,
+            init_radius,
+            init_scale,
+            keep_first=attempt == 0,
+        )
+        u, losses, final = runner(u0, dyn_leaves)
+        losses = np.asarray(losses)
+        final = np.asarray(final)
+        ok = np.isfinite(final) & np.isfinite(losses).all(axis=1)
+        for name in u:
+            ok &= np.isfinite(np.asarray(u[name]).reshape(restarts, -1)).all(axis=1)
+        need = restarts - len(kept_final)
+        dropped += int((~ok).sum()) if attempt == 0 else int(min((~ok).sum(), need))
+        for i in np.flatnonzero(ok)[:need]:
+            kept_u.append({name: u[name][i] for name in u})
+            kept_losses.append(losses[i])
+            kept_final.append(final[i])
+        if len(kept_final) == restarts:
+            break
+    if not kept_final:
+        raise MapEstimateError(
+            f"all {restarts * max_attempts} MAP starts of {getattr(model, '__name__', model)} "
+            f"ended with a non-finite loss (sites {list(sites)}); check the priors, the data and "
+            "the optimiser's step size, or pass init_values"
+        )
+    if len(kept_final) < restarts:
+        warnings.warn(
+            f"only {len(kept_final)} of {restarts} MAP restarts had finite losses after "
+            f"{max_attempts} attempts",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+    restart_params = {}
+    for name, site in sites.items():
+        transform = biject_to(site["fn"].support)
+        stacked = jnp.stack([ku[name] for ku in kept_u])
+        restart_params[name] = np.asarray(jax.vmap(transform)(stacked))
+    # Constrain with the model's own supports at these args (they may depend on the data).
+    final_losses = np.asarray(kept_final)
+    best = int(np.argmin(final_losses))
+    params = constrain_fn(model, args, kwargs, kept_u[best])
+    params = {name: np.asarray(v) for name, v in params.items()}
+    deterministic = _deterministic_sites(model, params, args, kwargs)
+    return MapResult(
+        params=params,
+        loss=float(final_losses[best]),
+        losses=np.stack(kept_losses),
+        restart_losses=final_losses,
+        best=best,
+        restart_params=restart_params,
+        deterministic=deterministic,
+        dropped=dropped,
+    )
+
+
+def _deterministic_sites(model, params, args, kwargs) -> dict[str, np.ndarray]:
+    # Only deterministic sites; sampling sites are substituted, so the seed is never used for them.
+    seeded = handlers.seed(handlers.substitute(model, data=params), jax.random.PRNGKey(0))
+    tr = handlers.trace(seeded).get_trace(*args, **kwargs)
+    return {
+        name: np.asarray(site["value"])
+        for name, site in tr.items()
+        if site["type"] == "deterministic"
+    }

@@ -1,0 +1,81 @@
+"""Generic MAP: known optimum, restarts, non-finite restarts replaced, failure, compile reuse."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+import pytest
+from npimitate.inference import map as map_module
+from npimitate.inference.map import MapEstimateError, map_estimate
+
+
+def normal_model(y, prior_scale=10.0):
+    mu = numpyro.sample("mu", dist.Normal(0.0, prior_scale))
+    sigma = numpyro.sample("sigma", dist.HalfNormal(5.0))
+    numpyro.deterministic("two_mu", 2.0 * mu)
+    numpyro.sample("y", dist.Normal(mu, sigma), obs=y)
+
+
+def test_recovers_closed_form_mode_and_reuses_compilation(rng):
+    y = rng.normal(3.0, 2.0, size=200)
+    first = map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=1500)
+    # With a flat-ish prior the mode is close to the sample mean and (biased) std.
+    assert first.params["mu"] == pytest.approx(y.mean(), abs=0.02)
+    assert first.params["sigma"] == pytest.approx(y.std(), rel=0.01)
+    assert first.deterministic["two_mu"] == pytest.approx(2 * first.params["mu"])
+    assert first.losses.shape == (4, 1500) and first.restart_losses.shape == (4,)
+    assert first.loss == pytest.approx(first.restart_losses.min())
+    n_compiled = len(map_module._COMPILED)
+    again = map_estimate(normal_model, jax.random.PRNGKey(1), y + 1.0, num_steps=1500)
+    assert len(map_module._COMPILED) == n_compiled  # same shapes: no new compilation
+    assert again.params["mu"] == pytest.approx(y.mean() + 1.0, abs=0.02)
+
+
+def test_init_values_start_restart_zero_exactly(rng):
+    y = rng.normal(size=20)
+    res = map_estimate(
+        normal_model,
+        jax.random.PRNGKey(0),
+        y,
+        num_steps=1,
+        restarts=2,
+        init_values={"mu": 0.5, "sigma": 1.0},
+    )
+    # one Adam step of size 0.02 from the given start
+    assert abs(res.restart_params["mu"][0] - 0.5) <= 0.0201
+    with pytest.raises(ValueError, match="unknown latent sites"):
+        map_estimate(normal_model, jax.random.PRNGKey(0), y, init_values={"nu": 1.0})
+
+
+def half_nan_model():
+    x = numpyro.sample("x", dist.Normal(0.0, 1.0))
+    numpyro.factor("f", jnp.where(x > 0.0, -((x - 1.0) ** 2), jnp.nan))
+
+
+def test_nonfinite_restarts_are_dropped_and_replaced():
+    res = map_estimate(half_nan_model, jax.random.PRNGKey(3), restarts=4, num_steps=300)
+    assert res.dropped > 0
+    assert res.restart_losses.shape == (4,) and np.all(np.isfinite(res.restart_losses))
+    # prior N(0,1) times exp(-(x-1)^2): mode at x = 2/3
+    assert res.params["x"] == pytest.approx(2.0 / 3.0, abs=1e-3)
+
+
+def always_nan_model():
+    x = numpyro.sample("x", dist.Normal(0.0, 1.0))
+    numpyro.factor("f", jnp.nan * x)
+
+
+def test_all_failing_raises():
+    with pytest.raises(MapEstimateError, match="non-finite loss"):
+        map_estimate(always_nan_model, jax.random.PRNGKey(0), restarts=2, num_steps=5)
+
+
+def test_model_without_latents_is_rejected():
+    def observed_only(y):
+        numpyro.sample("y", dist.Normal(0.0, 1.0), obs=y)
+
+    with pytest.raises(ValueError, match="no latent sample sites"):
+        map_estimate(observed_only, jax.random.PRNGKey(0), np.zeros(3))
