@@ -5,16 +5,16 @@ skeleton (the joint names of the CMU re-fit family, centimetres, Y up, facing +Z
 :class:`npimitate.sim.bvh.BVHMotion`, so the built-in path goes through the same forward kinematics
 and kinematic correspondence as a recorded BVH file.
 
-The motion, at 120 Hz: stand with the knees slightly bent (as the robot's ``STAND_POSE``)
-holding the object in front of the thighs (upper arms down, elbows bent, forearms turned in);
-bend forward from the hips and the lower back and bend the knees, arms reaching down towards the
-floor; pause; come back up bringing the object in towards the body; extend the arms forward to
-offer it (the offer starts before the rise ends); hold. The key postures are a design, not a
-measurement: with them two principal components hold about 98 % of the joint-angle variance, the
-figure the paper reports for its recorded teacher. Each transition follows a minimum-jerk profile
-(Flash & Hogan 1985), the usual model of unhurried human point-to-point movement. The seed jitters
-the timing (about 0.08 s), the amplitudes (about 4 %) and adds mocap-like noise (0.3 deg)
-that the retargeting's smoothing removes; the same seed gives the same motion.
+The motion, at 120 Hz: stand with the knees slightly bent (as the robot's ``STAND_POSE``) holding
+the object in front of the thighs (upper arms down, elbows bent, forearms turned in); bend forward
+from the hips and the lower back and bend the knees, arms reaching down towards the floor; without
+a pause, come back up bringing the object in towards the body; extend the arms forward to offer it
+(the offer starts before the rise ends); hold. The key postures are a design, not a measurement:
+with them two principal components hold about 98 % of the joint-angle variance, the figure the
+paper reports for its recorded teacher. Each transition follows a minimum-jerk profile (Flash &
+Hogan 1985), the usual model of unhurried human point-to-point movement. The seed jitters the
+timing (about 0.08 s), the amplitudes (about 4 %) and adds mocap-like noise (0.3 deg) that the
+retargeting's smoothing removes; the same seed gives the same motion.
 """
 
 from __future__ import annotations
@@ -67,9 +67,12 @@ _BODY = slice(0, 5)
 _ARMS = slice(5, 9)
 
 # (start s, end s, target) of each minimum-jerk transition; body and arms have separate tracks so
-# the offer can begin before the body is fully upright, as people do.
-_BODY_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 5.0, _OFFER))
-_ARM_TRACK = ((0.7, 2.7, _BOTTOM), (3.1, 4.4, _CHEST), (4.2, 5.9, _OFFER))
+# the offer can begin before the body is fully upright, as people do. The motion starts at once
+# and the arms start drawing the object in while the body is still at the bottom of the bend, so
+# the latent path never stands still until the final hold: a policy whose state is the posture
+# (and COP) alone cannot tell how long to wait in a pause, and would stall there (section III).
+_BODY_TRACK = ((0.1, 2.3, _BOTTOM), (2.5, 4.5, _OFFER))
+_ARM_TRACK = ((0.1, 2.0, _BOTTOM), (1.9, 3.6, _CHEST), (3.4, 5.2, _OFFER))
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:

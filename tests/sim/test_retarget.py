@@ -87,10 +87,12 @@ def test_builtin_has_the_lift_shape(builtin):
     # ... and forward: the arms end raised in front (offer), held still over the last second.
     assert shoulder[-1] - shoulder[0] > 0.8
     assert np.ptp(q[t > 6.0], axis=0).max() < 0.02
-    # Human-like timing: minimum-jerk transitions start at rest (only smoothed mocap-like noise in
-    # the first 0.3 s) and peak well below the servos' 5 rad/s.
+    # Human-like timing: minimum-jerk transitions start from rest and peak well below the servos'
+    # 5 rad/s; the motion never pauses before the final hold (a posture-driven policy would stall).
     speed = np.abs(np.diff(q, axis=0)).max(axis=1) / CONTROL_DT
-    assert speed[:10].max() < 0.15 < 0.5 < speed.max() < 2.0
+    assert speed[0] < 0.15 < 0.5 < speed.max() < 2.0
+    moving = (t[1:] > 0.4) & (t[1:] < 4.8)
+    assert speed[moving].min() > 0.05
 
 
 def test_hands_move_as_a_rigid_pair(builtin):
