@@ -1,0 +1,103 @@
+"""The closed-loop controller that runs a learned policy on the simulated robot.
+
+Each control period (32 ms) the controller reads the robot's own sensors, forms the policy state
+s_t = (z1, z2, cop) — the latent posture from the joint encoders through the PPCA projection,
+and the front-back centre of pressure (paper, section II-B) — asks the policy for the next
+latent action (eq. 4), and decodes it into 25 joint targets.
+
+When the policy is unsure, i.e. the differential entropy of its Gaussian action distribution is
+above ``entropy_threshold`` (the paper's figure 4 draws actions only below such a threshold), the
+controller falls back to the nominal plan's action for that time step: the robot then does what
+the plan it was bootstrapped from would do, rather than trust an extrapolation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from npimitate.sim.lift_task import Observation
+
+PolicyFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""state ``(d_s,)`` -> (action mean ``(d_a,)``, action variance ``(d_a,)``)."""
+
+
+def gaussian_entropy(variance: np.ndarray) -> float:
+    """Differential entropy (nats) of independent Gaussians with ``variance: (d,)``."""
+    variance = np.asarray(variance, dtype=float)
+    return float(0.5 * np.sum(np.log(2.0 * np.pi * np.e * variance)))
+
+
+class PolicyController:
+    """Observation -> joint targets ``(25,)`` through a latent-space policy, with an entropy gate.
+
+    Args:
+        latent_space: ``LatentSpace`` (encodes joint angles, decodes actions).
+        policy: ``state (3,) -> (mean (2,), variance (2,))``.
+        nominal_actions: ``(T, d_a)`` the fallback action per time step (a plan's actions).
+        entropy_threshold: nats; above it the nominal action is used. ``None`` disables the gate.
+
+    The controller is stateful (it counts time steps for the fallback): call ``reset()`` before
+    each episode. After an episode, ``actions (t, d_a)``, ``states (t, d_s)`` and ``gated (t,)``
+    hold what it did.
+    """
+
+    def __init__(
+        self,
+        latent_space,
+        policy: PolicyFn,
+        nominal_actions: np.ndarray,
+        entropy_threshold: float | None = None,
+    ):
+        nominal_actions = np.asarray(nominal_actions, dtype=float)
+        if nominal_actions.ndim != 2:
+            raise ValueError(
+                f"nominal_actions: expected shape (T, d_a), got {nominal_actions.shape}"
+            )
+        self.latent_space = latent_space
+        self.policy = policy
+        self.nominal_actions = nominal_actions
+        self.entropy_threshold = entropy_threshold
+        self.reset()
+
+    def reset(self) -> None:
+        self._actions: list[np.ndarray] = []
+        self._states: list[np.ndarray] = []
+        self._gated: list[bool] = []
+
+    def state_of(self, obs: Observation) -> np.ndarray:
+        """Policy state ``(d_a + 1,)`` = (latent posture, cop) from one observation."""
+        z = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
+        return np.concatenate([z, [float(obs.cop)]])
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        t = min(len(self._actions), len(self.nominal_actions) - 1)
+        state = self.state_of(obs)
+        mean, variance = self.policy(state)
+        mean = np.asarray(mean, dtype=float)
+        unsure = (
+            self.entropy_threshold is not None
+            and gaussian_entropy(variance) > self.entropy_threshold
+        )
+        action = self.nominal_actions[t] if unsure or not np.all(np.isfinite(mean)) else mean
+        self._states.append(state)
+        self._actions.append(action)
+        self._gated.append(bool(unsure))
+        return np.asarray(self.latent_space.decode(action), dtype=float)
+
+    @property
+    def actions(self) -> np.ndarray:
+        """``(t, d_a)`` the latent actions taken so far in this episode."""
+        d_a = self.nominal_actions.shape[1]
+        return np.array(self._actions, dtype=float).reshape(len(self._actions), d_a)
+
+    @property
+    def states(self) -> np.ndarray:
+        """``(t, d_a + 1)`` the policy states seen so far in this episode."""
+        d_s = self.nominal_actions.shape[1] + 1
+        return np.array(self._states, dtype=float).reshape(len(self._states), d_s)
+
+    @property
+    def gated(self) -> np.ndarray:
+        return np.array(self._gated, dtype=bool)
