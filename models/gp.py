@@ -25,8 +25,9 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 from jax.scipy.linalg import cho_solve, solve_triangular
-from npimitate.models.kernels import Kernel, SquaredExponential
 from numpyro.distributions import constraints
+
+from npimitate.models.kernels import Kernel, SquaredExponential
 
 
 class JitterWarning(UserWarning):
@@ -291,14 +292,37 @@ def _is_distribution(x) -> bool:
     return isinstance(x, dist.Distribution)
 
 
-def kernel_sites(kernel_prior: Kernel) -> list[str]:
-    """Site names (without prefix) of the distribution leaves of a kernel template."""
+def prior_leaves(kernel_prior: Kernel) -> dict[str, dist.Distribution]:
+    """Site name (without prefix) -> distribution, for each distribution leaf of a template."""
     flat = jax.tree_util.tree_flatten_with_path(kernel_prior, is_leaf=_is_distribution)[0]
-    return [
-        jax.tree_util.keystr(path, simple=True, separator=".")
+    return {
+        jax.tree_util.keystr(path, simple=True, separator="."): leaf
         for path, leaf in flat
         if _is_distribution(leaf)
-    ]
+    }
+
+
+def kernel_sites(kernel_prior: Kernel) -> list[str]:
+    """Site names (without prefix) of the distribution leaves of a kernel template."""
+    return list(prior_leaves(kernel_prior))
+
+
+def fill_kernel(kernel_prior: Kernel, values: dict, prefix: str = "") -> Kernel:
+    """Replace each distribution leaf of a kernel template by ``values[prefix + field path]``.
+
+    The inverse of sampling: turns MAP values or one posterior draw back into a ``Kernel``.
+    """
+    flat, treedef = jax.tree_util.tree_flatten_with_path(kernel_prior, is_leaf=_is_distribution)
+    leaves = []
+    for path, leaf in flat:
+        if _is_distribution(leaf):
+            name = prefix + jax.tree_util.keystr(path, simple=True, separator=".")
+            if name not in values:
+                raise ValueError(f"no value for kernel site {name!r}; got {sorted(values)}")
+            leaves.append(values[name])
+        else:
+            leaves.append(leaf)
+    return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
 def sample_kernel(kernel_prior: Kernel, prefix: str = "") -> Kernel:

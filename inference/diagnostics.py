@@ -1,0 +1,214 @@
+"""ArviZ InferenceData for NUTS and SVI results, convergence diagnostics, LOO and hold-out checks.
+
+``idata_from_mcmc`` wraps ``az.from_numpyro``; ``idata_from_guide`` builds the same groups from
+draws of a fitted SVI guide (ArviZ has no SVI converter) and stores the loss (negative ELBO) trace
+in ``sample_stats`` along a ``step`` dimension. Save either with
+``idata.to_netcdf(path, engine="h5netcdf")``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+from numpyro import handlers
+from numpyro.infer import log_likelihood as numpyro_log_likelihood
+
+from npimitate.models.gp import condition_traced, fill_kernel
+
+
+def _observed_sites(model, args, kwargs) -> dict[str, np.ndarray]:
+    tr = handlers.trace(handlers.seed(model, 0)).get_trace(*args, **kwargs)
+    return {
+        name: np.asarray(site["value"])
+        for name, site in tr.items()
+        if site["type"] == "sample" and site["is_observed"]
+    }
+
+
+def _add_group(idata: az.InferenceData, group: str, data: dict[str, np.ndarray], chained: bool):
+    if not data:
+        return idata
+    ds = (
+        az.dict_to_dataset(data)
+        if chained
+        else xr.Dataset(
+            {
+                k: xr.DataArray(v, dims=[f"{k}_dim_{i}" for i in range(np.ndim(v))])
+                for k, v in data.items()
+            }
+        )
+    )
+    if group in idata.groups():
+        del idata[group]
+    idata.add_groups({group: ds})
+    return idata
+
+
+def idata_from_mcmc(
+    mcmc,
+    *,
+    log_likelihood: dict[str, np.ndarray] | None = None,
+    observed: dict[str, np.ndarray] | None = None,
+) -> az.InferenceData:
+    """InferenceData of a finished ``numpyro.infer.MCMC``: posterior, sample_stats (incl.
+    ``diverging``), observed_data and log_likelihood.
+
+    Args:
+        log_likelihood: name -> pointwise log likelihood ``(chain, draw, n)`` to use instead of
+            NumPyro's per-site one (needed where a site's likelihood does not factorise, e.g. a
+            GP: see ``gp_loo_log_likelihood``).
+        observed: name -> observed values, to replace the observed_data group.
+    """
+    idata = az.from_numpyro(mcmc, log_likelihood=log_likelihood is None)
+    if log_likelihood is not None:
+        _add_group(idata, "log_likelihood", log_likelihood, chained=True)
+    if observed is not None:
+        _add_group(idata, "observed_data", observed, chained=False)
+    return idata
+
+
+def idata_from_guide(
+    model: Callable,
+    guide: Callable,
+    params: dict,
+    *args,
+    rng_key: jax.Array,
+    num_samples: int = 1000,
+    losses: np.ndarray | None = None,
+    log_likelihood: bool = True,
+    **kwargs,
+) -> az.InferenceData:
+    """InferenceData from a fitted SVI guide (``AutoNormal``, ``AutoLowRankMultivariateNormal``...).
+
+    Args:
+        model, guide, params: the model, the guide and ``svi_result.params``.
+        *args, **kwargs: the model's arguments.
+        rng_key: PRNG key for the guide draws.
+        num_samples: number of draws (one chain).
+        losses: the SVI loss trace (``svi_result.losses``, negative ELBO per step), stored in
+            ``sample_stats["loss"]`` and ``sample_stats["elbo"]`` along dimension ``step``.
+        log_likelihood: also compute NumPyro's per-site log likelihood of every draw.
+
+    Groups: posterior (latent sites only), sample_stats (if ``losses``), observed_data,
+    log_likelihood.
+    """
+    k_post, _ = jax.random.split(rng_key)
+    draws = guide.sample_posterior(k_post, params, *args, sample_shape=(num_samples,), **kwargs)
+    observed = _observed_sites(model, args, kwargs)
+    posterior = {k: np.asarray(v)[None] for k, v in draws.items() if k not in observed}
+    groups = {"posterior": posterior}
+    if log_likelihood:
+        ll = numpyro_log_likelihood(model, draws, *args, **kwargs)
+        groups["log_likelihood"] = {k: np.asarray(v)[None] for k, v in ll.items()}
+    idata = az.from_dict(**groups)
+    _add_group(idata, "observed_data", observed, chained=False)
+    if losses is not None:
+        losses = np.asarray(losses, dtype=float)
+        stats = xr.Dataset(
+            {
+                "loss": xr.DataArray(losses, dims=["step"]),
+                "elbo": xr.DataArray(-losses, dims=["step"]),
+            }
+        )
+        idata.add_groups({"sample_stats": stats})
+    return idata
+
+
+def convergence_summary(idata: az.InferenceData, var_names=None) -> dict[str, float]:
+    """Worst-case diagnostics over the posterior: max r_hat, min bulk and tail ESS, divergences.
+
+    Returns ``{"r_hat_max", "ess_bulk_min", "ess_tail_min", "divergences", "draws"}``.
+    """
+    rhat = az.rhat(idata, var_names=var_names)
+    bulk = az.ess(idata, var_names=var_names, method="bulk")
+    tail = az.ess(idata, var_names=var_names, method="tail")
+
+    def extreme(ds, fn):
+        return float(fn([float(fn(ds[v].values)) for v in ds.data_vars]))
+
+    div = 0
+    if "sample_stats" in idata.groups() and "diverging" in idata.sample_stats:
+        div = int(idata.sample_stats["diverging"].values.sum())
+    post = idata.posterior
+    return {
+        "r_hat_max": extreme(rhat, np.max),
+        "ess_bulk_min": extreme(bulk, np.min),
+        "ess_tail_min": extreme(tail, np.min),
+        "divergences": div,
+        "draws": int(post.sizes["chain"] * post.sizes["draw"]),
+    }
+
+
+def loo(idata: az.InferenceData, var_name: str | None = None):
+    """PSIS-LOO of ``idata`` (ArviZ ``ELPDData``: ``elpd_loo``, ``p_loo``, ``pareto_k``)."""
+    return az.loo(idata, var_name=var_name, pointwise=True)
+
+
+def gp_loo_log_likelihood(
+    samples: dict[str, np.ndarray],
+    X,
+    y,
+    *,
+    kernel_prior,
+    noise_prior,
+    prefix: str = "",
+    jitter: float = 1e-10,
+) -> np.ndarray:
+    """Exact leave-one-out log densities ``log p(y_i | y_-i, theta)`` per draw, ``(chain, draw, n)``.
+
+    A GP's likelihood does not factorise over observations, so the pointwise terms PSIS-LOO needs
+    are these conditionals (R&W eq. 5.12), computed from one Cholesky factor per draw.
+
+    Args:
+        samples: site -> draws grouped by chain ``(chain, draw, ...)``.
+        X: inputs ``(n, d)``; y: targets ``(n,)`` (the data the GP was sampled on).
+        kernel_prior, noise_prior, prefix, jitter: as passed to ``gp_regression``.
+    """
+    X, y = jnp.asarray(X), jnp.asarray(y)
+    names = [k for k in samples if k.startswith(prefix)]
+    flat = {k: jnp.asarray(samples[k]).reshape((-1,) + np.shape(samples[k])[2:]) for k in names}
+    chains, draws = np.shape(samples[names[0]])[:2]
+
+    def one(values):
+        kernel = fill_kernel(kernel_prior, values, prefix)
+        noise = values.get(prefix + "noise_variance", noise_prior)
+        mu, var = condition_traced(kernel, noise, X, y, jitter=jitter).loo(y)
+        return -0.5 * (jnp.log(2 * jnp.pi * var) + (y - mu) ** 2 / var)
+
+    out = jax.jit(jax.vmap(one))(flat)
+    return np.asarray(out).reshape(chains, draws, -1)
+
+
+def holdout_predictive_check(
+    predict: Callable, states_test, actions_test, *, level: float = 0.9
+) -> dict[str, float]:
+    """Posterior predictive check on held-out steps.
+
+    Args:
+        predict: ``states (m, d_s) -> (mean (m, d_a), variance (m, d_a))`` of *new observations*
+            (noise included), e.g. ``GPPolicyPosterior.predict(..., include_noise=True)``.
+        states_test, actions_test: held-out steps ``(m, d_s)``, ``(m, d_a)``.
+        level: central interval probability for the coverage.
+
+    Returns ``{"mse", "mean_log_predictive_density", "coverage", "level", "standardised_rmse"}``:
+    coverage near ``level`` and a standardised RMSE near 1 mean calibrated uncertainty
+    (Gaussian approximation of the predictive).
+    """
+    from scipy.stats import norm
+
+    a = np.asarray(actions_test, dtype=float)
+    mean, var = (np.asarray(v) for v in predict(np.asarray(states_test, dtype=float)))
+    z = (a - mean) / np.sqrt(var)
+    half = norm.ppf(0.5 + level / 2)
+    return {
+        "mse": float(np.mean((a - mean) ** 2)),
+        "mean_log_predictive_density": float(np.mean(norm.logpdf(a, mean, np.sqrt(var)))),
+        "coverage": float(np.mean(np.abs(z) <= half)),
+        "level": float(level),
+        "standardised_rmse": float(np.sqrt(np.mean(z**2))),
+    }

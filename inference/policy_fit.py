@@ -1,0 +1,512 @@
+"""Fitting the GP policy (section III): type-II MAP with restarts, NUTS, and predictions.
+
+``fit_gp_policy(states, actions, rng_key=...)`` standardises the data, then for each action
+dimension maximises ``log p(y | X, theta) + log p(theta)`` over the kernel and noise
+hyperparameters (type-II MAP; with flat priors, the paper's maximum marginal likelihood) from
+several starts, with L-BFGS on a jitted objective whose gradient is the closed form of
+``npimitate.models.gp.gaussian_logpdf_cov``. It reports whether the restarts agree (the paper
+found that they did) and returns a ``GPPolicyFit`` that predicts in the original units.
+
+``sample_gp_policy(...)`` runs NUTS over the same hyperparameters (several chains) and returns a
+``GPPolicyPosterior`` whose predictions integrate over the posterior draws.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpyro.distributions as dist
+import scipy.optimize
+from jax.flatten_util import ravel_pytree
+from numpyro.distributions.transforms import biject_to
+
+from npimitate.models.gp import (
+    GPPosterior,
+    check_training_data,
+    condition,
+    condition_traced,
+    default_kernel_prior,
+    default_noise_prior,
+    fill_kernel,
+    log_marginal_likelihood,
+    prior_leaves,
+)
+from npimitate.models.gp_policy import action_prefix, gp_policy
+from npimitate.models.kernels import Kernel
+from npimitate.models.sparse_gp import condition_sparse, sparse_log_likelihood
+
+
+# --------------------------------------------------------------------------- data and scaling
+@dataclasses.dataclass(frozen=True)
+class Standardizer:
+    """Per-column affine scaling ``(x - mean) / scale``; ``mean, scale: (d,)``."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray) -> Standardizer:
+        scale = x.std(axis=0)
+        # A constant column carries no information; scale 1 keeps it finite.
+        return cls(x.mean(axis=0), np.where(scale > 1e-12, scale, 1.0))
+
+    def forward(self, x):
+        return (x - self.mean) / self.scale
+
+    def inverse(self, x):
+        return x * self.scale + self.mean
+
+
+def check_policy_data(states, actions) -> tuple[np.ndarray, np.ndarray]:
+    """Validate ``states: (n, d_s)`` and ``actions: (n, d_a)``; NaN/inf rows and shapes named."""
+    return check_training_data(states, actions, x_name="states", y_name="actions", y_ndim=2)
+
+
+def holdout_split(n: int, *, every: int = 5, offset: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``(train, test)`` holding out every ``every``-th time step (from ``offset``)."""
+    if every < 2:
+        raise ValueError(f"every must be >= 2 to leave training steps; got {every}")
+    test = np.arange(offset % every, n, every)
+    return np.setdiff1d(np.arange(n), test), test
+
+
+def holdout_mse(predict, states_test, actions_test) -> float:
+    """Mean squared error of ``predict(states_test)[0]`` against ``actions_test: (m, d_a)``."""
+    mean = np.asarray(predict(np.asarray(states_test, dtype=float))[0])
+    return float(np.mean((mean - np.asarray(actions_test, dtype=float)) ** 2))
+
+
+# --------------------------------------------------------------------------- objective
+def _priors(kernel_prior, noise_prior) -> dict[str, dist.Distribution]:
+    """Site -> prior of one action dimension's hyperparameters (the model's latent sites)."""
+    priors = prior_leaves(kernel_prior)
+    if isinstance(noise_prior, dist.Distribution):
+        priors["noise_variance"] = noise_prior
+    return priors
+
+
+def _constrain(u: dict, kernel_prior, noise_prior) -> dict:
+    priors = _priors(kernel_prior, noise_prior)
+    return {name: biject_to(priors[name].support)(u[name]) for name in priors}
+
+
+def _neg_log_posterior(u, X, y, kernel_prior, noise_prior, jitter, Z=None, method="exact"):
+    """``-log p(theta) - log p(y | X, theta)``: the density of ``gp_regression`` (eq. 5, 8), or of
+    ``sparse_gp_regression`` when ``Z`` is given, with ``theta`` constrained (MAP, no Jacobian)."""
+    priors = _priors(kernel_prior, noise_prior)
+    values = _constrain(u, kernel_prior, noise_prior)
+    log_prior = sum(jnp.sum(priors[k].log_prob(v)) for k, v in values.items())
+    kernel = fill_kernel(kernel_prior, values)
+    noise = values.get("noise_variance", noise_prior)
+    if method == "exact":
+        log_lik = log_marginal_likelihood(kernel, noise, X, y, jitter=jitter)
+    else:
+        log_lik = sparse_log_likelihood(kernel, noise, X, y, Z, method=method)
+    return -(log_prior + log_lik)
+
+
+_value_and_grad = jax.jit(jax.value_and_grad(_neg_log_posterior), static_argnames=("method",))
+
+
+def _starts(priors, rng_key, restarts) -> list[dict]:
+    """Restart 0 at the prior medians, the others at prior draws, in unconstrained space."""
+    starts = []
+    for r in range(restarts):
+        u = {}
+        for i, (name, prior) in enumerate(priors.items()):
+            t = biject_to(prior.support)
+            key = jax.random.fold_in(jax.random.fold_in(rng_key, r), i)
+            draws = np.asarray(prior.sample(key, (101,) if r == 0 else ()))
+            value = np.median(draws, axis=0) if r == 0 else draws
+            u[name] = jnp.clip(t.inv(jnp.asarray(value)), -8.0, 8.0)
+        starts.append(u)
+    return starts
+
+
+@dataclasses.dataclass(frozen=True)
+class RestartReport:
+    """How the type-II MAP restarts of one action dimension ended.
+
+    Attributes:
+        losses: final negative log posterior of every restart ``(restarts,)`` (inf if failed).
+        unconstrained: final unconstrained hyperparameters ``(restarts, p)``.
+        best: index of the best restart.
+        agree: indices of restarts within ``loss_tol`` and ``param_tol`` of the best.
+    """
+
+    losses: np.ndarray
+    unconstrained: np.ndarray
+    best: int
+    agree: np.ndarray
+
+    @property
+    def all_agree(self) -> bool:
+        return len(self.agree) == len(self.losses)
+
+
+def _optimise(
+    X,
+    y,
+    kernel_prior,
+    noise_prior,
+    jitter,
+    rng_key,
+    restarts,
+    max_iter,
+    loss_tol,
+    param_tol,
+    Z=None,
+    method="exact",
+):
+    starts = _starts(_priors(kernel_prior, noise_prior), rng_key, restarts)
+    _, unravel = ravel_pytree(starts[0])
+    X, y = jnp.asarray(X), jnp.asarray(y)
+
+    def fun(v):
+        value, grad = _value_and_grad(
+            unravel(jnp.asarray(v)), X, y, kernel_prior, noise_prior, jitter, Z, method=method
+        )
+        value = float(value)
+        grad = np.asarray(ravel_pytree(grad)[0])
+        if not (math.isfinite(value) and np.all(np.isfinite(grad))):
+            return np.inf, np.zeros_like(grad)
+        return value, grad
+
+    losses, finals = [], []
+    for u0 in starts:
+        v0 = np.asarray(ravel_pytree(u0)[0])
+        res = scipy.optimize.minimize(
+            fun, v0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter}
+        )
+        losses.append(float(res.fun) if np.isfinite(res.fun) else np.inf)
+        finals.append(np.asarray(res.x))
+    losses = np.asarray(losses)
+    finals = np.stack(finals)
+    if not np.isfinite(losses).any():
+        raise RuntimeError(
+            f"all {restarts} type-II MAP restarts failed (non-finite marginal likelihood); "
+            "check the data scale and the priors"
+        )
+    best = int(np.argmin(losses))
+    close = (np.abs(losses - losses[best]) <= loss_tol) & (
+        np.max(np.abs(finals - finals[best]), axis=1) <= param_tol
+    )
+    report = RestartReport(losses, finals, best, np.flatnonzero(close))
+    params = _constrain(unravel(jnp.asarray(finals[best])), kernel_prior, noise_prior)
+    return params, report
+
+
+# --------------------------------------------------------------------------- the fitted policy
+@dataclasses.dataclass(frozen=True)
+class GPPolicyFit:
+    """A GP policy with point-estimate hyperparameters (type-II MAP).
+
+    Attributes:
+        state_scaler, action_scaler: the standardisation applied before fitting.
+        kernel_prior, noise_prior: the priors used (kernel template and noise prior).
+        hyperparameters: one dict per action dimension, site -> constrained value.
+        posteriors: one ``GPPosterior`` per action dimension, in standardised units.
+        restarts: one ``RestartReport`` per action dimension.
+    """
+
+    state_scaler: Standardizer
+    action_scaler: Standardizer
+    kernel_prior: Kernel
+    noise_prior: object
+    hyperparameters: tuple[dict, ...]
+    posteriors: tuple[GPPosterior, ...]
+    restarts: tuple[RestartReport, ...]
+
+    @property
+    def restarts_agree(self) -> bool:
+        """Whether every restart of every action dimension reached the same optimum."""
+        return all(r.all_agree for r in self.restarts)
+
+    @property
+    def kernels(self) -> tuple[Kernel, ...]:
+        return tuple(p.kernel for p in self.posteriors)
+
+    def predict(self, states, *, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Predictive mean and variance of the actions at ``states: (m, d_s)``, each ``(m, d_a)``,
+        in the original units (eq. 6-7)."""
+        s = np.asarray(states, dtype=float)
+        if s.ndim != 2 or s.shape[1] != self.state_scaler.mean.shape[0]:
+            raise ValueError(
+                f"states must have shape (m, {self.state_scaler.mean.shape[0]}); got {s.shape}"
+            )
+        Xs = jnp.asarray(self.state_scaler.forward(s))
+        means, variances = [], []
+        for post in self.posteriors:
+            mu, var = post.predict(Xs, include_noise=include_noise)
+            means.append(mu)
+            variances.append(var)
+        mean = np.stack([np.asarray(m) for m in means], axis=1)
+        var = np.stack([np.asarray(v) for v in variances], axis=1)
+        return self.action_scaler.inverse(mean), var * self.action_scaler.scale**2
+
+
+def fit_gp_policy(
+    states,
+    actions,
+    *,
+    rng_key: jax.Array,
+    kernel_prior: Kernel | None = None,
+    noise_prior: dist.Distribution | float | None = None,
+    restarts: int = 4,
+    max_iter: int = 200,
+    jitter: float = 1e-10,
+    loss_tol: float = 1e-2,
+    param_tol: float = 0.1,
+) -> GPPolicyFit:
+    """Type-II MAP fit of the GP policy ``states: (n, d_s) -> actions: (n, d_a)`` (eq. 4-8).
+
+    Args:
+        states, actions: the histories' states and the actions taken in them.
+        rng_key: PRNG key for the restarts' starting points.
+        kernel_prior: kernel template with distribution leaves (default ARD squared exponential,
+            ``default_kernel_prior``); a different kernel or prior is this one argument.
+        noise_prior: prior of each dimension's noise variance, or a fixed float.
+        restarts: starts per action dimension (restart 0 at the prior medians, the rest at
+            prior draws).
+        max_iter: L-BFGS iterations per start.
+        loss_tol, param_tol: a restart *agrees* with the best when its final loss is within
+            ``loss_tol`` nats and every unconstrained (log) hyperparameter within ``param_tol``.
+
+    Returns:
+        ``GPPolicyFit``; ``fit.restarts_agree`` says whether all restarts reached one optimum.
+    """
+    S, A = check_policy_data(states, actions)
+    if restarts < 1:
+        raise ValueError(f"restarts must be >= 1; got {restarts}")
+    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
+    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
+    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    hypers, posts, reports = [], [], []
+    for j in range(A.shape[1]):
+        params, report = _optimise(
+            X,
+            Y[:, j],
+            kernel_prior,
+            noise_prior,
+            jitter,
+            jax.random.fold_in(rng_key, j),
+            restarts,
+            max_iter,
+            loss_tol,
+            param_tol,
+        )
+        params = {k: np.asarray(v) for k, v in params.items()}
+        noise = params.get("noise_variance", noise_prior)
+        kernel = fill_kernel(kernel_prior, params)
+        posts.append(condition(kernel, float(noise) + jitter, X, Y[:, j], check=False))
+        hypers.append(params)
+        reports.append(report)
+    return GPPolicyFit(
+        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports)
+    )
+
+
+def inducing_subset(X, num_inducing: int, *, rng_key: jax.Array) -> np.ndarray:
+    """``num_inducing`` distinct rows of ``X: (n, d)`` chosen at random, ``(m, d)``."""
+    X = np.asarray(X)
+    if num_inducing >= len(X):
+        return X.copy()
+    idx = np.asarray(jax.random.choice(rng_key, len(X), (num_inducing,), replace=False))
+    return X[np.sort(idx)]
+
+
+def fit_sparse_gp_policy(
+    states,
+    actions,
+    *,
+    rng_key: jax.Array,
+    num_inducing: int = 64,
+    inducing: np.ndarray | None = None,
+    method: str = "vfe",
+    kernel_prior: Kernel | None = None,
+    noise_prior: dist.Distribution | float | None = None,
+    restarts: int = 1,
+    max_iter: int = 60,
+    jitter: float = 1e-8,
+) -> GPPolicyFit:
+    """Type-II MAP fit of the sparse (VFE or FITC) GP policy, O(n m^2) per evaluation.
+
+    Args:
+        inducing: inducing states ``(m, d_s)`` in original units; default a random subset of
+            ``num_inducing`` training states. They are held fixed (only hyperparameters are fit).
+        method: ``"vfe"`` or ``"fitc"``.
+        Other arguments as ``fit_gp_policy``.
+
+    Returns a ``GPPolicyFit`` whose ``posteriors`` are ``SparsePosterior`` objects.
+    """
+    S, A = check_policy_data(states, actions)
+    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
+    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
+    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    k_z, k_fit = jax.random.split(rng_key)
+    Z = inducing_subset(S, num_inducing, rng_key=k_z) if inducing is None else inducing
+    Z = jnp.asarray(s_scaler.forward(np.asarray(Z, dtype=float)))
+    hypers, posts, reports = [], [], []
+    for j in range(A.shape[1]):
+        params, report = _optimise(
+            X,
+            Y[:, j],
+            kernel_prior,
+            noise_prior,
+            jitter,
+            jax.random.fold_in(k_fit, j),
+            restarts,
+            max_iter,
+            1e-2,
+            0.1,
+            Z,
+            method,
+        )
+        params = {k: np.asarray(v) for k, v in params.items()}
+        noise = params.get("noise_variance", noise_prior)
+        kernel = fill_kernel(kernel_prior, params)
+        posts.append(
+            condition_sparse(kernel, float(noise), X, Y[:, j], Z, method=method, jitter=jitter)
+        )
+        hypers.append(params)
+        reports.append(report)
+    return GPPolicyFit(
+        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports)
+    )
+
+
+# --------------------------------------------------------------------------- NUTS
+@dataclasses.dataclass(frozen=True)
+class GPPolicyPosterior:
+    """A GP policy with hyperparameters drawn by NUTS; predictions integrate over the draws.
+
+    Attributes:
+        state_scaler, action_scaler: the standardisation applied before sampling.
+        states, actions: the standardised training data ``(n, d_s)``, ``(n, d_a)``.
+        samples: site -> draws ``(draws, ...)`` (chains flattened).
+        kernel_prior, noise_prior, jitter: as passed to the model.
+        idata: ArviZ ``InferenceData`` (posterior, sample_stats, observed_data, log_likelihood).
+    """
+
+    state_scaler: Standardizer
+    action_scaler: Standardizer
+    states: np.ndarray
+    actions: np.ndarray
+    samples: dict
+    kernel_prior: Kernel
+    noise_prior: object
+    jitter: float
+    idata: object
+
+    def predict(self, states, *, max_draws: int = 200, include_noise: bool = False):
+        """Posterior-predictive mean and variance at ``states: (m, d_s)``, each ``(m, d_a)``.
+
+        Each of up to ``max_draws`` (evenly thinned) draws gives a Gaussian (eq. 6-7); the mixture
+        has mean ``E[mu]`` and variance ``E[var] + Var[mu]`` (law of total variance).
+        """
+        Xs = jnp.asarray(self.state_scaler.forward(np.asarray(states, dtype=float)))
+        n_draws = next(iter(self.samples.values())).shape[0]
+        idx = np.linspace(0, n_draws - 1, min(max_draws, n_draws)).astype(int)
+        means, variances = [], []
+        for j in range(self.actions.shape[1]):
+            mu, var = _predict_draws(self, j, idx, Xs, include_noise)
+            means.append(mu.mean(0))
+            variances.append(var.mean(0) + mu.var(0))
+        mean = np.stack(means, axis=1)
+        var = np.stack(variances, axis=1)
+        return self.action_scaler.inverse(mean), var * self.action_scaler.scale**2
+
+
+def _draw_params(post: GPPolicyPosterior, j: int, idx) -> dict:
+    prefix = action_prefix(j)
+    return {
+        k[len(prefix) :]: jnp.asarray(v[idx])
+        for k, v in post.samples.items()
+        if k.startswith(prefix) and not k.endswith(".y")
+    }
+
+
+def _predict_draws(post: GPPosterior, j, idx, Xs, include_noise):
+    X = jnp.asarray(post.states)
+    y = jnp.asarray(post.actions[:, j])
+
+    def one(params):
+        kernel = fill_kernel(post.kernel_prior, params)
+        noise = params.get("noise_variance", post.noise_prior)
+        return condition_traced(kernel, noise, X, y, jitter=post.jitter).predict(
+            Xs, include_noise=include_noise
+        )
+
+    mu, var = jax.jit(jax.vmap(one))(_draw_params(post, j, idx))
+    return np.asarray(mu), np.asarray(var)
+
+
+def sample_gp_policy(
+    states,
+    actions,
+    *,
+    rng_key: jax.Array,
+    kernel_prior: Kernel | None = None,
+    noise_prior: dist.Distribution | float | None = None,
+    num_chains: int = 4,
+    num_warmup: int = 500,
+    num_samples: int = 500,
+    jitter: float = 1e-10,
+    target_accept_prob: float = 0.9,
+) -> GPPolicyPosterior:
+    """NUTS over the GP policy's hyperparameters (all action dimensions jointly), ``num_chains``
+    chains; returns a ``GPPolicyPosterior`` with its ``InferenceData``.
+
+    The ``log_likelihood`` group holds, per action dimension, the exact leave-one-out predictive
+    log density of every training step given each draw (``npimitate.inference.diagnostics``),
+    so ``az.loo`` works although the GP likelihood does not factorise over steps.
+    """
+    from npimitate.inference.diagnostics import gp_loo_log_likelihood, idata_from_mcmc
+    from npimitate.inference.mcmc import run_nuts
+
+    S, A = check_policy_data(states, actions)
+    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
+    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
+    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    mcmc = run_nuts(
+        gp_policy,
+        rng_key,
+        jnp.asarray(X),
+        jnp.asarray(Y),
+        num_chains=num_chains,
+        num_warmup=num_warmup,
+        num_samples=num_samples,
+        target_accept_prob=target_accept_prob,
+        kernel_prior=kernel_prior,
+        noise_prior=noise_prior,
+        jitter=jitter,
+    )
+    samples = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
+    post = GPPolicyPosterior(
+        s_scaler, a_scaler, X, Y, samples, kernel_prior, noise_prior, jitter, None
+    )
+    grouped = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+    log_lik = {}
+    for j in range(Y.shape[1]):
+        log_lik[action_prefix(j) + "y"] = gp_loo_log_likelihood(
+            grouped,
+            X,
+            Y[:, j],
+            kernel_prior=kernel_prior,
+            noise_prior=noise_prior,
+            prefix=action_prefix(j),
+            jitter=jitter,
+        )
+    idata = idata_from_mcmc(
+        mcmc,
+        log_likelihood=log_lik,
+        observed={action_prefix(j) + "y": Y[:, j] for j in range(Y.shape[1])},
+    )
+    return dataclasses.replace(post, idata=idata)
