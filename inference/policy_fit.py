@@ -14,6 +14,7 @@ found that they did) and returns a ``GPPolicyFit`` that predicts in the original
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -24,6 +25,7 @@ import scipy.optimize
 from jax.flatten_util import ravel_pytree
 from numpyro.distributions.transforms import biject_to
 
+from npimitate.models.baselines import design_matrix
 from npimitate.models.gp import (
     GPPosterior,
     check_training_data,
@@ -112,19 +114,34 @@ def _neg_log_posterior(u, X, y, kernel_prior, noise_prior, jitter, Z=None, metho
 _value_and_grad = jax.jit(jax.value_and_grad(_neg_log_posterior), static_argnames=("method",))
 
 
+@functools.partial(jax.jit, static_argnames=("restarts",))
+def _draw_starts(priors: dict, rng_key, restarts: int) -> dict:
+    out = {}
+    for i, name in enumerate(sorted(priors)):
+        prior = priors[name]
+        key = jax.random.fold_in(rng_key, i)
+        median = jnp.median(prior.sample(key, (101,)), axis=0)
+        draws = prior.sample(jax.random.fold_in(key, 1), (restarts - 1,))
+        values = jnp.concatenate([median[None], draws], axis=0)
+        out[name] = jnp.clip(biject_to(prior.support).inv(values), -8.0, 8.0)
+    return out
+
+
 def _starts(priors, rng_key, restarts) -> list[dict]:
     """Restart 0 at the prior medians, the others at prior draws, in unconstrained space."""
-    starts = []
-    for r in range(restarts):
-        u = {}
-        for i, (name, prior) in enumerate(priors.items()):
-            t = biject_to(prior.support)
-            key = jax.random.fold_in(jax.random.fold_in(rng_key, r), i)
-            draws = np.asarray(prior.sample(key, (101,) if r == 0 else ()))
-            value = np.median(draws, axis=0) if r == 0 else draws
-            u[name] = jnp.clip(t.inv(jnp.asarray(value)), -8.0, 8.0)
-        starts.append(u)
-    return starts
+    drawn = _draw_starts(priors, rng_key, restarts)
+    return [{name: drawn[name][r] for name in priors} for r in range(restarts)]
+
+
+_condition_jit = jax.jit(condition_traced)
+
+
+def _condition(kernel, noise, X, y, jitter):
+    """Jitted conditioning; the eager path with jitter escalation only if the factor fails."""
+    post = _condition_jit(kernel, noise, X, y, jitter=jitter)
+    if bool(jnp.all(jnp.isfinite(post.chol))):
+        return post
+    return condition(kernel, noise + jitter, X, y, check=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -303,7 +320,7 @@ def fit_gp_policy(
         params = {k: np.asarray(v) for k, v in params.items()}
         noise = params.get("noise_variance", noise_prior)
         kernel = fill_kernel(kernel_prior, params)
-        posts.append(condition(kernel, float(noise) + jitter, X, Y[:, j], check=False))
+        posts.append(_condition(kernel, float(noise), jnp.asarray(X), jnp.asarray(Y[:, j]), jitter))
         hypers.append(params)
         reports.append(report)
     return GPPolicyFit(
@@ -379,6 +396,58 @@ def fit_sparse_gp_policy(
     return GPPolicyFit(
         s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports)
     )
+
+
+# --------------------------------------------------------------------------- linear baseline
+@dataclasses.dataclass(frozen=True)
+class LinearPolicy:
+    """Closed-form posterior of the Bayesian linear policy (conjugate in ``W`` given sigma^2).
+
+    Attributes:
+        weights: posterior mean of ``W``, ``(d_s + 1, d_a)``.
+        covariance: posterior covariance of each column of ``W`` divided by its noise,
+            ``(d_s + 1, d_s + 1)`` (shared by all action dimensions).
+        noise_variance: per-dimension noise variance ``(d_a,)``.
+    """
+
+    weights: np.ndarray
+    covariance: np.ndarray
+    noise_variance: np.ndarray
+
+    def predict(self, states, *, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Predictive mean and variance at ``states: (m, d_s)``, each ``(m, d_a)``."""
+        Phi = design_matrix(states)
+        if Phi.shape[1] != self.weights.shape[0]:
+            raise ValueError(
+                f"states must have shape (m, {self.weights.shape[0] - 1}); got {np.shape(states)}"
+            )
+        mean = Phi @ self.weights
+        lev = np.einsum("ij,jk,ik->i", Phi, self.covariance, Phi)
+        var = lev[:, None] * self.noise_variance[None, :]
+        return mean, var + self.noise_variance if include_noise else var
+
+
+def fit_linear_policy(states, actions, *, weight_scale: float = 10.0) -> LinearPolicy:
+    """The paper's linear least-squares baseline: posterior of ``linear_policy``.
+
+    The noise variance sigma^2 is set to the residual variance (empirical Bayes).
+
+    ``states: (n, d_s)``, ``actions: (n, d_a)``; the prior precision on ``W`` is
+    ``sigma^2 / weight_scale^2`` relative to the data term (ridge regression).
+    """
+    S, A = check_policy_data(states, actions)
+    Phi = design_matrix(S)
+    n, p = Phi.shape
+    W_ls, *_ = np.linalg.lstsq(Phi, A, rcond=None)
+    resid = A - Phi @ W_ls
+    noise = np.maximum(np.sum(resid**2, axis=0) / max(n - p, 1), 1e-12)
+    # One shared ridge strength from the mean noise keeps a single (p, p) covariance.
+    ridge = float(np.mean(noise)) / weight_scale**2
+    G = Phi.T @ Phi + ridge * np.eye(p)
+    L = np.linalg.cholesky(G)
+    W = np.linalg.solve(L.T, np.linalg.solve(L, Phi.T @ A))
+    L_inv = np.linalg.solve(L, np.eye(p))
+    return LinearPolicy(W, L_inv.T @ L_inv, noise)
 
 
 # --------------------------------------------------------------------------- NUTS

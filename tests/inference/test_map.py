@@ -8,6 +8,7 @@ import numpy as np
 import numpyro
 import numpyro.distributions as dist
 import pytest
+
 from npimitate.inference import map as map_module
 from npimitate.inference.map import MapEstimateError, map_estimate
 

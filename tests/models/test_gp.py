@@ -7,11 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro.distributions as dist
 import pytest
-from npimitate.models import gp
-from npimitate.models.kernels import SquaredExponential
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+from npimitate.models import gp
+from npimitate.models.kernels import SquaredExponential
 
 VARIANCE, LENGTHSCALE, NOISE = 1.7, np.array([0.6, 1.4, 2.2]), 0.04
 

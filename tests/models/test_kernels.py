@@ -6,8 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from npimitate.models import kernels as K
 from sklearn.gaussian_process.kernels import RBF, Matern, RationalQuadratic, WhiteKernel
+
+from npimitate.models import kernels as K
 
 LS = np.array([0.7, 1.3, 2.0])
 

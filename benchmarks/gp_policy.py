@@ -1,0 +1,183 @@
+"""GP policy vs scikit-learn's GaussianProcessRegressor on histories of the paper's shape.
+
+    python benchmarks/gp_policy.py --out FILE.json [--restarts 4] [--skip-sparse]
+
+Until the planner's histories exist, two synthetic histories (masses 0 and 1 kg, T = 219 steps,
+state (z1, z2, cop) -> action = next latent posture, n = 438) stand in. Every 5th step is held out.
+Both libraries fit one GP per action dimension (ARD squared exponential + white noise) with the
+same number of optimiser starts. Writes the keys of issue 5 plus extras (batch throughput, the
+JAX single-state path, sklearn with one start, the sparse hold-out curve).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+import jax
+import numpy as np
+
+import npimitate  # noqa: F401  (float64)
+from npimitate.inference.policy_fit import (
+    fit_gp_policy,
+    fit_linear_policy,
+    fit_sparse_gp_policy,
+    holdout_mse,
+    holdout_split,
+)
+from npimitate.inference.runtime_policy import RuntimePolicy
+
+T = 219
+
+
+def synthetic_histories(
+    rng: np.random.Generator, masses=(0.0, 1.0), steps: int = T
+) -> tuple[np.ndarray, np.ndarray]:
+    """Histories of a planner-like lift: ``states (M*T, 3)``, ``actions (M*T, 2)``.
+
+    The nominal latent path is a smooth arc; a heavier object pushes the COP forward, and the
+    plan leans back against it (a nonlinear feedback the policy must learn). The state's posture
+    is the previous action plus tracking noise.
+    """
+    states, actions = [], []
+    t = np.arange(steps) / steps
+    for m in masses:
+        phase = np.pi * t
+        nominal = np.stack([1.5 * np.cos(phase), 0.8 * np.sin(phase)], axis=1)
+        cop = 0.35 * m * np.sin(phase) ** 2 + 0.08 * np.sin(6 * phase)
+        cop = cop + 0.01 * rng.normal(size=steps)
+        # The plan leans back against a forward COP, more strongly mid-lift: nonlinear feedback.
+        lean = np.stack([-0.5 * np.tanh(5 * cop), 0.9 * np.sin(4 * phase) * cop], axis=1)
+        act = np.roll(nominal, -1, axis=0) + lean
+        act[-1] = act[-2]
+        z = np.vstack([nominal[:1], act[:-1]]) + 0.005 * rng.normal(size=(steps, 2))
+        states.append(np.column_stack([z, cop]))
+        actions.append(act + 0.01 * rng.normal(size=(steps, 2)))
+    return np.vstack(states), np.vstack(actions)
+
+
+def _sklearn_fit(S, A, restarts, seed=0):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    models = []
+    for j in range(A.shape[1]):
+        kernel = C(1.0) * RBF(np.ones(S.shape[1])) + WhiteKernel(0.01)
+        gp = GaussianProcessRegressor(
+            kernel, normalize_y=True, n_restarts_optimizer=restarts - 1, random_state=seed
+        )
+        models.append(gp.fit(S, A[:, j]))
+    return models
+
+
+def _sklearn_predict(models, S):
+    out = [m.predict(S, return_std=True) for m in models]
+    return np.stack([o[0] for o in out], 1), np.stack([o[1] ** 2 for o in out], 1)
+
+
+def _per_call_us(fn, arg, repeats: int) -> float:
+    fn(arg)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(arg)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e6)
+
+
+@click.command()
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True)
+@click.option("--restarts", default=4, show_default=True)
+@click.option("--skip-sparse", is_flag=True, help="skip the 100k-point sparse fit")
+@click.option("--seed", default=0, show_default=True)
+def main(out: Path, restarts: int, skip_sparse: bool, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    S, A = synthetic_histories(rng)
+    train, test = holdout_split(len(S))
+    S_tr, A_tr, S_te, A_te = S[train], A[train], S[test], A[test]
+    result: dict = {"n_train": int(len(train)), "n_holdout": int(len(test)), "restarts": restarts}
+
+    t0 = time.perf_counter()
+    fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), restarts=restarts)
+    cold = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed + 1), restarts=restarts)
+    warm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sk = _sklearn_fit(S_tr, A_tr, restarts, seed)
+    sk_time = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _sklearn_fit(S_tr, A_tr, 1, seed)
+    sk1_time = time.perf_counter() - t0
+    result["fit_s"] = {
+        "npimitate": warm,
+        "npimitate_cold": cold,
+        "sklearn": sk_time,
+        "sklearn_one_start": sk1_time,
+    }
+    result["restarts_agree"] = bool(fit.restarts_agree)
+
+    policy = RuntimePolicy(fit)
+    state = S_te[0]
+    m_np, v_np = policy(state)
+    m_jx, v_jx = policy.jax_call(state)
+    m_ref, v_ref = fit.predict(state[None])
+    result["query_paths_max_abs_diff"] = float(
+        max(
+            np.abs(m_np - m_ref[0]).max(),
+            np.abs(v_np - v_ref[0]).max(),
+            np.abs(m_jx - m_ref[0]).max(),
+            np.abs(v_jx - v_ref[0]).max(),
+        )
+    )
+    q_np = _per_call_us(policy, state, 5000)
+    q_jax = _per_call_us(policy.jax_call, state, 2000)
+    q_sk = _per_call_us(lambda s: _sklearn_predict(sk, s[None]), state, 300)
+    result["query_us"] = {
+        "npimitate": min(q_np, q_jax),
+        "npimitate_numpy": q_np,
+        "npimitate_jax": q_jax,
+        "sklearn": q_sk,
+    }
+
+    big = np.repeat(S_te, 10_000 // len(S_te) + 1, axis=0)[:10_000]
+    policy.batch(big)
+    t0 = time.perf_counter()
+    policy.batch(big)
+    b_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _sklearn_predict(sk, big)
+    b_sk = time.perf_counter() - t0
+    result["batch_states_per_s"] = {"npimitate": len(big) / b_ours, "sklearn": len(big) / b_sk}
+
+    lin = fit_linear_policy(S_tr, A_tr)
+    result["holdout_mse"] = {
+        "npimitate": holdout_mse(fit.predict, S_te, A_te),
+        "sklearn": holdout_mse(lambda s: _sklearn_predict(sk, s), S_te, A_te),
+        "linear": holdout_mse(lin.predict, S_te, A_te),
+    }
+
+    curve = {}
+    for m in (8, 16, 32, 64, 128, len(train)):
+        sp = fit_sparse_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), num_inducing=m)
+        curve[str(m)] = holdout_mse(sp.predict, S_te, A_te)
+    result["sparse_holdout_mse_by_inducing"] = curve
+
+    if not skip_sparse:
+        masses = np.random.default_rng(seed + 7).uniform(0.0, 1.2, size=100_000 // T + 1)
+        S_big, A_big = synthetic_histories(np.random.default_rng(seed + 8), masses=masses)
+        S_big, A_big = S_big[:100_000], A_big[:100_000]
+        t0 = time.perf_counter()
+        sp = fit_sparse_gp_policy(S_big, A_big, rng_key=jax.random.PRNGKey(seed), num_inducing=64)
+        result["sparse_fit_s_100k"] = time.perf_counter() - t0
+        result["sparse_100k_holdout_mse"] = holdout_mse(sp.predict, S_te, A_te)
+
+    out.write_text(json.dumps(result, indent=2))
+    click.echo(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
