@@ -1,0 +1,78 @@
+"""InferenceData from SVI guides and MCMC, convergence summary, hold-out predictive check."""
+
+from __future__ import annotations
+
+import arviz as az
+import jax
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+import optax
+import pytest
+from numpyro.infer import SVI, Trace_ELBO
+from numpyro.infer.autoguide import AutoNormal
+
+from npimitate.inference.diagnostics import (
+    convergence_summary,
+    holdout_predictive_check,
+    idata_from_guide,
+    idata_from_mcmc,
+)
+from npimitate.inference.mcmc import run_nuts
+
+
+def model(y):
+    mu = numpyro.sample("mu", dist.Normal(0.0, 10.0))
+    with numpyro.plate("n", y.shape[0]):
+        numpyro.sample("y", dist.Normal(mu, 1.0), obs=y)
+
+
+@pytest.fixture
+def y(rng):
+    return rng.normal(2.0, 1.0, size=50)
+
+
+def test_idata_from_guide_has_groups_elbo_and_round_trips(y, tmp_path):
+    guide = AutoNormal(model)
+    svi = SVI(model, guide, optax.adam(0.05), Trace_ELBO())
+    res = svi.run(jax.random.PRNGKey(0), 800, y, progress_bar=False)
+    idata = idata_from_guide(
+        model,
+        guide,
+        res.params,
+        y,
+        rng_key=jax.random.PRNGKey(1),
+        num_samples=400,
+        losses=res.losses,
+    )
+    assert {"posterior", "log_likelihood", "observed_data", "sample_stats"} <= set(idata.groups())
+    post_mu = idata.posterior["mu"].values
+    assert post_mu.shape == (1, 400)
+    # Conjugate posterior: mean ~ ybar, sd ~ 1/sqrt(n).
+    assert post_mu.mean() == pytest.approx(y.mean(), abs=0.05)
+    assert post_mu.std() == pytest.approx(1 / np.sqrt(len(y)), rel=0.2)
+    np.testing.assert_allclose(idata.sample_stats["elbo"].values, -np.asarray(res.losses))
+    assert idata.log_likelihood["y"].shape == (1, 400, 50)
+    path = tmp_path / "guide.nc"
+    idata.to_netcdf(path, engine="h5netcdf")
+    back = az.from_netcdf(path, engine="h5netcdf")
+    np.testing.assert_allclose(back.posterior["mu"].values, post_mu)
+
+
+def test_idata_from_mcmc_and_summary(y):
+    mcmc = run_nuts(model, jax.random.PRNGKey(0), y, num_chains=2, num_warmup=200, num_samples=300)
+    idata = idata_from_mcmc(mcmc)
+    assert {"posterior", "sample_stats", "observed_data", "log_likelihood"} <= set(idata.groups())
+    s = convergence_summary(idata)
+    assert s["r_hat_max"] < 1.05 and s["divergences"] == 0 and s["draws"] == 600
+    assert s["ess_bulk_min"] > 100 and s["ess_tail_min"] > 100
+
+
+def test_holdout_check_is_calibrated_for_the_true_predictive(rng):
+    S = rng.normal(size=(4000, 1))
+    A = 2.0 * S + 0.5 * rng.normal(size=(4000, 1))
+    ok = holdout_predictive_check(lambda s: (2.0 * s, np.full_like(s, 0.25)), S, A)
+    assert ok["coverage"] == pytest.approx(0.9, abs=0.02)
+    assert ok["standardised_rmse"] == pytest.approx(1.0, abs=0.05)
+    over = holdout_predictive_check(lambda s: (2.0 * s, np.full_like(s, 0.01)), S, A)
+    assert over["coverage"] < 0.5  # over-confident predictive is caught

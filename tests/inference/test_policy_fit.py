@@ -1,0 +1,110 @@
+"""Policy fitting: MAP recovers a known GP, NUTS converges and covers it, runtime path, gate."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from npimitate.inference.diagnostics import convergence_summary, holdout_predictive_check, loo
+from npimitate.inference.policy_fit import (
+    fit_gp_policy,
+    holdout_split,
+    sample_gp_policy,
+)
+from npimitate.inference.runtime_policy import EntropyGate, RuntimePolicy, gaussian_entropy
+from npimitate.models.kernels import SquaredExponential
+
+TRUE_LS = np.array([0.6, 1.5])
+TRUE_NOISE = 0.01
+
+
+def draw_gp(rng, n, outputs=2):
+    """Data drawn from a known GP: unit variance, length scales TRUE_LS, noise TRUE_NOISE."""
+    X = rng.uniform(-2.0, 2.0, size=(n, 2))
+    K = np.asarray(SquaredExponential(1.0, TRUE_LS)(X, X)) + 1e-9 * np.eye(n)
+    F = np.linalg.cholesky(K) @ rng.normal(size=(n, outputs))
+    return X, F + np.sqrt(TRUE_NOISE) * rng.normal(size=(n, outputs))
+
+
+def original_units(fit, j):
+    h = fit.hyperparameters[j]
+    sy2 = fit.action_scaler.scale[j] ** 2
+    return h["lengthscale"] * fit.state_scaler.scale, h["noise_variance"] * sy2
+
+
+def test_map_recovers_lengthscales_and_noise_and_restarts_agree(rng):
+    X, Y = draw_gp(rng, 300)
+    fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=3)
+    for j in range(2):
+        ls, noise = original_units(fit, j)
+        # Stated tolerance: 35 % on each length scale and on the noise variance (n = 300).
+        np.testing.assert_allclose(ls, TRUE_LS, rtol=0.35)
+        assert noise == pytest.approx(TRUE_NOISE, rel=0.35)
+    assert fit.restarts_agree
+    assert all(len(r.losses) == 3 for r in fit.restarts)
+
+
+def test_runtime_paths_equal_fit_predict_and_gate_falls_back(rng):
+    X, Y = draw_gp(rng, 80)
+    fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=1)
+    policy = RuntimePolicy(fit)
+    states = np.array([[0.1, -0.3], [5.0, 5.0]])  # inside and far outside the data
+    ref_mean, ref_var = fit.predict(states)
+    for i, s in enumerate(states):
+        for mean, var in (policy(s), policy.jax_call(s)):
+            np.testing.assert_allclose(mean, ref_mean[i], atol=1e-10)
+            np.testing.assert_allclose(var, ref_var[i], atol=1e-10)
+    bm, bv = policy.batch(states)
+    np.testing.assert_allclose(bm, ref_mean, atol=1e-10)
+    threshold = float(np.sum(gaussian_entropy(ref_var[0]))) + 1.0
+    gate = EntropyGate(policy, threshold)
+    nominal = np.array([9.0, 9.0])
+    near, far = gate(states[0], nominal), gate(states[1], nominal)
+    assert near.confident and np.allclose(near.action, ref_mean[0])
+    assert not far.confident and np.array_equal(far.action, nominal)
+    assert not gate(states[1]).confident  # no nominal: mean, flagged unsure
+    with pytest.raises(ValueError, match=r"state must have shape \(2,\)"):
+        policy(np.zeros(3))
+
+
+def test_bad_policy_data_is_named(rng):
+    X, Y = draw_gp(rng, 20)
+    X[7, 0] = np.inf
+    with pytest.raises(ValueError, match=r"states has non-finite .* 7"):
+        fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0))
+    with pytest.raises(
+        ValueError, match=r"states has shape \(20, 2\), actions has shape \(19, 2\)"
+    ):
+        fit_gp_policy(np.zeros((20, 2)), Y[:-1], rng_key=jax.random.PRNGKey(0))
+
+
+@pytest.mark.slow
+def test_nuts_converges_and_covers_the_truth(rng):
+    X, Y = draw_gp(rng, 60, outputs=1)
+    train, test = holdout_split(len(X))
+    post = sample_gp_policy(
+        X[train],
+        Y[train],
+        rng_key=jax.random.PRNGKey(1),
+        num_chains=4,
+        num_warmup=300,
+        num_samples=400,
+    )
+    summary = convergence_summary(post.idata)
+    assert summary["r_hat_max"] < 1.01, summary
+    assert summary["divergences"] == 0
+    assert summary["ess_bulk_min"] > 400
+    for g in ("posterior", "sample_stats", "observed_data", "log_likelihood"):
+        assert g in post.idata.groups()
+    # Coverage of the truth: 95 % central intervals, in original units.
+    ls = post.samples["a0.lengthscale"] * post.state_scaler.scale
+    noise = post.samples["a0.noise_variance"] * post.action_scaler.scale[0] ** 2
+    lo, hi = np.percentile(ls, [2.5, 97.5], axis=0)
+    assert np.all((lo < TRUE_LS) & (TRUE_LS < hi)), (lo, hi)
+    nlo, nhi = np.percentile(noise, [2.5, 97.5])
+    assert nlo < TRUE_NOISE < nhi
+    elpd = loo(post.idata, "a0.y")
+    assert np.all(elpd.pareto_k.values < 0.7)
+    ppc = holdout_predictive_check(lambda s: post.predict(s, include_noise=True), X[test], Y[test])
+    assert 0.6 <= ppc["coverage"] <= 1.0 and ppc["mse"] < 0.1
