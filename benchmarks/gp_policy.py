@@ -162,7 +162,9 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int) -> None:
 
     curve = {}
     for m in (8, 16, 32, 64, 128, len(train)):
-        sp = fit_sparse_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), num_inducing=m)
+        sp = fit_sparse_gp_policy(
+            S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), num_inducing=m, max_iter=300
+        )
         curve[str(m)] = holdout_mse(sp.predict, S_te, A_te)
     result["sparse_holdout_mse_by_inducing"] = curve
 

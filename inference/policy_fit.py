@@ -114,23 +114,49 @@ def _neg_log_posterior(u, X, y, kernel_prior, noise_prior, jitter, Z=None, metho
 _value_and_grad = jax.jit(jax.value_and_grad(_neg_log_posterior), static_argnames=("method",))
 
 
+def _unconstrained_normal(prior: dist.Distribution) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(loc, scale)`` if the prior is Gaussian in its unconstrained space, else None.
+
+    True for ``Normal`` and ``LogNormal`` (and their ``.to_event``), the usual hyperparameter
+    priors; their starts are then drawn with NumPy, sparing a compilation on every cold fit.
+    """
+    base = prior.base_dist if isinstance(prior, dist.Independent) else prior
+    if type(base) is dist.Normal:
+        normal = base
+    elif type(base) is dist.LogNormal:
+        normal = base.base_dist
+    else:
+        return None
+    shape = tuple(base.batch_shape)
+    return (
+        np.broadcast_to(np.asarray(normal.loc, dtype=float), shape),
+        np.broadcast_to(np.asarray(normal.scale, dtype=float), shape),
+    )
+
+
 @functools.partial(jax.jit, static_argnames=("restarts",))
-def _draw_starts(priors: dict, rng_key, restarts: int) -> dict:
-    out = {}
-    for i, name in enumerate(sorted(priors)):
-        prior = priors[name]
-        key = jax.random.fold_in(rng_key, i)
-        median = jnp.median(prior.sample(key, (101,)), axis=0)
-        draws = prior.sample(jax.random.fold_in(key, 1), (restarts - 1,))
-        values = jnp.concatenate([median[None], draws], axis=0)
-        out[name] = jnp.clip(biject_to(prior.support).inv(values), -8.0, 8.0)
-    return out
+def _draw_starts(prior: dist.Distribution, rng_key, restarts: int) -> jax.Array:
+    median = jnp.median(prior.sample(rng_key, (101,)), axis=0)
+    draws = prior.sample(jax.random.fold_in(rng_key, 1), (restarts - 1,))
+    values = jnp.concatenate([median[None], draws], axis=0)
+    return jnp.clip(biject_to(prior.support).inv(values), -8.0, 8.0)
 
 
 def _starts(priors, rng_key, restarts) -> list[dict]:
     """Restart 0 at the prior medians, the others at prior draws, in unconstrained space."""
-    drawn = _draw_starts(priors, rng_key, restarts)
-    return [{name: drawn[name][r] for name in priors} for r in range(restarts)]
+    rng = np.random.default_rng(np.asarray(jax.random.key_data(rng_key)))
+    columns = {}
+    for i, name in enumerate(sorted(priors)):
+        gaussian = _unconstrained_normal(priors[name])
+        if gaussian is None:
+            columns[name] = np.asarray(
+                _draw_starts(priors[name], jax.random.fold_in(rng_key, i), restarts)
+            )
+            continue
+        loc, scale = gaussian
+        draws = loc + scale * rng.standard_normal((restarts - 1, *loc.shape))
+        columns[name] = np.clip(np.concatenate([loc[None], draws]), -8.0, 8.0)
+    return [{name: columns[name][r] for name in priors} for r in range(restarts)]
 
 
 _condition_jit = jax.jit(condition_traced)
