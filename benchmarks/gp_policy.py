@@ -12,6 +12,7 @@ JAX single-state path, sklearn with one start, the sparse hold-out curve).
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -93,7 +94,8 @@ def _per_call_us(fn, arg, repeats: int) -> float:
 @click.option("--restarts", default=4, show_default=True)
 @click.option("--skip-sparse", is_flag=True, help="skip the 100k-point sparse fit")
 @click.option("--seed", default=0, show_default=True)
-def main(out: Path, restarts: int, skip_sparse: bool, seed: int) -> None:
+@click.option("--repeats", default=3, show_default=True, help="timed repeats of the warm fits")
+def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int) -> None:
     rng = np.random.default_rng(seed)
     S, A = synthetic_histories(rng)
     train, test = holdout_split(len(S))
@@ -103,15 +105,19 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int) -> None:
     t0 = time.perf_counter()
     fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), restarts=restarts)
     cold = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed + 1), restarts=restarts)
-    warm = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sk = _sklearn_fit(S_tr, A_tr, restarts, seed)
-    sk_time = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    _sklearn_fit(S_tr, A_tr, 1, seed)
-    sk1_time = time.perf_counter() - t0
+    # Warm fits and sklearn fits: median of `repeats` runs (the machine may be shared).
+    warm_times, sk_times, sk1_times = [], [], []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed + 1 + r), restarts=restarts)
+        warm_times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        sk = _sklearn_fit(S_tr, A_tr, restarts, seed + r)
+        sk_times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        _sklearn_fit(S_tr, A_tr, 1, seed + r)
+        sk1_times.append(time.perf_counter() - t0)
+    warm, sk_time, sk1_time = (float(np.median(x)) for x in (warm_times, sk_times, sk1_times))
     result["fit_s"] = {
         "npimitate": warm,
         "npimitate_cold": cold,
@@ -177,6 +183,7 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int) -> None:
         result["sparse_fit_s_100k"] = time.perf_counter() - t0
         result["sparse_100k_holdout_mse"] = holdout_mse(sp.predict, S_te, A_te)
 
+    result["load_average_1min"] = os.getloadavg()[0]
     out.write_text(json.dumps(result, indent=2))
     click.echo(json.dumps(result, indent=2))
 
