@@ -159,7 +159,7 @@ def gp_loo_log_likelihood(
     prefix: str = "",
     jitter: float = 1e-10,
 ) -> np.ndarray:
-    """Exact leave-one-out log densities ``log p(y_i | y_-i, theta)`` per draw, ``(chain, draw, n)``.
+    """Exact leave-one-out log densities ``log p(y_i | y_-i, theta)``, ``(chain, draw, n)``.
 
     A GP's likelihood does not factorise over observations, so the pointwise terms PSIS-LOO needs
     are these conditionals (R&W eq. 5.12), computed from one Cholesky factor per draw.
