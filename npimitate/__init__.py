@@ -11,7 +11,18 @@ Subpackages: ``npimitate.sim`` (MuJoCo robot and task), ``npimitate.models`` (Nu
 
 from __future__ import annotations
 
-import jax
+import os
+
+# XLA:CPU in jaxlib 0.10.2 intermittently deadlocks (every thread idle, the caller blocked forever)
+# in jitted scans over Cholesky factorisations and triangular solves -- the GP models' inner loop --
+# when its concurrency-optimised scheduler is on. Turning that scheduler off costs nothing
+# measurable here and removes the hang. Set before JAX starts its CPU backend; a user's own
+# XLA_FLAGS are kept.
+_XLA_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+if "xla_cpu_enable_concurrency_optimized_scheduler" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_XLA_FIX}".strip()
+
+import jax  # noqa: E402
 
 # Gaussian-process algebra (Cholesky factors of kernel matrices) needs float64; all models and
 # tests are written for it.
