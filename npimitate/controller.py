@@ -17,16 +17,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from npimitate.inference.runtime_policy import EntropyGate
 from npimitate.sim.lift_task import Observation
 
 PolicyFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 """state ``(d_s,)`` -> (action mean ``(d_a,)``, action variance ``(d_a,)``)."""
-
-
-def gaussian_entropy(variance: np.ndarray) -> float:
-    """Differential entropy (nats) of independent Gaussians with ``variance: (d,)``."""
-    variance = np.asarray(variance, dtype=float)
-    return float(0.5 * np.sum(np.log(2.0 * np.pi * np.e * variance)))
 
 
 class PolicyController:
@@ -59,6 +54,7 @@ class PolicyController:
         self.policy = policy
         self.nominal_actions = nominal_actions
         self.entropy_threshold = entropy_threshold
+        self.gate = None if entropy_threshold is None else EntropyGate(policy, entropy_threshold)
         self.reset()
 
     def reset(self) -> None:
@@ -74,13 +70,13 @@ class PolicyController:
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)
         state = self.state_of(obs)
-        mean, variance = self.policy(state)
-        mean = np.asarray(mean, dtype=float)
-        unsure = (
-            self.entropy_threshold is not None
-            and gaussian_entropy(variance) > self.entropy_threshold
-        )
-        action = self.nominal_actions[t] if unsure or not np.all(np.isfinite(mean)) else mean
+        if self.gate is None:
+            action, unsure = np.asarray(self.policy(state)[0], dtype=float), False
+        else:
+            decision = self.gate(state, self.nominal_actions[t])
+            action, unsure = np.asarray(decision.action, dtype=float), not decision.confident
+        if not np.all(np.isfinite(action)):
+            action, unsure = self.nominal_actions[t], True
         self._states.append(state)
         self._actions.append(action)
         self._gated.append(bool(unsure))

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.controller import PolicyController, gaussian_entropy
+from npimitate.controller import PolicyController
 from npimitate.inference.posture_fit import pca_latent_space
 from npimitate.sim.lift_task import STAND_POSE, Observation
 
@@ -21,13 +21,6 @@ def latent():
 def observation(q, cop=0.1):
     return Observation(
         joint_angles=np.asarray(q), gyro=np.zeros(3), pressures=np.ones(8), cop=cop, pitch_rate=0.0
-    )
-
-
-def test_gaussian_entropy_matches_the_closed_form():
-    assert gaussian_entropy(np.array([1.0])) == pytest.approx(0.5 * np.log(2 * np.pi * np.e))
-    assert gaussian_entropy(np.array([1.0, 4.0])) == pytest.approx(
-        np.log(2 * np.pi * np.e) + 0.5 * np.log(4.0)
     )
 
 
