@@ -77,8 +77,12 @@ def explore_around(
     )
 
 
-def rollout_latent_actions(latent_space, actions: np.ndarray, mass: float, *, nthread=None):
+def rollout_latent_actions(
+    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None
+):
     """Decode latent actions ``(B, T, d_a)`` to joint targets and roll them out at one mass.
+
+    ``pose``: start pose ``(25,)`` (default the simulator's standing pose).
 
     Returns the simulator's ``RolloutResult`` (arrays with leading batch ``B``).
     """
@@ -89,4 +93,4 @@ def rollout_latent_actions(latent_space, actions: np.ndarray, mass: float, *, nt
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")
     targets = np.asarray(latent_space.decode(actions), dtype=float)
     masses = np.full(actions.shape[0], float(mass))
-    return rollout(targets, masses, nthread=nthread)
+    return rollout(targets, masses, nthread=nthread, pose=pose)

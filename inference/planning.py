@@ -1,0 +1,532 @@
+"""The planning loop of section II-C: explore, learn the sensor dynamics, infer a plan, execute.
+
+For one object mass:
+
+1. constrained exploration: smooth bounded perturbations of the current plan (at first the teacher
+   path) rolled out in the simulator;
+2. fit the sparse-GP sensor-dynamics model (``npimitate.models.dynamics``) to all transitions
+   seen so far (a fixed-size subsample, so jitted functions keep one shape), hyperparameters by MAP;
+3. infer the MAP plan ``a*_{1:T}`` in the planning DBN (eq. 3, ``npimitate.models.dbn``);
+4. execute ``a*`` open loop. Stable: stop. Otherwise add what was observed and repeat.
+
+Every rollout is recorded as a ``TrialRecord``; executed plans also carry what the model predicted
+for them. After the trial budget (or time limit) without a stable execution the result says
+``stable=False`` ("no stable plan") instead of raising. A rollout that diverges counts as a failed
+trial. After a stable plan, a low-rank SVI posterior over plans gives the InferenceData and the
+posterior-predictive band of the dynamics sensors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from npimitate.inference.exploration import explore_around, rollout_latent_actions
+from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
+from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths
+from npimitate.models.dynamics import (
+    STATE_NAMES,
+    SensorDynamics,
+    condition_sensor_dynamics,
+    sensor_dynamics_model,
+)
+
+# z (2) + cop + pitch rate; the constrained entries of the state.
+COP, PITCH_RATE = STATE_NAMES.index("cop"), STATE_NAMES.index("pitch_rate")
+# two-sided 90 % interval of a Gaussian
+_Z90 = 1.6448536269514722
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of ``plan_for_mass``; latent scales are fractions of the teacher path's std.
+
+    Attributes:
+        max_trials: budget of executed plans.
+        explore_rollouts: exploration rollouts around the current plan before each plan.
+        explore_scale: perturbation std per latent dim, as a fraction of the teacher path's std.
+        explore_correlation_steps: time correlation of perturbations (control steps).
+        train_size: fixed number of transitions the GP is conditioned on (subsampled / repeated).
+        inducing_size: fixed number of inducing inputs of the sparse GP.
+        hyper_size: the first ``hyper_size`` of the training set fit the hyperparameters (MAP
+            cost grows as ``hyper_size * inducing_size^2`` per step).
+        sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
+        sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
+        sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
+        dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP.
+        map_restarts, map_steps, map_learning_rate: plan MAP (AutoDelta).
+        posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
+        predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
+        time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
+    """
+
+    max_trials: int = 10
+    explore_rollouts: int = 8
+    explore_scale: float = 0.15
+    explore_correlation_steps: float = 12.0
+    train_size: int = 800
+    inducing_size: int = 64
+    hyper_size: int = 300
+    sigma_e: float = 0.1
+    sigma_cop: float = 0.02
+    sigma_gyro: float = 0.05
+    sigma_final: float | None = 0.05
+    dynamics_restarts: int = 2
+    dynamics_steps: int = 300
+    dynamics_learning_rate: float = 0.05
+    map_restarts: int = 2
+    map_steps: int = 400
+    map_learning_rate: float = 0.01
+    posterior_rank: int = 4
+    posterior_steps: int = 300
+    posterior_draws: int = 100
+    predictive_paths: int = 64
+    time_limit_s: float | None = 110.0
+
+    def __post_init__(self) -> None:
+        positive_ints = (
+            "max_trials", "explore_rollouts", "train_size", "inducing_size", "hyper_size",
+            "dynamics_restarts",
+            "dynamics_steps", "map_restarts", "map_steps", "posterior_rank", "posterior_steps",
+            "posterior_draws", "predictive_paths",
+        )  # fmt: skip
+        for name in positive_ints:
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"PlannerConfig.{name} must be an integer >= 1, got {value!r}")
+        positive = ("explore_scale", "explore_correlation_steps", "sigma_e", "sigma_cop",
+                    "sigma_gyro", "dynamics_learning_rate", "map_learning_rate")  # fmt: skip
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not self.inducing_size <= self.hyper_size <= self.train_size:
+            raise ValueError(
+                "PlannerConfig needs inducing_size <= hyper_size <= train_size, got "
+                f"{self.inducing_size}, {self.hyper_size}, {self.train_size}"
+            )
+
+    @classmethod
+    def quick(cls) -> PlannerConfig:
+        """A small configuration for smoke runs, CI notebooks and ``--quick``."""
+        return cls(
+            max_trials=4, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=200,
+            dynamics_restarts=1, dynamics_steps=150, map_restarts=1, map_steps=200,
+            posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=60.0,
+        )  # fmt: skip
+
+
+STAGES = ("explore", "fit", "plan", "execute")
+"""The stages of one trial, reported as progress ``done`` counts (four per trial)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialRecord:
+    """One rollout. ``kind`` is "explore" or "plan"; arrays over the T control steps.
+
+    Attributes:
+        actions: ``(T, d_a)`` latent actions; states: ``(T, d_s)`` observed (z1, z2, cop, pitch);
+        joint_angles: ``(T, 25)``; failed, fail_step (-1 if none);
+        predicted_mean, predicted_var: ``(T, d_s)`` the model's prediction for this action
+            sequence (NaN for exploration rollouts).
+    """
+
+    index: int
+    kind: str
+    actions: np.ndarray
+    states: np.ndarray
+    joint_angles: np.ndarray
+    failed: bool
+    fail_step: int
+    predicted_mean: np.ndarray
+    predicted_var: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanningResult:
+    """Outcome of ``plan_for_mass``.
+
+    Attributes:
+        mass_kg, stable, reason ("stable", "trial budget spent", "time limit").
+        plan: ``(T, d_a)`` the last executed plan (the stable one when ``stable``).
+        history_states: ``(T, d_s)`` observed states of that execution; H = (plan, history_states).
+        teacher: ``(T, d_a)``; initial_state: ``(d_s,)``.
+        trials: every rollout in order; ``plan_trials`` counts executed plans.
+        dynamics: the last fitted ``SensorDynamics``; posterior: ``PlanPosterior`` or None.
+        seconds: wall time.
+    """
+
+    mass_kg: float
+    stable: bool
+    reason: str
+    plan: np.ndarray
+    history_states: np.ndarray
+    teacher: np.ndarray
+    initial_state: np.ndarray
+    trials: tuple[TrialRecord, ...]
+    dynamics: SensorDynamics | None
+    posterior: PlanPosterior | None
+    seconds: float
+    config: PlannerConfig
+
+    @property
+    def plan_trials(self) -> int:
+        return sum(t.kind == "plan" for t in self.trials)
+
+    @property
+    def final_trial(self) -> TrialRecord:
+        return [t for t in self.trials if t.kind == "plan"][-1]
+
+    def metrics(self) -> dict:
+        """The summary written to ``plan.json`` (see ``npimitate plan``)."""
+        final = self.final_trial
+        steps = final.fail_step if final.failed and final.fail_step >= 0 else len(final.states)
+        observed = final.states[:steps]
+        d_a = self.teacher.shape[1]
+        rmse = float(np.sqrt(np.mean((observed[:, :d_a] - self.teacher[:steps]) ** 2)))
+        return {
+            "mass_kg": float(self.mass_kg),
+            "stable": bool(self.stable),
+            "trials": int(self.plan_trials),
+            "exploration_rollouts": int(sum(t.kind == "explore" for t in self.trials)),
+            "seconds": float(self.seconds),
+            "latent_rmse_to_teacher": rmse,
+            "mean_abs_cop": float(np.mean(np.abs(observed[:, COP]))),
+            "mean_abs_gyro": float(np.mean(np.abs(observed[:, PITCH_RATE]))),
+            "ppc_coverage_90": predictive_coverage(final, COP),
+        }
+
+
+def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:
+    """Share of (valid) time steps whose observed value lies in the model's 90 % band."""
+    steps = trial.fail_step if trial.failed and trial.fail_step >= 0 else len(trial.states)
+    mean = trial.predicted_mean[:steps, index]
+    sd = np.sqrt(trial.predicted_var[:steps, index])
+    obs = trial.states[:steps, index]
+    if steps == 0 or not np.all(np.isfinite(mean)):
+        return float("nan")
+    return float(np.mean(np.abs(obs - mean) <= _Z90 * sd))
+
+
+# -- data ---------------------------------------------------------------------------------------
+
+
+def observed_states(latent_space, result, row: int) -> np.ndarray:
+    """States ``(T, d_s)`` = (encode(joint angles), cop, pitch rate) of one rollout row."""
+    z = np.asarray(latent_space.encode(result.joint_angles[row]), dtype=float)
+    return np.column_stack([z, result.cop[row], result.pitch_rate[row]])
+
+
+def valid_steps(failed: bool, fail_step: int, states: np.ndarray) -> int:
+    """Number of leading rows of a rollout usable as data (before failure and non-finite rows)."""
+    steps = len(states)
+    if failed and fail_step >= 0:
+        steps = min(steps, fail_step)
+    bad = ~np.all(np.isfinite(states[:steps]), axis=1)
+    return int(np.argmax(bad)) if bad.any() else steps
+
+
+def transitions(initial_state, actions, states, steps):
+    """Training pairs from one rollout: inputs ``(k, d_s + d_a)`` and deltas ``(k, d_s)``."""
+    previous = np.vstack([initial_state[None], states[:-1]])
+    inputs = np.hstack([previous, actions])[:steps]
+    deltas = (states - previous)[:steps]
+    return inputs, deltas
+
+
+class _Pool:
+    """All transitions observed so far, subsampled to a fixed training-set size."""
+
+    def __init__(self) -> None:
+        self.inputs: list[np.ndarray] = []
+        self.deltas: list[np.ndarray] = []
+        self.batch: list[np.ndarray] = []
+
+    def add(self, inputs, deltas, batch: int) -> None:
+        if len(inputs):
+            self.inputs.append(inputs)
+            self.deltas.append(deltas)
+            self.batch.append(np.full(len(inputs), batch))
+
+    def __len__(self) -> int:
+        return sum(len(x) for x in self.inputs)
+
+    def sample(self, rng: np.random.Generator, size: int):
+        """``size`` rows; the newest batch gets up to half the set since the plan moves there."""
+        inputs, deltas = np.vstack(self.inputs), np.vstack(self.deltas)
+        batch = np.concatenate(self.batch)
+        newest = np.flatnonzero(batch == batch.max())
+        older = np.flatnonzero(batch != batch.max())
+        take_new = rng.permutation(newest)[: max(size // 2, size - len(older))]
+        take_old = rng.permutation(older)[: size - len(take_new)]
+        index = np.concatenate([take_new, take_old])
+        if len(index) < size:  # too little data yet: repeat rows to keep the shape fixed
+            index = np.concatenate([index, rng.choice(index, size - len(index))])
+        index = rng.permutation(index)  # any leading block is a fair sample (hyperparameter fit)
+        return inputs[index], deltas[index]
+
+
+# -- the steps of the loop ------------------------------------------------------------------------
+
+
+@functools.cache
+def _adam(learning_rate: float) -> optax.GradientTransformation:
+    # map_estimate caches its compiled program per optimiser object: reuse one per step size
+    return optax.adam(learning_rate)
+
+
+_condition = jax.jit(condition_sensor_dynamics)
+
+
+def fit_sensor_dynamics(
+    inputs: np.ndarray,
+    deltas: np.ndarray,
+    rng_key: jax.Array,
+    *,
+    inducing_size: int,
+    hyper_size: int | None = None,
+    restarts: int = 2,
+    num_steps: int = 300,
+    learning_rate: float = 0.05,
+    init_values: dict | None = None,
+) -> tuple[SensorDynamics, dict]:
+    """MAP hyperparameters of the sparse GP on ``inputs (n, d_x)``, ``deltas (n, d_s)``; condition.
+
+    The hyperparameters are fitted on the first ``hyper_size`` rows (default all; pass shuffled
+    data), with the inducing inputs drawn among them; the model is conditioned on all ``n`` rows.
+    Returns the conditioned model and the MAP hyperparameters (for warm starts).
+    """
+    from npimitate.inference.map import map_estimate
+
+    inputs, deltas = np.asarray(inputs, float), np.asarray(deltas, float)
+    x_mean, x_scale = inputs.mean(0), np.maximum(inputs.std(0), 1e-6)
+    y_mean, y_scale = deltas.mean(0), np.maximum(deltas.std(0), 1e-6)
+    x = (inputs - x_mean) / x_scale
+    y = (deltas - y_mean) / y_scale
+    pick_key, fit_key = jax.random.split(rng_key)
+    hyper_size = len(x) if hyper_size is None else hyper_size
+    if not inducing_size <= hyper_size <= len(x):
+        raise ValueError(
+            f"need inducing_size <= hyper_size <= n, got {inducing_size}, {hyper_size}, {len(x)}"
+        )
+    inducing_index = np.asarray(
+        jax.random.choice(pick_key, hyper_size, (inducing_size,), replace=False)
+    )
+    inducing = x[inducing_index]
+    fit = map_estimate(
+        sensor_dynamics_model,
+        fit_key,
+        jnp.asarray(x[:hyper_size]),
+        jnp.asarray(inducing),
+        jnp.asarray(y[:hyper_size]),
+        restarts=restarts,
+        num_steps=num_steps,
+        optimizer=_adam(float(learning_rate)),
+        init_values=init_values,
+    )
+    hyper = {k: jnp.asarray(fit.params[k]) for k in ("variance", "lengthscale", "noise")}
+    dynamics = _condition(
+        jnp.asarray(inputs), jnp.asarray(deltas), jnp.asarray(inducing_index), **hyper,
+        x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale,
+    )  # fmt: skip
+    return dynamics, hyper
+
+
+def dbn_kwargs(config: PlannerConfig, teacher_std: np.ndarray) -> dict:
+    """Keyword arguments of ``planning_dbn`` for a configuration (latent scales made absolute)."""
+    final = None if config.sigma_final is None else config.sigma_final * teacher_std
+    return {
+        "sigma_e": jnp.asarray(config.sigma_e * teacher_std),
+        "sigma_c": jnp.asarray([config.sigma_cop, config.sigma_gyro]),
+        "constrained": (COP, PITCH_RATE),
+        "sigma_final": None if final is None else jnp.asarray(final),
+    }
+
+
+def infer_plan(
+    teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan, teacher_std
+) -> np.ndarray:
+    """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan``."""
+    from npimitate.inference.map import map_estimate
+
+    fit = map_estimate(
+        planning_dbn,
+        rng_key,
+        jnp.asarray(teacher),
+        jnp.asarray(initial_state),
+        dynamics,
+        restarts=config.map_restarts,
+        num_steps=config.map_steps,
+        optimizer=_adam(float(config.map_learning_rate)),
+        init_values={"actions": jnp.asarray(init_plan)},
+        **dbn_kwargs(config, teacher_std),
+    )
+    return np.asarray(fit.params["actions"])
+
+
+@jax.jit
+def _predict(dynamics, initial_state, actions, rng_key, paths_template):
+    paths = sample_paths(dynamics, initial_state, actions, rng_key, paths_template.shape[0])
+    mean, _ = rollout_mean(dynamics, initial_state, actions)
+    return mean, jnp.var(paths, axis=0)
+
+
+def predict_plan(dynamics, initial_state, actions, rng_key, num_paths: int):
+    """Model prediction ``(mean (T, d_s), var (T, d_s))`` for executing ``actions (T, d_a)``.
+
+    The mean is the propagated mean (what the DBN optimised); the variance comes from Monte Carlo
+    paths that carry each step's predictive uncertainty forward.
+    """
+    mean, var = _predict(
+        dynamics, jnp.asarray(initial_state), jnp.asarray(actions), rng_key, jnp.zeros(num_paths)
+    )
+    return np.asarray(mean), np.asarray(var)
+
+
+# -- the loop -----------------------------------------------------------------------------------
+
+
+def initial_state_for(latent_space, mass: float, *, pose=None) -> np.ndarray:
+    """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``."""
+    from npimitate.sim.lift_task import LiftTask
+
+    obs = LiftTask().reset(float(mass), pose)
+    z = np.asarray(latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
+    return np.concatenate([z, [float(obs.cop), float(obs.pitch_rate)]])
+
+
+def plan_for_mass(
+    mass: float,
+    teacher: np.ndarray,
+    latent_space,
+    *,
+    seed: int = 0,
+    config: PlannerConfig | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    nthread: int | None = None,
+    pose: np.ndarray | None = None,
+) -> PlanningResult:
+    """Plan a stable imitative action sequence for one object mass (section II-C).
+
+    Args:
+        mass: object mass in kg (the task parameter theta), >= 0.
+        teacher: ``(T, d_a)`` teacher path e_{1:T} in the latent posture space.
+        latent_space: ``npimitate.models.posture.LatentSpace`` (encode/decode).
+        seed: seeds exploration (NumPy) and inference (JAX); the same seed gives the same result.
+        config: ``PlannerConfig`` (default ``PlannerConfig()``).
+        progress: ``progress(step, done, total)`` (``npimitate.progress`` protocol); ``step``
+            names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
+        nthread: simulator threads for batched rollouts.
+        pose: start pose ``(25,)`` of every episode (default the simulator's ``STAND_POSE``).
+    """
+    config = config or PlannerConfig()
+    teacher = np.asarray(teacher, dtype=float)
+    if teacher.ndim != 2:
+        raise ValueError(f"teacher must have shape (T, d_a), got {teacher.shape}")
+    if not np.isfinite(mass) or mass < 0:
+        raise ValueError(f"mass must be a finite number >= 0 kg, got {mass!r}")
+    start = time.perf_counter()
+    callback = progress or (lambda step, done, total: None)
+    total = len(STAGES) * config.max_trials
+
+    def report(trial_number: int, stage: str, detail: str = "") -> None:
+        done = (trial_number - 1) * len(STAGES) + STAGES.index(stage)
+        label = f"plan {mass:g} kg: trial {trial_number}/{config.max_trials} {stage} {detail}"
+        callback(label.strip(), done, total)
+
+    rng = np.random.default_rng(seed)
+    key = jax.random.PRNGKey(seed)
+    teacher_std = np.maximum(teacher.std(0), 1e-3)
+    initial_state = initial_state_for(latent_space, mass, pose=pose)
+
+    pool = _Pool()
+    trials: list[TrialRecord] = []
+    nan_like = np.full((teacher.shape[0], len(STATE_NAMES)), np.nan)
+
+    def record(kind, actions, result, row, predicted=(nan_like, nan_like)):
+        states = observed_states(latent_space, result, row)
+        failed, fail_step = bool(result.failed[row]), int(result.fail_step[row])
+        if not np.all(np.isfinite(states)):  # a diverged simulation is a failed trial
+            failed = True
+            fail_step = fail_step if fail_step >= 0 else valid_steps(True, -1, states)
+        trial = TrialRecord(
+            index=len(trials), kind=kind, actions=np.asarray(actions), states=states,
+            joint_angles=np.asarray(result.joint_angles[row]), failed=failed,
+            fail_step=fail_step, predicted_mean=predicted[0], predicted_var=predicted[1],
+        )  # fmt: skip
+        trials.append(trial)
+        steps = valid_steps(failed, fail_step, states)
+        pool.add(*transitions(initial_state, trial.actions, states, steps), batch=len(trials))
+        return trial
+
+    plan = teacher.copy()
+    hyper = None
+    dynamics = None
+    stable, reason = False, "trial budget spent"
+    for trial_number in range(1, config.max_trials + 1):
+        elapsed = time.perf_counter() - start
+        if trial_number > 1 and config.time_limit_s is not None and elapsed > config.time_limit_s:
+            reason = "time limit"
+            break
+        report(trial_number, "explore", f"({config.explore_rollouts} rollouts)")
+        explored = explore_around(
+            plan, rng, config.explore_rollouts, config.explore_scale * teacher_std,
+            correlation_steps=config.explore_correlation_steps,
+        )  # fmt: skip
+        result = rollout_latent_actions(latent_space, explored, mass, nthread=nthread, pose=pose)
+        for row in range(len(explored)):
+            record("explore", explored[row], result, row)
+
+        report(trial_number, "fit", f"({len(pool)} transitions)")
+        key, fit_key, plan_key, pred_key = jax.random.split(key, 4)
+        inputs, deltas = pool.sample(rng, config.train_size)
+        dynamics, hyper = fit_sensor_dynamics(
+            inputs, deltas, fit_key, inducing_size=config.inducing_size,
+            hyper_size=config.hyper_size,
+            restarts=config.dynamics_restarts, num_steps=config.dynamics_steps,
+            learning_rate=config.dynamics_learning_rate, init_values=hyper,
+        )  # fmt: skip
+
+        report(trial_number, "plan")
+        plan = infer_plan(
+            teacher, initial_state, dynamics, plan_key, config=config, init_plan=plan,
+            teacher_std=teacher_std,
+        )  # fmt: skip
+        predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)
+
+        report(trial_number, "execute")
+        executed = rollout_latent_actions(
+            latent_space, plan[None], mass, nthread=nthread, pose=pose
+        )
+        trial = record("plan", plan, executed, 0, predicted)
+        if not trial.failed:
+            stable, reason = True, "stable"
+            break
+
+    posterior = None
+    if stable:
+        callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
+        key, post_key = jax.random.split(key)
+        posterior = fit_plan_posterior(
+            planning_dbn, post_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
+            init_values={"actions": jnp.asarray(plan)}, rank=config.posterior_rank,
+            num_steps=config.posterior_steps, num_draws=config.posterior_draws,
+            **dbn_kwargs(config, teacher_std),
+        )  # fmt: skip
+    final = [t for t in trials if t.kind == "plan"]
+    last = final[-1] if final else None
+    seconds = time.perf_counter() - start
+    callback(f"plan {mass:g} kg: {reason}", total, total)
+    return PlanningResult(
+        mass_kg=float(mass), stable=stable, reason=reason,
+        plan=plan if last is None else last.actions,
+        history_states=nan_like if last is None else last.states,
+        teacher=teacher, initial_state=initial_state, trials=tuple(trials), dynamics=dynamics,
+        posterior=posterior, seconds=seconds, config=config,
+    )  # fmt: skip

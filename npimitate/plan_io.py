@@ -1,0 +1,154 @@
+"""Write and read a planning result as netCDF (xarray + h5netcdf): never pickle.
+
+A plan folder holds
+
+* ``plan.nc``: the plan ``a_{1:T}`` and its history ``H = (a_{1:T}, s_{1:T})`` (the observed
+  states of its execution), the teacher path, the initial state, the model's predicted mean and
+  variance for the plan; attributes ``mass_kg``, ``stable``, ``reason``, ``seconds``.
+* ``trials.nc``: every rollout of the planning loop (exploration and executed plans): actions,
+  observed states, joint angles, whether and when it failed, and the model's prediction.
+* ``plan_posterior.nc``: ArviZ ``InferenceData`` of the low-rank SVI plan posterior (when stable).
+
+Every file is written to a temporary name in the same folder and renamed into place
+(``npimitate.runfolder.atomic_path``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from npimitate.runfolder import atomic_path
+
+PLAN_FILE = "plan.nc"
+TRIALS_FILE = "trials.nc"
+POSTERIOR_FILE = "plan_posterior.nc"
+STATE_NAMES = ("z1", "z2", "cop", "pitch_rate")
+
+
+def _write(dataset: xr.Dataset, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        dataset.to_netcdf(tmp, engine="h5netcdf")
+    return path
+
+
+def plan_dataset(result) -> xr.Dataset:
+    """The plan, its history and the model's prediction as an ``xr.Dataset``."""
+    final = result.final_trial
+    d_a = result.plan.shape[1]
+    coords = {
+        "time": np.arange(result.plan.shape[0]),
+        "latent_dim": [f"z{i + 1}" for i in range(d_a)],
+        "state": list(STATE_NAMES),
+    }
+    return xr.Dataset(
+        {
+            "plan": (("time", "latent_dim"), result.plan),
+            "history_states": (("time", "state"), result.history_states),
+            "teacher": (("time", "latent_dim"), result.teacher),
+            "initial_state": (("state",), result.initial_state),
+            "predicted_mean": (("time", "state"), final.predicted_mean),
+            "predicted_var": (("time", "state"), final.predicted_var),
+        },
+        coords=coords,
+        attrs={
+            "mass_kg": float(result.mass_kg),
+            "stable": int(result.stable),
+            "reason": result.reason,
+            "seconds": float(result.seconds),
+            "fail_step": int(final.fail_step),
+        },
+    )
+
+
+def trials_dataset(result) -> xr.Dataset:
+    """All rollouts of the planning loop as an ``xr.Dataset`` over ``trial``."""
+    trials = result.trials
+    d_a = trials[0].actions.shape[1]
+    return xr.Dataset(
+        {
+            "kind": (("trial",), np.array([t.kind for t in trials], dtype=object)),
+            "actions": (("trial", "time", "latent_dim"), np.stack([t.actions for t in trials])),
+            "states": (("trial", "time", "state"), np.stack([t.states for t in trials])),
+            "joint_angles": (("trial", "time", "joint"), np.stack([t.joint_angles for t in trials])),
+            "failed": (("trial",), np.array([t.failed for t in trials], dtype=np.int8)),
+            "fail_step": (("trial",), np.array([t.fail_step for t in trials], dtype=np.int64)),
+            "predicted_mean": (
+                ("trial", "time", "state"), np.stack([t.predicted_mean for t in trials])
+            ),
+            "predicted_var": (
+                ("trial", "time", "state"), np.stack([t.predicted_var for t in trials])
+            ),
+        },
+        coords={
+            "trial": np.arange(len(trials)),
+            "time": np.arange(trials[0].actions.shape[0]),
+            "latent_dim": [f"z{i + 1}" for i in range(d_a)],
+            "state": list(STATE_NAMES),
+        },
+        attrs={"mass_kg": float(result.mass_kg)},
+    )
+
+
+def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
+    """Write ``plan.nc``, ``trials.nc`` and (if any) ``plan_posterior.nc`` into ``folder``.
+
+    Args:
+        folder: an existing folder (see ``npimitate.runfolder.prepare_run_folder``).
+        result: ``npimitate.inference.planning.PlanningResult``.
+
+    Returns:
+        file role -> path written.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise NotADirectoryError(f"plan folder {folder} does not exist or is not a folder")
+    written = {
+        "plan": _write(plan_dataset(result), folder / PLAN_FILE),
+        "trials": _write(trials_dataset(result), folder / TRIALS_FILE),
+    }
+    if result.posterior is not None:
+        from npimitate.inference.svi import plan_inference_data
+
+        idata = plan_inference_data(result.posterior)
+        with atomic_path(folder / POSTERIOR_FILE) as tmp:
+            idata.to_netcdf(str(tmp), engine="h5netcdf")
+        written["posterior"] = folder / POSTERIOR_FILE
+    return written
+
+
+def read_plan(folder: str | os.PathLike) -> xr.Dataset:
+    """``plan.nc`` of a plan folder, loaded into memory."""
+    path = Path(folder) / PLAN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"no {PLAN_FILE} in {folder}; run `npimitate plan` first")
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        return ds.load()
+
+
+def read_trials(folder: str | os.PathLike) -> xr.Dataset:
+    """``trials.nc`` of a plan folder, loaded into memory."""
+    path = Path(folder) / TRIALS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"no {TRIALS_FILE} in {folder}; run `npimitate plan` first")
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        return ds.load()
+
+
+def read_history(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, float]:
+    """The history H of a plan folder: ``actions (T, d_a)``, ``states (T, d_s)``, ``mass_kg``."""
+    ds = read_plan(folder)
+    return ds["plan"].values, ds["history_states"].values, float(ds.attrs["mass_kg"])
+
+
+def read_plan_posterior(folder: str | os.PathLike):
+    """``plan_posterior.nc`` as ArviZ ``InferenceData``."""
+    import arviz as az
+
+    path = Path(folder) / POSTERIOR_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"no {POSTERIOR_FILE} in {folder} (only stable plans have one)")
+    return az.from_netcdf(str(path), engine="h5netcdf")
