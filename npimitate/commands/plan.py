@@ -1,0 +1,80 @@
+"""``npimitate plan``: plan a stable imitative action sequence for one object mass (section II-C).
+
+Writes into ``--out``: ``plan.nc`` (plan and history H), ``trials.nc`` (every rollout),
+``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior, stable plans only),
+``figures/planning.png`` (the paper's figure 3) and ``plan.json`` =
+``{mass_kg, stable, trials, seconds, latent_rmse_to_teacher, mean_abs_cop, mean_abs_gyro,
+ppc_coverage_90}``. A mass with no stable plan ends after the trial budget with ``stable: false``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+
+# XLA's multithreaded Eigen pool deadlocks intermittently on small CPU machines inside scanned
+# linear algebra (Cholesky / triangular solves of the GP); it must be off before JAX starts.
+if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
+    ).strip()
+
+
+@click.command("plan")
+@click.option("--mass", "mass", type=float, required=True, help="Object mass in kg (>= 0).")
+@click.option(
+    "--demo", "demo", default="builtin", show_default=True,
+    help="Demonstration: 'builtin' (synthetic) or a BVH file.",
+)  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the whole run.")
+@click.option(
+    "--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
+    help="Run folder (default runs/plan-<mass>kg).",
+)  # fmt: skip
+@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--quick", is_flag=True, help="Small planner settings (PlannerConfig.quick()).")
+@click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
+def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
+         max_trials: int | None) -> None:  # fmt: skip
+    """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan."""
+    import dataclasses
+
+    import jax
+    import numpy as np
+
+    from npimitate.demonstration import load_demonstration
+    from npimitate.figures.planning import save_planning_figure
+    from npimitate.inference.planning import PlannerConfig, plan_for_mass
+    from npimitate.inference.posture_fit import fit_latent_space
+    from npimitate.plan_io import trials_dataset, write_planning_result
+    from npimitate.progress import Progress
+    from npimitate.runfolder import prepare_run_folder, write_json
+
+    if not np.isfinite(mass) or mass < 0:
+        raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
+    if demo != "builtin" and not Path(demo).is_file():
+        raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    config = PlannerConfig.quick() if quick else PlannerConfig()
+    if max_trials is not None:
+        config = dataclasses.replace(config, max_trials=max_trials)
+    folder = prepare_run_folder(out or Path(f"runs/plan-{mass:g}kg"), force=force)
+
+    with Progress() as progress:
+        progress.callback("teacher: latent posture space", 0, 1)
+        demonstration = load_demonstration(demo, seed=seed)
+        latent = fit_latent_space(demonstration.joint_angles, 2, rng_key=jax.random.PRNGKey(seed))
+        teacher = np.asarray(latent.encode(demonstration.joint_angles))
+        progress.callback("teacher: latent posture space", 1, 1)
+        result = plan_for_mass(mass, teacher, latent, seed=seed, config=config,
+                               progress=progress.callback)  # fmt: skip
+        write_planning_result(folder, result)
+        save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
+        summary = {**result.metrics(), "demo": demo, "seed": seed, "reason": result.reason}
+        write_json(folder / "plan.json", summary)
+        verdict = "stable plan" if result.stable else "no stable plan"
+        progress.log(
+            f"{verdict} for {mass:g} kg after {result.plan_trials} trials "
+            f"in {result.seconds:.1f} s -> {folder}"
+        )

@@ -1,0 +1,73 @@
+"""The paper's figure 3: dynamics-sensor feedback of every trial of the planner.
+
+Top: the pitch-rate gyro; bottom: the front-back centre of pressure. Executed plans that failed are
+red, the stable one green (each drawn up to its failure step); exploration rollouts are thin grey;
+the model's prediction for the final plan is blue with its 90 % band.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from npimitate.runfolder import atomic_path
+
+_Z90 = 1.6448536269514722
+_SIGNALS = (("pitch_rate", 3, "pitch-rate gyro (rad/s)"), ("cop", 2, "front-back COP"))
+
+
+def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None) -> Figure:
+    """Figure 3 from an ``xr.Dataset`` of trials (``npimitate.plan_io.trials_dataset``).
+
+    Args:
+        trials: dataset with ``kind (trial,)``, ``states (trial, time, state)``, ``failed``,
+            ``fail_step``, ``predicted_mean`` and ``predicted_var (trial, time, state)``.
+        dt: control period (s) for the time axis.
+    """
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    kinds = trials["kind"].values
+    states = trials["states"].values
+    failed = trials["failed"].values.astype(bool)
+    fail_step = trials["fail_step"].values
+    T = states.shape[1]
+    time = np.arange(T) * dt
+    plans = np.flatnonzero(kinds == "plan")
+    for ax, (_name, index, label) in zip(axes, _SIGNALS, strict=True):
+        for i in np.flatnonzero(kinds == "explore"):
+            end = fail_step[i] + 1 if failed[i] and fail_step[i] >= 0 else T
+            ax.plot(time[:end], states[i, :end, index], color="0.75", lw=0.5, zorder=1)
+        for i in plans:
+            end = fail_step[i] + 1 if failed[i] and fail_step[i] >= 0 else T
+            colour = "tab:red" if failed[i] else "tab:green"
+            ax.plot(time[:end], states[i, :end, index], color=colour, lw=1.2, zorder=2)
+        if len(plans):
+            last = plans[-1]
+            mean = trials["predicted_mean"].values[last, :, index]
+            sd = np.sqrt(trials["predicted_var"].values[last, :, index])
+            ax.plot(time, mean, color="tab:blue", lw=1.5, zorder=3)
+            ax.fill_between(
+                time, mean - _Z90 * sd, mean + _Z90 * sd, color="tab:blue", alpha=0.2, lw=0,
+                zorder=0,
+            )  # fmt: skip
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel("time (s)")
+    handles = [
+        axes[0].plot([], [], color="tab:red", label="unstable trial")[0],
+        axes[0].plot([], [], color="tab:green", label="stable trial")[0],
+        axes[0].plot([], [], color="tab:blue", label="model prediction, final plan (90 %)")[0],
+        axes[0].plot([], [], color="0.75", label="exploration")[0],
+    ]
+    axes[0].legend(handles=handles, fontsize=8, loc="upper left")
+    fig.suptitle(title or f"Planning trials at {float(trials.attrs.get('mass_kg', np.nan)):g} kg")
+    return fig
+
+
+def save_planning_figure(trials, path: str | os.PathLike, **kwargs) -> None:
+    """Draw figure 3 and save it atomically (PNG by the path's suffix)."""
+    fig = plot_planning_trials(trials, **kwargs)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format=os.path.splitext(os.fspath(path))[1].lstrip(".") or "png")
