@@ -20,6 +20,7 @@ retargeting's smoothing removes; the same seed gives the same motion.
 from __future__ import annotations
 
 import numpy as np
+
 from npimitate.sim.bvh import BVHMotion, forward_kinematics
 
 FRAME_RATE_HZ = 120.0
@@ -60,7 +61,10 @@ _ROTATION = ("Zrotation", "Xrotation", "Yrotation")
 _CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee",
              "shoulder", "abduct", "elbow", "inward")
 _STAND = (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)
-_BOTTOM = (30.0, 35.0, -12.0, 25.0, 55.0, 70.0, 4.0, 20.0, 15.0)
+# The bottom of the pick is a squat with the hips back (knees 72 deg), as people lift from the
+# floor: a stiff-legged waist bend (knees 55 deg, pelvis 30 deg) put the robot's centre of mass at
+# its toes (it fell forward at 1.4 s with no load); this one keeps it over the soles at 0 kg.
+_BOTTOM = (18.0, 30.0, -12.0, 28.0, 72.0, 60.0, 4.0, 20.0, 15.0)
 _CHEST = (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)
 _OFFER = (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)
 _BODY = slice(0, 5)
