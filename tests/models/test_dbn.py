@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+
 from npimitate.inference.map import map_estimate
 from npimitate.inference.svi import fit_plan_posterior, plan_inference_data
 from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths

@@ -1,0 +1,82 @@
+"""The sparse-GP sensor-dynamics model: exact-GP agreement, recovery of a known transition."""
+
+from __future__ import annotations
+
+import os
+
+if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+    # scanned Cholesky solves can deadlock XLA's multithreaded Eigen pool on 2-core machines
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
+    os.environ["XLA_FLAGS"] = flags.strip()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from npimitate.inference.planning import fit_sensor_dynamics  # noqa: E402
+from npimitate.models.dynamics import condition_sensor_dynamics  # noqa: E402
+from npimitate.models.kernels import SquaredExponential  # noqa: E402
+
+
+def _linear_data(rng, n):
+    """delta = 0.3 (a - z) for the posture, and damped sensors driven by the action."""
+    X = rng.normal(size=(n, 6))
+    Y = np.column_stack([
+        0.3 * (X[:, 4] - X[:, 0]), 0.3 * (X[:, 5] - X[:, 1]),
+        0.2 * X[:, 4] - 0.5 * X[:, 2], -0.4 * X[:, 3] + 0.1 * X[:, 5],
+    ]) + 0.01 * rng.normal(size=(n, 4))  # fmt: skip
+    return X, Y
+
+
+def test_dtc_with_all_points_inducing_is_the_exact_gp(rng):
+    X, Y = _linear_data(rng, 40)
+    var, ls, noise = jnp.array([1.0, 0.5, 0.8, 1.2]), 1.5 * jnp.ones((4, 6)), 0.01 * jnp.ones(4)
+    model = condition_sensor_dynamics(
+        X, Y, jnp.arange(40), variance=var, lengthscale=ls, noise=noise,
+        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
+    )  # fmt: skip
+    Xs = rng.normal(size=(7, 6))
+    mean, latent_var = model.predict(Xs, include_noise=False)
+    for j in range(4):
+        k = SquaredExponential(var[j], ls[j])
+        K = np.asarray(k(X, X)) + float(noise[j]) * np.eye(40)
+        ks = np.asarray(k(Xs, X))
+        np.testing.assert_allclose(mean[:, j], ks @ np.linalg.solve(K, Y[:, j]), atol=1e-5)
+        exact = float(var[j]) - np.einsum("ij,ji->i", ks, np.linalg.solve(K, ks.T))
+        np.testing.assert_allclose(latent_var[:, j], exact, atol=1e-5)
+
+
+def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from_data(rng):
+    X, Y = _linear_data(rng, 300)
+    model, hyper = fit_sensor_dynamics(
+        X, Y, jax.random.PRNGKey(0), inducing_size=48, hyper_size=200, restarts=1,
+        num_steps=200, learning_rate=0.05,
+    )  # fmt: skip
+    near, _ = _linear_data(rng, 50)
+    truth = _linear_data(np.random.default_rng(1), 1)  # only for the shape
+    assert truth[0].shape == (1, 6)
+    mean, var = model.predict(near)
+    expected = np.column_stack([
+        0.3 * (near[:, 4] - near[:, 0]), 0.3 * (near[:, 5] - near[:, 1]),
+        0.2 * near[:, 4] - 0.5 * near[:, 2], -0.4 * near[:, 3] + 0.1 * near[:, 5],
+    ])  # fmt: skip
+    rmse = np.sqrt(np.mean((np.asarray(mean) - expected) ** 2, axis=0))
+    assert np.all(rmse < 0.1 * expected.std(0)), rmse
+    far = near + 8.0  # far outside the unit-normal inputs
+    _, var_far = model.predict(far)
+    assert np.all(np.median(var_far, 0) > 10 * np.median(var, 0))
+    step_mean, step_var = model(jnp.zeros(4), jnp.zeros(2))
+    assert step_mean.shape == step_var.shape == (4,)
+    assert set(hyper) == {"variance", "lengthscale", "noise"}
+
+
+def test_bad_shapes_are_value_errors(rng):
+    X, Y = _linear_data(rng, 20)
+    with pytest.raises(ValueError, match="deltas"):
+        condition_sensor_dynamics(
+            X, Y[:, 0], jnp.arange(5), variance=jnp.ones(4), lengthscale=jnp.ones((4, 6)),
+            noise=jnp.ones(4), x_mean=0.0, x_scale=1.0, y_mean=0.0, y_scale=1.0,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="inducing_size"):
+        fit_sensor_dynamics(X, Y, jax.random.PRNGKey(0), inducing_size=30)
