@@ -1,0 +1,98 @@
+"""``npimitate lift``: the whole experiment of the paper's section IV, from one demonstration."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+def _masses(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
+    if not values:
+        raise click.BadParameter("expected at least one mass")
+    return values
+
+
+@click.command("lift")
+@click.option(
+    "--demo",
+    "demo",
+    default="builtin",
+    show_default=True,
+    help="The demonstration: 'builtin' (a synthetic lift and offer) or a BVH file.",
+)
+@click.option(
+    "--quick",
+    is_flag=True,
+    help="Small configuration (fewer exploration rollouts, coarser sweep, fewer NUTS draws): "
+    "a few minutes on 2 cores, for tests and notebooks.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seeds every random step.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("runs/lift"),
+    show_default=True,
+    help="Run folder for report.json, report.md, figures/ and the netCDF files.",
+)
+@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option(
+    "--train-masses",
+    default="0,1.0",
+    show_default=True,
+    help="Comma-separated masses (kg) whose plans train the policy.",
+)
+@click.option(
+    "--kernel",
+    default="se",
+    show_default=True,
+    help="GP policy kernel: se, matern32, matern52, rq or se+matern32.",
+)
+@click.option(
+    "--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7)."
+)
+def lift(
+    demo: str,
+    quick: bool,
+    seed: int,
+    out: Path,
+    force: bool,
+    train_masses: str,
+    kernel: str,
+    no_filmstrip: bool,
+) -> None:
+    """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
+
+    Plans stable motions for the training masses by inference in the planning DBN, learns a
+    Gaussian-process policy from their histories, and compares the open-loop 0 kg plan with the
+    closed-loop policy over a sweep of object masses. Writes report.json (schema
+    npimitate.lift/1), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
+    """
+    from rich.console import Console
+
+    from npimitate.experiment import LiftExperimentConfig, run_lift_experiment
+    from npimitate.progress import Progress
+    from npimitate.report import summary_table
+
+    settings = dict(
+        demo=demo,
+        seed=seed,
+        train_masses_kg=_masses(train_masses),
+        kernel=kernel,
+        filmstrip=not no_filmstrip,
+    )
+    config = LiftExperimentConfig.quick(**settings) if quick else LiftExperimentConfig(**settings)
+    if demo != "builtin" and not Path(demo).is_file():
+        raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    with Progress() as progress:
+        report = run_lift_experiment(
+            config, out, force=force, progress=progress.callback, log=progress.log
+        )
+    console = Console()
+    console.print(summary_table(report))
+    seconds = report["seconds_total"]
+    console.print(f"wrote {out}/report.json, report.md and figures/ in {seconds:.0f} s")

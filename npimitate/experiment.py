@@ -1,0 +1,282 @@
+"""The lift experiment of the paper's section IV, end to end.
+
+teacher -> latent space -> plans for the training masses -> histories -> GP policy (and the
+linear baseline) -> open-loop and closed-loop mass sweeps -> a report.
+
+``run_lift_experiment(config, out)`` does all of it and writes the run folder; the steps are also
+public functions (``histories_from_plans``, ``open_loop_sweep``, ``policy_sweep``...) so notebooks
+and the separable CLI commands (``plan``, ``fit-policy``, ``evaluate``) reuse them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from npimitate.controller import PolicyController
+from npimitate.inference.planning import PlannerConfig, PlanningResult
+from npimitate.progress import ProgressCallback, silent
+
+# Masses of the paper's sweep: 0 to 1.5 kg in 0.1 kg steps.
+FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 1.51, 0.1), 2))
+QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class LiftExperimentConfig:
+    """Settings of ``run_lift_experiment``.
+
+    Attributes:
+        demo: ``"builtin"`` (the synthetic teacher) or a BVH file path.
+        seed: seeds everything (demo jitter, PPCA, exploration, inference).
+        latent_dim: latent posture dimensions (the paper: 2).
+        train_masses_kg: masses whose plans become the policy's histories (the paper: 0 and 1 kg).
+        compare_mass_kg: a mass not trained on, planned too, to compare the policy with its plan
+            (the paper's figure 6: 0.5 kg).
+        sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps.
+        planner: ``PlannerConfig`` for every plan.
+        kernel: GP policy kernel name, one of ``KERNELS``.
+        policy_restarts: type-II MAP restarts of the GP hyperparameters.
+        holdout_every: every k-th time step of the histories is held out for the MSE comparison.
+        nuts_chains, nuts_warmup, nuts_samples: NUTS over the policy's hyperparameters
+            (0 samples: skipped).
+        entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
+            ``None``: derived from the training data (the largest entropy seen on the histories
+            plus ``entropy_margin``).
+        entropy_margin: nats added to the derived threshold.
+        probe_limit: plan at the first mass above the policy's stable range, to tell whether the
+            policy or the robot is the limit.
+        filmstrip: render the paper's figure 7.
+    """
+
+    demo: str = "builtin"
+    seed: int = 0
+    latent_dim: int = 2
+    train_masses_kg: tuple[float, ...] = (0.0, 1.0)
+    compare_mass_kg: float = 0.5
+    sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    kernel: str = "se"
+    policy_restarts: int = 4
+    holdout_every: int = 5
+    nuts_chains: int = 2
+    nuts_warmup: int = 300
+    nuts_samples: int = 300
+    entropy_threshold: float | None = None
+    entropy_margin: float = 1.0
+    probe_limit: bool = True
+    filmstrip: bool = True
+
+    def __post_init__(self):
+        if not self.train_masses_kg:
+            raise ValueError("train_masses_kg: expected at least one mass")
+        for name in ("train_masses_kg", "sweep_masses_kg"):
+            for m in getattr(self, name):
+                if not np.isfinite(m) or m < 0:
+                    raise ValueError(f"{name}: expected finite masses >= 0 kg, got {m!r}")
+        if not np.isfinite(self.compare_mass_kg) or self.compare_mass_kg < 0:
+            raise ValueError(
+                f"compare_mass_kg: expected a mass >= 0 kg, got {self.compare_mass_kg!r}"
+            )
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
+        if self.holdout_every < 2:
+            raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
+
+    @classmethod
+    def quick(cls, **overrides) -> LiftExperimentConfig:
+        """A small configuration for tests and notebooks (a few minutes on 2 cores)."""
+        settings = dict(
+            sweep_masses_kg=QUICK_SWEEP_KG,
+            planner=PlannerConfig.quick(),
+            policy_restarts=2,
+            nuts_chains=2,
+            nuts_warmup=100,
+            nuts_samples=100,
+            probe_limit=False,
+        )
+        settings.update(overrides)
+        return cls(**settings)
+
+
+@dataclasses.dataclass(frozen=True)
+class History:
+    """H = (a_{1:T}, s_{1:T}) of one stable plan execution (paper, section III).
+
+    Attributes:
+        mass_kg: the plan's mass.
+        states: ``(T, 3)`` policy states (z1, z2, cop) in which each action was taken
+            (s_1 is the reset observation).
+        actions: ``(T, 2)`` latent actions a_t.
+    """
+
+    mass_kg: float
+    states: np.ndarray
+    actions: np.ndarray
+
+
+def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
+    """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
+
+    The planner's ``history_states[t]`` is the observation after action t, so the state in which
+    a_t was taken is the previous row (the reset observation for t = 0). The policy state keeps
+    the latent posture and the COP (the paper's 3-D state), not the gyro.
+    """
+    observed = np.vstack([result.initial_state[None], result.history_states[:-1]])
+    states = observed[:, : latent_dim + 1]
+    return History(float(result.mass_kg), states, np.asarray(result.plan, dtype=float))
+
+
+def stack_histories(histories: Sequence[History], holdout_every: int):
+    """Stack histories and hold out every ``holdout_every``-th time step for the MSE comparison.
+
+    Returns ``(train_states, train_actions, test_states, test_actions)``.
+    """
+    from npimitate.inference.policy_fit import holdout_split
+
+    states = np.vstack([h.states for h in histories])
+    actions = np.vstack([h.actions for h in histories])
+    train, test = holdout_split(len(states), every=holdout_every)
+    return states[train], actions[train], states[test], actions[test]
+
+
+def kernel_prior(name: str, input_dim: int):
+    """A GP-policy kernel template (with hyperparameter priors) by name; see ``KERNELS``."""
+    import numpyro.distributions as dist
+
+    from npimitate.models import kernels
+
+    if name not in KERNELS:
+        raise ValueError(f"kernel: expected one of {sorted(KERNELS)}, got {name!r}")
+
+    def prior(cls, **extra):
+        return cls(
+            variance=dist.LogNormal(0.0, 1.0),
+            lengthscale=dist.LogNormal(np.zeros(input_dim), 1.0).to_event(1),
+            **extra,
+        )
+
+    if name == "se":
+        return prior(kernels.SquaredExponential)
+    if name == "matern32":
+        return prior(kernels.Matern32)
+    if name == "matern52":
+        return prior(kernels.Matern52)
+    if name == "rq":
+        return prior(kernels.RationalQuadratic, alpha=dist.LogNormal(0.0, 1.0))
+    return prior(kernels.SquaredExponential) + prior(kernels.Matern32)  # "se+matern32"
+
+
+KERNELS = ("se", "matern32", "matern52", "rq", "se+matern32")
+"""Kernel names of ``--kernel``: ARD squared exponential (the paper's eq. 5, default), Matern 3/2
+and 5/2, rational quadratic, and the sum of SE and Matern 3/2; all with LogNormal priors on
+standardised data (``npimitate.models.gp.default_kernel_prior``)."""
+
+
+def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float]):
+    """Execute one latent plan ``(T, d_a)`` open loop at each mass; returns a ``RolloutResult``."""
+    from npimitate.sim.rollout import rollout
+
+    targets = np.asarray(latent_space.decode(np.asarray(plan)), dtype=float)
+    masses = np.asarray(masses_kg, dtype=float)
+    return rollout(np.broadcast_to(targets, (len(masses),) + targets.shape).copy(), masses)
+
+
+def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps: int):
+    """Run the closed-loop controller at each mass.
+
+    Returns ``(RolloutResult, actions (B, T, d_a), states (B, T, d_s), gated (B, T))``; rows of
+    the controller records after a failure are padded with NaN.
+    """
+    from npimitate.sim.rollout import closed_loop
+
+    results, actions, states, gated = [], [], [], []
+    for mass in masses_kg:
+        controller.reset()
+        results.append(closed_loop(controller, np.array([mass]), steps))
+        d_a = controller.nominal_actions.shape[1]
+        a = np.full((steps, d_a), np.nan)
+        s = np.full((steps, d_a + 1), np.nan)
+        g = np.zeros(steps, dtype=bool)
+        n = len(controller.actions)
+        a[:n], s[:n], g[:n] = controller.actions, controller.states, controller.gated
+        actions.append(a)
+        states.append(s)
+        gated.append(g)
+    merged = type(results[0])(
+        *[
+            None if values[0] is None else np.concatenate(values)
+            for values in zip(*results, strict=True)
+        ]
+    )
+    return merged, np.stack(actions), np.stack(states), np.stack(gated)
+
+
+@dataclasses.dataclass(frozen=True)
+class Teacher:
+    """A demonstration, its latent posture space and the teacher path e_{1:T} ``(T, d)``."""
+
+    demo: object
+    latent: object
+    path: np.ndarray
+
+
+def load_teacher(demo: str = "builtin", *, latent_dim: int = 2, seed: int = 0) -> Teacher:
+    """Load (and retarget) a demonstration and fit its latent posture space (section II-B)."""
+    import jax
+
+    from npimitate.demonstration import load_demonstration
+    from npimitate.inference.posture_fit import fit_latent_space
+
+    demonstration = load_demonstration(demo, seed=seed)
+    latent = fit_latent_space(
+        demonstration.joint_angles, latent_dim, rng_key=jax.random.PRNGKey(seed)
+    )
+    path = np.asarray(latent.encode(demonstration.joint_angles), dtype=float)
+    return Teacher(demonstration, latent, path)
+
+
+def plan_masses(
+    teacher: Teacher,
+    masses_kg: Sequence[float],
+    *,
+    config: PlannerConfig | None = None,
+    seed: int = 0,
+    progress: ProgressCallback = silent,
+) -> dict[float, PlanningResult]:
+    """Plan for each mass (section II-C); returns mass -> ``PlanningResult``."""
+    from npimitate.inference.planning import plan_for_mass
+
+    return {
+        float(m): plan_for_mass(
+            float(m), teacher.path, teacher.latent, seed=seed + 1000 * (i + 1),
+            config=config, progress=progress,
+        )  # fmt: skip
+        for i, m in enumerate(masses_kg)
+    }
+
+
+def cop_rmse(a: np.ndarray, b: np.ndarray) -> float:
+    """RMSE between two COP traces ``(T,)`` over their common length."""
+    n = min(len(a), len(b))
+    return float(np.sqrt(np.mean((np.asarray(a[:n]) - np.asarray(b[:n])) ** 2)))
+
+
+def run_lift_experiment(
+    config: LiftExperimentConfig,
+    out: str | Path,
+    *,
+    force: bool = False,
+    progress: ProgressCallback = silent,
+    log=print,
+) -> dict:
+    """Run the whole experiment and write the run folder ``out``; returns ``report.json``'s dict."""
+    from npimitate.lift_run import LiftRun
+
+    started = time.perf_counter()
+    run = LiftRun(config, out, force=force, progress=progress, log=log)
+    return run.execute(started)

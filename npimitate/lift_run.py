@@ -1,0 +1,418 @@
+"""One run of the lift experiment: every step, its artifacts, and the report.
+
+Artifacts in the run folder (all written atomically; nothing pickled):
+
+- ``report.json`` (schema ``npimitate.lift/1``, see ``npimitate.report``), ``report.md``;
+- ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
+- ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
+  ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
+- ``policy/policy_map.json`` (MAP hyperparameters, restarts), ``policy/policy_nuts.nc``
+  (InferenceData of NUTS over the hyperparameters), ``policy/histories.nc``;
+- ``evaluation.nc``: sensor traces of both sweeps;
+- ``figures/*.png``: the paper's figures 2-7 redrawn from this run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from npimitate.experiment import (
+    History,
+    LiftExperimentConfig,
+    cop_rmse,
+    history_from_plan,
+    kernel_prior,
+    load_teacher,
+    open_loop_sweep,
+    policy_sweep,
+    stack_histories,
+)
+from npimitate.progress import ProgressCallback, silent
+from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
+from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
+
+
+def mass_tag(mass: float) -> str:
+    return f"{mass:.2f}".replace(".", "p")
+
+
+class LiftRun:
+    """The lift experiment writing into one run folder (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: LiftExperimentConfig,
+        out: str | Path,
+        *,
+        force: bool = False,
+        progress: ProgressCallback = silent,
+        log=print,
+    ):
+        self.config = config
+        self.folder = prepare_run_folder(out, force=force)
+        (self.folder / "figures").mkdir(exist_ok=True)
+        (self.folder / "plans").mkdir(exist_ok=True)
+        (self.folder / "policy").mkdir(exist_ok=True)
+        self.progress = progress
+        self.log = log
+        self.figures: dict[str, str] = {}
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _save_figure(self, caption: str, name: str, fig) -> None:
+        import matplotlib.pyplot as plt
+
+        path = self.folder / "figures" / name
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+        plt.close(fig)
+        self.figures[caption] = f"figures/{name}"
+
+    def _step(self, name: str, done: int, total: int) -> None:
+        self.progress(name, done, total)
+
+    # -- the experiment --------------------------------------------------------------------
+    def execute(self, started: float | None = None) -> dict:
+        started = time.perf_counter() if started is None else started
+        config = self.config
+        key = jax.random.PRNGKey(config.seed)
+        key, policy_key, nuts_key = jax.random.split(key, 3)
+
+        demo, latent, teacher = self.teacher()
+        masses = list(dict.fromkeys([*config.train_masses_kg, config.compare_mass_kg]))
+        plans = {m: self.plan(m, teacher, latent, i) for i, m in enumerate(masses)}
+        for m in config.train_masses_kg:
+            if not plans[m].stable:
+                raise RuntimeError(
+                    f"no stable plan for the training mass {m} kg within the planner's budget "
+                    f"({plans[m].reason}); the policy cannot be trained"
+                )
+        histories = [history_from_plan(plans[m], config.latent_dim) for m in config.train_masses_kg]
+
+        policy, linear, holdout_mse = self.fit_policy(histories, policy_key)
+        self.nuts(histories, nuts_key)
+
+        nominal = plans[config.train_masses_kg[0]]
+        open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
+        comparison = self.compare(latent, plans, nominal, policy, controller)
+        probe = self.probe_limit(policy_run, teacher, latent) if config.probe_limit else None
+
+        report = {
+            "schema": SCHEMA,
+            "demo": {
+                "source": str(demo.source),
+                "frames": int(demo.frames),
+                "synthetic": bool(demo.synthetic),
+            },
+            "latent": {
+                "dim": int(latent.latent_dim),
+                "explained_variance": [float(v) for v in latent.explained_variance],
+            },
+            "plans": [
+                {
+                    "mass_kg": float(m),
+                    "stable": bool(r.stable),
+                    "trials": int(r.plan_trials),
+                    "seconds": float(r.seconds),
+                }
+                for m, r in plans.items()
+            ],
+            "open_loop": open_loop,
+            "policy": policy_run,
+            "holdout_mse": holdout_mse,
+            "policy_vs_plan": comparison,
+            "limit_probe": probe,
+            "seed": int(config.seed),
+            "seconds_total": float(time.perf_counter() - started),
+            "versions": versions(),
+        }
+        self.figures_of_run(demo, latent, teacher, plans, histories, policy, controller)
+        write_json(self.folder / "report.json", report)
+        command = "npimitate lift" + (f" --demo {config.demo}" if config.demo != "builtin" else "")
+        date = datetime.date.today().isoformat()
+        write_text(
+            self.folder / "report.md", render_markdown(report, self.figures, command, date)
+        )
+        return report
+
+    def teacher(self):
+        from npimitate.commands.demo import latent_dataset
+
+        self._step("teacher and latent space", 0, 1)
+        loaded = load_teacher(
+            self.config.demo, latent_dim=self.config.latent_dim, seed=self.config.seed
+        )
+        demo, latent, teacher = loaded.demo, loaded.latent, loaded.path
+        write_json(
+            self.folder / "demo.json",
+            {
+                "source": str(demo.source),
+                "synthetic": bool(demo.synthetic),
+                "frames": int(demo.frames),
+                "duration_s": float(demo.duration_s),
+                "latent_dim": int(latent.latent_dim),
+                "explained_variance": [float(v) for v in latent.explained_variance],
+                "clipped_joints": list(demo.clipped_joints),
+            },
+        )
+        with atomic_path(self.folder / "latent_path.nc") as tmp:
+            latent_dataset(demo, latent, teacher).to_netcdf(tmp, engine="h5netcdf")
+        self._step("teacher and latent space", 1, 1)
+        self.log(
+            f"teacher: {demo.source} ({demo.frames} frames"
+            + (", synthetic" if demo.synthetic else "")
+            + f"), {100 * float(np.sum(latent.explained_variance)):.1f} % variance in "
+            f"{latent.latent_dim} latent dims"
+        )
+        return demo, latent, teacher
+
+    def plan(self, mass: float, teacher, latent, index: int):
+        from npimitate.inference.planning import plan_for_mass
+        from npimitate.plan_io import write_planning_result
+
+        result = plan_for_mass(
+            mass,
+            teacher,
+            latent,
+            seed=self.config.seed + 1000 * (index + 1),
+            config=self.config.planner,
+            progress=self.progress,
+        )
+        folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
+        folder.mkdir(exist_ok=True)
+        write_planning_result(folder, result)
+        self.log(
+            f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
+            f"{result.plan_trials} trials, {result.seconds:.1f} s"
+        )
+        return result
+
+    def fit_policy(self, histories: list[History], key):
+        from npimitate.inference.policy_fit import fit_gp_policy, fit_linear_policy, holdout_mse
+
+        config = self.config
+        train_s, train_a, test_s, test_a = stack_histories(histories, config.holdout_every)
+        self._step("GP policy (type-II MAP)", 0, 1)
+        policy = fit_gp_policy(
+            train_s,
+            train_a,
+            rng_key=key,
+            kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
+            restarts=config.policy_restarts,
+        )
+        linear = fit_linear_policy(train_s, train_a)
+        holdout = {
+            "gp": holdout_mse(policy.predict, test_s, test_a),
+            "linear": holdout_mse(linear.predict, test_s, test_a),
+            "n_train": int(len(train_s)),
+            "n_test": int(len(test_s)),
+        }
+        write_json(
+            self.folder / "policy" / "policy_map.json",
+            {
+                "kernel": config.kernel,
+                "restarts_agree": bool(policy.restarts_agree),
+                "hyperparameters": [
+                    {k: np.asarray(v).tolist() for k, v in h.items()}
+                    for h in policy.hyperparameters
+                ],
+                "holdout_mse": holdout,
+            },
+        )
+        self._step("GP policy (type-II MAP)", 1, 1)
+        self.log(
+            f"policy: hold-out MSE GP {holdout['gp']:.4f} vs linear {holdout['linear']:.4f} "
+            f"({holdout['n_test']} held-out steps); MAP restarts agree: {policy.restarts_agree}"
+        )
+        return policy, linear, holdout
+
+    def nuts(self, histories: list[History], key) -> None:
+        from npimitate.inference.policy_fit import sample_gp_policy
+
+        config = self.config
+        if config.nuts_samples <= 0:
+            return
+        self._step("GP policy (NUTS over hyperparameters)", 0, 1)
+        train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
+        posterior = sample_gp_policy(
+            train_s,
+            train_a,
+            rng_key=key,
+            kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
+            num_chains=config.nuts_chains,
+            num_warmup=config.nuts_warmup,
+            num_samples=config.nuts_samples,
+        )
+        with atomic_path(self.folder / "policy" / "policy_nuts.nc") as tmp:
+            posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
+        self._step("GP policy (NUTS over hyperparameters)", 1, 1)
+
+    def sweeps(self, latent, nominal, policy, histories):
+        from npimitate.controller import PolicyController
+        from npimitate.inference.runtime_policy import RuntimePolicy, gaussian_entropy
+
+        config = self.config
+        masses = list(config.sweep_masses_kg)
+        steps = nominal.plan.shape[0]
+        self._step("open-loop sweep of the 0 kg plan", 0, 1)
+        ol = open_loop_sweep(latent, nominal.plan, masses)
+        self._step("open-loop sweep of the 0 kg plan", 1, 1)
+        runtime = RuntimePolicy(policy)
+        threshold = config.entropy_threshold
+        if threshold is None:
+            seen = np.vstack([h.states for h in histories])
+            _, variance = runtime.batch(seen)
+            entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
+            threshold = float(np.max(entropy)) + config.entropy_margin
+        controller = PolicyController(latent, runtime, nominal.plan, threshold)
+        stable = []
+        results = []
+        for i, m in enumerate(masses):
+            self._step("closed-loop policy sweep", i, len(masses))
+            result, *_ = policy_sweep(controller, [m], steps)
+            results.append(result)
+            stable.append(bool(result.success[0]))
+        self._step("closed-loop policy sweep", len(masses), len(masses))
+        self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
+        open_loop = {
+            "plan_mass_kg": float(nominal.mass_kg),
+            "masses_kg": masses,
+            "stable": [bool(s) for s in ol.success],
+            "max_stable_mass_kg": max_stable_mass(masses, list(ol.success)),
+        }
+        policy_run = {
+            "trained_on_kg": [float(m) for m in config.train_masses_kg],
+            "kernel": config.kernel,
+            "entropy_threshold_nats": float(threshold),
+            "masses_kg": masses,
+            "stable": stable,
+            "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
+        }
+        self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
+        self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
+        return open_loop, policy_run, controller
+
+    def compare(self, latent, plans, nominal, policy, controller) -> dict:
+        m = self.config.compare_mass_kg
+        target = plans[m].history_states[:, 2]
+        controller.reset()
+        policy_result, *_ = policy_sweep(controller, [m], nominal.plan.shape[0])
+        open_result = open_loop_sweep(latent, nominal.plan, [m])
+        self._compare_runs = (policy_result, open_result, controller.actions.copy())
+        return {
+            "mass_kg": float(m),
+            "plan_stable": bool(plans[m].stable),
+            "cop_rmse_policy": cop_rmse(policy_result.cop[0], target),
+            "cop_rmse_open_loop": cop_rmse(open_result.cop[0], target),
+        }
+
+    def probe_limit(self, policy_run, teacher, latent) -> dict | None:
+        """Plan at the first swept mass above the policy's stable range: whose limit is it?"""
+        rng = policy_run["stable_range_kg"]
+        if rng is None:
+            return None
+        above = [m for m in policy_run["masses_kg"] if m > rng[1] + 1e-9]
+        if not above:
+            return None
+        mass = above[0]
+        result = self.plan(mass, teacher, latent, index=99)
+        verdict = "policy's limit" if result.stable else "robot's limit (no stable plan found)"
+        return {"mass_kg": float(mass), "stable_plan_exists": bool(result.stable),
+                "verdict": verdict}  # fmt: skip
+
+    def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
+        """The paper's figures 2-7 redrawn from this run."""
+        from npimitate.figures.latent import plot_latent_path
+        from npimitate.figures.planning import plot_planning_trials
+        from npimitate.figures.policy import plot_policy_field, plot_state_sequences
+        from npimitate.figures.traces import plot_policy_vs_plan
+        from npimitate.inference.runtime_policy import RuntimePolicy
+        from npimitate.plan_io import trials_dataset
+
+        config = self.config
+        self._step("figures", 0, 6)
+        executed = np.vstack([plans[config.train_masses_kg[0]].history_states[:, :2]])
+        fig = plot_latent_path(
+            executed, latent, dt=demo.dt, title="State history of the 0 kg plan in latent space"
+        )
+        self._save_figure("Fig. 2: latent posture space", "fig2_latent_path.png", fig)
+        for m in config.train_masses_kg:
+            fig = plot_planning_trials(
+                trials_dataset(plans[m]), title=f"Planning trials at {m:g} kg"
+            )
+            self._save_figure(
+                f"Fig. 3: planning trials at {m:g} kg", f"fig3_planning_{mass_tag(m)}kg.png", fig
+            )
+        self._step("figures", 2, 6)
+        runtime = RuntimePolicy(policy)
+        labelled = {f"{h.mass_kg:g} kg plan": h.states for h in histories}
+        fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
+        self._save_figure("Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig)
+        m = config.compare_mass_kg
+        policy_result, open_result, policy_actions = self._compare_runs
+        policy_states = np.column_stack(
+            [np.asarray(latent.encode(policy_result.joint_angles[0])), policy_result.cop[0]]
+        )
+        fig = plot_state_sequences(labelled, {f"policy at {m:g} kg": policy_states})
+        self._save_figure("Fig. 5: state sequences", "fig5_state_sequences.png", fig)
+        self._step("figures", 4, 6)
+        nominal = plans[config.train_masses_kg[0]]
+
+        def trace(result, actions):
+            return {
+                "z1": np.asarray(latent.encode(result.joint_angles[0]))[:, 0],
+                "action_z1": np.asarray(actions)[:, 0],
+                "pitch_rate": result.pitch_rate[0],
+                "cop": result.cop[0],
+            }
+
+        plan_m = plans[m]
+        plan_trace = {
+            "z1": plan_m.history_states[:, 0],
+            "action_z1": plan_m.plan[:, 0],
+            "pitch_rate": plan_m.history_states[:, 3],
+            "cop": plan_m.history_states[:, 2],
+        }
+        runs = {
+            "open loop": trace(open_result, nominal.plan),
+            "plan": plan_trace,
+            "policy": trace(policy_result, policy_actions),
+        }
+        fig = plot_policy_vs_plan(runs, mass_kg=m)
+        self._save_figure("Fig. 6: policy vs plan", "fig6_policy_vs_plan.png", fig)
+        if config.filmstrip:
+            self.filmstrip(latent, plans, nominal)
+        self._step("figures", 6, 6)
+
+    def filmstrip(self, latent, plans, nominal) -> None:
+        """Figure 7: 0 kg plan at 0 kg, 0 kg plan at m, policy at m, the plan for m."""
+        from npimitate.sim.render import render_frames, save_filmstrip
+
+        m, m0 = self.config.compare_mass_kg, nominal.mass_kg
+        policy_result, open_result, _ = self._compare_runs
+        at_zero = open_loop_sweep(latent, nominal.plan, [nominal.mass_kg])
+        planned = open_loop_sweep(latent, plans[m].plan, [m])
+        times = np.linspace(0.0, 6.9, 6)
+        rows = [
+            (f"plan {m0:g} kg, actual {m0:g} kg", at_zero, m0),
+            (f"plan {m0:g} kg, actual {m:g} kg", open_result, m),
+            (f"GP policy, actual {m:g} kg", policy_result, m),
+            (f"plan {m:g} kg, actual {m:g} kg", planned, m),
+        ]
+        strip = [
+            (label, render_frames(result.states[0], times, mass=mass))
+            for label, result, mass in rows
+        ]
+        path = self.folder / "figures" / "fig7_filmstrip.png"
+        with atomic_path(path) as tmp:  # the temporary name keeps the .png suffix
+            save_filmstrip(tmp, strip, times=times)
+        self.figures["Fig. 7: filmstrip"] = "figures/fig7_filmstrip.png"
+
+
+def as_dict(config: LiftExperimentConfig) -> dict:
+    return dataclasses.asdict(config)
