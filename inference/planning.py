@@ -60,7 +60,9 @@ class PlannerConfig:
         sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
         sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
         sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
-        dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP.
+        dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP; each
+            trial after the first starts its first restart at the previous MAP (same shapes, so
+            the compiled program is reused).
         map_restarts, map_steps, map_learning_rate: plan MAP (AutoDelta).
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
@@ -73,13 +75,13 @@ class PlannerConfig:
     explore_correlation_steps: float = 12.0
     train_size: int = 800
     inducing_size: int = 64
-    hyper_size: int = 300
+    hyper_size: int = 200
     sigma_e: float = 0.1
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
-    dynamics_restarts: int = 2
-    dynamics_steps: int = 300
+    dynamics_restarts: int = 1
+    dynamics_steps: int = 120
     dynamics_learning_rate: float = 0.05
     map_restarts: int = 2
     map_steps: int = 400
@@ -116,8 +118,8 @@ class PlannerConfig:
     def quick(cls) -> PlannerConfig:
         """A small configuration for smoke runs, CI notebooks and ``--quick``."""
         return cls(
-            max_trials=4, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=200,
-            dynamics_restarts=1, dynamics_steps=150, map_restarts=1, map_steps=200,
+            max_trials=4, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
+            dynamics_steps=80, map_restarts=1, map_steps=200,
             posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=60.0,
         )  # fmt: skip
 
