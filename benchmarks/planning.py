@@ -1,0 +1,68 @@
+"""Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the built-in demo.
+
+Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. Run alone with
+``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
+``npimitate bench --only planning``. Also reports the teacher path executed open loop at the same
+mass, to show what planning buys.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+    # XLA's multithreaded Eigen pool deadlocks intermittently in scanned GP linear algebra on
+    # small CPU machines; switch it off before JAX starts.
+    flags = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
+    os.environ["XLA_FLAGS"] = flags.strip()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--mass", type=float, default=1.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+
+    import jax
+    import numpy as np
+
+    from npimitate.demonstration import load_demonstration
+    from npimitate.inference.exploration import rollout_latent_actions
+    from npimitate.inference.planning import PlannerConfig, plan_for_mass
+    from npimitate.inference.posture_fit import fit_latent_space
+    from npimitate.runfolder import write_json
+
+    start = time.perf_counter()
+    demo = load_demonstration("builtin", seed=args.seed)
+    latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(args.seed))
+    teacher = np.asarray(latent.encode(demo.joint_angles))
+    teacher_s = time.perf_counter() - start
+    config = PlannerConfig.quick() if args.quick else PlannerConfig()
+    result = plan_for_mass(args.mass, teacher, latent, seed=args.seed, config=config)
+    open_loop = rollout_latent_actions(latent, teacher[None], args.mass)
+    report = {
+        "benchmark": "planning",
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "config": "quick" if args.quick else "default",
+        "teacher_seconds": teacher_s,
+        **result.metrics(),
+        "target_trials": 10,
+        "target_seconds": 120.0,
+        "teacher_open_loop": {
+            "failed": bool(open_loop.failed[0]),
+            "fail_step": int(open_loop.fail_step[0]),
+            "mean_abs_cop": float(np.mean(np.abs(open_loop.cop[0]))),
+        },
+    }
+    write_json(args.out, report)
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
