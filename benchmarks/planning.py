@@ -27,6 +27,12 @@ def main() -> None:
     parser.add_argument("--mass", type=float, default=1.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--demo", default="builtin", help="'builtin' or a BVH file")
+    parser.add_argument(
+        "--sweep", action="store_true",
+        help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",
+    )  # fmt: skip
+    parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
     args = parser.parse_args()
 
     import jax
@@ -39,7 +45,7 @@ def main() -> None:
     from npimitate.runfolder import write_json
 
     start = time.perf_counter()
-    demo = load_demonstration("builtin", seed=args.seed)
+    demo = load_demonstration(args.demo, seed=args.seed)
     latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(args.seed))
     teacher = np.asarray(latent.encode(demo.joint_angles))
     teacher_s = time.perf_counter() - start
@@ -60,6 +66,30 @@ def main() -> None:
             "mean_abs_cop": float(np.mean(np.abs(open_loop.cop[0]))),
         },
     }
+    report["demo"] = args.demo
+    if args.figure:
+        from npimitate.figures.planning import save_planning_figure
+        from npimitate.plan_io import trials_dataset
+
+        save_planning_figure(trials_dataset(result), args.figure)
+    if args.sweep:
+        zero = plan_for_mass(0.0, teacher, latent, seed=args.seed, config=config)
+        masses = np.round(np.arange(0.0, 1.5001, 0.1), 1)
+        from npimitate.sim.rollout import rollout
+
+        targets = np.asarray(latent.decode(np.repeat(zero.plan[None], len(masses), 0)))
+        swept = rollout(targets, masses)
+        stable = [float(m) for m, f in zip(masses, swept.failed, strict=True) if not f]
+        largest = max((m for m in stable if all(m2 in stable for m2 in masses[masses <= m])),
+                      default=None)  # fmt: skip
+        report["zero_kg_plan"] = zero.metrics()
+        report["zero_kg_plan_sweep"] = {
+            "masses": masses.tolist(),
+            "failed": swept.failed.tolist(),
+            "fail_step": swept.fail_step.tolist(),
+            "mean_abs_cop": np.abs(swept.cop).mean(1).tolist(),
+            "largest_stable_mass_kg": largest,
+        }
     write_json(args.out, report)
     print(json.dumps(report, indent=2))
 
