@@ -33,6 +33,8 @@ def main() -> None:
         help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",
     )  # fmt: skip
     parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
+    parser.add_argument("--time-limit", type=float, default=None,
+                        help="planner wall-time bound in s (default: the config's; 0: none)")
     args = parser.parse_args()
 
     import jax
@@ -50,6 +52,10 @@ def main() -> None:
     teacher = np.asarray(latent.encode(demo.joint_angles))
     teacher_s = time.perf_counter() - start
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
+    if args.time_limit is not None:
+        import dataclasses
+
+        config = dataclasses.replace(config, time_limit_s=args.time_limit or None)
     result = plan_for_mass(args.mass, teacher, latent, seed=args.seed, config=config)
     open_loop = rollout_latent_actions(latent, teacher[None], args.mass)
     report = {
