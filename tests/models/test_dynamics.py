@@ -51,7 +51,7 @@ def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from
     X, Y = _linear_data(rng, 300)
     model, hyper = fit_sensor_dynamics(
         X, Y, jax.random.PRNGKey(0), inducing_size=48, hyper_size=200, restarts=1,
-        num_steps=200, learning_rate=0.05,
+        num_steps=120, learning_rate=0.05,
     )  # fmt: skip
     near, _ = _linear_data(rng, 50)
     truth = _linear_data(np.random.default_rng(1), 1)  # only for the shape
