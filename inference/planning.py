@@ -189,6 +189,7 @@ class PlanningResult:
         """The summary written to ``plan.json`` (see ``npimitate plan``)."""
         final = self.final_trial
         steps = final.fail_step if final.failed and final.fail_step >= 0 else len(final.states)
+        steps = max(steps, 1)  # a trial failing at step 0 still has its first observation
         observed = final.states[:steps]
         d_a = self.teacher.shape[1]
         rmse = float(np.sqrt(np.mean((observed[:, :d_a] - self.teacher[:steps]) ** 2)))
@@ -485,6 +486,18 @@ def plan_for_mass(
         for row in range(len(explored)):
             record("explore", explored[row], result, row)
 
+        if len(pool) < config.inducing_size:
+            # the robot fails (almost) at once: too little to learn from, so execute the current
+            # plan as a failed trial and explore again
+            report(trial_number, "execute", "(too little data to fit the dynamics)")
+            executed = rollout_latent_actions(
+                latent_space, plan[None], mass, nthread=nthread, pose=pose
+            )
+            trial = record("plan", plan, executed, 0)
+            if not trial.failed:
+                stable, reason = True, "stable"
+                break
+            continue
         report(trial_number, "fit", f"({len(pool)} transitions)")
         key, fit_key, plan_key, pred_key = jax.random.split(key, 4)
         inputs, deltas = pool.sample(rng, config.train_size)
@@ -512,7 +525,7 @@ def plan_for_mass(
             break
 
     posterior = None
-    if stable:
+    if stable and dynamics is not None:
         callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
         key, post_key = jax.random.split(key)
         posterior = fit_plan_posterior(
