@@ -21,9 +21,15 @@ from npimitate.controller import PolicyController
 from npimitate.inference.planning import PlannerConfig, PlanningResult
 from npimitate.progress import ProgressCallback, silent
 
-# Masses of the paper's sweep: 0 to 1.5 kg in 0.1 kg steps.
-FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 1.51, 0.1), 2))
-QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+# The simulated robot holds about half of what the paper's HOAP-2 held (docs/robot.md: with its
+# arms extended it tips over its toes at 0.6-0.75 kg, where the paper's robot held 1.2 kg), and a
+# constant-offset search of the latent space finds no stable lift at 0.6 kg or more. The default
+# masses are therefore the paper's scaled to this robot: train on 0 and 0.5 kg (the paper: 0 and
+# 1.0 kg), compare at 0.25 kg (the paper: 0.5 kg), sweep 0 to 0.75 kg. Every mass is an option.
+DEFAULT_TRAIN_KG: tuple[float, ...] = (0.0, 0.5)
+DEFAULT_COMPARE_KG: float = 0.25
+FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 0.751, 0.05), 3))
+QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,9 +40,10 @@ class LiftExperimentConfig:
         demo: ``"builtin"`` (the synthetic teacher) or a BVH file path.
         seed: seeds everything (demo jitter, PPCA, exploration, inference).
         latent_dim: latent posture dimensions (the paper: 2).
-        train_masses_kg: masses whose plans become the policy's histories (the paper: 0 and 1 kg).
+        train_masses_kg: masses whose plans become the policy's histories (the paper: 0 and 1 kg;
+            here scaled to the simulated robot, see ``DEFAULT_TRAIN_KG``).
         compare_mass_kg: a mass not trained on, planned too, to compare the policy with its plan
-            (the paper's figure 6: 0.5 kg).
+            (the paper's figure 6: 0.5 kg; here 0.25 kg).
         sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps.
         planner: ``PlannerConfig`` for every plan.
         kernel: GP policy kernel name, one of ``KERNELS``.
@@ -56,8 +63,8 @@ class LiftExperimentConfig:
     demo: str = "builtin"
     seed: int = 0
     latent_dim: int = 2
-    train_masses_kg: tuple[float, ...] = (0.0, 1.0)
-    compare_mass_kg: float = 0.5
+    train_masses_kg: tuple[float, ...] = DEFAULT_TRAIN_KG
+    compare_mass_kg: float = DEFAULT_COMPARE_KG
     sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     kernel: str = "se"
@@ -92,7 +99,9 @@ class LiftExperimentConfig:
         """A small configuration for tests and notebooks (a few minutes on 2 cores)."""
         settings = dict(
             sweep_masses_kg=QUICK_SWEEP_KG,
-            planner=PlannerConfig.quick(),
+            # no wall-time limit: on a loaded 2-core machine the first trial's compilation alone
+            # can pass the quick planner's 60 s, which would end planning before it starts
+            planner=dataclasses.replace(PlannerConfig.quick(), time_limit_s=None, max_trials=6),
             policy_restarts=2,
             nuts_chains=2,
             nuts_warmup=100,

@@ -42,9 +42,17 @@ def _masses(text: str) -> tuple[float, ...]:
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @click.option(
     "--train-masses",
-    default="0,1.0",
+    default="0,0.5",
     show_default=True,
-    help="Comma-separated masses (kg) whose plans train the policy.",
+    help="Comma-separated masses (kg) whose plans train the policy (the paper: 0,1.0; "
+    "scaled to this robot's capacity by default, see README).",
+)
+@click.option(
+    "--compare-mass",
+    type=float,
+    default=0.25,
+    show_default=True,
+    help="An untrained mass (kg), planned too, to compare the policy with its plan (fig. 6).",
 )
 @click.option(
     "--kernel",
@@ -62,6 +70,7 @@ def lift(
     out: Path,
     force: bool,
     train_masses: str,
+    compare_mass: float,
     kernel: str,
     no_filmstrip: bool,
 ) -> None:
@@ -82,6 +91,7 @@ def lift(
         demo=demo,
         seed=seed,
         train_masses_kg=_masses(train_masses),
+        compare_mass_kg=compare_mass,
         kernel=kernel,
         filmstrip=not no_filmstrip,
     )
