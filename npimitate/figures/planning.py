@@ -52,6 +52,11 @@ def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None)
                 time, mean - _Z90 * sd, mean + _Z90 * sd, color="tab:blue", alpha=0.2, lw=0,
                 zorder=0,
             )  # fmt: skip
+        # the band can explode where no trial has been (after every fall); keep the trials readable
+        valid = states[:, :, index][np.isfinite(states[:, :, index])]
+        if valid.size:
+            span = max(float(np.max(np.abs(valid))), 1e-3)
+            ax.set_ylim(-1.5 * span, 1.5 * span)
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(label)
     axes[-1].set_xlabel("time (s)")
