@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from npimitate.sim.joints import JOINT_INDEX
 from npimitate.sim.lift_task import CONTROL_DT, EPISODE_STEPS, STAND_POSE
 from npimitate.sim.rollout import rollout

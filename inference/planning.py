@@ -71,12 +71,15 @@ class PlannerConfig:
 
     max_trials: int = 10
     explore_rollouts: int = 8
-    explore_scale: float = 0.15
-    explore_correlation_steps: float = 12.0
+    # Broad, slowly varying exploration: near the robot's load limit the stable motions are
+    # offsets of the teacher path by about half its spread (e.g. drawing the object in), which
+    # small, fast perturbations never reach.
+    explore_scale: float = 0.5
+    explore_correlation_steps: float = 60.0
     train_size: int = 800
     inducing_size: int = 64
     hyper_size: int = 200
-    sigma_e: float = 0.1
+    sigma_e: float = 0.3
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
@@ -84,13 +87,17 @@ class PlannerConfig:
     dynamics_steps: int = 120
     dynamics_learning_rate: float = 0.05
     map_restarts: int = 2
-    map_steps: int = 400
-    map_learning_rate: float = 0.01
+    # The MAP starts from the best motion executed so far; steps x learning rate (Adam moves each
+    # coordinate by at most about the learning rate per step) bounds how far it may move from it,
+    # a trust region: a MAP free to go further follows the learned model into regions it has
+    # never seen, and the executed plan falls where the exploration did not.
+    map_steps: int = 200
+    map_learning_rate: float = 0.002
     posterior_rank: int = 4
     posterior_steps: int = 300
     posterior_draws: int = 100
     predictive_paths: int = 64
-    time_limit_s: float | None = 110.0
+    time_limit_s: float | None = 240.0
 
     def __post_init__(self) -> None:
         positive_ints = (
@@ -118,9 +125,9 @@ class PlannerConfig:
     def quick(cls) -> PlannerConfig:
         """A small configuration for smoke runs, CI notebooks and ``--quick``."""
         return cls(
-            max_trials=4, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
-            dynamics_steps=80, map_restarts=1, map_steps=200,
-            posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=60.0,
+            max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
+            dynamics_steps=80, map_restarts=1,
+            posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=None,
         )  # fmt: skip
 
 
@@ -395,6 +402,24 @@ def predict_plan(dynamics, initial_state, actions, rng_key, num_paths: int):
 # -- the loop -----------------------------------------------------------------------------------
 
 
+def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """The actions ``(T, d_a)`` of the trial that stayed up longest (ties: nearest the teacher).
+
+    Exploration and the MAP plan start from it: the constrained exploration of the paper's
+    lineage searches around the best motion found so far, and a MAP started there refines a
+    motion the robot is known to survive instead of one the model has only imagined.
+    """
+    if not trials:
+        return fallback
+    horizon = len(teacher)
+
+    def score(trial):
+        survived = trial.fail_step if trial.failed and trial.fail_step >= 0 else horizon
+        return (survived, -float(np.mean((trial.actions - teacher) ** 2)))
+
+    return np.asarray(max(trials, key=score).actions, dtype=float)
+
+
 def initial_state_for(latent_space, mass: float, *, pose=None) -> np.ndarray:
     """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``."""
     from npimitate.sim.lift_task import LiftTask
@@ -479,8 +504,8 @@ def plan_for_mass(
             break
         report(trial_number, "explore", f"({config.explore_rollouts} rollouts)")
         explored = explore_around(
-            plan, rng, config.explore_rollouts, config.explore_scale * teacher_std,
-            correlation_steps=config.explore_correlation_steps,
+            best_actions(trials, teacher, plan), rng, config.explore_rollouts,
+            config.explore_scale * teacher_std, correlation_steps=config.explore_correlation_steps,
         )  # fmt: skip
         result = rollout_latent_actions(latent_space, explored, mass, nthread=nthread, pose=pose)
         for row in range(len(explored)):
@@ -510,7 +535,8 @@ def plan_for_mass(
 
         report(trial_number, "plan")
         plan = infer_plan(
-            teacher, initial_state, dynamics, plan_key, config=config, init_plan=plan,
+            teacher, initial_state, dynamics, plan_key, config=config,
+            init_plan=best_actions(trials, teacher, plan),
             teacher_std=teacher_std,
         )  # fmt: skip
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)

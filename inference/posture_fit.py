@@ -13,12 +13,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from npimitate.models.posture import LatentSpace, latent_space_from_loadings, ppca
-from npimitate.sim.joints import JOINT_LIMITS, N_JOINTS
 from numpyro.infer import SVI, Trace_ELBO
 from numpyro.infer.autoguide import AutoDelta
 from numpyro.infer.initialization import init_to_value
 from scipy.linalg import subspace_angles
+
+from npimitate.models.posture import LatentSpace, latent_space_from_loadings, ppca
+from npimitate.sim.joints import JOINT_LIMITS, N_JOINTS
 
 
 def _check_postures(q) -> np.ndarray:

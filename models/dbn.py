@@ -76,7 +76,8 @@ def planning_dbn(
         constrained: indices of the state entries observed as constraints (default COP, pitch rate).
         constraint_targets: ``(T, k)`` targets c_t, default zeros (upright, centred pressure).
         sigma_final: scale of the extra objective "final posture near e_T"; ``None`` leaves it out.
-        use_model_variance: add the transition's predictive variance to the constraint variance.
+        use_model_variance: penalise the transition's predictive variance on the constrained
+            sensors (the expected constraint log-likelihood), so plans stay where the model knows.
 
     Deterministic sites: ``state_mean (T, d_s)``, ``state_step_var (T, d_s)``.
     """
@@ -102,13 +103,18 @@ def planning_dbn(
     numpyro.deterministic("state_step_var", step_var)
 
     scale2 = jnp.square(jnp.broadcast_to(jnp.asarray(sigma_c), (idx.shape[0],)))
-    if use_model_variance:
-        scale2 = scale2 + step_var[:, idx]
     numpyro.sample(
         "constraints",
         dist.Normal(states[:, idx], jnp.sqrt(scale2)).to_event(2),
         obs=constraint_targets,
     )
+    if use_model_variance:
+        # Expected constraint log-likelihood under the model's predictive distribution,
+        # E[log N(c | s, sigma_c^2)] = log N(c | mean, sigma_c^2) - var / (2 sigma_c^2): plans
+        # where the learned dynamics are unsure cost more. (Adding the variance to the likelihood's
+        # scale instead would reward uncertainty wherever the predicted COP is off target, and the
+        # MAP plan would run off the explored region, where the model is wrong.)
+        numpyro.factor("model_uncertainty", -0.5 * jnp.sum(step_var[:, idx] / scale2))
     if sigma_final is not None:
         numpyro.sample(
             "final_pose",

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
+
 from npimitate.models.kernels import SquaredExponential
 
 STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")

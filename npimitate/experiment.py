@@ -99,9 +99,7 @@ class LiftExperimentConfig:
         """A small configuration for tests and notebooks (a few minutes on 2 cores)."""
         settings = dict(
             sweep_masses_kg=QUICK_SWEEP_KG,
-            # no wall-time limit: on a loaded 2-core machine the first trial's compilation alone
-            # can pass the quick planner's 60 s, which would end planning before it starts
-            planner=dataclasses.replace(PlannerConfig.quick(), time_limit_s=None, max_trials=6),
+            planner=PlannerConfig.quick(),
             policy_restarts=2,
             nuts_chains=2,
             nuts_warmup=100,

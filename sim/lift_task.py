@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import mujoco
 import numpy as np
+
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
 from npimitate.sim.robot import (
     RobotIndex,

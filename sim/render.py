@@ -14,6 +14,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from npimitate.sim.joints import N_JOINTS
 from npimitate.sim.lift_task import CONTROL_DT, TaskKinematics, place_on_floor
 from npimitate.sim.robot import load_model, set_object_mass, validate_mass

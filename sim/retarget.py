@@ -49,9 +49,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
 from npimitate.sim.bvh import BVHMotion, forward_kinematics
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
-from scipy.ndimage import gaussian_filter1d
 
 CONTROL_DT = 0.032
 """Control period in seconds (equal to ``npimitate.sim.lift_task.CONTROL_DT``)."""

@@ -11,6 +11,7 @@ from importlib import resources
 
 import mujoco
 import numpy as np
+
 from npimitate.sim.joints import JOINT_NAMES, N_JOINTS
 
 MODEL_FILE = "hoap2.xml"

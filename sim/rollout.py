@@ -16,6 +16,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
+
 from npimitate.sim.joints import N_JOINTS
 from npimitate.sim.lift_task import (
     EPISODE_STEPS,

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from npimitate.sim.lift_task import EPISODE_STEPS
 
 from npimitate.cli import main
 from npimitate.demonstration import load_demonstration
+from npimitate.sim.lift_task import EPISODE_STEPS
 
 DEMO_KEYS = {"source", "synthetic", "frames", "duration_s", "latent_dim", "explained_variance",
              "clipped_joints"}

@@ -79,13 +79,31 @@ def test_map_with_linear_transition_matches_closed_form():
     np.testing.assert_allclose(found, expected, atol=2e-4)
 
 
-def test_model_variance_widens_the_constraint():
+def test_constant_model_variance_leaves_the_map_unchanged():
+    # The expected constraint log-likelihood subtracts var / (2 sigma_c^2): a constant there
+    # shifts the objective, not its optimum.
     transition, s0, teacher = _system(var=0.05)
+    expected = _closed_form(transition, s0, teacher, 0.5, 0.2**2)
     found = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2)
-    expected = _closed_form(transition, s0, teacher, 0.5, 0.2**2 + 0.05)
     np.testing.assert_allclose(found, expected, atol=2e-4)
     ignored = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2, use_model_variance=False)
-    np.testing.assert_allclose(ignored, _closed_form(transition, s0, teacher, 0.5, 0.04), atol=2e-4)
+    np.testing.assert_allclose(ignored, expected, atol=2e-4)
+
+
+class ConfidentNearZero(LinearTransition):
+    """The linear system, but the model is unsure far from action 0 (variance ~ |a|^2)."""
+
+    def __call__(self, state, action):
+        mean, var = super().__call__(state, action)
+        return mean, var + jnp.sum(action**2)
+
+
+def test_model_variance_keeps_plans_where_the_model_is_confident():
+    linear, s0, teacher = _system()
+    unsure = ConfidentNearZero(linear.A, linear.B, linear.var)
+    penalised = _map(unsure, s0, teacher, sigma_e=0.5, sigma_c=0.5)
+    ignored = _map(unsure, s0, teacher, sigma_e=0.5, sigma_c=0.5, use_model_variance=False)
+    assert np.abs(penalised).mean() < 0.8 * np.abs(ignored).mean()
 
 
 def test_flat_constraint_gives_the_teacher_path():

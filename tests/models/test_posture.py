@@ -6,6 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from numpyro import handlers
+
 from npimitate.inference.posture_fit import (
     closed_form_ppca,
     fit_latent_space,
@@ -16,7 +18,6 @@ from npimitate.models.posture import LatentSpace, ppca
 from npimitate.sim.joints import JOINT_LIMITS
 from npimitate.sim.retarget import retarget
 from npimitate.sim.synthetic_teacher import synthetic_lift
-from numpyro import handlers
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from npimitate.sim.joints import JOINT_INDEX
 from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
 from npimitate.sim.rollout import rollout

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from npimitate.sim.bvh import BVHMotion, forward_kinematics, parse_bvh, read_bvh
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS
 from npimitate.sim.retarget import (

@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+
 from npimitate.sim.joints import JOINT_LIMITS, JOINT_NAMES
 from npimitate.sim.robot import (
     OBJECT_BODY,
