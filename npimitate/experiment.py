@@ -51,6 +51,8 @@ class LiftExperimentConfig:
         holdout_every: every k-th time step of the histories is held out for the MSE comparison.
         nuts_chains, nuts_warmup, nuts_samples: NUTS over the policy's hyperparameters
             (0 samples: skipped).
+        nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
+            leapfrog step factorises the kernel matrix; the MAP policy uses every step).
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
@@ -73,6 +75,7 @@ class LiftExperimentConfig:
     nuts_chains: int = 2
     nuts_warmup: int = 300
     nuts_samples: int = 300
+    nuts_points: int = 200
     entropy_threshold: float | None = None
     entropy_margin: float = 1.0
     probe_limit: bool = True
@@ -104,6 +107,7 @@ class LiftExperimentConfig:
             nuts_chains=2,
             nuts_warmup=100,
             nuts_samples=100,
+            nuts_points=60,
             probe_limit=False,
         )
         settings.update(overrides)

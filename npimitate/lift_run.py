@@ -239,6 +239,8 @@ class LiftRun:
             return
         self._step("GP policy (NUTS over hyperparameters)", 0, 1)
         train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
+        keep = np.unique(np.linspace(0, len(train_s) - 1, config.nuts_points).astype(int))
+        train_s, train_a = train_s[keep], train_a[keep]
         posterior = sample_gp_policy(
             train_s,
             train_a,
