@@ -130,6 +130,16 @@ class History:
     actions: np.ndarray
 
 
+def history_from_arrays(
+    mass_kg: float, plan: np.ndarray, history_states: np.ndarray, initial_state: np.ndarray,
+    latent_dim: int,
+) -> History:  # fmt: skip
+    """A ``History`` from a plan ``(T, d_a)``, its observed states ``(T, d_s)`` (row t after
+    action t) and the state before the first action ``(d_s,)``."""
+    observed = np.vstack([np.asarray(initial_state)[None], np.asarray(history_states)[:-1]])
+    return History(float(mass_kg), observed[:, : latent_dim + 1], np.asarray(plan, dtype=float))
+
+
 def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
     """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
 
@@ -137,9 +147,59 @@ def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
     a_t was taken is the previous row (the reset observation for t = 0). The policy state keeps
     the latent posture and the COP (the paper's 3-D state), not the gyro.
     """
-    observed = np.vstack([result.initial_state[None], result.history_states[:-1]])
-    states = observed[:, : latent_dim + 1]
-    return History(float(result.mass_kg), states, np.asarray(result.plan, dtype=float))
+    return history_from_arrays(
+        result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim
+    )
+
+
+def fit_policies(
+    histories: Sequence[History],
+    *,
+    kernel: str = "se",
+    seed: int = 0,
+    restarts: int = 4,
+    holdout_every: int = 5,
+):
+    """Fit the GP policy (type-II MAP) and the linear baseline on the histories' training steps.
+
+    Returns ``(gp_fit, linear_fit, holdout)`` with ``holdout = {gp, linear, n_train, n_test}``,
+    the hold-out MSE of each on every ``holdout_every``-th step.
+    """
+    import jax
+
+    from npimitate.inference.policy_fit import fit_gp_policy, fit_linear_policy, holdout_mse
+
+    train_s, train_a, test_s, test_a = stack_histories(histories, holdout_every)
+    gp = fit_gp_policy(
+        train_s, train_a, rng_key=jax.random.PRNGKey(seed),
+        kernel_prior=kernel_prior(kernel, train_s.shape[1]), restarts=restarts,
+    )  # fmt: skip
+    linear = fit_linear_policy(train_s, train_a)
+    holdout = {
+        "gp": holdout_mse(gp.predict, test_s, test_a),
+        "linear": holdout_mse(linear.predict, test_s, test_a),
+        "n_train": int(len(train_s)),
+        "n_test": int(len(test_s)),
+    }
+    return gp, linear, holdout
+
+
+def policy_controller(latent_space, gp_fit, histories, nominal_actions, *, margin=1.0,
+                      threshold=None) -> PolicyController:  # fmt: skip
+    """The closed-loop controller of a fitted GP policy, with its entropy gate.
+
+    The threshold (nats) defaults to the largest predictive entropy on the histories' own states
+    plus ``margin``: the policy acts wherever it is about as sure as on its training data, and
+    falls back to ``nominal_actions (T, d_a)`` elsewhere.
+    """
+    from npimitate.inference.runtime_policy import RuntimePolicy, gaussian_entropy
+
+    runtime = RuntimePolicy(gp_fit)
+    if threshold is None:
+        _, variance = runtime.batch(np.vstack([h.states for h in histories]))
+        entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
+        threshold = float(np.max(entropy)) + margin
+    return PolicyController(latent_space, runtime, nominal_actions, threshold)
 
 
 def stack_histories(histories: Sequence[History], holdout_every: int):

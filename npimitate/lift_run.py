@@ -26,10 +26,12 @@ from npimitate.experiment import (
     History,
     LiftExperimentConfig,
     cop_rmse,
+    fit_policies,
     history_from_plan,
     kernel_prior,
     load_teacher,
     open_loop_sweep,
+    policy_controller,
     policy_sweep,
     stack_histories,
 )
@@ -193,25 +195,12 @@ class LiftRun:
         return result
 
     def fit_policy(self, histories: list[History], key):
-        from npimitate.inference.policy_fit import fit_gp_policy, fit_linear_policy, holdout_mse
-
         config = self.config
-        train_s, train_a, test_s, test_a = stack_histories(histories, config.holdout_every)
         self._step("GP policy (type-II MAP)", 0, 1)
-        policy = fit_gp_policy(
-            train_s,
-            train_a,
-            rng_key=key,
-            kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
-            restarts=config.policy_restarts,
-        )
-        linear = fit_linear_policy(train_s, train_a)
-        holdout = {
-            "gp": holdout_mse(policy.predict, test_s, test_a),
-            "linear": holdout_mse(linear.predict, test_s, test_a),
-            "n_train": int(len(train_s)),
-            "n_test": int(len(test_s)),
-        }
+        policy, linear, holdout = fit_policies(
+            histories, kernel=config.kernel, seed=config.seed,
+            restarts=config.policy_restarts, holdout_every=config.holdout_every,
+        )  # fmt: skip
         write_json(
             self.folder / "policy" / "policy_map.json",
             {
@@ -255,23 +244,17 @@ class LiftRun:
         self._step("GP policy (NUTS over hyperparameters)", 1, 1)
 
     def sweeps(self, latent, nominal, policy, histories):
-        from npimitate.controller import PolicyController
-        from npimitate.inference.runtime_policy import RuntimePolicy, gaussian_entropy
-
         config = self.config
         masses = list(config.sweep_masses_kg)
         steps = nominal.plan.shape[0]
         self._step("open-loop sweep of the 0 kg plan", 0, 1)
         ol = open_loop_sweep(latent, nominal.plan, masses)
         self._step("open-loop sweep of the 0 kg plan", 1, 1)
-        runtime = RuntimePolicy(policy)
-        threshold = config.entropy_threshold
-        if threshold is None:
-            seen = np.vstack([h.states for h in histories])
-            _, variance = runtime.batch(seen)
-            entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
-            threshold = float(np.max(entropy)) + config.entropy_margin
-        controller = PolicyController(latent, runtime, nominal.plan, threshold)
+        controller = policy_controller(
+            latent, policy, histories, nominal.plan, margin=config.entropy_margin,
+            threshold=config.entropy_threshold,
+        )  # fmt: skip
+        threshold = controller.entropy_threshold
         stable = []
         results = []
         for i, m in enumerate(masses):

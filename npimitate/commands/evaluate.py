@@ -1,0 +1,76 @@
+"""``npimitate evaluate``: mass sweeps of the open-loop plan and of the closed-loop GP policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from npimitate.commands.fit_policy import load_histories, plan_option
+from npimitate.experiment import KERNELS
+
+
+@click.command("evaluate")
+@plan_option
+@click.option("--demo", default="builtin", show_default=True,
+              help="The demonstration of the plans (rebuilds the latent space).")  # fmt: skip
+@click.option("--masses", default="0,0.25,0.5,0.75", show_default=True,
+              help="Comma-separated masses (kg) to sweep.")  # fmt: skip
+@click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="The plans' seed (same latent space); seeds the fit.")  # fmt: skip
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for evaluation.json.")  # fmt: skip
+@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
+    """Execute the first --plan open loop and the GP policy closed loop at each mass.
+
+    The policy is fitted on every --plan's history; the first plan is also the nominal plan the
+    policy falls back to where its entropy gate says it is unsure. Writes evaluation.json.
+    """
+    import numpy as np
+
+    from npimitate.commands.lift import _masses
+    from npimitate.experiment import (
+        fit_policies,
+        load_teacher,
+        open_loop_sweep,
+        policy_controller,
+        policy_sweep,
+    )
+    from npimitate.report import max_stable_mass, stable_range
+    from npimitate.runfolder import prepare_run_folder, write_json
+
+    sweep = list(_masses(masses))
+    histories = load_histories(plans, latent_dim=2)
+    folder = prepare_run_folder(out, force=force)
+    teacher = load_teacher(demo, seed=seed)
+    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed)
+    nominal = histories[0].actions
+    open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
+    controller = policy_controller(teacher.latent, gp, histories, nominal)
+    closed, *_ = policy_sweep(controller, sweep, len(nominal))
+    trained = [h.mass_kg for h in histories]
+    result = {
+        "masses_kg": sweep,
+        "open_loop": {
+            "plan_mass_kg": histories[0].mass_kg,
+            "stable": [bool(s) for s in open_loop.success],
+            "max_stable_mass_kg": max_stable_mass(sweep, list(open_loop.success)),
+            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in open_loop.cop],
+        },
+        "policy": {
+            "trained_on_kg": trained,
+            "kernel": kernel,
+            "stable": [bool(s) for s in closed.success],
+            "stable_range_kg": stable_range(sweep, list(closed.success), trained),
+            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
+        },
+        "holdout_mse": holdout,
+    }
+    write_json(folder / "evaluation.json", result)
+    click.echo(
+        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
+        f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
+        f"{folder / 'evaluation.json'}"
+    )

@@ -1,0 +1,76 @@
+"""``npimitate fit-policy``: fit the GP policy (and the linear baseline) on planned histories."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from npimitate.experiment import KERNELS
+
+
+def load_histories(plan_folders, latent_dim: int):
+    """``History`` objects from folders written by ``npimitate plan`` (their ``plan.nc``)."""
+    from npimitate.experiment import history_from_arrays
+    from npimitate.plan_io import read_plan
+
+    histories = []
+    for folder in plan_folders:
+        ds = read_plan(folder)
+        if not int(ds.attrs["stable"]):
+            raise ValueError(f"--plan {folder}: that plan is not stable; only stable plans train")
+        histories.append(
+            history_from_arrays(
+                float(ds.attrs["mass_kg"]), ds["plan"].values, ds["history_states"].values,
+                ds["initial_state"].values, latent_dim,
+            )  # fmt: skip
+        )
+    return histories
+
+
+plan_option = click.option(
+    "--plan",
+    "plans",
+    multiple=True,
+    required=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="A folder written by `npimitate plan` (repeat for each training mass).",
+)
+
+
+@click.command("fit-policy")
+@plan_option
+@click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True,
+              help="GP kernel (ARD squared exponential is the paper's eq. 5).")  # fmt: skip
+@click.option("--restarts", type=int, default=4, show_default=True,
+              help="Type-II MAP restarts per action dimension.")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True, help="Seeds the restarts.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for policy.json.")  # fmt: skip
+@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+def fit_policy(plans, kernel, restarts, seed, out, force) -> None:
+    """Fit the GP policy s = (z1, z2, cop) -> a = (z1', z2') on the plans' histories (eq. 4-8).
+
+    Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
+    restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
+    """
+    from npimitate.experiment import fit_policies
+    from npimitate.runfolder import prepare_run_folder, write_json
+
+    histories = load_histories(plans, latent_dim=2)
+    folder = prepare_run_folder(out, force=force)
+    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, restarts=restarts)
+    summary = {
+        "trained_on_kg": [h.mass_kg for h in histories],
+        "kernel": kernel,
+        "restarts_agree": bool(gp.restarts_agree),
+        "hyperparameters": [
+            {k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters
+        ],
+        "holdout_mse": holdout,
+    }
+    write_json(folder / "policy.json", summary)
+    click.echo(
+        f"hold-out MSE: GP {holdout['gp']:.4g}, linear {holdout['linear']:.4g} "
+        f"({holdout['n_test']} held-out steps); wrote {folder / 'policy.json'}"
+    )

@@ -1,0 +1,60 @@
+"""``npimitate lift --quick`` end to end: the report's contract and the shape of the result."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from npimitate.cli import main
+
+pytestmark = pytest.mark.slow
+
+REPORT_KEYS = {
+    "schema", "demo", "latent", "plans", "open_loop", "policy", "holdout_mse",
+    "policy_vs_plan", "seed", "seconds_total", "versions",
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lift") / "run"
+    assert main(["lift", "--quick", "--no-filmstrip", "--out", str(out)]) == 0
+    return json.loads((out / "report.json").read_text()), out
+
+
+def test_report_has_the_contract_keys(report):
+    data, out = report
+    assert REPORT_KEYS <= set(data)
+    assert data["schema"] == "npimitate.lift/1"
+    assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
+    assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
+    assert set(data["policy"]) >= {
+        "trained_on_kg", "kernel", "masses_kg", "stable", "stable_range_kg"
+    }  # fmt: skip
+    assert set(data["holdout_mse"]) >= {"gp", "linear"}
+    assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
+    assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
+    for name in ("report.md", "demo.json", "latent_path.nc", "policy/policy_nuts.nc"):
+        assert (out / name).is_file(), name
+    assert len(list((out / "figures").glob("*.png"))) >= 5
+
+
+def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
+    data, _ = report
+    heaviest = max(data["policy"]["trained_on_kg"])
+    limit = data["open_loop"]["max_stable_mass_kg"]
+    assert limit is not None and limit < heaviest
+
+
+def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
+    data, _ = report
+    lo, hi = data["policy"]["stable_range_kg"]
+    assert lo <= min(data["policy"]["trained_on_kg"]) and max(data["policy"]["trained_on_kg"]) <= hi
+    assert hi > data["open_loop"]["max_stable_mass_kg"]
+
+
+def test_existing_run_folder_is_refused(report, capsys):
+    _, out = report
+    assert main(["lift", "--quick", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
