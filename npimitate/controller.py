@@ -32,6 +32,8 @@ class PolicyController:
         policy: ``state (3,) -> (mean (2,), variance (2,))``.
         nominal_actions: ``(T, d_a)`` the fallback action per time step (a plan's actions).
         entropy_threshold: nats; above it the nominal action is used. ``None`` disables the gate.
+        cop_filter: weight of the newest COP reading in a causal exponential filter (the
+            histories' COP must be filtered the same way); ``None``: raw COP.
 
     The controller is stateful (it counts time steps for the fallback): call ``reset()`` before
     each episode. After an episode, ``actions (t, d_a)``, ``states (t, d_s)`` and ``gated (t,)``
@@ -44,6 +46,8 @@ class PolicyController:
         policy: PolicyFn,
         nominal_actions: np.ndarray,
         entropy_threshold: float | None = None,
+        *,
+        cop_filter: float | None = None,
     ):
         nominal_actions = np.asarray(nominal_actions, dtype=float)
         if nominal_actions.ndim != 2:
@@ -55,17 +59,24 @@ class PolicyController:
         self.nominal_actions = nominal_actions
         self.entropy_threshold = entropy_threshold
         self.gate = None if entropy_threshold is None else EntropyGate(policy, entropy_threshold)
+        self.cop_filter = cop_filter
         self.reset()
 
     def reset(self) -> None:
+        self._cop: float | None = None
         self._actions: list[np.ndarray] = []
         self._states: list[np.ndarray] = []
         self._gated: list[bool] = []
 
     def state_of(self, obs: Observation) -> np.ndarray:
-        """Policy state ``(d_a + 1,)`` = (latent posture, cop) from one observation."""
+        """Policy state ``(d_a + 1,)`` = (latent posture, filtered cop); advances the COP filter."""
         z = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
-        return np.concatenate([z, [float(obs.cop)]])
+        cop = float(obs.cop)
+        if self.cop_filter is not None:
+            previous = cop if self._cop is None else self._cop
+            cop = self.cop_filter * cop + (1.0 - self.cop_filter) * previous
+        self._cop = cop
+        return np.concatenate([z, [cop]])
 
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)

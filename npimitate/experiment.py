@@ -121,13 +121,45 @@ class History:
     Attributes:
         mass_kg: the plan's mass.
         states: ``(T, 3)`` policy states (z1, z2, cop) in which each action was taken
-            (s_1 is the reset observation).
+            (s_1 is the reset observation; cop through ``filter_cop``).
         actions: ``(T, 2)`` latent actions a_t.
     """
 
     mass_kg: float
     states: np.ndarray
     actions: np.ndarray
+
+
+COP_FILTER = 0.3
+"""Weight of the newest reading in the causal exponential filter on the COP (time constant about
+0.1 s at 32 ms). The paper lets the state be "robustly estimated from sensory observations using
+a temporal filtering algorithm" (section II-A); raw corner-sensor COP jitters with every contact
+transient, and a policy with a short COP length scale turns that jitter into jerky actions."""
+
+
+def filter_cop(cop: np.ndarray, weight: float = COP_FILTER) -> np.ndarray:
+    """Causal exponential filter of a COP series ``(T,)``, starting at its first reading."""
+    cop = np.asarray(cop, dtype=float)
+    out = np.empty_like(cop)
+    level = cop[0]
+    for t, value in enumerate(cop):
+        level = weight * value + (1.0 - weight) * level
+        out[t] = level
+    return out
+
+
+def lift_completed(
+    joint_angles: np.ndarray, latent_space, teacher: np.ndarray, *, tolerance: float = 0.5
+) -> bool:
+    """Whether a run ``joint_angles (T, 25)`` did the lift: it passed near the teacher's deepest
+    point and ended near its final (offering) posture, both within ``tolerance`` times the teacher
+    path's spread in latent space. Standing still is not a lift, even if nothing fell."""
+    z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)
+    teacher = np.asarray(teacher, dtype=float)
+    radius = tolerance * float(np.linalg.norm(teacher.std(0)))
+    bottom = teacher[np.argmax(np.linalg.norm(teacher - teacher[0], axis=1))]
+    near_bottom = np.min(np.linalg.norm(z - bottom, axis=1)) < radius
+    return bool(near_bottom and np.linalg.norm(z[-1] - teacher[-1]) < radius)
 
 
 def history_from_arrays(
@@ -137,7 +169,9 @@ def history_from_arrays(
     """A ``History`` from a plan ``(T, d_a)``, its observed states ``(T, d_s)`` (row t after
     action t) and the state before the first action ``(d_s,)``."""
     observed = np.vstack([np.asarray(initial_state)[None], np.asarray(history_states)[:-1]])
-    return History(float(mass_kg), observed[:, : latent_dim + 1], np.asarray(plan, dtype=float))
+    states = observed[:, : latent_dim + 1].copy()
+    states[:, latent_dim] = filter_cop(states[:, latent_dim])  # the controller filters the same way
+    return History(float(mass_kg), states, np.asarray(plan, dtype=float))
 
 
 def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
@@ -199,7 +233,9 @@ def policy_controller(latent_space, gp_fit, histories, nominal_actions, *, margi
         _, variance = runtime.batch(np.vstack([h.states for h in histories]))
         entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
         threshold = float(np.max(entropy)) + margin
-    return PolicyController(latent_space, runtime, nominal_actions, threshold)
+    return PolicyController(
+        latent_space, runtime, nominal_actions, threshold, cop_filter=COP_FILTER
+    )
 
 
 def stack_histories(histories: Sequence[History], holdout_every: int):

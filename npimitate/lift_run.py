@@ -29,6 +29,7 @@ from npimitate.experiment import (
     fit_policies,
     history_from_plan,
     kernel_prior,
+    lift_completed,
     load_teacher,
     open_loop_sweep,
     policy_controller,
@@ -137,9 +138,7 @@ class LiftRun:
         write_json(self.folder / "report.json", report)
         command = "npimitate lift" + (f" --demo {config.demo}" if config.demo != "builtin" else "")
         date = datetime.date.today().isoformat()
-        write_text(
-            self.folder / "report.md", render_markdown(report, self.figures, command, date)
-        )
+        write_text(self.folder / "report.md", render_markdown(report, self.figures, command, date))
         return report
 
     def teacher(self):
@@ -250,6 +249,12 @@ class LiftRun:
         self._step("open-loop sweep of the 0 kg plan", 0, 1)
         ol = open_loop_sweep(latent, nominal.plan, masses)
         self._step("open-loop sweep of the 0 kg plan", 1, 1)
+
+        def done(result, row) -> bool:  # upright to the end, final pose reached, and a real lift
+            return bool(result.success[row]) and lift_completed(
+                result.joint_angles[row], latent, nominal.teacher
+            )
+
         controller = policy_controller(
             latent, policy, histories, nominal.plan, margin=config.entropy_margin,
             threshold=config.entropy_threshold,
@@ -261,14 +266,16 @@ class LiftRun:
             self._step("closed-loop policy sweep", i, len(masses))
             result, *_ = policy_sweep(controller, [m], steps)
             results.append(result)
-            stable.append(bool(result.success[0]))
+            stable.append(done(result, 0))
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_loop = {
             "plan_mass_kg": float(nominal.mass_kg),
             "masses_kg": masses,
-            "stable": [bool(s) for s in ol.success],
-            "max_stable_mass_kg": max_stable_mass(masses, list(ol.success)),
+            "stable": [done(ol, i) for i in range(len(masses))],
+            "max_stable_mass_kg": max_stable_mass(
+                masses, [done(ol, i) for i in range(len(masses))]
+            ),
         }
         policy_run = {
             "trained_on_kg": [float(m) for m in config.train_masses_kg],

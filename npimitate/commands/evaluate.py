@@ -33,6 +33,7 @@ def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
     from npimitate.commands.lift import _masses
     from npimitate.experiment import (
         fit_policies,
+        lift_completed,
         load_teacher,
         open_loop_sweep,
         policy_controller,
@@ -51,19 +52,29 @@ def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
     controller = policy_controller(teacher.latent, gp, histories, nominal)
     closed, *_ = policy_sweep(controller, sweep, len(nominal))
     trained = [h.mass_kg for h in histories]
+    ol_ok = [
+        bool(open_loop.success[i]) and lift_completed(open_loop.joint_angles[i], teacher.latent,
+                                                      teacher.path)
+        for i in range(len(sweep))
+    ]  # fmt: skip
+    cl_ok = [
+        bool(closed.success[i]) and lift_completed(closed.joint_angles[i], teacher.latent,
+                                                   teacher.path)
+        for i in range(len(sweep))
+    ]  # fmt: skip
     result = {
         "masses_kg": sweep,
         "open_loop": {
             "plan_mass_kg": histories[0].mass_kg,
-            "stable": [bool(s) for s in open_loop.success],
-            "max_stable_mass_kg": max_stable_mass(sweep, list(open_loop.success)),
+            "stable": ol_ok,
+            "max_stable_mass_kg": max_stable_mass(sweep, ol_ok),
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in open_loop.cop],
         },
         "policy": {
             "trained_on_kg": trained,
             "kernel": kernel,
-            "stable": [bool(s) for s in closed.success],
-            "stable_range_kg": stable_range(sweep, list(closed.success), trained),
+            "stable": cl_ok,
+            "stable_range_kg": stable_range(sweep, cl_ok, trained),
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
         },
         "holdout_mse": holdout,

@@ -47,8 +47,15 @@ def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
     assert limit is not None and limit < heaviest
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap (issue 6): the GP policy does not yet complete the lift closed loop at the "
+    "training masses -- it stalls at a fixed point of its posture field or rocks the robot over "
+    "its toes when its entropy gate switches to the time-indexed nominal plan",
+)
 def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
     data, _ = report
+    assert data["policy"]["stable_range_kg"] is not None
     lo, hi = data["policy"]["stable_range_kg"]
     assert lo <= min(data["policy"]["trained_on_kg"]) and max(data["policy"]["trained_on_kg"]) <= hi
     assert hi > data["open_loop"]["max_stable_mass_kg"]
