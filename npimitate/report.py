@@ -95,6 +95,8 @@ def _fmt(value: Any, spec: str = ".3f") -> str:
 
 def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
     """(quantity, paper, measured) rows for the summary table and report.md."""
+    trained = " & ".join(f"{m:g}" for m in report["policy"]["trained_on_kg"])
+    compare = report["policy_vs_plan"]["mass_kg"]
     return [
         (
             "variance explained by 2 latent dims",
@@ -104,10 +106,10 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
         (
             "open-loop 0 kg plan: max stable mass (kg)",
             _fmt(PAPER["open_loop_max_stable_mass_kg"], ".1f"),
-            _fmt(report["open_loop"]["max_stable_mass_kg"], ".2f"),
+            _fmt(report["open_loop"]["max_stable_mass_kg"], ".3g"),
         ),
         (
-            "GP policy (trained 0 & 1 kg): stable range (kg)",
+            f"GP policy (paper: trained 0 & 1 kg; here {trained} kg): stable range (kg)",
             _fmt(PAPER["policy_stable_range_kg"]),
             _fmt(report["policy"]["stable_range_kg"]),
         ),
@@ -122,7 +124,8 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
             _fmt(report["holdout_mse"]["linear"]),
         ),
         (
-            "COP RMSE to the 0.5 kg plan: policy / open loop",
+            f"COP RMSE to the plan for the untrained mass (paper 0.5, here {compare:g} kg): "
+            "policy / open loop",
             "policy ≈ plan (fig. 6)",
             f"{_fmt(report['policy_vs_plan']['cop_rmse_policy'])} / "
             f"{_fmt(report['policy_vs_plan']['cop_rmse_open_loop'])}",
