@@ -73,9 +73,9 @@ class LiftExperimentConfig:
     policy_restarts: int = 4
     holdout_every: int = 5
     nuts_chains: int = 2
-    nuts_warmup: int = 300
-    nuts_samples: int = 300
-    nuts_points: int = 200
+    nuts_warmup: int = 200
+    nuts_samples: int = 200
+    nuts_points: int = 120
     entropy_threshold: float | None = None
     entropy_margin: float = 1.0
     probe_limit: bool = True
