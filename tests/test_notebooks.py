@@ -32,8 +32,16 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-@pytest.mark.notebook
-@pytest.mark.parametrize("name", NAMES)
+# map_planning runs in about 2 min here; the other two do not yet fit their 5-min budget
+# (issue 7) and run only on request (-m notebook).
+RUNS = [
+    pytest.param("map_planning", marks=pytest.mark.slow),
+    pytest.param("posterior_uncertainty", marks=pytest.mark.notebook),
+    pytest.param("priors_and_kernels", marks=pytest.mark.notebook),
+]
+
+
+@pytest.mark.parametrize("name", RUNS)
 def test_notebook_runs_top_to_bottom(name, monkeypatch, tmp_path):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
