@@ -26,6 +26,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpyro.distributions as dist
 import optax
 
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
@@ -35,6 +36,7 @@ from npimitate.models.dynamics import (
     STATE_NAMES,
     SensorDynamics,
     condition_sensor_dynamics,
+    dynamics_kernel,
     sensor_dynamics_model,
 )
 
@@ -60,6 +62,11 @@ class PlannerConfig:
         sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
         sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
         sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
+        dynamics_kernel: kernel of the sensor-dynamics GP, a key of
+            ``npimitate.models.dynamics.DYNAMICS_KERNELS`` (``"se"``, ``"matern32"``, ...).
+        dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
+            scale)`` of the LogNormal priors of its (standardised) length scales, signal
+            variances and noise variances.
         dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP; each
             trial after the first starts its first restart at the previous MAP (same shapes, so
             the compiled program is reused).
@@ -83,6 +90,10 @@ class PlannerConfig:
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
+    dynamics_kernel: str = "se"
+    dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
+    dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
+    dynamics_noise_prior: tuple[float, float] = (-3.0, 1.5)
     dynamics_restarts: int = 1
     dynamics_steps: int = 120
     dynamics_learning_rate: float = 0.05
@@ -115,6 +126,15 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
+        for name in ("dynamics_lengthscale_prior", "dynamics_variance_prior",
+                     "dynamics_noise_prior"):  # fmt: skip
+            loc_scale = getattr(self, name)
+            if len(loc_scale) != 2 or not loc_scale[1] > 0:
+                raise ValueError(
+                    f"PlannerConfig.{name} must be (loc, scale > 0) of a LogNormal, "
+                    f"got {loc_scale!r}"
+                )
         if not self.inducing_size <= self.hyper_size <= self.train_size:
             raise ValueError(
                 "PlannerConfig needs inducing_size <= hyper_size <= train_size, got "
@@ -122,13 +142,24 @@ class PlannerConfig:
             )
 
     @classmethod
-    def quick(cls) -> PlannerConfig:
-        """A small configuration for smoke runs, CI notebooks and ``--quick``."""
-        return cls(
+    def quick(cls, **overrides) -> PlannerConfig:
+        """A small configuration for smoke runs, CI notebooks and ``--quick``; keyword arguments
+        override single settings (e.g. ``dynamics_kernel="matern52"``)."""
+        settings = dict(
             max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
             dynamics_steps=80, map_restarts=1,
             posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=None,
         )  # fmt: skip
+        return cls(**{**settings, **overrides})
+
+    def dynamics_priors(self) -> dict:
+        """The dynamics GP's ``kernel`` and prior keyword arguments of ``sensor_dynamics_model``."""
+        return {
+            "kernel": self.dynamics_kernel,
+            "lengthscale_prior": dist.LogNormal(*self.dynamics_lengthscale_prior),
+            "variance_prior": dist.LogNormal(*self.dynamics_variance_prior),
+            "noise_prior": dist.LogNormal(*self.dynamics_noise_prior),
+        }
 
 
 STAGES = ("explore", "fit", "plan", "execute")
@@ -291,7 +322,7 @@ def _adam(learning_rate: float) -> optax.GradientTransformation:
     return optax.adam(learning_rate)
 
 
-_condition = jax.jit(condition_sensor_dynamics)
+_condition = jax.jit(condition_sensor_dynamics, static_argnames="kernel")
 
 
 def fit_sensor_dynamics(
@@ -305,12 +336,16 @@ def fit_sensor_dynamics(
     num_steps: int = 300,
     learning_rate: float = 0.05,
     init_values: dict | None = None,
+    kernel: str = "se",
+    **priors,
 ) -> tuple[SensorDynamics, dict]:
     """MAP hyperparameters of the sparse GP on ``inputs (n, d_x)``, ``deltas (n, d_s)``; condition.
 
     The hyperparameters are fitted on the first ``hyper_size`` rows (default all; pass shuffled
     data), with the inducing inputs drawn among them; the model is conditioned on all ``n`` rows.
-    Returns the conditioned model and the MAP hyperparameters (for warm starts).
+    ``kernel`` and ``priors`` (``lengthscale_prior``, ``variance_prior``, ``noise_prior``) go to
+    ``sensor_dynamics_model``. Returns the conditioned model and the MAP hyperparameters (for
+    warm starts).
     """
     from npimitate.inference.map import map_estimate
 
@@ -339,11 +374,13 @@ def fit_sensor_dynamics(
         num_steps=num_steps,
         optimizer=_adam(float(learning_rate)),
         init_values=init_values,
+        kernel=kernel,
+        **priors,
     )
     hyper = {k: jnp.asarray(fit.params[k]) for k in ("variance", "lengthscale", "noise")}
     dynamics = _condition(
         jnp.asarray(inputs), jnp.asarray(deltas), jnp.asarray(inducing_index), **hyper,
-        x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale,
+        x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale, kernel=kernel,
     )  # fmt: skip
     return dynamics, hyper
 
@@ -531,6 +568,7 @@ def plan_for_mass(
             hyper_size=config.hyper_size,
             restarts=config.dynamics_restarts, num_steps=config.dynamics_steps,
             learning_rate=config.dynamics_learning_rate, init_values=hyper,
+            **config.dynamics_priors(),
         )  # fmt: skip
 
         report(trial_number, "plan")

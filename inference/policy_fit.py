@@ -499,6 +499,36 @@ class GPPolicyPosterior:
     jitter: float
     idata: object
 
+    @property
+    def num_draws(self) -> int:
+        """Number of posterior draws (all chains)."""
+        return int(next(iter(self.samples.values())).shape[0])
+
+    def policy_from_draw(self, draw: int) -> GPPolicyFit:
+        """The GP policy with the hyperparameters of posterior draw ``draw`` (chains flattened).
+
+        The returned ``GPPolicyFit`` is conditioned on the training data like a MAP fit, so it
+        runs wherever one does (``RuntimePolicy``, ``PolicyController``): rolling out policies
+        drawn this way estimates the posterior probability that a lift succeeds. Its
+        ``restarts`` is empty (nothing was optimised).
+        """
+        if not -self.num_draws <= draw < self.num_draws:
+            raise IndexError(f"draw must be in [0, {self.num_draws}); got {draw}")
+        hypers, posts = [], []
+        X = jnp.asarray(self.states)
+        for j in range(self.actions.shape[1]):
+            params = {k: np.asarray(v) for k, v in _draw_params(self, j, draw).items()}
+            noise = params.get("noise_variance", self.noise_prior)
+            kernel = fill_kernel(self.kernel_prior, params)
+            posts.append(
+                _condition(kernel, float(noise), X, jnp.asarray(self.actions[:, j]), self.jitter)
+            )
+            hypers.append(params)
+        return GPPolicyFit(
+            self.state_scaler, self.action_scaler, self.kernel_prior, self.noise_prior,
+            tuple(hypers), tuple(posts), (),
+        )  # fmt: skip
+
     def predict(self, states, *, max_draws: int = 200, include_noise: bool = False):
         """Posterior-predictive mean and variance at ``states: (m, d_s)``, each ``(m, d_a)``.
 
@@ -506,16 +536,37 @@ class GPPolicyPosterior:
         has mean ``E[mu]`` and variance ``E[var] + Var[mu]`` (law of total variance).
         """
         Xs = jnp.asarray(self.state_scaler.forward(np.asarray(states, dtype=float)))
-        n_draws = next(iter(self.samples.values())).shape[0]
-        idx = np.linspace(0, n_draws - 1, min(max_draws, n_draws)).astype(int)
+        idx = np.linspace(0, self.num_draws - 1, min(max_draws, self.num_draws)).astype(int)
         means, variances = [], []
         for j in range(self.actions.shape[1]):
-            mu, var = _predict_draws(self, j, idx, Xs, include_noise)
+            mu, var = self._draw_predictor(j, include_noise)(_draw_params(self, j, idx), Xs)
+            mu, var = np.asarray(mu), np.asarray(var)
             means.append(mu.mean(0))
             variances.append(var.mean(0) + mu.var(0))
         mean = np.stack(means, axis=1)
         var = np.stack(variances, axis=1)
         return self.action_scaler.inverse(mean), var * self.action_scaler.scale**2
+
+    @functools.cached_property
+    def _predictors(self) -> dict:
+        return {}
+
+    def _draw_predictor(self, j: int, include_noise: bool):
+        """Jitted ``(draw params, Xs) -> (mu, var)`` per draw, compiled once per posterior."""
+        key = (j, include_noise)
+        if key not in self._predictors:
+            X = jnp.asarray(self.states)
+            y = jnp.asarray(self.actions[:, j])
+
+            def one(params, Xs):
+                kernel = fill_kernel(self.kernel_prior, params)
+                noise = params.get("noise_variance", self.noise_prior)
+                return condition_traced(kernel, noise, X, y, jitter=self.jitter).predict(
+                    Xs, include_noise=include_noise
+                )
+
+            self._predictors[key] = jax.jit(jax.vmap(one, in_axes=(0, None)))
+        return self._predictors[key]
 
 
 def _draw_params(post: GPPolicyPosterior, j: int, idx) -> dict:
@@ -525,21 +576,6 @@ def _draw_params(post: GPPolicyPosterior, j: int, idx) -> dict:
         for k, v in post.samples.items()
         if k.startswith(prefix) and not k.endswith(".y")
     }
-
-
-def _predict_draws(post: GPPosterior, j, idx, Xs, include_noise):
-    X = jnp.asarray(post.states)
-    y = jnp.asarray(post.actions[:, j])
-
-    def one(params):
-        kernel = fill_kernel(post.kernel_prior, params)
-        noise = params.get("noise_variance", post.noise_prior)
-        return condition_traced(kernel, noise, X, y, jitter=post.jitter).predict(
-            Xs, include_noise=include_noise
-        )
-
-    mu, var = jax.jit(jax.vmap(one))(_draw_params(post, j, idx))
-    return np.asarray(mu), np.asarray(var)
 
 
 def sample_gp_policy(

@@ -61,33 +61,53 @@ class RuntimePolicy:
 
     # ---- NumPy single-state path (squared exponential)
     def _build_numpy(self, posts, sx, mx, sy):
-        X = [np.asarray(p.X) for p in posts]
-        ls = [
-            np.broadcast_to(np.asarray(p.kernel.lengthscale, float), (self.state_dim,))
-            for p in posts
-        ]
-        self._a = np.stack([1.0 / (sx * l) for l in ls])  # state -> scaled input, (d_a, d_s)
-        self._b = np.stack([mx / (sx * l) for l in ls])
-        self._Xl = np.stack([x / l for x, l in zip(X, ls, strict=True)])  # (d_a, n, d_s)
-        self._sqn = np.sum(self._Xl**2, axis=-1)  # (d_a, n)
+        # With z_j = a_j * s - b_j the query's scaled input for dimension j and x_i its scaled
+        # training inputs, the SE kernel's exponent -|x_i - z_j|^2 / 2 is a quadratic in the raw
+        # state s: G_j @ [s, s^2, 1]. Stacking G_j over dimensions makes the exponents of every
+        # action dimension one small matrix-vector product, followed by one exp.
+        d = self.state_dim
+        rows, self._spans = [], []
+        offset = 0
+        for p in posts:
+            ls = np.broadcast_to(np.asarray(p.kernel.lengthscale, float), (d,))
+            a, b = 1.0 / (sx * ls), mx / (sx * ls)
+            x = np.asarray(p.X) / ls  # (n, d_s)
+            g = np.empty((len(x), 2 * d + 1))
+            g[:, :d] = x * a + a * b
+            g[:, d : 2 * d] = -0.5 * a**2
+            g[:, 2 * d] = -x @ b - 0.5 * np.sum(x**2, axis=1) - 0.5 * b @ b
+            rows.append(g)
+            self._spans.append(slice(offset, offset + len(x)))
+            offset += len(x)
+        self._G = np.ascontiguousarray(np.vstack(rows))  # (sum n_j, 2 d_s + 1)
+        self._phi = np.ones(2 * d + 1)
         sf2 = np.array([float(p.kernel.variance) for p in posts])
-        self._sf2_out = sf2 * sy**2
-        self._alpha = np.stack([np.asarray(p.alpha) for p in posts]) * (sf2 * sy)[:, None]
+        # mean_j = sf2_j sy_j e_j . alpha_j: one block-row matrix for all dimensions.
+        self._alpha_blocks = np.zeros((self.action_dim, offset))
+        for j, (p, span) in enumerate(zip(posts, self._spans, strict=True)):
+            self._alpha_blocks[j, span] = np.asarray(p.alpha) * sf2[j] * sy[j]
         self._L = [np.asfortranarray(np.asarray(p.chol)) for p in posts]
-        self._half_sqn = 0.5 * self._sqn
-        self._sf4_out = sf2**2 * sy**2
+        self._sf2_out = sf2 * sy**2
+        self._sf4_out = sf2**2 * sy**2  # k = sf2 e, so k^T K^-1 k = sf2^2 |L^-1 e|^2
 
     def _numpy_call(self, s):
-        z = s * self._a - self._b  # (d_a, d_s)
-        cross = np.matmul(self._Xl, z[:, :, None])[:, :, 0]
-        e = np.exp(cross - self._half_sqn - 0.5 * np.sum(z * z, axis=1)[:, None])  # (d_a, n)
-        mean = np.einsum("jn,jn->j", e, self._alpha) + self._mean_offset
+        phi = self._phi
+        d = self.state_dim
+        phi[:d] = s
+        np.multiply(s, s, out=phi[d : 2 * d])
+        e = self._G @ phi
+        np.exp(e, out=e)
+        mean = self._alpha_blocks @ e
+        mean += self._mean_offset
         quad = np.empty(self.action_dim)
-        for j in range(self.action_dim):
-            v = dtrsv(self._L[j], e[j], lower=1)  # L^-1 e; k = sf2 e, so the quad scales by sf2^2
+        for j, span in enumerate(self._spans):
+            v = dtrsv(self._L[j], e[span], lower=1)
             quad[j] = v @ v
-        var = np.maximum(self._sf2_out - self._sf4_out * quad, 0.0)
-        return mean, var + self._noise if self.include_noise else var
+        var = self._sf2_out - self._sf4_out * quad
+        np.maximum(var, 0.0, out=var)
+        if self.include_noise:
+            var += self._noise
+        return mean, var
 
     # ---- jitted JAX path (any kernel, batches)
     def _build_jax(self, fit, sx, mx, sy, my):

@@ -4,7 +4,8 @@ The planner of the paper learns how its sensors respond to its actions instead o
 model. The state is ``s = (z1, z2, cop, pitch_rate)`` (latent posture from the joint encoders, plus
 the dynamics sensors) and the action ``a`` is the 2-D latent target posture. The model predicts the
 change ``s_{t+1} - s_t`` from ``x = (s_t, a_t)``, one independent GP per state dimension with an ARD
-squared-exponential kernel (eq. 5).
+stationary kernel: squared exponential by default (eq. 5), or a Matern kernel by name
+(``DYNAMICS_KERNELS``); the hyperparameter priors are arguments too.
 
 To keep every jitted function at one shape across planning trials the GP is a deterministic training
 conditional (DTC / projected process) approximation: a fixed number ``n`` of training pairs and a
@@ -32,9 +33,12 @@ import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
 
-from npimitate.models.kernels import SquaredExponential
+from npimitate.models.kernels import Matern32, Matern52, SquaredExponential
 
 STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")
+
+# Kernels of the dynamics GP by name: each is built as ``cls(variance, lengthscale)`` (ARD).
+DYNAMICS_KERNELS = {"se": SquaredExponential, "matern32": Matern32, "matern52": Matern52}
 
 # Relative jitter on the inducing kernel matrix; float64 keeps this small.
 _JITTER = 1e-6
@@ -46,9 +50,19 @@ def _check_2d(name: str, array: jax.Array, columns: int | None = None) -> None:
         raise ValueError(f"{name} must have shape {want}, got {tuple(array.shape)}")
 
 
-def _kernel_matrices(variance, lengthscale, inputs, inducing):
+def dynamics_kernel(name: str):
+    """The kernel class of the dynamics GP called ``name`` (a key of ``DYNAMICS_KERNELS``)."""
+    try:
+        return DYNAMICS_KERNELS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"kernel: expected one of {sorted(DYNAMICS_KERNELS)}, got {name!r}"
+        ) from None
+
+
+def _kernel_matrices(variance, lengthscale, inputs, inducing, kernel_name="se"):
     """One output's ``K_mm (m, m)`` with jitter and ``K_mn (m, n)``."""
-    kernel = SquaredExponential(variance, lengthscale)
+    kernel = dynamics_kernel(kernel_name)(variance, lengthscale)
     k_mm = kernel(inducing, inducing) + _JITTER * variance * jnp.eye(inducing.shape[0])
     return k_mm, kernel(inducing, inputs)
 
@@ -59,6 +73,7 @@ def sensor_dynamics_model(
     deltas: jax.Array | None = None,
     *,
     num_outputs: int | None = None,
+    kernel: str = "se",
     lengthscale_prior: dist.Distribution | None = None,
     variance_prior: dist.Distribution | None = None,
     noise_prior: dist.Distribution | None = None,
@@ -70,6 +85,7 @@ def sensor_dynamics_model(
         inducing: ``(m, d_x)`` inducing inputs (a fixed subset of ``inputs``).
         deltas: ``(n, d_s)`` standardised state changes, or ``None`` to sample them.
         num_outputs: ``d_s``; needed only when ``deltas`` is ``None``.
+        kernel: name of the ARD kernel, a key of ``DYNAMICS_KERNELS`` (default squared exponential).
         lengthscale_prior: prior of each ARD length scale, shape ``(d_s, d_x)`` after broadcasting;
             default LogNormal(0, 1).
         variance_prior: prior of each output's signal variance sigma_f^2; default LogNormal(0, 1).
@@ -88,6 +104,7 @@ def sensor_dynamics_model(
         num_outputs = deltas.shape[1]
     if num_outputs is None:
         raise ValueError("num_outputs is required when deltas is None")
+    dynamics_kernel(kernel)  # an unknown name fails here, before any tracing
     d_x = inputs.shape[1]
     lengthscale_prior = lengthscale_prior or dist.LogNormal(0.0, 1.0)
     variance_prior = variance_prior or dist.LogNormal(0.0, 1.0)
@@ -101,7 +118,7 @@ def sensor_dynamics_model(
     )
 
     def factor(var, ls):
-        k_mm, k_mn = _kernel_matrices(var, ls, inputs, inducing)
+        k_mm, k_mn = _kernel_matrices(var, ls, inputs, inducing, kernel)
         chol = jnp.linalg.cholesky(k_mm)
         # Q_nn = K_nm K_mm^-1 K_mn = W^T W with W = L^-1 K_mn, the DTC prior covariance.
         return jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True).T
@@ -128,6 +145,7 @@ class SensorDynamics:
         precision_gap: ``(d_s, m, m)`` ``K_mm^-1 - Sigma``; the latent variance is
             ``k(x, x) - k_m(x)^T precision_gap k_m(x)``.
         x_mean, x_scale: ``(d_x,)`` input standardisation; y_mean, y_scale: ``(d_s,)`` outputs.
+        kernel: name of the ARD kernel (static, a key of ``DYNAMICS_KERNELS``).
     """
 
     inducing: jax.Array
@@ -140,6 +158,7 @@ class SensorDynamics:
     x_scale: jax.Array
     y_mean: jax.Array
     y_scale: jax.Array
+    kernel: str = dataclasses.field(default="se", metadata={"static": True})
 
     @property
     def state_dim(self) -> int:
@@ -154,7 +173,7 @@ class SensorDynamics:
         x = (inputs - self.x_mean) / self.x_scale
 
         def one_output(var, ls, noise, w, gap):
-            k_xm = SquaredExponential(var, ls)(x, self.inducing)  # (k, m)
+            k_xm = dynamics_kernel(self.kernel)(var, ls)(x, self.inducing)  # (k, m)
             mean = k_xm @ w
             latent = var - jnp.einsum("km,mn,kn->k", k_xm, gap, k_xm)
             latent = jnp.maximum(latent, 0.0)
@@ -183,6 +202,7 @@ def condition_sensor_dynamics(
     x_scale: jax.Array,
     y_mean: jax.Array,
     y_scale: jax.Array,
+    kernel: str = "se",
 ) -> SensorDynamics:
     """Condition the DTC GP on raw training pairs and return the forward model.
 
@@ -192,6 +212,7 @@ def condition_sensor_dynamics(
         variance, lengthscale, noise: hyperparameters as sampled by ``sensor_dynamics_model``
             (standardised units), shapes ``(d_s,)``, ``(d_s, d_x)``, ``(d_s,)``.
         x_mean, x_scale, y_mean, y_scale: standardisation, ``(d_x,)`` and ``(d_s,)``.
+        kernel: the kernel name the hyperparameters were fitted with.
     """
     _check_2d("inputs", inputs)
     _check_2d("deltas", deltas)
@@ -201,7 +222,7 @@ def condition_sensor_dynamics(
     m = z.shape[0]
 
     def one_output(var, ls, nz, y_j):
-        k_mm, k_mn = _kernel_matrices(var, ls, x, z)
+        k_mm, k_mn = _kernel_matrices(var, ls, x, z, kernel)
         chol = jnp.linalg.cholesky(k_mm)
         v = jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True)  # (m, n)
         b = jnp.eye(m) + (v @ v.T) / nz
@@ -225,4 +246,5 @@ def condition_sensor_dynamics(
         x_scale=jnp.asarray(x_scale),
         y_mean=jnp.asarray(y_mean),
         y_scale=jnp.asarray(y_scale),
+        kernel=kernel,
     )

@@ -108,3 +108,25 @@ def test_nuts_converges_and_covers_the_truth(rng):
     assert np.all(elpd.pareto_k.values < 0.7)
     ppc = holdout_predictive_check(lambda s: post.predict(s, include_noise=True), X[test], Y[test])
     assert 0.6 <= ppc["coverage"] <= 1.0 and ppc["mse"] < 0.1
+
+
+def test_a_posterior_draw_is_a_runnable_policy(rng):
+    X, Y = draw_gp(rng, 40)
+    post = sample_gp_policy(
+        X, Y, rng_key=jax.random.PRNGKey(2), num_chains=1, num_warmup=30, num_samples=10
+    )
+    assert post.num_draws == 10
+    states = np.array([[0.2, 0.4], [-1.0, 1.5], [4.0, 4.0]])
+    # One draw's mixture (max_draws=1 takes draw 0) is that draw's GP: the same numbers.
+    ref_mean, ref_var = post.predict(states, max_draws=1)
+    draw = post.policy_from_draw(0)
+    mean, var = draw.predict(states)
+    np.testing.assert_allclose(mean, ref_mean, atol=1e-9)
+    np.testing.assert_allclose(var, ref_var, atol=1e-9)
+    runtime = RuntimePolicy(draw)
+    np.testing.assert_allclose(runtime(states[1])[0], ref_mean[1], atol=1e-9)
+    # Different draws are different policies (hyperparameters differ).
+    other = post.policy_from_draw(9).predict(states)[1]
+    assert not np.allclose(other, var)
+    with pytest.raises(IndexError, match=r"\[0, 10\)"):
+        post.policy_from_draw(10)

@@ -14,9 +14,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from npimitate.inference.planning import fit_sensor_dynamics  # noqa: E402
-from npimitate.models.dynamics import condition_sensor_dynamics  # noqa: E402
-from npimitate.models.kernels import SquaredExponential  # noqa: E402
+from npimitate.inference.planning import PlannerConfig, fit_sensor_dynamics  # noqa: E402
+from npimitate.models.dynamics import (  # noqa: E402
+    DYNAMICS_KERNELS,
+    condition_sensor_dynamics,
+)
 
 
 def _linear_data(rng, n):
@@ -29,17 +31,19 @@ def _linear_data(rng, n):
     return X, Y
 
 
-def test_dtc_with_all_points_inducing_is_the_exact_gp(rng):
+@pytest.mark.parametrize("kernel", sorted(DYNAMICS_KERNELS))
+def test_dtc_with_all_points_inducing_is_the_exact_gp(rng, kernel):
     X, Y = _linear_data(rng, 40)
     var, ls, noise = jnp.array([1.0, 0.5, 0.8, 1.2]), 1.5 * jnp.ones((4, 6)), 0.01 * jnp.ones(4)
     model = condition_sensor_dynamics(
         X, Y, jnp.arange(40), variance=var, lengthscale=ls, noise=noise,
         x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
+        kernel=kernel,
     )  # fmt: skip
     Xs = rng.normal(size=(7, 6))
     mean, latent_var = model.predict(Xs, include_noise=False)
     for j in range(4):
-        k = SquaredExponential(var[j], ls[j])
+        k = DYNAMICS_KERNELS[kernel](var[j], ls[j])
         K = np.asarray(k(X, X)) + float(noise[j]) * np.eye(40)
         ks = np.asarray(k(Xs, X))
         np.testing.assert_allclose(mean[:, j], ks @ np.linalg.solve(K, Y[:, j]), atol=1e-5)
@@ -47,12 +51,17 @@ def test_dtc_with_all_points_inducing_is_the_exact_gp(rng):
         np.testing.assert_allclose(latent_var[:, j], exact, atol=1e-5)
 
 
-def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from_data(rng):
+@pytest.mark.parametrize("kernel", ["se", "matern52"])
+def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from_data(
+    rng, kernel
+):
     X, Y = _linear_data(rng, 300)
+    priors = PlannerConfig(dynamics_kernel=kernel).dynamics_priors()
     model, hyper = fit_sensor_dynamics(
         X, Y, jax.random.PRNGKey(0), inducing_size=48, hyper_size=200, restarts=1,
-        num_steps=120, learning_rate=0.05,
+        num_steps=120, learning_rate=0.05, **priors,
     )  # fmt: skip
+    assert model.kernel == kernel
     near, _ = _linear_data(rng, 50)
     truth = _linear_data(np.random.default_rng(1), 1)  # only for the shape
     assert truth[0].shape == (1, 6)
@@ -80,3 +89,15 @@ def test_bad_shapes_are_value_errors(rng):
         )  # fmt: skip
     with pytest.raises(ValueError, match="inducing_size"):
         fit_sensor_dynamics(X, Y, jax.random.PRNGKey(0), inducing_size=30)
+
+
+def test_planner_config_names_the_dynamics_kernels_and_checks_priors():
+    with pytest.raises(ValueError, match="matern32"):
+        PlannerConfig(dynamics_kernel="periodic")
+    with pytest.raises(ValueError, match="dynamics_noise_prior"):
+        PlannerConfig(dynamics_noise_prior=(-3.0, 0.0))
+    quick = PlannerConfig.quick(dynamics_kernel="matern32", dynamics_lengthscale_prior=(0.5, 0.3))
+    priors = quick.dynamics_priors()
+    assert priors["kernel"] == "matern32"
+    assert float(priors["lengthscale_prior"].loc) == 0.5
+    assert quick.max_trials == PlannerConfig.quick().max_trials
