@@ -62,6 +62,8 @@ class PlannerConfig:
         sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
         sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
         sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
+        sigma_smooth: smoothness objective, per-step change of the plan's departure from the
+            teacher (fraction of teacher std); None: off (eq. 3 alone).
         dynamics_kernel: kernel of the sensor-dynamics GP, a key of
             ``npimitate.models.dynamics.DYNAMICS_KERNELS`` (``"se"``, ``"matern32"``, ...).
         dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
@@ -90,6 +92,7 @@ class PlannerConfig:
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
+    sigma_smooth: float | None = 0.05
     dynamics_kernel: str = "se"
     dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
@@ -126,6 +129,10 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("sigma_final", "sigma_smooth"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
         dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
         for name in ("dynamics_lengthscale_prior", "dynamics_variance_prior",
                      "dynamics_noise_prior"):  # fmt: skip
@@ -388,11 +395,13 @@ def fit_sensor_dynamics(
 def dbn_kwargs(config: PlannerConfig, teacher_std: np.ndarray) -> dict:
     """Keyword arguments of ``planning_dbn`` for a configuration (latent scales made absolute)."""
     final = None if config.sigma_final is None else config.sigma_final * teacher_std
+    smooth = None if config.sigma_smooth is None else config.sigma_smooth * teacher_std
     return {
         "sigma_e": jnp.asarray(config.sigma_e * teacher_std),
         "sigma_c": jnp.asarray([config.sigma_cop, config.sigma_gyro]),
         "constrained": (COP, PITCH_RATE),
         "sigma_final": None if final is None else jnp.asarray(final),
+        "sigma_smooth": None if smooth is None else jnp.asarray(smooth),
     }
 
 

@@ -10,7 +10,12 @@ Over t = 1..T:
   transition's predictive variance of those sensors, so that steps the model is unsure about
   constrain the plan less (the product over t is eq. 1);
 * optional extra objective ``P(c' | s)``: the final latent posture observed at the teacher's
-  final posture ``e_T`` with scale ``sigma_final``.
+  final posture ``e_T`` with scale ``sigma_final``;
+* optional smoothness objective: the plan's departure from the teacher,
+  ``d_t = a_t - e_t``, changes by ``d_t - d_{t-1} ~ N(0, sigma_smooth^2)`` per step (a Gaussian
+  random walk observed at zero). Eq. 3 alone ties each a_t to e_t independently, so nothing stops
+  the MAP plan from jumping between neighbouring steps where the constraints pull them apart;
+  servos cannot follow such jumps, and a policy learned from the plan cannot reproduce them.
 
 The MAP of ``actions`` under this model is eq. 3, ``argmax_a P(a_{1:T} | e_{1:T}, c_{1:T})``.
 
@@ -62,6 +67,7 @@ def planning_dbn(
     constrained: Sequence[int] = DEFAULT_CONSTRAINED,
     constraint_targets: jax.Array | None = None,
     sigma_final: float | None = None,
+    sigma_smooth: float | jax.Array | None = None,
     use_model_variance: bool = True,
 ) -> None:
     """The planning DBN: sites ``actions (T, d_a)``, ``constraints (T, k)``, ``final_pose``.
@@ -76,6 +82,8 @@ def planning_dbn(
         constrained: indices of the state entries observed as constraints (default COP, pitch rate).
         constraint_targets: ``(T, k)`` targets c_t, default zeros (upright, centred pressure).
         sigma_final: scale of the extra objective "final posture near e_T"; ``None`` leaves it out.
+        sigma_smooth: per-step scale of changes in the plan's departure from the teacher, scalar
+            or ``(d_a,)``; ``None`` leaves the smoothness objective out.
         use_model_variance: penalise the transition's predictive variance on the constrained
             sensors (the expected constraint log-likelihood), so plans stay where the model knows.
 
@@ -115,6 +123,13 @@ def planning_dbn(
         # scale instead would reward uncertainty wherever the predicted COP is off target, and the
         # MAP plan would run off the explored region, where the model is wrong.)
         numpyro.factor("model_uncertainty", -0.5 * jnp.sum(step_var[:, idx] / scale2))
+    if sigma_smooth is not None:
+        departure = actions - teacher
+        numpyro.sample(
+            "smoothness",
+            dist.Normal(jnp.diff(departure, axis=0), sigma_smooth).to_event(2),
+            obs=jnp.zeros((T - 1, d_a)),
+        )
     if sigma_final is not None:
         numpyro.sample(
             "final_pose",

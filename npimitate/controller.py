@@ -9,6 +9,9 @@ When the policy is unsure, i.e. the differential entropy of its Gaussian action 
 above ``entropy_threshold`` (the paper's figure 4 draws actions only below such a threshold), the
 controller falls back to the nominal plan's action for that time step: the robot then does what
 the plan it was bootstrapped from would do, rather than trust an extrapolation.
+
+With ``phase_steps`` the state gains a fourth input, the motion's phase t / (T - 1) from the
+controller's own step counter (``npimitate.experiment.POLICY_INPUTS`` says why).
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ class PolicyController:
         entropy_threshold: nats; above it the nominal action is used. ``None`` disables the gate.
         cop_filter: weight of the newest COP reading in a causal exponential filter (the
             histories' COP must be filtered the same way); ``None``: raw COP.
+        phase_steps: ``T`` of the histories when the policy's state ends with the phase
+            t / (T - 1); ``None``: the paper's state (z1, z2, cop).
 
     The controller is stateful (it counts time steps for the fallback): call ``reset()`` before
     each episode. After an episode, ``actions (t, d_a)``, ``states (t, d_s)`` and ``gated (t,)``
@@ -48,6 +53,7 @@ class PolicyController:
         entropy_threshold: float | None = None,
         *,
         cop_filter: float | None = None,
+        phase_steps: int | None = None,
     ):
         nominal_actions = np.asarray(nominal_actions, dtype=float)
         if nominal_actions.ndim != 2:
@@ -60,7 +66,15 @@ class PolicyController:
         self.entropy_threshold = entropy_threshold
         self.gate = None if entropy_threshold is None else EntropyGate(policy, entropy_threshold)
         self.cop_filter = cop_filter
+        if phase_steps is not None and phase_steps < 2:
+            raise ValueError(f"phase_steps: expected an integer >= 2 or None, got {phase_steps!r}")
+        self.phase_steps = phase_steps
         self.reset()
+
+    @property
+    def state_dim(self) -> int:
+        """Size of the policy state: latent posture, COP and (with ``phase_steps``) the phase."""
+        return self.nominal_actions.shape[1] + 1 + (self.phase_steps is not None)
 
     def reset(self) -> None:
         self._cop: float | None = None
@@ -69,14 +83,18 @@ class PolicyController:
         self._gated: list[bool] = []
 
     def state_of(self, obs: Observation) -> np.ndarray:
-        """Policy state ``(d_a + 1,)`` = (latent posture, filtered cop); advances the COP filter."""
+        """Policy state ``(state_dim,)`` = (latent posture, filtered cop[, phase]); advances the
+        COP filter. The phase is that of the next action, ``len(actions) / (phase_steps - 1)``."""
         z = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
         cop = float(obs.cop)
         if self.cop_filter is not None:
             previous = cop if self._cop is None else self._cop
             cop = self.cop_filter * cop + (1.0 - self.cop_filter) * previous
         self._cop = cop
-        return np.concatenate([z, [cop]])
+        if self.phase_steps is None:
+            return np.concatenate([z, [cop]])
+        phase = min(len(self._actions), self.phase_steps - 1) / (self.phase_steps - 1)
+        return np.concatenate([z, [cop, phase]])
 
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)
@@ -101,9 +119,8 @@ class PolicyController:
 
     @property
     def states(self) -> np.ndarray:
-        """``(t, d_a + 1)`` the policy states seen so far in this episode."""
-        d_s = self.nominal_actions.shape[1] + 1
-        return np.array(self._states, dtype=float).reshape(len(self._states), d_s)
+        """``(t, state_dim)`` the policy states seen so far in this episode."""
+        return np.array(self._states, dtype=float).reshape(len(self._states), self.state_dim)
 
     @property
     def gated(self) -> np.ndarray:

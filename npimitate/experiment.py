@@ -32,6 +32,14 @@ FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.
 QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
 
 
+POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
+"""The GP policy's state. The paper's is the latent posture and the COP. From that state alone
+the policy cannot tell the start of the lift from a moment of standing still (the plans barely
+move in their first steps, so the learned field has a fixed point at the start pose), nor the
+way down from the way up where the two pass close in latent space. The phase t / (T - 1) of the
+motion separates both; the COP still carries the object's mass."""
+
+
 @dataclasses.dataclass(frozen=True)
 class LiftExperimentConfig:
     """Settings of ``run_lift_experiment``.
@@ -57,6 +65,9 @@ class LiftExperimentConfig:
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
         entropy_margin: nats added to the derived threshold.
+        policy_inputs: the policy's state, one of ``POLICY_INPUTS``: ``"posture+cop"`` is the
+            paper's (z1, z2, cop); ``"posture+cop+phase"`` adds the phase t / (T - 1) of the
+            motion (see ``POLICY_INPUTS``).
         probe_limit: plan at the first mass above the policy's stable range, to tell whether the
             policy or the robot is the limit.
         filmstrip: render the paper's figure 7.
@@ -78,6 +89,7 @@ class LiftExperimentConfig:
     nuts_points: int = 120
     entropy_threshold: float | None = None
     entropy_margin: float = 1.0
+    policy_inputs: str = "posture+cop+phase"
     probe_limit: bool = True
     filmstrip: bool = True
 
@@ -96,6 +108,15 @@ class LiftExperimentConfig:
             raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
+        if self.policy_inputs not in POLICY_INPUTS:
+            raise ValueError(
+                f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
+            )
+
+    @property
+    def policy_phase(self) -> bool:
+        """Whether the policy's state includes the motion's phase."""
+        return self.policy_inputs.endswith("+phase")
 
     @classmethod
     def quick(cls, **overrides) -> LiftExperimentConfig:
@@ -121,7 +142,8 @@ class History:
     Attributes:
         mass_kg: the plan's mass.
         states: ``(T, 3)`` policy states (z1, z2, cop) in which each action was taken
-            (s_1 is the reset observation; cop through ``filter_cop``).
+            (s_1 is the reset observation; cop through ``filter_cop``), or ``(T, 4)`` with the
+            phase t / (T - 1) as the last column.
         actions: ``(T, 2)`` latent actions a_t.
     """
 
@@ -162,19 +184,27 @@ def lift_completed(
     return bool(near_bottom and np.linalg.norm(z[-1] - teacher[-1]) < radius)
 
 
+def motion_phase(t, steps: int):
+    """Phase ``t / (steps - 1)`` of control step ``t`` (array or int), clipped to [0, 1]."""
+    return np.clip(np.asarray(t, dtype=float) / max(steps - 1, 1), 0.0, 1.0)
+
+
 def history_from_arrays(
     mass_kg: float, plan: np.ndarray, history_states: np.ndarray, initial_state: np.ndarray,
-    latent_dim: int,
+    latent_dim: int, *, phase: bool = False,
 ) -> History:  # fmt: skip
     """A ``History`` from a plan ``(T, d_a)``, its observed states ``(T, d_s)`` (row t after
-    action t) and the state before the first action ``(d_s,)``."""
+    action t) and the state before the first action ``(d_s,)``; ``phase`` appends the motion's
+    phase as the last state column."""
     observed = np.vstack([np.asarray(initial_state)[None], np.asarray(history_states)[:-1]])
     states = observed[:, : latent_dim + 1].copy()
     states[:, latent_dim] = filter_cop(states[:, latent_dim])  # the controller filters the same way
+    if phase:
+        states = np.column_stack([states, motion_phase(np.arange(len(states)), len(states))])
     return History(float(mass_kg), states, np.asarray(plan, dtype=float))
 
 
-def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
+def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = False) -> History:
     """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
 
     The planner's ``history_states[t]`` is the observation after action t, so the state in which
@@ -182,8 +212,9 @@ def history_from_plan(result: PlanningResult, latent_dim: int) -> History:
     the latent posture and the COP (the paper's 3-D state), not the gyro.
     """
     return history_from_arrays(
-        result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim
-    )
+        result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim,
+        phase=phase,
+    )  # fmt: skip
 
 
 def fit_policies(
@@ -233,9 +264,12 @@ def policy_controller(latent_space, gp_fit, histories, nominal_actions, *, margi
         _, variance = runtime.batch(np.vstack([h.states for h in histories]))
         entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
         threshold = float(np.max(entropy)) + margin
+    d_s = histories[0].states.shape[1]
+    phase_steps = len(nominal_actions) if d_s == latent_space.latent_dim + 2 else None
     return PolicyController(
-        latent_space, runtime, nominal_actions, threshold, cop_filter=COP_FILTER
-    )
+        latent_space, runtime, nominal_actions, threshold, cop_filter=COP_FILTER,
+        phase_steps=phase_steps,
+    )  # fmt: skip
 
 
 def stack_histories(histories: Sequence[History], holdout_every: int):
@@ -307,7 +341,7 @@ def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps
         results.append(closed_loop(controller, np.array([mass]), steps))
         d_a = controller.nominal_actions.shape[1]
         a = np.full((steps, d_a), np.nan)
-        s = np.full((steps, d_a + 1), np.nan)
+        s = np.full((steps, controller.state_dim), np.nan)
         g = np.zeros(steps, dtype=bool)
         n = len(controller.actions)
         a[:n], s[:n], g[:n] = controller.actions, controller.states, controller.gated

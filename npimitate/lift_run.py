@@ -95,7 +95,10 @@ class LiftRun:
                     f"no stable plan for the training mass {m} kg within the planner's budget "
                     f"({plans[m].reason}); the policy cannot be trained"
                 )
-        histories = [history_from_plan(plans[m], config.latent_dim) for m in config.train_masses_kg]
+        histories = [
+            history_from_plan(plans[m], config.latent_dim, phase=config.policy_phase)
+            for m in config.train_masses_kg
+        ]
 
         policy, linear, holdout_mse = self.fit_policy(histories, policy_key)
         self.nuts(histories, nuts_key)
@@ -280,6 +283,7 @@ class LiftRun:
         policy_run = {
             "trained_on_kg": [float(m) for m in config.train_masses_kg],
             "kernel": config.kernel,
+            "inputs": config.policy_inputs,
             "entropy_threshold_nats": float(threshold),
             "masses_kg": masses,
             "stable": stable,

@@ -116,12 +116,12 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
         (
             "hold-out MSE, GP policy",
             _fmt(PAPER["holdout_mse"]["gp"]),
-            _fmt(report["holdout_mse"]["gp"]),
+            _fmt(report["holdout_mse"]["gp"], ".2g"),
         ),
         (
             "hold-out MSE, linear least squares",
             _fmt(PAPER["holdout_mse"]["linear"]),
-            _fmt(report["holdout_mse"]["linear"]),
+            _fmt(report["holdout_mse"]["linear"], ".2g"),
         ),
         (
             f"COP RMSE to the plan for the untrained mass (paper 0.5, here {compare:g} kg): "

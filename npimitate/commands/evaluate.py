@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.fit_policy import load_histories, plan_option
+from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
 from npimitate.experiment import KERNELS
 
 
@@ -22,7 +22,8 @@ from npimitate.experiment import KERNELS
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for evaluation.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
-def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
+@inputs_option
+def evaluate(plans, demo, masses, kernel, seed, out, force, inputs) -> None:
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
@@ -43,7 +44,7 @@ def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
     from npimitate.runfolder import prepare_run_folder, write_json
 
     sweep = list(_masses(masses))
-    histories = load_histories(plans, latent_dim=2)
+    histories = load_histories(plans, latent_dim=2, phase=inputs.endswith("+phase"))
     folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)
     gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed)
@@ -73,6 +74,7 @@ def evaluate(plans, demo, masses, kernel, seed, out, force) -> None:
         "policy": {
             "trained_on_kg": trained,
             "kernel": kernel,
+            "inputs": inputs,
             "stable": cl_ok,
             "stable_range_kg": stable_range(sweep, cl_ok, trained),
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],

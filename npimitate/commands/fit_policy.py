@@ -6,11 +6,12 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import KERNELS
+from npimitate.experiment import KERNELS, POLICY_INPUTS
 
 
-def load_histories(plan_folders, latent_dim: int):
-    """``History`` objects from folders written by ``npimitate plan`` (their ``plan.nc``)."""
+def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
+    """``History`` objects from folders written by ``npimitate plan`` (their ``plan.nc``);
+    ``phase`` appends the motion's phase to the states."""
     from npimitate.experiment import history_from_arrays
     from npimitate.plan_io import read_plan
 
@@ -22,7 +23,7 @@ def load_histories(plan_folders, latent_dim: int):
         histories.append(
             history_from_arrays(
                 float(ds.attrs["mass_kg"]), ds["plan"].values, ds["history_states"].values,
-                ds["initial_state"].values, latent_dim,
+                ds["initial_state"].values, latent_dim, phase=phase,
             )  # fmt: skip
         )
     return histories
@@ -36,6 +37,10 @@ plan_option = click.option(
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     help="A folder written by `npimitate plan` (repeat for each training mass).",
 )
+inputs_option = click.option(
+    "--inputs", type=click.Choice(POLICY_INPUTS), default="posture+cop+phase", show_default=True,
+    help="The policy's state: the paper's (z1, z2, cop), or with the motion's phase added.",
+)  # fmt: skip
 
 
 @click.command("fit-policy")
@@ -48,8 +53,10 @@ plan_option = click.option(
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for policy.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
-def fit_policy(plans, kernel, restarts, seed, out, force) -> None:
-    """Fit the GP policy s = (z1, z2, cop) -> a = (z1', z2') on the plans' histories (eq. 4-8).
+@inputs_option
+def fit_policy(plans, kernel, restarts, seed, out, force, inputs) -> None:
+    """Fit the GP policy s = (z1, z2, cop[, phase]) -> a = (z1', z2') on the plans' histories
+    (eq. 4-8).
 
     Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
@@ -57,12 +64,13 @@ def fit_policy(plans, kernel, restarts, seed, out, force) -> None:
     from npimitate.experiment import fit_policies
     from npimitate.runfolder import prepare_run_folder, write_json
 
-    histories = load_histories(plans, latent_dim=2)
+    histories = load_histories(plans, latent_dim=2, phase=inputs.endswith("+phase"))
     folder = prepare_run_folder(out, force=force)
     gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, restarts=restarts)
     summary = {
         "trained_on_kg": [h.mass_kg for h in histories],
         "kernel": kernel,
+        "inputs": inputs,
         "restarts_agree": bool(gp.restarts_agree),
         "hyperparameters": [
             {k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from npimitate.experiment import POLICY_INPUTS
+
 
 def _masses(text: str) -> tuple[float, ...]:
     try:
@@ -61,6 +63,14 @@ def _masses(text: str) -> tuple[float, ...]:
     help="GP policy kernel: se, matern32, matern52, rq or se+matern32.",
 )
 @click.option(
+    "--policy-inputs",
+    type=click.Choice(POLICY_INPUTS),
+    default="posture+cop+phase",
+    show_default=True,
+    help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
+    "(see npimitate.experiment.POLICY_INPUTS).",
+)
+@click.option(
     "--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7)."
 )
 def lift(
@@ -72,6 +82,7 @@ def lift(
     train_masses: str,
     compare_mass: float,
     kernel: str,
+    policy_inputs: str,
     no_filmstrip: bool,
 ) -> None:
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
@@ -93,6 +104,7 @@ def lift(
         train_masses_kg=_masses(train_masses),
         compare_mass_kg=compare_mass,
         kernel=kernel,
+        policy_inputs=policy_inputs,
         filmstrip=not no_filmstrip,
     )
     config = LiftExperimentConfig.quick(**settings) if quick else LiftExperimentConfig(**settings)

@@ -48,8 +48,11 @@ def plot_policy_field(
     """Figure 4: arrows from each state to the policy's next posture where entropy < threshold.
 
     Args:
-        policy: batch callable ``states (m, 3) -> (mean, variance)``.
-        histories: label -> states ``(T, 3)`` of the training histories (drawn as paths).
+        policy: batch callable ``states (m, d_s) -> (mean, variance)``.
+        histories: label -> states ``(T, d_s)`` of the training histories (drawn as paths).
+            Inputs after (z1, z2, cop), such as the phase, are taken at each lattice point from
+            the nearest history state in (z1, z2): the field shows what the policy does at the
+            moment of the motion when the robot would be there.
         threshold: entropy threshold (nats, summed over action dimensions); arrows are drawn
             only below it, the shading shows the entropy everywhere.
         cop: COP value of the slice (default: median COP of the histories).
@@ -62,6 +65,16 @@ def plot_policy_field(
     seen = np.vstack([np.asarray(s, dtype=float) for s in histories.values()])
     cop = float(np.median(seen[:, 2])) if cop is None else float(cop)
     lo, hi = seen[:, :2].min(0) - margin, seen[:, :2].max(0) + margin
+    if seen.shape[1] > 3:
+        extra = seen[:, 3:]
+        inner = policy
+
+        def policy(states):  # noqa: F811  (the field's 3-D states, completed from the histories)
+            nearest = np.argmin(
+                np.sum((states[:, None, :2] - seen[None, :, :2]) ** 2, axis=-1), axis=1
+            )
+            return inner(np.column_stack([states, extra[nearest]]))
+
     field = policy_field(policy, (lo[0], hi[0]), (lo[1], hi[1]), cop=cop, grid=grid)
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     shade = ax.pcolormesh(field["z1"], field["z2"], field["entropy"], cmap="Greys", shading="auto")

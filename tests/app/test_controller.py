@@ -48,3 +48,37 @@ def test_confident_policy_is_decoded_and_unsure_policy_falls_back_to_the_plan(la
 def test_nominal_actions_must_be_a_matrix(latent):
     with pytest.raises(ValueError, match="nominal_actions"):
         PolicyController(latent, lambda s: (s, s), np.zeros(3))
+
+
+def test_phase_input_counts_the_controllers_own_steps(latent):
+    nominal = np.zeros((5, 2))
+    seen = []
+
+    def policy(state):
+        seen.append(state.copy())
+        return np.zeros(2), np.full(2, 1e-4)
+
+    controller = PolicyController(latent, policy, nominal, entropy_threshold=0.0, phase_steps=5)
+    assert controller.state_dim == 4
+    q = np.asarray(STAND_POSE)
+    for _ in range(7):  # past the end of the motion the phase stays at 1
+        controller(observation(q))
+    np.testing.assert_allclose([s[3] for s in seen], [0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0])
+    assert controller.states.shape == (7, 4)
+    controller.reset()
+    controller(observation(q))
+    assert seen[-1][3] == 0.0
+    with pytest.raises(ValueError, match="phase_steps"):
+        PolicyController(latent, policy, nominal, phase_steps=1)
+
+
+def test_history_phase_column_matches_the_controller():
+    from npimitate.experiment import history_from_arrays
+
+    plan = np.zeros((5, 2))
+    observed = np.arange(20.0).reshape(5, 4)
+    h = history_from_arrays(0.0, plan, observed, np.full(4, -1.0), 2, phase=True)
+    assert h.states.shape == (5, 4)
+    np.testing.assert_allclose(h.states[:, 3], [0, 0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(h.states[1, :2], observed[0, :2])  # s_t is before a_t
+    assert history_from_arrays(0.0, plan, observed, np.zeros(4), 2).states.shape == (5, 3)

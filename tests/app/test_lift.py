@@ -47,11 +47,19 @@ def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
     assert limit is not None and limit < heaviest
 
 
+def test_policy_completes_the_lift_from_the_lighter_training_mass(report):
+    data, _ = report
+    policy = data["policy"]
+    assert policy["inputs"] == "posture+cop+phase"
+    assert policy["stable_range_kg"] is not None, policy
+    lo, hi = policy["stable_range_kg"]
+    assert lo <= min(policy["trained_on_kg"]) <= hi
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (issue 6): the GP policy does not yet complete the lift closed loop at the "
-    "training masses -- it stalls at a fixed point of its posture field or rocks the robot over "
-    "its toes when its entropy gate switches to the time-indexed nominal plan",
+    reason="known gap (issue 6): the GP policy does not hold the heavier training mass (0.5 kg), "
+    "whose plan runs with the COP at the toe edge; small departures from it tip the robot",
 )
 def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
     data, _ = report

@@ -41,7 +41,7 @@ def _system(seed=0, var=0.0):
     return LinearTransition(jnp.asarray(A), jnp.asarray(B), jnp.full(D_S, var)), s0, teacher
 
 
-def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3)):
+def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3), sigma_s2=None):
     """States are affine in the stacked actions: s = G a + g; the MAP solves a linear system."""
     A = np.asarray(transition.A)
     B = np.asarray(transition.B)
@@ -58,6 +58,11 @@ def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3))
     gc = g[:, list(constrained)].reshape(-1)
     precision = np.eye(T * D_A) / sigma_e**2 + Gc.T @ Gc / sigma_c2
     rhs = teacher.reshape(-1) / sigma_e**2 - Gc.T @ gc / sigma_c2
+    if sigma_s2 is not None:
+        # Random walk on the departure d = a - e: |D (a - e)|^2 / sigma_s2, D the step difference.
+        D = np.kron(np.diff(np.eye(T), axis=0), np.eye(D_A))
+        precision = precision + D.T @ D / sigma_s2
+        rhs = rhs + D.T @ D @ teacher.reshape(-1) / sigma_s2
     return np.linalg.solve(precision, rhs).reshape(T, D_A)
 
 
@@ -77,6 +82,16 @@ def test_map_with_linear_transition_matches_closed_form():
     # the peaked constraint must have pulled the plan well away from the teacher
     assert np.abs(expected - teacher).max() > 0.1
     np.testing.assert_allclose(found, expected, atol=2e-4)
+
+
+def test_smoothness_objective_matches_closed_form_and_smooths_the_departure():
+    transition, s0, teacher = _system()
+    found = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=0.2, sigma_smooth=0.05)
+    expected = _closed_form(transition, s0, teacher, 0.5, 0.2**2, sigma_s2=0.05**2)
+    np.testing.assert_allclose(found, expected, atol=2e-4)
+    rough = _closed_form(transition, s0, teacher, 0.5, 0.2**2)
+    jump = lambda plan: np.abs(np.diff(plan - teacher, axis=0)).max()  # noqa: E731
+    assert jump(found) < 0.5 * jump(rough)
 
 
 def test_constant_model_variance_leaves_the_map_unchanged():
