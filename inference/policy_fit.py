@@ -512,7 +512,7 @@ class GPPolicyPosterior:
         drawn this way estimates the posterior probability that a lift succeeds. Its
         ``restarts`` is empty (nothing was optimised).
         """
-        if not -self.num_draws <= draw < self.num_draws:
+        if not 0 <= draw < self.num_draws:
             raise IndexError(f"draw must be in [0, {self.num_draws}); got {draw}")
         hypers, posts = [], []
         X = jnp.asarray(self.states)

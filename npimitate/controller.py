@@ -23,6 +23,12 @@ import numpy as np
 from npimitate.inference.runtime_policy import EntropyGate
 from npimitate.sim.lift_task import Observation
 
+
+def motion_phase(t, steps: int):
+    """Phase ``t / (steps - 1)`` of control step ``t`` (array or int), clipped to [0, 1]."""
+    return np.clip(np.asarray(t, dtype=float) / max(steps - 1, 1), 0.0, 1.0)
+
+
 PolicyFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 """state ``(d_s,)`` -> (action mean ``(d_a,)``, action variance ``(d_a,)``)."""
 
@@ -93,8 +99,7 @@ class PolicyController:
         self._cop = cop
         if self.phase_steps is None:
             return np.concatenate([z, [cop]])
-        phase = min(len(self._actions), self.phase_steps - 1) / (self.phase_steps - 1)
-        return np.concatenate([z, [cop, phase]])
+        return np.concatenate([z, [cop, motion_phase(len(self._actions), self.phase_steps)]])
 
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from npimitate.controller import PolicyController
+from npimitate.controller import PolicyController, motion_phase
 from npimitate.inference.planning import PlannerConfig, PlanningResult
 from npimitate.progress import ProgressCallback, silent
 
@@ -38,6 +38,12 @@ the policy cannot tell the start of the lift from a moment of standing still (th
 move in their first steps, so the learned field has a fixed point at the start pose), nor the
 way down from the way up where the two pass close in latent space. The phase t / (T - 1) of the
 motion separates both; the COP still carries the object's mass."""
+DEFAULT_POLICY_INPUTS = "posture+cop+phase"
+
+
+def uses_phase(policy_inputs: str) -> bool:
+    """Whether a ``POLICY_INPUTS`` choice puts the motion's phase in the policy's state."""
+    return policy_inputs.endswith("+phase")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +95,7 @@ class LiftExperimentConfig:
     nuts_points: int = 120
     entropy_threshold: float | None = None
     entropy_margin: float = 1.0
-    policy_inputs: str = "posture+cop+phase"
+    policy_inputs: str = DEFAULT_POLICY_INPUTS
     probe_limit: bool = True
     filmstrip: bool = True
 
@@ -116,7 +122,7 @@ class LiftExperimentConfig:
     @property
     def policy_phase(self) -> bool:
         """Whether the policy's state includes the motion's phase."""
-        return self.policy_inputs.endswith("+phase")
+        return uses_phase(self.policy_inputs)
 
     @classmethod
     def quick(cls, **overrides) -> LiftExperimentConfig:
@@ -184,9 +190,13 @@ def lift_completed(
     return bool(near_bottom and np.linalg.norm(z[-1] - teacher[-1]) < radius)
 
 
-def motion_phase(t, steps: int):
-    """Phase ``t / (steps - 1)`` of control step ``t`` (array or int), clipped to [0, 1]."""
-    return np.clip(np.asarray(t, dtype=float) / max(steps - 1, 1), 0.0, 1.0)
+def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
+    """Per row of a ``RolloutResult``: no failure, final pose reached, and a real lift
+    (``lift_completed``)."""
+    return [
+        bool(result.success[i]) and lift_completed(result.joint_angles[i], latent_space, teacher)
+        for i in range(len(result.success))
+    ]
 
 
 def history_from_arrays(

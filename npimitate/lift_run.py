@@ -25,11 +25,11 @@ import numpy as np
 from npimitate.experiment import (
     History,
     LiftExperimentConfig,
+    completed_lifts,
     cop_rmse,
     fit_policies,
     history_from_plan,
     kernel_prior,
-    lift_completed,
     load_teacher,
     open_loop_sweep,
     policy_controller,
@@ -253,10 +253,6 @@ class LiftRun:
         ol = open_loop_sweep(latent, nominal.plan, masses)
         self._step("open-loop sweep of the 0 kg plan", 1, 1)
 
-        def done(result, row) -> bool:  # upright to the end, final pose reached, and a real lift
-            return bool(result.success[row]) and lift_completed(
-                result.joint_angles[row], latent, nominal.teacher
-            )
 
         controller = policy_controller(
             latent, policy, histories, nominal.plan, margin=config.entropy_margin,
@@ -269,15 +265,16 @@ class LiftRun:
             self._step("closed-loop policy sweep", i, len(masses))
             result, *_ = policy_sweep(controller, [m], steps)
             results.append(result)
-            stable.append(done(result, 0))
+            stable.extend(completed_lifts(result, latent, nominal.teacher))
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
+        open_ok = completed_lifts(ol, latent, nominal.teacher)
         open_loop = {
             "plan_mass_kg": float(nominal.mass_kg),
             "masses_kg": masses,
-            "stable": [done(ol, i) for i in range(len(masses))],
+            "stable": open_ok,
             "max_stable_mass_kg": max_stable_mass(
-                masses, [done(ol, i) for i in range(len(masses))]
+                masses, open_ok
             ),
         }
         policy_run = {

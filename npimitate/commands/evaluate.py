@@ -33,18 +33,19 @@ def evaluate(plans, demo, masses, kernel, seed, out, force, inputs) -> None:
 
     from npimitate.commands.lift import _masses
     from npimitate.experiment import (
+        completed_lifts,
         fit_policies,
-        lift_completed,
         load_teacher,
         open_loop_sweep,
         policy_controller,
         policy_sweep,
+        uses_phase,
     )
     from npimitate.report import max_stable_mass, stable_range
     from npimitate.runfolder import prepare_run_folder, write_json
 
     sweep = list(_masses(masses))
-    histories = load_histories(plans, latent_dim=2, phase=inputs.endswith("+phase"))
+    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)
     gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed)
@@ -53,16 +54,8 @@ def evaluate(plans, demo, masses, kernel, seed, out, force, inputs) -> None:
     controller = policy_controller(teacher.latent, gp, histories, nominal)
     closed, *_ = policy_sweep(controller, sweep, len(nominal))
     trained = [h.mass_kg for h in histories]
-    ol_ok = [
-        bool(open_loop.success[i]) and lift_completed(open_loop.joint_angles[i], teacher.latent,
-                                                      teacher.path)
-        for i in range(len(sweep))
-    ]  # fmt: skip
-    cl_ok = [
-        bool(closed.success[i]) and lift_completed(closed.joint_angles[i], teacher.latent,
-                                                   teacher.path)
-        for i in range(len(sweep))
-    ]  # fmt: skip
+    ol_ok = completed_lifts(open_loop, teacher.latent, teacher.path)
+    cl_ok = completed_lifts(closed, teacher.latent, teacher.path)
     result = {
         "masses_kg": sweep,
         "open_loop": {

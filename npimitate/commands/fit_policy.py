@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import KERNELS, POLICY_INPUTS
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, KERNELS, POLICY_INPUTS, uses_phase
 
 
 def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
@@ -38,7 +38,7 @@ plan_option = click.option(
     help="A folder written by `npimitate plan` (repeat for each training mass).",
 )
 inputs_option = click.option(
-    "--inputs", type=click.Choice(POLICY_INPUTS), default="posture+cop+phase", show_default=True,
+    "--inputs", type=click.Choice(POLICY_INPUTS), default=DEFAULT_POLICY_INPUTS, show_default=True,
     help="The policy's state: the paper's (z1, z2, cop), or with the motion's phase added.",
 )  # fmt: skip
 
@@ -64,7 +64,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs) -> None:
     from npimitate.experiment import fit_policies
     from npimitate.runfolder import prepare_run_folder, write_json
 
-    histories = load_histories(plans, latent_dim=2, phase=inputs.endswith("+phase"))
+    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, restarts=restarts)
     summary = {

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import POLICY_INPUTS
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_INPUTS
 
 
 def _masses(text: str) -> tuple[float, ...]:
@@ -65,7 +65,7 @@ def _masses(text: str) -> tuple[float, ...]:
 @click.option(
     "--policy-inputs",
     type=click.Choice(POLICY_INPUTS),
-    default="posture+cop+phase",
+    default=DEFAULT_POLICY_INPUTS,
     show_default=True,
     help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
     "(see npimitate.experiment.POLICY_INPUTS).",
