@@ -1,9 +1,12 @@
 """GP policy vs scikit-learn's GaussianProcessRegressor on histories of the paper's shape.
 
     python benchmarks/gp_policy.py --out FILE.json [--restarts 4] [--skip-sparse]
+        [--plan RUN/plans/0p00kg --plan RUN/plans/0p50kg]
 
-Until the planner's histories exist, two synthetic histories (masses 0 and 1 kg, T = 219 steps,
-state (z1, z2, cop) -> action = next latent posture, n = 438) stand in. Every 5th step is held out.
+With ``--plan`` folders (written by ``npimitate plan`` or ``npimitate lift``) the histories are
+the planner's, with the lift experiment's default policy state (z1, z2, cop, phase); without,
+two synthetic histories (masses 0 and 1 kg, T = 219 steps, state (z1, z2, cop) -> action = next
+latent posture, n = 438) stand in. Every 5th step is held out.
 Both libraries fit one GP per action dimension (ARD squared exponential + white noise) with the
 same number of optimiser starts. Writes the keys of issue 5 plus extras (batch throughput, the
 JAX single-state path, sklearn with one start, the sparse hold-out curve).
@@ -79,14 +82,23 @@ def _sklearn_predict(models, S):
     return np.stack([o[0] for o in out], 1), np.stack([o[1] ** 2 for o in out], 1)
 
 
-def _per_call_us(fn, arg, repeats: int) -> float:
-    fn(arg)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def _per_call_us(fn, arg, repeats: int, blocks: int = 7) -> tuple[float, float]:
+    """Mean time per call (us) of ``fn(arg)`` in ``blocks`` timed blocks: ``(best, median)``.
+
+    On this shared virtual machine the same loop measures from about 35 to 60 us from one second
+    to the next (frequency and neighbours), so the best block, as ``timeit`` recommends, is the
+    cost of the code and the median block what a control loop may see.
+    """
+    for _ in range(min(repeats, 200)):  # warm caches and branch predictors
         fn(arg)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e6)
+    per_block = max(repeats // blocks, 1)
+    means = []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(per_block):
+            fn(arg)
+        means.append((time.perf_counter() - t0) / per_block)
+    return float(np.min(means) * 1e6), float(np.median(means) * 1e6)
 
 
 @click.command()
@@ -95,12 +107,22 @@ def _per_call_us(fn, arg, repeats: int) -> float:
 @click.option("--skip-sparse", is_flag=True, help="skip the 100k-point sparse fit")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--repeats", default=3, show_default=True, help="timed repeats of the warm fits")
-def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int) -> None:
+@click.option("--plan", "plans", multiple=True, type=click.Path(exists=True, file_okay=False),
+              help="a plan folder whose history is training data (repeat); default synthetic")
+def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int, plans) -> None:
     rng = np.random.default_rng(seed)
-    S, A = synthetic_histories(rng)
+    if plans:
+        from npimitate.commands.fit_policy import load_histories
+
+        histories = load_histories(plans, latent_dim=2, phase=True)
+        S = np.vstack([h.states for h in histories])
+        A = np.vstack([h.actions for h in histories])
+    else:
+        S, A = synthetic_histories(rng)
     train, test = holdout_split(len(S))
     S_tr, A_tr, S_te, A_te = S[train], A[train], S[test], A[test]
-    result: dict = {"n_train": int(len(train)), "n_holdout": int(len(test)), "restarts": restarts}
+    result: dict = {"n_train": int(len(train)), "n_holdout": int(len(test)), "restarts": restarts,
+                    "histories": [str(p) for p in plans] or "synthetic"}  # fmt: skip
 
     t0 = time.perf_counter()
     fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), restarts=restarts)
@@ -139,15 +161,19 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int) -
             np.abs(v_jx - v_ref[0]).max(),
         )
     )
-    q_np = _per_call_us(policy, state, 5000)
-    q_jax = _per_call_us(policy.jax_call, state, 2000)
-    q_sk = _per_call_us(lambda s: _sklearn_predict(sk, s[None]), state, 300)
+    (q_np, q_np_med), (q_jax, _), (q_sk, q_sk_med) = (
+        _per_call_us(policy, state, 7000),
+        _per_call_us(policy.jax_call, state, 2100),
+        _per_call_us(lambda s: _sklearn_predict(sk, s[None]), state, 350),
+    )
     result["query_us"] = {
         "npimitate": min(q_np, q_jax),
         "npimitate_numpy": q_np,
         "npimitate_jax": q_jax,
         "sklearn": q_sk,
     }
+    # the median of the timed blocks: what a loop sees on this shared machine
+    result["query_us_median_block"] = {"npimitate": q_np_med, "sklearn": q_sk_med}
 
     big = np.repeat(S_te, 10_000 // len(S_te) + 1, axis=0)[:10_000]
     policy.batch(big)
@@ -181,7 +207,9 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int) -
         t0 = time.perf_counter()
         sp = fit_sparse_gp_policy(S_big, A_big, rng_key=jax.random.PRNGKey(seed), num_inducing=64)
         result["sparse_fit_s_100k"] = time.perf_counter() - t0
-        result["sparse_100k_holdout_mse"] = holdout_mse(sp.predict, S_te, A_te)
+        # 100k synthetic points (the 3-D synthetic state), held out on synthetic histories
+        S_syn, A_syn = synthetic_histories(np.random.default_rng(seed))
+        result["sparse_100k_holdout_mse"] = holdout_mse(sp.predict, S_syn[test], A_syn[test])
 
     result["load_average_1min"] = os.getloadavg()[0]
     out.write_text(json.dumps(result, indent=2))
