@@ -122,13 +122,36 @@ def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
     return written
 
 
+PLAN_VARIABLES = ("plan", "history_states", "initial_state")
+PLAN_ATTRS = ("mass_kg", "stable")
+
+
 def read_plan(folder: str | os.PathLike) -> xr.Dataset:
-    """``plan.nc`` of a plan folder, loaded into memory."""
+    """``plan.nc`` of a plan folder, loaded into memory.
+
+    Raises:
+        FileNotFoundError: the folder has no ``plan.nc``.
+        ValueError: ``plan.nc`` is not a readable netCDF file, or lacks a variable or attribute
+            that ``npimitate plan`` writes (``PLAN_VARIABLES``, ``PLAN_ATTRS``).
+    """
     path = Path(folder) / PLAN_FILE
     if not path.is_file():
         raise FileNotFoundError(f"no {PLAN_FILE} in {folder}; run `npimitate plan` first")
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        return ds.load()
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            ds = ds.load()
+    except (OSError, ValueError) as exc:
+        raise ValueError(
+            f"{path} is not a readable plan file ({' '.join(str(exc).split())}); "
+            "run `npimitate plan` again"
+        ) from exc
+    missing = [v for v in PLAN_VARIABLES if v not in ds.variables]
+    missing += [f"attribute {a}" for a in PLAN_ATTRS if a not in ds.attrs]
+    if missing:
+        raise ValueError(
+            f"{path} is not a plan file written by `npimitate plan`: no {', '.join(missing)}"
+        )
+    return ds
 
 
 def read_trials(folder: str | os.PathLike) -> xr.Dataset:

@@ -1,0 +1,210 @@
+"""``npimitate fit-policy`` and ``npimitate evaluate``: bad input in one line, refusing a used
+folder, and the files they write from real (quick) plan folders."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from npimitate.cli import main
+from npimitate.experiment import DEFAULT_POLICY_INPUTS
+
+COMMANDS = ("fit-policy", "evaluate")
+POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "restarts_agree", "hyperparameters",
+               "holdout_mse"}  # fmt: skip
+HOLDOUT_KEYS = {"gp", "linear", "n_train", "n_test"}
+
+
+def one_line_error(capsys) -> str:
+    """The single line a bad-input run printed on stderr."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("npimitate: error: "), err[0]
+    return err[0]
+
+
+def write_fake_plan(folder, *, mass_kg=0.0, stable=True, steps=20):
+    """A plan folder holding a ``plan.nc`` with the fields ``npimitate plan`` writes (random
+    numbers): enough for the commands to read it, with no simulation."""
+    rng = np.random.default_rng(0)
+    folder.mkdir(parents=True)
+    xr.Dataset(
+        {
+            "plan": (("time", "latent_dim"), rng.normal(size=(steps, 2))),
+            "history_states": (("time", "state"), rng.normal(size=(steps, 4))),
+            "initial_state": (("state",), np.zeros(4)),
+        },
+        attrs={"mass_kg": float(mass_kg), "stable": int(stable)},
+    ).to_netcdf(folder / "plan.nc", engine="h5netcdf")
+    return folder
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_missing_plan_folder_is_a_one_line_error(command, tmp_path, capsys):
+    missing = tmp_path / "no-such-plan"
+    assert main([command, "--plan", str(missing), "--out", str(tmp_path / "out")]) == 2
+    err = one_line_error(capsys)
+    assert "--plan" in err and "no-such-plan" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_folder_without_plan_nc_names_the_folder(command, tmp_path, capsys):
+    empty = tmp_path / "empty-plan"
+    empty.mkdir()
+    assert main([command, "--plan", str(empty), "--out", str(tmp_path / "out")]) == 2
+    err = one_line_error(capsys)
+    assert str(empty) in err and "plan.nc" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_unreadable_plan_nc_names_the_file(command, tmp_path, capsys):
+    garbage = tmp_path / "garbage-plan"
+    garbage.mkdir()
+    (garbage / "plan.nc").write_text("not a netCDF file\n")
+    assert main([command, "--plan", str(garbage), "--out", str(tmp_path / "out")]) == 2
+    err = one_line_error(capsys)
+    assert str(garbage / "plan.nc") in err and "not a readable plan file" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_netcdf_that_is_not_a_plan_names_what_is_missing(tmp_path, capsys):
+    other = tmp_path / "other"
+    other.mkdir()
+    xr.Dataset({"x": (("t",), np.zeros(3))}).to_netcdf(other / "plan.nc", engine="h5netcdf")
+    assert main(["fit-policy", "--plan", str(other), "--out", str(tmp_path / "out")]) == 2
+    err = one_line_error(capsys)
+    assert str(other / "plan.nc") in err
+    for name in ("history_states", "initial_state", "mass_kg", "stable"):
+        assert name in err
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_unstable_plan_is_refused(command, tmp_path, capsys):
+    good = write_fake_plan(tmp_path / "good", mass_kg=0.0)
+    bad = write_fake_plan(tmp_path / "shaky", mass_kg=0.5, stable=False)
+    argv = [command, "--plan", str(good), "--plan", str(bad), "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert str(bad) in err and "not stable" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_existing_non_empty_out_folder_is_refused_without_force(command, tmp_path, capsys):
+    plan = write_fake_plan(tmp_path / "plan")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("keep me")
+    assert main([command, "--plan", str(plan), "--out", str(out)]) == 2
+    assert "--force" in one_line_error(capsys)
+    assert [p.name for p in out.iterdir()] == ["old.txt"]
+    assert (out / "old.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("masses", ["a,b", "-0.5", "0,-1", "0,nan", "inf", ","])
+def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
+    plan = tmp_path / "plan"
+    plan.mkdir()
+    out = tmp_path / "out"
+    assert main(["evaluate", "--plan", str(plan), "--masses", masses, "--out", str(out)]) == 2
+    err = one_line_error(capsys)
+    assert "--masses" in err
+    assert not out.exists()
+
+
+# --- the happy path, on a real plan folder ----------------------------------------------------
+# One quick one-trial 0 kg plan (one to two and a half minutes on 2 loaded cores) serves every
+# test below. A second training mass would cost as much again and, with one trial, does not come
+# out stable (0.25 kg did not, 2026-12), so the two-plan cases above use written plan files.
+
+
+@pytest.fixture(scope="module")
+def plan_folder(tmp_path_factory):
+    """A quick one-trial plan for 0 kg, built once for this module."""
+    out = tmp_path_factory.mktemp("plans") / "plan-0kg"
+    assert main(["plan", "--mass", "0", "--quick", "--max-trials", "1", "--out", str(out)]) == 0
+    assert json.loads((out / "plan.json").read_text())["stable"], "the quick 0 kg plan failed"
+    with xr.open_dataset(out / "plan.nc", engine="h5netcdf") as ds:
+        steps = ds.sizes["time"]
+    return out, steps
+
+
+def check_holdout(holdout, total_steps):
+    assert set(holdout) == HOLDOUT_KEYS
+    for key in ("gp", "linear"):
+        assert math.isfinite(holdout[key]) and holdout[key] >= 0, (key, holdout[key])
+    assert 0 < holdout["n_test"] < holdout["n_train"]
+    assert holdout["n_train"] + holdout["n_test"] == total_steps
+
+
+@pytest.mark.slow
+def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_path, capsys):
+    plan, steps = plan_folder
+    out = tmp_path / "policy"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    argv = ["fit-policy", "--plan", str(plan), "--kernel", "matern52", "--inputs", "posture+cop",
+            "--restarts", "2", "--out", str(out), "--force"]  # fmt: skip
+    assert main(argv) == 0
+    assert str(out / "policy.json") in capsys.readouterr().out
+    assert (out / "notes.txt").read_text() == "keep me"  # --force writes beside, not over
+    summary = json.loads((out / "policy.json").read_text())
+    assert set(summary) == POLICY_KEYS
+    assert summary["trained_on_kg"] == [0.0]
+    assert summary["kernel"] == "matern52"
+    assert summary["inputs"] == "posture+cop"
+    assert isinstance(summary["restarts_agree"], bool)
+    hyperparameters = summary["hyperparameters"]
+    assert len(hyperparameters) == 2  # one GP per latent action dimension (z1', z2')
+    for h in hyperparameters:
+        assert len(h["lengthscale"]) == 3  # ARD over the state (z1, z2, cop): no phase
+        assert all(v > 0 for v in h["lengthscale"]) and h["variance"] > 0, h
+        assert h["noise_variance"] > 0, h
+    check_holdout(summary["holdout_mse"], steps)
+    assert not list(out.glob(".*tmp*"))  # atomic writes leave no temporaries
+
+
+@pytest.mark.slow
+def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
+    plan, steps = plan_folder
+    out = tmp_path / "evaluation"
+    sweep = [0.0, 0.25]
+    assert main(["evaluate", "--plan", str(plan), "--masses", "0,0.25", "--out", str(out)]) == 0
+    assert str(out / "evaluation.json") in capsys.readouterr().out
+    result = json.loads((out / "evaluation.json").read_text())
+    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse"}
+    assert result["masses_kg"] == sweep
+
+    open_loop, policy = result["open_loop"], result["policy"]
+    assert open_loop["plan_mass_kg"] == 0.0
+    assert policy["trained_on_kg"] == [0.0]
+    assert policy["kernel"] == "se" and policy["inputs"] == DEFAULT_POLICY_INPUTS  # the defaults
+    for part in (open_loop, policy):
+        assert len(part["stable"]) == len(sweep)
+        assert all(isinstance(ok, bool) for ok in part["stable"])
+        assert len(part["mean_abs_cop"]) == len(sweep)
+        assert all(math.isfinite(c) and c >= 0 for c in part["mean_abs_cop"])
+
+    best = open_loop["max_stable_mass_kg"]
+    if open_loop["stable"][0]:  # the largest mass up to which every lighter one was stable
+        n = sweep.index(best) + 1
+        assert all(open_loop["stable"][:n]) and (n == len(sweep) or not open_loop["stable"][n])
+    else:
+        assert best is None
+
+    stable_range = policy["stable_range_kg"]
+    if stable_range is None:  # the trained mass (0 kg, swept first) was not lifted closed loop
+        assert not policy["stable"][0]
+    else:
+        lo, hi = stable_range
+        assert lo in sweep and hi in sweep and lo <= hi
+        inside = [ok for m, ok in zip(sweep, policy["stable"], strict=True) if lo <= m <= hi]
+        assert inside and all(inside)
+        assert lo <= 0.0 <= hi  # the run holds the trained mass
+    check_holdout(result["holdout_mse"], steps)
