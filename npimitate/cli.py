@@ -14,6 +14,7 @@ import sys
 import click
 
 from npimitate import __version__
+from npimitate.errors import NoStablePlanError
 
 # Subcommand name -> "module:attribute" of its click command. Each subcommand lives in its own
 # module under npimitate/commands/ and is imported only when it runs, so `--help` stays fast.
@@ -79,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as exc:
         print(f"npimitate: error: {exc.format_message()}", file=sys.stderr)
         return 2
+    except NoStablePlanError as exc:
+        print(f"npimitate: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
     except USER_ERRORS as exc:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"npimitate: error: {message}", file=sys.stderr)

@@ -6,6 +6,11 @@ robot through the same kinematic correspondence as a recorded file
 (:mod:`npimitate.sim.retarget`). ``load_demonstration("path/to/file.bvh")`` reads a recording.
 Either way the result is the robot's joint-angle path q_{1:T} at the 32 ms control period, which
 the latent posture space turns into the teacher path e_{1:T} (paper, section II-B).
+
+Every episode starts in the robot's standing pose (``npimitate.sim.lift_task.STAND_POSE``). The
+synthetic lift is generated to start there; a recording starts wherever the person stood, so its
+path is preceded by a ``LEAD_IN_S`` minimum-jerk move from the standing pose into its first frame
+(the robot would otherwise jump into it in one control step and fall).
 """
 
 from __future__ import annotations
@@ -17,10 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from npimitate.sim.bvh import read_bvh
-from npimitate.sim.retarget import CONTROL_DT, Retargeted, retarget
+from npimitate.sim.lift_task import STAND_POSE
+from npimitate.sim.retarget import CONTROL_DT, Retargeted, lead_in, retarget
 from npimitate.sim.synthetic_teacher import synthetic_lift
 
 BUILTIN = "builtin"
+LEAD_IN_S = 0.5
+"""Seconds of the move from the standing pose into a recording's first frame."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +45,8 @@ class Demonstration:
         human_positions: ``(T, J, 3)`` the human skeleton's joint positions in metres (Y up).
         human_parents: ``(J,)`` parent index of each human joint, -1 for the root.
         dropped_tpose: whether a calibration T-pose first frame was dropped.
+        lead_in_frames: frames of the move from the standing pose that precede the recording
+            (0 for the built-in demonstration); the human is shown still in its first pose there.
     """
 
     source: str
@@ -48,31 +58,37 @@ class Demonstration:
     human_positions: np.ndarray
     human_parents: np.ndarray
     dropped_tpose: bool = False
+    lead_in_frames: int = 0
 
     @property
     def dt(self) -> float:
         return CONTROL_DT
 
 
-def _from_retargeted(source: str, synthetic: bool, r: Retargeted, parents) -> Demonstration:
-    q = np.array(r.joint_angles)
+def _from_retargeted(
+    source: str, synthetic: bool, r: Retargeted, parents, lead_in_frames: int = 0
+) -> Demonstration:
+    q = lead_in(r.joint_angles, STAND_POSE, lead_in_frames)
     q.setflags(write=False)
+    still = np.repeat(r.human_positions[:1], lead_in_frames, axis=0)
     return Demonstration(
         source=source,
         synthetic=synthetic,
         joint_angles=q,
-        frames=r.frames,
-        duration_s=r.duration_s,
+        frames=int(q.shape[0]),
+        duration_s=q.shape[0] * CONTROL_DT,
         clipped_joints=r.clipped_joints,
-        human_positions=r.human_positions,
+        human_positions=np.concatenate([still, r.human_positions]),
         human_parents=np.asarray(parents),
         dropped_tpose=r.dropped_tpose,
+        lead_in_frames=lead_in_frames,
     )
 
 
 def load_demonstration(source: str | os.PathLike = BUILTIN, *, seed: int = 0) -> Demonstration:
     """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
-    219 frames = 7.008 s) or the path of a BVH file (``seed`` unused).
+    219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by
+    ``LEAD_IN_S`` of lead-in from the standing pose).
 
     Raises:
         FileNotFoundError: the file does not exist.
@@ -84,4 +100,5 @@ def load_demonstration(source: str | os.PathLike = BUILTIN, *, seed: int = 0) ->
         return _from_retargeted(BUILTIN, True, retarget(motion), motion.parents)
     path = Path(source)
     motion = read_bvh(path)
-    return _from_retargeted(os.fspath(source), False, retarget(motion), motion.parents)
+    frames = int(round(LEAD_IN_S / CONTROL_DT))
+    return _from_retargeted(os.fspath(source), False, retarget(motion), motion.parents, frames)

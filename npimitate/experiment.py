@@ -58,7 +58,8 @@ class LiftExperimentConfig:
             here scaled to the simulated robot, see ``DEFAULT_TRAIN_KG``).
         compare_mass_kg: a mass not trained on, planned too, to compare the policy with its plan
             (the paper's figure 6: 0.5 kg; here 0.25 kg).
-        sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps.
+        sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps (the training
+            masses are always added).
         planner: ``PlannerConfig`` for every plan.
         kernel: GP policy kernel name, one of ``KERNELS``.
         policy_restarts: type-II MAP restarts of the GP hyperparameters.

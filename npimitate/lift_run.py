@@ -22,6 +22,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from npimitate.errors import NoStablePlanError
 from npimitate.experiment import (
     History,
     LiftExperimentConfig,
@@ -91,9 +92,10 @@ class LiftRun:
         plans = {m: self.plan(m, teacher, latent, i) for i, m in enumerate(masses)}
         for m in config.train_masses_kg:
             if not plans[m].stable:
-                raise RuntimeError(
+                raise NoStablePlanError(
                     f"no stable plan for the training mass {m} kg within the planner's budget "
-                    f"({plans[m].reason}); the policy cannot be trained"
+                    f"({plans[m].reason}); the policy cannot be trained. The trials are in "
+                    f"{self.folder / 'plans' / f'{mass_tag(m)}kg'}"
                 )
         histories = [
             history_from_plan(plans[m], config.latent_dim, phase=config.policy_phase)
@@ -247,12 +249,13 @@ class LiftRun:
 
     def sweeps(self, latent, nominal, policy, histories):
         config = self.config
-        masses = list(config.sweep_masses_kg)
+        # the training masses are always swept: "does the policy hold what it was trained on"
+        # must be measured, not inferred from the neighbouring masses of a coarse sweep
+        masses = sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
         steps = nominal.plan.shape[0]
         self._step("open-loop sweep of the 0 kg plan", 0, 1)
         ol = open_loop_sweep(latent, nominal.plan, masses)
         self._step("open-loop sweep of the 0 kg plan", 1, 1)
-
 
         controller = policy_controller(
             latent, policy, histories, nominal.plan, margin=config.entropy_margin,
@@ -273,9 +276,7 @@ class LiftRun:
             "plan_mass_kg": float(nominal.mass_kg),
             "masses_kg": masses,
             "stable": open_ok,
-            "max_stable_mass_kg": max_stable_mass(
-                masses, open_ok
-            ),
+            "max_stable_mass_kg": max_stable_mass(masses, open_ok),
         }
         policy_run = {
             "trained_on_kg": [float(m) for m in config.train_masses_kg],

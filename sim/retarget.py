@@ -39,6 +39,10 @@ held at 0 (``HELD_WHILE_HOLDING``), and the left and right shoulder pitch and el
 their mean, so the arms move in parallel planes. With ``hold_object=False`` every arm joint is
 mapped as in the table.
 
+Both feet planted (``feet_planted=True``, the default): the robot's feet do not move in a lift, so
+the legs are made a mirror pair (``plant_feet``: left-right mean of the leg pitch joints, leg rolls
+held at 0); otherwise a person's uneven stance lifts one of the robot's feet.
+
 The series is smoothed (Gaussian, ``smooth_s`` seconds, at the file's rate), resampled to the
 control period ``CONTROL_DT`` by linear interpolation and clipped to
 :data:`npimitate.sim.joints.JOINT_LIMITS`; the joints that had to be clipped are reported.
@@ -77,6 +81,10 @@ LANDMARKS: dict[str, tuple[str, ...]] = {
     "r_knee": ("RightLeg", "LowerLeg_R"),
     "r_ankle": ("RightFoot", "Foot_R"),
 }
+
+LEG_PITCH_JOINTS = ("hip_pitch", "knee_pitch", "ankle_pitch")
+LEG_ROLL_JOINTS = ("hip_roll", "ankle_roll")
+"""Leg joints that ``plant_feet`` mirrors (pitch: left-right mean) or holds at 0 (roll)."""
 
 HELD_CONSTANT: dict[str, float] = {
     "l_hip_yaw": 0.0,
@@ -246,6 +254,42 @@ def hold_object_pose(q: np.ndarray) -> np.ndarray:
     return q
 
 
+def plant_feet(q: np.ndarray) -> np.ndarray:
+    """Make the legs of ``q (F, 25)`` a mirror pair so that both soles can rest flat at once.
+
+    The leg pitch joints (hip, knee, ankle) take the mean of the left and right angles and the leg
+    rolls are held at 0. A person standing at ease carries the weight unevenly (one knee bent, the
+    pelvis tilted sideways); on a robot whose feet stay where they are, two legs of unequal length
+    cannot both stand flat, and one foot lifts within the first steps.
+    """
+    q = np.array(q, dtype=np.float64)
+    for joint in LEG_PITCH_JOINTS:
+        both = [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]
+        q[:, both] = q[:, both].mean(axis=1, keepdims=True)
+    for joint in LEG_ROLL_JOINTS:
+        q[:, [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]] = 0.0
+    return q
+
+
+def lead_in(q: np.ndarray, start_pose: np.ndarray, frames: int) -> np.ndarray:
+    """``q (F, 25)`` preceded by ``frames`` steps of a minimum-jerk move from ``start_pose (25,)``.
+
+    The returned ``(frames + F, 25)`` series starts exactly at ``start_pose`` and reaches ``q[0]``
+    on the step after the lead-in, with zero velocity and acceleration at both ends.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    start = np.asarray(start_pose, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != N_JOINTS:
+        raise ValueError(f"q: expected shape (F, {N_JOINTS}), got {q.shape}")
+    if start.shape != (N_JOINTS,):
+        raise ValueError(f"start_pose: expected shape ({N_JOINTS},), got {start.shape}")
+    if frames < 0:
+        raise ValueError(f"frames: expected an integer >= 0, got {frames}")
+    s = np.arange(frames) / max(frames, 1)
+    blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return np.concatenate([start + blend[:, None] * (q[0] - start), q])
+
+
 def is_tpose(positions: np.ndarray, marks: dict[str, int]) -> bool:
     """Whether one frame's positions ``(J, 3)`` show both upper arms held out sideways."""
     frame = heading_frame(positions[None], marks)[0]
@@ -263,6 +307,7 @@ def retarget(
     smooth_s: float = 0.05,
     drop_tpose: bool | None = None,
     hold_object: bool = True,
+    feet_planted: bool = True,
 ) -> Retargeted:
     """Map a human motion onto the robot (see the module docstring for the table).
 
@@ -273,6 +318,8 @@ def retarget(
         drop_tpose: drop the first frame; None drops it when it is a T-pose and others follow.
         hold_object: keep the hands a rigid pair around the held object (see the module
             docstring); False maps each arm on its own.
+        feet_planted: make the legs a mirror pair (``plant_feet``), so that both soles stay flat
+            on the floor, as in a lift; False maps each leg on its own.
     """
     if not dt > 0:
         raise ValueError(f"dt: expected a positive period in seconds, got {dt}")
@@ -289,6 +336,8 @@ def retarget(
     q = np.unwrap(robot_angles(positions, marks), axis=0)
     if hold_object:
         q = hold_object_pose(q)
+    if feet_planted:
+        q = plant_feet(q)
     if smooth_s > 0 and q.shape[0] > 1:
         sigma = smooth_s / motion.frame_time
         q = gaussian_filter1d(q, sigma, axis=0, mode="nearest")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from npimitate.cli import main
-from npimitate.demonstration import load_demonstration
-from npimitate.sim.lift_task import EPISODE_STEPS
+from npimitate.demonstration import LEAD_IN_S, load_demonstration
+from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
 
 DEMO_KEYS = {"source", "synthetic", "frames", "duration_s", "latent_dim", "explained_variance",
              "clipped_joints"}
@@ -31,7 +31,11 @@ def test_load_file_demonstration(mocap_dir):
     path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
     d = load_demonstration(str(path))
     assert not d.synthetic and d.source == str(path)
-    assert d.frames == 122 and d.dropped_tpose
+    # 122 recorded frames after the T-pose, preceded by the lead-in from the standing pose
+    assert d.lead_in_frames == round(LEAD_IN_S / d.dt) and d.frames == 122 + d.lead_in_frames
+    assert d.dropped_tpose
+    np.testing.assert_array_equal(d.joint_angles[0], STAND_POSE)
+    np.testing.assert_array_equal(d.human_positions[0], d.human_positions[d.lead_in_frames])
 
 
 def test_demo_builtin_writes_the_run_folder(tmp_path, capsys):
@@ -68,7 +72,7 @@ def test_demo_pick_up_clip(mocap_dir, tmp_path):
     path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
     assert main(["demo", "--demo", str(path), "--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
-    assert summary["synthetic"] is False and summary["frames"] == 122
+    assert summary["synthetic"] is False and summary["frames"] == 122 + round(LEAD_IN_S / 0.032)
     assert 0.5 < sum(summary["explained_variance"]) <= 1.0
 
 

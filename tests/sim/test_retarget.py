@@ -11,6 +11,8 @@ from npimitate.sim.retarget import (
     CONTROL_DT,
     HELD_CONSTANT,
     find_landmarks,
+    lead_in,
+    plant_feet,
     retarget,
     robot_angles,
 )
@@ -195,3 +197,43 @@ def test_pick_up_clip_bends_down_then_comes_up(mocap_dir):
     assert 0.15 * r.frames < peak < 0.85 * r.frames
     assert (waist + hip)[peak] - (waist + hip)[0] > 1.0
     assert (waist + hip)[-1] - (waist + hip)[0] < 0.3
+
+
+def test_plant_feet_mirrors_the_legs_and_keeps_the_rest(rng):
+    q = rng.uniform(-0.3, 0.3, size=(6, 25))
+    planted = plant_feet(q)
+    for joint in ("hip_pitch", "knee_pitch", "ankle_pitch"):
+        left, right = JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]
+        np.testing.assert_allclose(planted[:, left], planted[:, right])
+        np.testing.assert_allclose(planted[:, left], 0.5 * (q[:, left] + q[:, right]))
+    for joint in ("l_hip_roll", "r_hip_roll", "l_ankle_roll", "r_ankle_roll"):
+        np.testing.assert_array_equal(planted[:, JOINT_INDEX[joint]], 0.0)
+    legs = {JOINT_INDEX[f"{s}_{j}"] for s in "lr" for j in
+            ("hip_pitch", "knee_pitch", "ankle_pitch", "hip_roll", "ankle_roll")}  # fmt: skip
+    rest = [i for i in range(25) if i not in legs]
+    np.testing.assert_array_equal(planted[:, rest], q[:, rest])
+
+
+def test_lead_in_moves_smoothly_from_the_start_pose(rng):
+    q = rng.uniform(-0.3, 0.3, size=(5, 25))
+    start = np.zeros(25)
+    out = lead_in(q, start, 16)
+    assert out.shape == (21, 25)
+    np.testing.assert_array_equal(out[0], start)
+    np.testing.assert_array_equal(out[16:], q)
+    # monotone (minimum-jerk) from the start pose to the first frame, smallest steps at the ends
+    step = np.diff(out[:17], axis=0) * np.sign(q[0] - start)
+    assert np.all(step >= -1e-12)
+    assert np.all(np.abs(step[0]) < np.abs(step[8])) and np.all(np.abs(step[-1]) < np.abs(step[8]))
+    np.testing.assert_array_equal(lead_in(q, start, 0), q)
+    with pytest.raises(ValueError, match="start_pose"):
+        lead_in(q, np.zeros(24), 4)
+
+
+@pytest.mark.mocap
+def test_pick_up_clip_plants_both_feet(mocap_dir):
+    raw = retarget(read_bvh(mocap_dir / MOCAP[0]), feet_planted=False).joint_angles
+    planted = retarget(read_bvh(mocap_dir / MOCAP[0])).joint_angles
+    knees = [JOINT_INDEX["l_knee_pitch"], JOINT_INDEX["r_knee_pitch"]]
+    assert np.ptp(raw[:, knees], axis=1).max() > 0.1  # the person stands unevenly
+    np.testing.assert_allclose(planted[:, knees[0]], planted[:, knees[1]])
