@@ -31,6 +31,7 @@ from npimitate.experiment import (
     fit_policies,
     history_from_plan,
     kernel_prior,
+    lift_completed,
     load_teacher,
     open_loop_sweep,
     policy_controller,
@@ -125,6 +126,8 @@ class LiftRun:
                 {
                     "mass_kg": float(m),
                     "stable": bool(r.stable),
+                    "completes_lift": bool(r.stable)
+                    and lift_completed(r.final_trial.joint_angles, latent, teacher),
                     "trials": int(r.plan_trials),
                     "seconds": float(r.seconds),
                 }

@@ -3,8 +3,10 @@
 Writes into ``--out``: ``plan.nc`` (plan and history H), ``trials.nc`` (every rollout),
 ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior, stable plans only),
 ``figures/planning.png`` (the paper's figure 3) and ``plan.json`` =
-``{mass_kg, stable, trials, seconds, latent_rmse_to_teacher, mean_abs_cop, mean_abs_gyro,
-ppc_coverage_90}``. A mass with no stable plan ends after the trial budget with ``stable: false``.
+``{mass_kg, stable, completes_lift, trials, seconds, latent_rmse_to_teacher, mean_abs_cop,
+mean_abs_gyro, ppc_coverage_90}``. A mass with no stable plan ends after the trial budget with
+``stable: false``; ``completes_lift`` says whether the stable plan did the demonstrated lift
+(``npimitate.experiment.lift_completed``) rather than, say, stand still.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import numpy as np
 
     from npimitate.demonstration import load_demonstration
+    from npimitate.experiment import lift_completed
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
@@ -71,7 +74,13 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
                                progress=progress.callback)  # fmt: skip
         write_planning_result(folder, result)
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
-        summary = {**result.metrics(), "demo": demo, "seed": seed, "reason": result.reason}
+        # stable is not enough: a plan that stands still (or leans away from the motion) is stable
+        # and imitates nothing; completes_lift says whether it did the demonstrated lift
+        completes = result.stable and lift_completed(
+            result.final_trial.joint_angles, latent, teacher
+        )
+        summary = {**result.metrics(), "completes_lift": bool(completes), "demo": demo,
+                   "seed": seed, "reason": result.reason}  # fmt: skip
         write_json(folder / "plan.json", summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(

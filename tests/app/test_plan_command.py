@@ -8,8 +8,8 @@ import pytest
 
 from npimitate.cli import main
 
-PLAN_KEYS = {"mass_kg", "stable", "trials", "seconds", "latent_rmse_to_teacher", "mean_abs_cop",
-             "mean_abs_gyro", "ppc_coverage_90"}  # fmt: skip
+PLAN_KEYS = {"mass_kg", "stable", "completes_lift", "trials", "seconds", "latent_rmse_to_teacher",
+             "mean_abs_cop", "mean_abs_gyro", "ppc_coverage_90"}  # fmt: skip
 
 
 def test_negative_mass_is_a_one_line_error(tmp_path, capsys):
@@ -38,6 +38,8 @@ def test_quick_plan_writes_every_artifact(tmp_path):
     summary = json.loads((out / "plan.json").read_text())
     assert PLAN_KEYS <= set(summary)
     assert summary["mass_kg"] == 0.0 and summary["trials"] == 1
+    assert isinstance(summary["completes_lift"], bool)
+    assert summary["stable"] or not summary["completes_lift"]
     for name in ("plan.nc", "trials.nc", "figures/planning.png"):
         assert (out / name).is_file(), name
     assert (out / "plan_posterior.nc").is_file() == summary["stable"]
