@@ -199,6 +199,11 @@ class LiftRun:
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
         )
+        if result.stable and not lift_completed(result.final_trial.joint_angles, latent, teacher):
+            self.log(
+                f"plan {mass:g} kg: warning: stable but it does not do the demonstrated lift "
+                "(it never nears the teacher's deepest or final posture); see report.json plans"
+            )
         return result
 
     def fit_policy(self, histories: list[History], key):
