@@ -2,11 +2,11 @@
 
 ``RuntimePolicy(fit)`` precomputes everything that does not depend on the query state: per action
 dimension the length-scaled training states, ``alpha = (K + s^2 I)^-1 y`` folded with the signal
-variance and the output scaling, and the Cholesky factor ``L`` (Fortran order for BLAS). A
-one-state query is then eq. 6 (a dot product) and eq. 7 (one BLAS ``dtrsv`` triangular solve
+variance and the output scaling, and the Cholesky factor ``L`` (packed storage for BLAS). A
+one-state query is then eq. 6 (a dot product) and eq. 7 (one BLAS ``dtpsv`` triangular solve
 with ``L``, which reads half the memory of a product with ``Psi = K^-1`` and measured faster
-for n ~ 400) in plain NumPy; that beats dispatching a jitted JAX function for a single state
-(about 10x here). ``batch`` uses jitted JAX.
+for n ~ 400) in plain NumPy, about ten calls into preallocated buffers; that beats dispatching a
+jitted JAX function for a single state (about 10x here). ``batch`` uses jitted JAX.
 The NumPy path covers the squared exponential kernel (the paper's eq. 5); other kernels use the
 jitted path for single states too.
 
@@ -24,7 +24,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.linalg.blas import dtrsv
+from scipy.linalg.blas import dtpsv
+from scipy.linalg.lapack import dtrttp
 
 from npimitate.models.gp import GPPosterior
 from npimitate.models.kernels import SquaredExponential
@@ -37,6 +38,9 @@ def gaussian_entropy(variance) -> np.ndarray:
 
 class RuntimePolicy:
     """Jitted / NumPy callable ``state (d_s,) -> (mean (d_a,), variance (d_a,))`` of a GP policy.
+
+    The NumPy path reuses internal buffers, so one instance must not be called from several
+    threads at once (the returned arrays are new on every call).
 
     Args:
         fit: a ``GPPolicyFit`` with exact posteriors (``fit_gp_policy``).
@@ -63,50 +67,71 @@ class RuntimePolicy:
     def _build_numpy(self, posts, sx, mx, sy):
         # With z_j = a_j * s - b_j the query's scaled input for dimension j and x_i its scaled
         # training inputs, the SE kernel's exponent -|x_i - z_j|^2 / 2 is a quadratic in the raw
-        # state s: G_j @ [s, s^2, 1]. Stacking G_j over dimensions makes the exponents of every
-        # action dimension one small matrix-vector product, followed by one exp.
+        # state s: [s, s^2, 1] @ G_j. Stacking G_j over dimensions makes the exponents of every
+        # action dimension one small vector-matrix product, followed by one exp. One extra
+        # all-zero column gives exponent 0, so the buffer ``e`` ends in exp(0) = 1 exactly: the
+        # constant terms of the mean and the variance ride along in the two output products.
         d = self.state_dim
-        rows, self._spans = [], []
+        cols, self._spans = [], []
         offset = 0
         for p in posts:
             ls = np.broadcast_to(np.asarray(p.kernel.lengthscale, float), (d,))
             a, b = 1.0 / (sx * ls), mx / (sx * ls)
             x = np.asarray(p.X) / ls  # (n, d_s)
-            g = np.empty((len(x), 2 * d + 1))
-            g[:, :d] = x * a + a * b
-            g[:, d : 2 * d] = -0.5 * a**2
-            g[:, 2 * d] = -x @ b - 0.5 * np.sum(x**2, axis=1) - 0.5 * b @ b
-            rows.append(g)
+            g = np.empty((2 * d + 1, len(x)))
+            g[:d] = (x * a + a * b).T
+            g[d : 2 * d] = (-0.5 * a**2)[:, None]
+            g[2 * d] = -x @ b - 0.5 * np.sum(x**2, axis=1) - 0.5 * b @ b
+            cols.append(g)
             self._spans.append(slice(offset, offset + len(x)))
             offset += len(x)
-        self._G = np.ascontiguousarray(np.vstack(rows))  # (sum n_j, 2 d_s + 1)
+        cols.append(np.zeros((2 * d + 1, 1)))
+        self._G = np.ascontiguousarray(np.hstack(cols))  # (2 d_s + 1, sum n_j + 1)
         self._phi = np.ones(2 * d + 1)
+        self._phi_s, self._phi_sq = self._phi[:d], self._phi[d : 2 * d]
+        self._e = np.empty(offset + 1)
         sf2 = np.array([float(p.kernel.variance) for p in posts])
-        # mean_j = sf2_j sy_j e_j . alpha_j: one block-row matrix for all dimensions.
-        self._alpha_blocks = np.zeros((self.action_dim, offset))
+        # mean_j = sf2_j sy_j e_j . alpha_j + offset_j: one block-row matrix for all dimensions.
+        self._mean_rows = np.zeros((self.action_dim, offset + 1))
+        self._mean_rows[:, offset] = self._mean_offset
+        # var_j = sf2_j sy_j^2 - sf2_j^2 sy_j^2 |L_j^-1 e_j|^2 (k = sf2 e, so k^T K^-1 k =
+        # sf2^2 |L^-1 e|^2) [+ noise_j]: after the solves and squaring, one more product.
+        self._var_rows = np.zeros((self.action_dim, offset + 1))
+        self._var_rows[:, offset] = sf2 * sy**2 + (self._noise if self.include_noise else 0.0)
+        # Rounding can push the function variance a hair below 0 at the data: clamp it there,
+        # as GPPosterior.predict does (max(var, 0) + noise == max(var + noise, noise)).
+        self._var_floor = self._noise if self.include_noise else np.zeros(self.action_dim)
+        # The triangular solves L_j v = e_j, run as U_j^T v = e_j with U_j = L_j^T in packed
+        # upper storage: column i of U_j is row i of L_j, contiguous, so BLAS does the forward
+        # substitution as dot products over memory read once in order (about 10-20 % faster
+        # than dtrsv with the full-storage L for n ~ 350; same arithmetic as the exact solve).
+        # A product with a precomputed inverse factor L_j^-1 (dtpmv) costs the same on one
+        # thread, but OpenBLAS runs it on all threads, which on a loaded machine is several
+        # times slower; dtpsv stays on the calling thread.
+        self._solves = []
         for j, (p, span) in enumerate(zip(posts, self._spans, strict=True)):
-            self._alpha_blocks[j, span] = np.asarray(p.alpha) * sf2[j] * sy[j]
-        self._L = [np.asfortranarray(np.asarray(p.chol)) for p in posts]
-        self._sf2_out = sf2 * sy**2
-        self._sf4_out = sf2**2 * sy**2  # k = sf2 e, so k^T K^-1 k = sf2^2 |L^-1 e|^2
+            self._mean_rows[j, span] = np.asarray(p.alpha) * sf2[j] * sy[j]
+            self._var_rows[j, span] = -(sf2[j] ** 2) * sy[j] ** 2
+            upper = np.asfortranarray(np.asarray(p.chol, dtype=np.float64).T)
+            packed, info = dtrttp(upper, uplo="U")
+            if info != 0:
+                raise RuntimeError(f"packing the Cholesky factor failed (LAPACK info {info})")
+            self._solves.append((span.stop - span.start, packed, span.start))
 
     def _numpy_call(self, s):
-        phi = self._phi
-        d = self.state_dim
-        phi[:d] = s
-        np.multiply(s, s, out=phi[d : 2 * d])
-        e = self._G @ phi
+        # Every step writes into preallocated buffers; only the two returned arrays are new.
+        e = self._e
+        self._phi_s[...] = s
+        np.multiply(s, s, out=self._phi_sq)
+        np.matmul(self._phi, self._G, out=e)
         np.exp(e, out=e)
-        mean = self._alpha_blocks @ e
-        mean += self._mean_offset
-        quad = np.empty(self.action_dim)
-        for j, span in enumerate(self._spans):
-            v = dtrsv(self._L[j], e[span], lower=1)
-            quad[j] = v @ v
-        var = self._sf2_out - self._sf4_out * quad
-        np.maximum(var, 0.0, out=var)
-        if self.include_noise:
-            var += self._noise
+        mean = self._mean_rows @ e
+        for n, packed, start in self._solves:
+            # dtpsv(n, ap, x, incx, offx, lower, trans, diag, overwrite_x): e_j <- L_j^-1 e_j
+            dtpsv(n, packed, e, 1, start, 0, 1, 0, 1)
+        np.square(e, out=e)  # the final 1 stays 1
+        var = self._var_rows @ e
+        np.maximum(var, self._var_floor, out=var)
         return mean, var
 
     # ---- jitted JAX path (any kernel, batches)

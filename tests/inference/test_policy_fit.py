@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from npimitate.inference.policy_fit import (
     sample_gp_policy,
 )
 from npimitate.inference.runtime_policy import EntropyGate, RuntimePolicy, gaussian_entropy
+from npimitate.models.gp import condition
 from npimitate.models.kernels import SquaredExponential
 
 TRUE_LS = np.array([0.6, 1.5])
@@ -66,6 +69,49 @@ def test_runtime_paths_equal_fit_predict_and_gate_falls_back(rng):
     assert not gate(states[1]).confident  # no nominal: mean, flagged unsure
     with pytest.raises(ValueError, match=r"state must have shape \(2,\)"):
         policy(np.zeros(3))
+
+
+def test_fast_single_state_query_is_the_exact_gp_prediction(rng):
+    """The NumPy one-state path (packed solves, folded constants, reused buffers) against
+    ``GPPosterior.predict`` at, next to, between and far from the training states, with and
+    without noise, and again with near-zero noise (K ill-conditioned, variance ~0 at the data)."""
+    X, Y = draw_gp(rng, 150)
+    fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=1)
+    Xs, Ys = fit.state_scaler.forward(X), fit.action_scaler.forward(Y)
+    # With noise 1e-6, alpha ~ y / noise is ~1e6 and the mean's rounding error (eps |alpha|,
+    # the same for the exact path's kernel rounding) stays ~1e-9 of the signal's scale.
+    nearly_noiseless = dataclasses.replace(
+        fit,
+        posteriors=tuple(
+            condition(p.kernel, 1e-6, Xs, Ys[:, j], mean=p.mean, check=False)
+            for j, p in enumerate(fit.posteriors)
+        ),
+    )
+    states = np.vstack(
+        [
+            X[:20],  # at training states
+            X[:20] + 1e-6,  # next to them
+            rng.uniform(-2.0, 2.0, size=(20, 2)),  # between them
+            rng.uniform(-8.0, 8.0, size=(20, 2)),  # mostly far outside the data
+        ]
+    )
+    for f in (fit, nearly_noiseless):
+        # signal variance of each action dimension in original units: the scale of the tolerance
+        signal = np.array([float(p.kernel.variance) for p in f.posteriors])
+        signal = signal * fit.action_scaler.scale**2
+        for include_noise in (False, True):
+            policy = RuntimePolicy(f, include_noise=include_noise)
+            assert policy._fast  # the SE kernel takes the NumPy path
+            ref_mean, ref_var = f.predict(states, include_noise=include_noise)
+            out = [policy(s) for s in states]
+            mean, var = (np.array(o) for o in zip(*out, strict=True))
+            assert np.max(np.abs(mean - ref_mean) / np.sqrt(signal)) < 1e-8
+            assert np.max(np.abs(var - ref_var) / signal) < 1e-8
+            assert np.all(var >= 0.0)
+            # every call returns new arrays: the first answer survives the later calls
+            np.testing.assert_array_equal(out[0][0], policy(states[0])[0])
+            assert not np.shares_memory(out[0][0], out[1][0])
+            assert not np.shares_memory(out[0][1], out[1][1])
 
 
 def test_bad_policy_data_is_named(rng):
