@@ -14,12 +14,6 @@ import os
 import platform
 import time
 
-if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
-    # XLA's multithreaded Eigen pool deadlocks intermittently in scanned GP linear algebra on
-    # small CPU machines; switch it off before JAX starts.
-    flags = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
-    os.environ["XLA_FLAGS"] = flags.strip()
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)

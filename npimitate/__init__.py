@@ -20,7 +20,10 @@ import os
 # the CPUs the process may use when the CPU backend starts, so the backend is started while the
 # process is pinned to one CPU and the affinity is then restored: JAX computes on one thread,
 # MuJoCo's rollouts still use every core. The concurrency-optimised scheduler, a second trigger of
-# the same hang, is off too. A user's own XLA_FLAGS are kept.
+# the same hang, is off too. A user's own XLA_FLAGS are kept. This is the only place that sets XLA
+# flags: they change floating-point results, and the planner's loop amplifies such differences
+# into different plans (a benchmark that also turned off the multithreaded Eigen pool planned
+# 1.0 kg differently from `npimitate plan`), so every entry point must see the same flags.
 _XLA_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 if "xla_cpu_enable_concurrency_optimized_scheduler" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_XLA_FIX}".strip()

@@ -11,17 +11,9 @@ mean_abs_gyro, ppc_coverage_90}``. A mass with no stable plan ends after the tri
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import click
-
-# XLA's multithreaded Eigen pool deadlocks intermittently on small CPU machines inside scanned
-# linear algebra (Cholesky / triangular solves of the GP); it must be off before JAX starts.
-if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
-    ).strip()
 
 
 @click.command("plan")

@@ -3,21 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 
-if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
-    # scanned Cholesky solves can deadlock XLA's multithreaded Eigen pool on 2-core machines
-    flags = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
-    os.environ["XLA_FLAGS"] = flags.strip()
+import jax
+import numpy as np
+import pytest
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from npimitate.demonstration import load_demonstration  # noqa: E402
-from npimitate.inference.planning import PlannerConfig, plan_for_mass  # noqa: E402
-from npimitate.inference.posture_fit import fit_latent_space  # noqa: E402
-from npimitate.plan_io import read_history, read_trials, write_planning_result  # noqa: E402
+from npimitate.demonstration import load_demonstration
+from npimitate.inference.planning import PlannerConfig, plan_for_mass
+from npimitate.inference.posture_fit import fit_latent_space
+from npimitate.plan_io import read_history, read_trials, write_planning_result
 
 TINY = dataclasses.replace(
     PlannerConfig.quick(), max_trials=2, explore_rollouts=2, train_size=200, hyper_size=100,

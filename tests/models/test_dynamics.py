@@ -2,20 +2,13 @@
 
 from __future__ import annotations
 
-import os
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
-    # scanned Cholesky solves can deadlock XLA's multithreaded Eigen pool on 2-core machines
-    flags = os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
-    os.environ["XLA_FLAGS"] = flags.strip()
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from npimitate.inference.planning import PlannerConfig, fit_sensor_dynamics  # noqa: E402
-from npimitate.models.dynamics import (  # noqa: E402
+from npimitate.inference.planning import PlannerConfig, fit_sensor_dynamics
+from npimitate.models.dynamics import (
     DYNAMICS_KERNELS,
     condition_sensor_dynamics,
 )
