@@ -150,10 +150,14 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "|---|---|---|",
     ]
     lines += [f"| {q} | {p} | {m} |" for q, p, m in comparison_rows(report)]
-    lines += ["", "## Plans", "", "| mass (kg) | stable | trials | seconds |", "|---|---|---|---|"]
+    lines += ["", "## Plans", "", "| mass (kg) | stable | completes the lift | trials | seconds |",
+              "|---|---|---|---|---|"]  # fmt: skip
     for plan in report["plans"]:
         mass, seconds = plan["mass_kg"], plan["seconds"]
-        lines.append(f"| {mass:.2f} | {plan['stable']} | {plan['trials']} | {seconds:.1f} |")
+        lines.append(
+            f"| {mass:.2f} | {plan['stable']} | {plan.get('completes_lift', '—')} | "
+            f"{plan['trials']} | {seconds:.1f} |"
+        )
     lines += [
         "",
         "## Mass sweeps",

@@ -33,6 +33,10 @@ def test_report_has_the_contract_keys(report):
         "trained_on_kg", "kernel", "masses_kg", "stable", "stable_range_kg"
     }  # fmt: skip
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
+    for plan in data["plans"]:
+        assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]
+    # the sweeps always include the training masses, so holding them is measured
+    assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     for name in ("report.md", "demo.json", "latent_path.nc", "policy/policy_nuts.nc"):
