@@ -4,11 +4,16 @@
 draws of a fitted SVI guide (ArviZ has no SVI converter) and stores the loss (negative ELBO) trace
 in ``sample_stats`` along a ``step`` dimension. Save either with
 ``idata.to_netcdf(path, engine="h5netcdf")``.
+
+``loo`` and ``compare_loo`` (``az.compare`` by PSIS-LOO) warn with ``LOOUnreliableWarning`` when
+the estimate is unusable (many Pareto k > 0.7, or p_loo above the number of observations), as for
+a GP policy whose fitted noise is near zero; hold-out MSE or K-fold is the comparison to use then.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Mapping
 
 import arviz as az
 import jax
@@ -144,9 +149,78 @@ def convergence_summary(idata: az.InferenceData, var_names=None) -> dict[str, fl
     }
 
 
-def loo(idata: az.InferenceData, var_name: str | None = None):
-    """PSIS-LOO of ``idata`` (ArviZ ``ELPDData``: ``elpd_loo``, ``p_loo``, ``pareto_k``)."""
-    return az.loo(idata, var_name=var_name, pointwise=True)
+#: Pareto k above which PSIS importance weights are unreliable for a point (Vehtari et al. 2017).
+PARETO_K_BAD = 0.7
+#: Share of points with k > ``PARETO_K_BAD`` from which ``loo`` and ``compare_loo`` warn.
+PARETO_K_BAD_SHARE = 0.1
+
+
+class LOOUnreliableWarning(UserWarning):
+    """PSIS-LOO was computed but its estimate cannot be trusted (see ``loo_problems``)."""
+
+
+def loo_problems(elpd, *, max_bad_share: float = PARETO_K_BAD_SHARE) -> list[str]:
+    """Why a PSIS-LOO result (pointwise ``ELPDData``) is unusable; empty when it looks usable.
+
+    Two checks: the share of points with Pareto k > 0.7 exceeds ``max_bad_share``, and the
+    effective number of parameters ``p_loo`` exceeds the number of observations (for a GP policy
+    the sign of near-zero fitted noise: the exact leave-one-out densities are extreme and vary
+    wildly between draws).
+    """
+    problems = []
+    n = int(elpd["n_data_points"])
+    k = np.asarray(elpd["pareto_k"]).ravel() if "pareto_k" in elpd else np.array([])
+    bad = int(np.sum(k > PARETO_K_BAD))
+    if k.size and bad / k.size > max_bad_share:
+        problems.append(
+            f"Pareto k > {PARETO_K_BAD} for {bad} of {k.size} points ({100 * bad / k.size:.0f} %)"
+        )
+    p_loo = float(elpd["p_loo"])
+    if p_loo > n:
+        problems.append(f"p_loo = {p_loo:.3g} exceeds the {n} observations")
+    return problems
+
+
+def _warn_loo(problems: list[str], what: str) -> None:
+    warnings.warn(
+        f"PSIS-LOO is unreliable for {what}: {'; '.join(problems)}. Importance sampling fails "
+        "here (for a GP policy this usually means the fitted noise variance is near zero, so "
+        "leave-one-out densities are extreme); do not rank models by this ELPD. Compare them by "
+        "hold-out MSE (npimitate.inference.policy_fit.holdout_mse) or K-fold cross-validation "
+        "instead.",
+        LOOUnreliableWarning,
+        stacklevel=3,
+    )
+
+
+def loo(idata: az.InferenceData, var_name: str | None = None, *, warn: bool = True):
+    """PSIS-LOO of ``idata`` (ArviZ ``ELPDData``: ``elpd_loo``, ``p_loo``, ``pareto_k``).
+
+    Warns with ``LOOUnreliableWarning`` when ``loo_problems`` finds the estimate unusable
+    (``warn=False`` to skip the check).
+    """
+    elpd = az.loo(idata, var_name=var_name, pointwise=True)
+    if warn and (problems := loo_problems(elpd)):
+        _warn_loo(problems, f"log likelihood {var_name!r}" if var_name else "this model")
+    return elpd
+
+
+def compare_loo(idatas: Mapping[str, az.InferenceData], var_name: str | None = None, **kwargs):
+    """``az.compare`` by PSIS-LOO, with the ``loo`` reliability check on every model.
+
+    One ``LOOUnreliableWarning`` names every model whose LOO is unusable and why. ``kwargs`` go
+    to ``az.compare`` (``method``, ``scale``...). Returns its DataFrame.
+    """
+    elpds, failed = {}, []
+    for name, idata in idatas.items():
+        elpds[name] = az.loo(idata, var_name=var_name, pointwise=True)
+        if problems := loo_problems(elpds[name]):
+            failed.append(f"{name} ({'; '.join(problems)})")
+    if failed:
+        _warn_loo(failed, f"{len(failed)} of {len(elpds)} models")
+    with warnings.catch_warnings():  # ArviZ 0.23 under pandas >= 3.1; not the caller's concern
+        warnings.filterwarnings("ignore", message="The inplace keyword in DataFrame.sort_values")
+        return az.compare(elpds, ic="loo", **kwargs)
 
 
 def gp_loo_log_likelihood(

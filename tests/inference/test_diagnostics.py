@@ -1,6 +1,8 @@
-"""InferenceData from SVI guides and MCMC, convergence summary, hold-out predictive check."""
+"""InferenceData from SVI guides and MCMC, convergence summary, hold-out check, LOO guard."""
 
 from __future__ import annotations
+
+import warnings
 
 import arviz as az
 import jax
@@ -13,12 +15,18 @@ from numpyro.infer import SVI, Trace_ELBO
 from numpyro.infer.autoguide import AutoNormal
 
 from npimitate.inference.diagnostics import (
+    LOOUnreliableWarning,
+    compare_loo,
     convergence_summary,
+    gp_loo_log_likelihood,
     holdout_predictive_check,
     idata_from_guide,
     idata_from_mcmc,
+    loo,
+    loo_problems,
 )
 from npimitate.inference.mcmc import run_nuts
+from npimitate.models.gp import default_kernel_prior, default_noise_prior
 
 
 def model(y):
@@ -76,3 +84,49 @@ def test_holdout_check_is_calibrated_for_the_true_predictive(rng):
     assert ok["standardised_rmse"] == pytest.approx(1.0, abs=0.05)
     over = holdout_predictive_check(lambda s: (2.0 * s, np.full_like(s, 0.01)), S, A)
     assert over["coverage"] < 0.5  # over-confident predictive is caught
+
+
+def _gp_loo_idata(noise_variance, n=30, draws=200):
+    """A 1-D GP on noisy ``sin(2x)`` (noise variance 0.01) with ``log_likelihood`` from
+    ``gp_loo_log_likelihood``, for hyperparameter draws around a given noise variance: the draws
+    stand in for a posterior (no NUTS, so the test is fast and deterministic)."""
+    rng = np.random.default_rng(3)
+    X = np.sort(rng.uniform(-2.0, 2.0, size=(n, 1)), axis=0)
+    y = np.sin(2.0 * X[:, 0]) + 0.1 * rng.normal(size=n)
+    shape = (2, draws // 2)
+    post = {
+        "a0.lengthscale": rng.lognormal(np.log(0.7), 0.1, size=shape + (1,)),
+        "a0.variance": rng.lognormal(0.0, 0.1, size=shape),
+        "a0.noise_variance": rng.lognormal(np.log(noise_variance), 0.1, size=shape),
+    }
+    ll = gp_loo_log_likelihood(
+        post, X, y, kernel_prior=default_kernel_prior(1), noise_prior=default_noise_prior(),
+        prefix="a0.",
+    )  # fmt: skip
+    return az.from_dict(posterior=post, log_likelihood={"a0.y": ll}, observed_data={"a0.y": y})
+
+
+@pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto:UserWarning")
+def test_loo_warns_when_a_near_noiseless_gp_makes_it_unusable():
+    near_noiseless = _gp_loo_idata(noise_variance=1e-6)
+    with pytest.warns(LOOUnreliableWarning, match="hold-out MSE") as record:
+        elpd = loo(near_noiseless, "a0.y")
+    (message,) = [str(w.message) for w in record if w.category is LOOUnreliableWarning]
+    assert "'a0.y'" in message and "Pareto k > 0.7" in message and "p_loo" in message
+    assert elpd["p_loo"] > elpd["n_data_points"]
+    noisy = _gp_loo_idata(noise_variance=1e-2)
+    with pytest.warns(LOOUnreliableWarning, match=r"1 of 2 models: near-noiseless \(") as record:
+        table = compare_loo({"near-noiseless": near_noiseless, "noisy": noisy}, var_name="a0.y")
+    (message,) = [str(w.message) for w in record if w.category is LOOUnreliableWarning]
+    assert "noisy (" not in message
+    assert set(table.index) == {"near-noiseless", "noisy"}
+
+
+def test_loo_is_quiet_for_a_noisy_gp():
+    noisy = _gp_loo_idata(noise_variance=1e-2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # neither ours nor ArviZ's Pareto-k warning
+        elpd = loo(noisy, "a0.y")
+        compare_loo({"a": noisy, "b": _gp_loo_idata(noise_variance=2e-2)}, var_name="a0.y")
+    assert not loo_problems(elpd)
+    assert elpd["p_loo"] < elpd["n_data_points"]
