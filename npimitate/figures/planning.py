@@ -15,7 +15,10 @@ from matplotlib.figure import Figure
 from npimitate.runfolder import atomic_path
 
 _Z90 = 1.6448536269514722
-_SIGNALS = (("pitch_rate", 3, "pitch-rate gyro (rad/s)"), ("cop", 2, "front-back COP"))
+_SIGNALS = (
+    ("pitch_rate", 3, "pitch-rate gyro (rad/s)"),
+    ("cop", 2, "front-back COP\n(-1 heel, +1 toe)"),
+)
 
 
 def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None) -> Figure:

@@ -76,9 +76,10 @@ def plot_policy_field(
             return inner(np.column_stack([states, extra[nearest]]))
 
     field = policy_field(policy, (lo[0], hi[0]), (lo[1], hi[1]), cop=cop, grid=grid)
-    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    fig, ax = plt.subplots(figsize=(7, 5.8))
     shade = ax.pcolormesh(field["z1"], field["z2"], field["entropy"], cmap="Greys", shading="auto")
-    fig.colorbar(shade, ax=ax, label="predictive entropy (nats)")
+    bar = fig.colorbar(shade, ax=ax, label="predictive entropy (nats, summed over z1, z2)")
+    bar.ax.axhline(threshold, color="tab:blue", lw=2)
     sure = field["entropy"] < threshold
     d = field["mean"] - np.stack([field["z1"], field["z2"]], axis=-1)
     ax.quiver(
@@ -91,14 +92,19 @@ def plot_policy_field(
         scale_units="xy",
         scale=1.0,
         width=0.004,
+        label=f"policy: step to the next posture (entropy < {threshold:.2f} nats)",
     )
     for label, states in histories.items():
         s = np.asarray(states)
         ax.plot(s[:, 0], s[:, 1], lw=1.5, label=label)
-    ax.set_xlabel("latent z1")
-    ax.set_ylabel("latent z2")
-    ax.set_title(f"policy field at COP = {cop:.2f} (arrows where entropy < {threshold:.2f})")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_xlabel("latent z1 (latent units)")
+    ax.set_ylabel("latent z2 (latent units)")
+    ax.set_title(
+        f"Policy field at front-back COP = {cop:.2f} (normalised, -1 heel to +1 toe)\n"
+        "shading: predictive entropy; blue mark on the colour bar: the gate threshold",
+        fontsize=10,
+    )
+    ax.legend(loc="best", fontsize=8, framealpha=0.9)
     fig.tight_layout()
     return fig
 
@@ -116,7 +122,7 @@ def plot_state_sequences(
     """
     import matplotlib.pyplot as plt
 
-    names = ("latent z1", "latent z2", "front-back COP")
+    names = ("latent z1", "latent z2", "front-back COP\n(-1 heel, +1 toe)")
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 7), sharex=True)
     runs = [(k, v, "-") for k, v in histories.items()]
     runs += [(k, v, "--") for k, v in (policy_run or {}).items()]
