@@ -32,8 +32,8 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-# Measured here: map_planning about 2 min, posterior_uncertainty 288 s (with another job on the
-# same two cores), priors_and_kernels 325 s before its NUTS runs were trimmed.
+# Measured here on 2026-12-14 (two cores shared with another job): map_planning about 2 min
+# (2026-12-13), posterior_uncertainty 244 s, priors_and_kernels 513 s (over the 5-minute target).
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
     pytest.param("posterior_uncertainty", marks=pytest.mark.slow),
