@@ -280,10 +280,13 @@ class LiftRun:
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_ok = completed_lifts(ol, latent, nominal.teacher)
+        self.write_evaluation(masses, ol, results, open_ok, stable)
         open_loop = {
             "plan_mass_kg": float(nominal.mass_kg),
             "masses_kg": masses,
             "stable": open_ok,
+            # upright: did not fall (stable additionally requires the lift to be completed)
+            "upright": [not bool(f) for f in ol.failed],
             "max_stable_mass_kg": max_stable_mass(masses, open_ok),
         }
         policy_run = {
@@ -293,11 +296,37 @@ class LiftRun:
             "entropy_threshold_nats": float(threshold),
             "masses_kg": masses,
             "stable": stable,
+            "upright": [not bool(r.failed[0]) for r in results],
             "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
         }
         self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
         self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
         return open_loop, policy_run, controller
+
+    def write_evaluation(self, masses, open_loop, policy_results, open_ok, policy_ok) -> None:
+        """``evaluation.nc``: joint angles and sensor traces of both sweeps, per mass."""
+        import xarray as xr
+
+        from npimitate.sim.joints import JOINT_NAMES
+
+        fields = {"joint_angles": ("mass", "time", "joint"), "cop": ("mass", "time"),
+                  "pitch_rate": ("mass", "time"), "failed": ("mass",), "fail_step": ("mass",)}
+        data = {}
+        for field, dims in fields.items():
+            data[f"open_loop_{field}"] = (dims, np.asarray(getattr(open_loop, field)))
+            rows = [getattr(r, field) for r in policy_results]  # one row per mass
+            data[f"policy_{field}"] = (dims, np.concatenate(rows))
+        data["open_loop_completed_lift"] = ("mass", np.asarray(open_ok, dtype=bool))
+        data["policy_completed_lift"] = ("mass", np.asarray(policy_ok, dtype=bool))
+        ds = xr.Dataset(
+            data,
+            coords={"mass": np.asarray(masses, dtype=float), "joint": list(JOINT_NAMES)},
+            attrs={"description": "open-loop 0 kg plan and closed-loop GP policy, per mass (kg); "
+                   "cop in [-1, 1] (heel to toe), pitch_rate in rad/s, joint angles in rad; "
+                   "fail_step -1: no fall"},
+        )  # fmt: skip
+        with atomic_path(self.folder / "evaluation.nc") as tmp:
+            ds.to_netcdf(str(tmp), engine="h5netcdf")
 
     def compare(self, latent, plans, nominal, policy, controller) -> dict:
         m = self.config.compare_mass_kg

@@ -165,12 +165,21 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "| mass (kg) | open-loop 0 kg plan | GP policy |",
         "|---|---|---|",
     ]
-    policy = dict(zip(report["policy"]["masses_kg"], report["policy"]["stable"], strict=True))
-    for m, ok in zip(report["open_loop"]["masses_kg"], report["open_loop"]["stable"], strict=True):
-        lines.append(
-            f"| {m:.2f} | {'stable' if ok else 'fails'} | "
-            f"{'stable' if policy.get(m) else ('fails' if m in policy else '—')} |"
-        )
+    def outcomes(run: dict) -> dict:
+        upright = run.get("upright", [None] * len(run["stable"]))
+        def outcome(ok, up):
+            if ok:
+                return "lift completed"
+            return "fails" if up is None else ("upright, no lift" if up else "falls")
+
+        return {
+            m: outcome(ok, up)
+            for m, ok, up in zip(run["masses_kg"], run["stable"], upright, strict=True)
+        }
+
+    open_loop, policy = outcomes(report["open_loop"]), outcomes(report["policy"])
+    for m in sorted(set(open_loop) | set(policy)):
+        lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} |")
     if figures:
         lines += ["", "## Figures", ""]
         for caption, rel in figures.items():

@@ -39,9 +39,26 @@ def test_report_has_the_contract_keys(report):
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
-    for name in ("report.md", "demo.json", "latent_path.nc", "policy/policy_nuts.nc"):
+    for run in ("open_loop", "policy"):
+        upright, stable = data[run]["upright"], data[run]["stable"]
+        assert len(upright) == len(data[run]["masses_kg"])
+        assert all(up or not ok for up, ok in zip(upright, stable, strict=True))
+    for name in ("report.md", "demo.json", "latent_path.nc", "policy/policy_nuts.nc",
+                 "evaluation.nc"):  # fmt: skip
         assert (out / name).is_file(), name
     assert len(list((out / "figures").glob("*.png"))) >= 5
+
+
+def test_evaluation_holds_the_traces_of_both_sweeps(report):
+    import xarray as xr
+
+    data, out = report
+    with xr.open_dataset(out / "evaluation.nc", engine="h5netcdf") as ds:
+        assert list(ds["mass"].values) == data["policy"]["masses_kg"]
+        for run in ("open_loop", "policy"):
+            assert ds[f"{run}_cop"].dims == ("mass", "time")
+            assert ds[f"{run}_joint_angles"].shape[-1] == 25
+            assert list(ds[f"{run}_completed_lift"].values.astype(bool)) == data[run]["stable"]
 
 
 def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
