@@ -1,7 +1,9 @@
 """The notebooks of ``notebooks/`` run top to bottom (issue 7): a cell that raises fails the test.
 
-Each notebook is executed in a fresh kernel with the Agg backend (no display) by nbclient. The
-notebooks are stored without outputs; this test also fails if one was committed with outputs.
+Each notebook is executed in a fresh kernel by nbclient (MPLBACKEND=Agg, no display; the notebooks
+switch to the inline backend themselves, so their figures come out as PNG outputs, which the test
+checks). The notebooks are stored without outputs; this test also fails if one was committed with
+outputs.
 """
 
 from __future__ import annotations
@@ -32,8 +34,9 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-# Measured here on 2026-12-14 (two cores shared with another job): map_planning about 2 min
-# (2026-12-13), posterior_uncertainty 244 s, priors_and_kernels 513 s (over the 5-minute target).
+# Measured here on 2026-12-14: posterior_uncertainty 244 s (cores shared with another job),
+# priors_and_kernels 248 s (NUTS for three of its six candidates; nothing else running),
+# map_planning 134 s.
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
     pytest.param("posterior_uncertainty", marks=pytest.mark.slow),
@@ -64,4 +67,10 @@ def test_notebook_runs_top_to_bottom(name, monkeypatch, tmp_path):
         if out.get("output_type") == "error"
     ]
     assert not errors, f"{name}.ipynb: error outputs {errors}"
+    # every figure reaches the reader as an image, not as "<Figure size ...>" text
+    outputs = [o for c in book.cells if c.cell_type == "code" for o in c.outputs]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    text_only = [o for o in outputs if "image/png" not in o.get("data", {})
+                 and o.get("data", {}).get("text/plain", "").startswith("<Figure")]  # fmt: skip
+    assert images and not text_only, f"{name}.ipynb: {len(text_only)} figures shown as text only"
     assert os.environ["MPLBACKEND"] == "Agg"
