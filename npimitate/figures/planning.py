@@ -1,7 +1,8 @@
 """The paper's figure 3: dynamics-sensor feedback of every trial of the planner.
 
 Top: the pitch-rate gyro; bottom: the front-back centre of pressure. Executed plans that failed are
-red, the stable one green (each drawn up to its failure step); exploration rollouts are thin grey;
+red, drawn up to the step where they fell (marked x), the stable one green; exploration rollouts
+are thin grey;
 the model's prediction for the final plan is blue with its 90 % band.
 """
 
@@ -46,6 +47,8 @@ def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None)
             end = fail_step[i] + 1 if failed[i] and fail_step[i] >= 0 else T
             colour = "tab:red" if failed[i] else "tab:green"
             ax.plot(time[:end], states[i, :end, index], color=colour, lw=1.2, zorder=2)
+            if failed[i]:  # where it fell (visible even for a trial that falls at once)
+                ax.plot(time[end - 1], states[i, end - 1, index], "x", color=colour, ms=6, zorder=2)
         if len(plans):
             last = plans[-1]
             mean = trials["predicted_mean"].values[last, :, index]
@@ -62,9 +65,10 @@ def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None)
             ax.set_ylim(-1.5 * span, 1.5 * span)
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(label)
+        ax.set_xlim(0.0, time[-1])  # the whole episode, however early the trials fell
     axes[-1].set_xlabel("time (s)")
     handles = [
-        axes[0].plot([], [], color="tab:red", label="unstable trial")[0],
+        axes[0].plot([], [], color="tab:red", marker="x", label="unstable trial (x: fell)")[0],
         axes[0].plot([], [], color="tab:green", label="stable trial")[0],
         axes[0].plot([], [], color="tab:blue", label="model prediction, final plan (90 %)")[0],
         axes[0].plot([], [], color="0.75", label="exploration")[0],
