@@ -79,8 +79,9 @@ def test_policy_completes_the_lift_from_the_lighter_training_mass(report):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (issue 6): the GP policy does not hold the heavier training mass (0.5 kg), "
-    "whose plan runs with the COP at the toe edge; small departures from it tip the robot",
+    reason="known gap (issue 6): the GP policy falls at the heavier training mass (0.5 kg), whose "
+    "plan runs with the COP at the toe edge and ends with the object drawn in (it does not "
+    "complete the lift itself); small departures from it tip the robot",
 )
 def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
     data, _ = report
