@@ -35,7 +35,7 @@ def main() -> None:
     import numpy as np
 
     from npimitate.demonstration import load_demonstration
-    from npimitate.experiment import lift_completed
+    from npimitate.experiment import plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
@@ -59,9 +59,7 @@ def main() -> None:
         "config": "quick" if args.quick else "default",
         "teacher_seconds": teacher_s,
         **result.metrics(),
-        # a stable plan that abandons the motion (stands, leans away) is no lift
-        "completes_lift": bool(result.stable)
-        and lift_completed(result.final_trial.joint_angles, latent, teacher),
+        "completes_lift": plan_completes_lift(result, latent, teacher),
         "target_trials": 10,
         "target_seconds": 120.0,
         "teacher_open_loop": {

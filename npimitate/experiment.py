@@ -200,6 +200,14 @@ def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
     ]
 
 
+def plan_completes_lift(result: PlanningResult, latent_space, teacher: np.ndarray) -> bool:
+    """Whether a planning result is a stable plan that does the demonstrated lift: a stable plan
+    that stands still or draws the object in is stable, and imitates nothing."""
+    return bool(result.stable) and lift_completed(
+        result.final_trial.joint_angles, latent_space, teacher
+    )
+
+
 def history_from_arrays(
     mass_kg: float, plan: np.ndarray, history_states: np.ndarray, initial_state: np.ndarray,
     latent_dim: int, *, phase: bool = False,

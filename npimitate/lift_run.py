@@ -31,9 +31,9 @@ from npimitate.experiment import (
     fit_policies,
     history_from_plan,
     kernel_prior,
-    lift_completed,
     load_teacher,
     open_loop_sweep,
+    plan_completes_lift,
     policy_controller,
     policy_sweep,
     stack_histories,
@@ -67,6 +67,7 @@ class LiftRun:
         self.progress = progress
         self.log = log
         self.figures: dict[str, str] = {}
+        self._completes: dict[float, bool] = {}  # per planned mass: the plan does the lift
 
     # -- helpers ---------------------------------------------------------------------------
     def _save_figure(self, caption: str, name: str, fig) -> None:
@@ -126,8 +127,7 @@ class LiftRun:
                 {
                     "mass_kg": float(m),
                     "stable": bool(r.stable),
-                    "completes_lift": bool(r.stable)
-                    and lift_completed(r.final_trial.joint_angles, latent, teacher),
+                    "completes_lift": self._completes[m],
                     "trials": int(r.plan_trials),
                     "seconds": float(r.seconds),
                 }
@@ -199,7 +199,8 @@ class LiftRun:
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
         )
-        if result.stable and not lift_completed(result.final_trial.joint_angles, latent, teacher):
+        self._completes[mass] = plan_completes_lift(result, latent, teacher)
+        if result.stable and not self._completes[mass]:
             self.log(
                 f"plan {mass:g} kg: warning: stable but it does not do the demonstrated lift "
                 "(it never nears the teacher's deepest or final posture); see report.json plans"

@@ -133,6 +133,19 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
     ]
 
 
+def sweep_outcomes(run: dict) -> dict[float, str]:
+    """Mass -> "lift completed", "upright, no lift" or "falls" for one sweep of report.json
+    ("fails" where an older report has no ``upright``)."""
+    upright = run.get("upright", [None] * len(run["stable"]))
+    outcomes = {}
+    for m, ok, up in zip(run["masses_kg"], run["stable"], upright, strict=True):
+        if ok:
+            outcomes[m] = "lift completed"
+        else:
+            outcomes[m] = "fails" if up is None else ("upright, no lift" if up else "falls")
+    return outcomes
+
+
 def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:
     """``report.md``: the paper's table beside the measured one, the plans, and the figures."""
     demo = report["demo"]
@@ -165,19 +178,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "| mass (kg) | open-loop 0 kg plan | GP policy |",
         "|---|---|---|",
     ]
-    def outcomes(run: dict) -> dict:
-        upright = run.get("upright", [None] * len(run["stable"]))
-        def outcome(ok, up):
-            if ok:
-                return "lift completed"
-            return "fails" if up is None else ("upright, no lift" if up else "falls")
-
-        return {
-            m: outcome(ok, up)
-            for m, ok, up in zip(run["masses_kg"], run["stable"], upright, strict=True)
-        }
-
-    open_loop, policy = outcomes(report["open_loop"]), outcomes(report["policy"])
+    open_loop, policy = sweep_outcomes(report["open_loop"]), sweep_outcomes(report["policy"])
     for m in sorted(set(open_loop) | set(policy)):
         lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} |")
     if figures:

@@ -243,15 +243,21 @@ def robot_angles(positions: np.ndarray, marks: dict[str, int]) -> np.ndarray:
     return q
 
 
-def hold_object_pose(q: np.ndarray) -> np.ndarray:
-    """Make the arms of ``q (F, 25)`` a rigid pair: roll and yaw held, pitch and elbow averaged."""
+def _pair_sides(q: np.ndarray, averaged: tuple[str, ...], held: dict[str, float]) -> np.ndarray:
+    """``q (F, 25)`` with each joint of ``averaged`` (name without ``l_``/``r_``) set to its
+    left-right mean on both sides and the joints of ``held`` set to their values."""
     q = np.array(q, dtype=np.float64)
-    for joint in ("shoulder_pitch", "elbow"):
+    for joint in averaged:
         both = [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]
         q[:, both] = q[:, both].mean(axis=1, keepdims=True)
-    for name, value in HELD_WHILE_HOLDING.items():
+    for name, value in held.items():
         q[:, JOINT_INDEX[name]] = value
     return q
+
+
+def hold_object_pose(q: np.ndarray) -> np.ndarray:
+    """Make the arms of ``q (F, 25)`` a rigid pair: roll and yaw held, pitch and elbow averaged."""
+    return _pair_sides(q, ("shoulder_pitch", "elbow"), HELD_WHILE_HOLDING)
 
 
 def plant_feet(q: np.ndarray) -> np.ndarray:
@@ -262,13 +268,8 @@ def plant_feet(q: np.ndarray) -> np.ndarray:
     pelvis tilted sideways); on a robot whose feet stay where they are, two legs of unequal length
     cannot both stand flat, and one foot lifts within the first steps.
     """
-    q = np.array(q, dtype=np.float64)
-    for joint in LEG_PITCH_JOINTS:
-        both = [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]
-        q[:, both] = q[:, both].mean(axis=1, keepdims=True)
-    for joint in LEG_ROLL_JOINTS:
-        q[:, [JOINT_INDEX[f"l_{joint}"], JOINT_INDEX[f"r_{joint}"]]] = 0.0
-    return q
+    rolls = {f"{side}_{joint}": 0.0 for side in "lr" for joint in LEG_ROLL_JOINTS}
+    return _pair_sides(q, LEG_PITCH_JOINTS, rolls)
 
 
 def lead_in(q: np.ndarray, start_pose: np.ndarray, frames: int) -> np.ndarray:

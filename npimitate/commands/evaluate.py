@@ -7,19 +7,8 @@ from pathlib import Path
 import click
 
 from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
+from npimitate.commands.lift import mass_list
 from npimitate.experiment import KERNELS
-
-
-def _sweep_masses(ctx: click.Context, param: click.Parameter, text: str) -> list[float]:
-    """--masses as a list of finite masses >= 0 kg (click names the option in its errors)."""
-    import math
-
-    from npimitate.commands.lift import _masses
-
-    values = list(_masses(text))
-    if any(not math.isfinite(v) or v < 0 for v in values):
-        raise click.BadParameter(f"masses must be finite numbers >= 0 kg, got {text!r}")
-    return values
 
 
 @click.command("evaluate")
@@ -27,7 +16,7 @@ def _sweep_masses(ctx: click.Context, param: click.Parameter, text: str) -> list
 @click.option("--demo", default="builtin", show_default=True,
               help="The demonstration of the plans (rebuilds the latent space).")  # fmt: skip
 @click.option("--masses", "sweep", default="0,0.25,0.5,0.75", show_default=True,
-              callback=_sweep_masses, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
+              callback=mass_list, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True,
               help="The plans' seed (same latent space); seeds the fit.")  # fmt: skip
@@ -55,6 +44,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
     from npimitate.report import max_stable_mass, stable_range
     from npimitate.runfolder import prepare_run_folder, write_json
 
+    sweep = list(sweep)
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)

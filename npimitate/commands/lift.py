@@ -9,13 +9,19 @@ import click
 from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_INPUTS
 
 
-def _masses(text: str) -> tuple[float, ...]:
+def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str):
+    """Click callback: comma-separated masses -> ``tuple`` of finite floats >= 0 kg (click names
+    the option in its errors)."""
+    import math
+
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
     if not values:
         raise click.BadParameter("expected at least one mass")
+    if any(not math.isfinite(v) or v < 0 for v in values):
+        raise click.BadParameter(f"masses must be finite numbers >= 0 kg, got {text!r}")
     return values
 
 
@@ -46,6 +52,7 @@ def _masses(text: str) -> tuple[float, ...]:
     "--train-masses",
     default="0,0.5",
     show_default=True,
+    callback=mass_list,
     help="Comma-separated masses (kg) whose plans train the policy (the paper: 0,1.0; "
     "scaled to this robot's capacity by default, see README).",
 )
@@ -79,7 +86,7 @@ def lift(
     seed: int,
     out: Path,
     force: bool,
-    train_masses: str,
+    train_masses: tuple[float, ...],
     compare_mass: float,
     kernel: str,
     policy_inputs: str,
@@ -101,7 +108,7 @@ def lift(
     settings = dict(
         demo=demo,
         seed=seed,
-        train_masses_kg=_masses(train_masses),
+        train_masses_kg=train_masses,
         compare_mass_kg=compare_mass,
         kernel=kernel,
         policy_inputs=policy_inputs,

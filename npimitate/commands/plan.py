@@ -39,7 +39,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import numpy as np
 
     from npimitate.demonstration import load_demonstration
-    from npimitate.experiment import lift_completed
+    from npimitate.experiment import plan_completes_lift
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
@@ -66,13 +66,9 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
                                progress=progress.callback)  # fmt: skip
         write_planning_result(folder, result)
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
-        # stable is not enough: a plan that stands still (or leans away from the motion) is stable
-        # and imitates nothing; completes_lift says whether it did the demonstrated lift
-        completes = result.stable and lift_completed(
-            result.final_trial.joint_angles, latent, teacher
-        )
-        summary = {**result.metrics(), "completes_lift": bool(completes), "demo": demo,
-                   "seed": seed, "reason": result.reason}  # fmt: skip
+        completes = plan_completes_lift(result, latent, teacher)
+        summary = {**result.metrics(), "completes_lift": completes, "demo": demo, "seed": seed,
+                   "reason": result.reason}  # fmt: skip
         write_json(folder / "plan.json", summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(
