@@ -1,15 +1,19 @@
 """GP policy vs scikit-learn's GaussianProcessRegressor on histories of the paper's shape.
 
-    python benchmarks/gp_policy.py --out FILE.json [--restarts 4] [--skip-sparse]
-        [--plan RUN/plans/0p00kg --plan RUN/plans/0p50kg]
+    python benchmarks/gp_policy.py --out FILE.json [--restarts 2] [--sklearn-restarts 4]
+        [--skip-sparse] [--plan RUN/plans/0p00kg --plan RUN/plans/0p50kg]
 
 With ``--plan`` folders (written by ``npimitate plan`` or ``npimitate lift``) the histories are
 the planner's, with the lift experiment's default policy state (z1, z2, cop, phase); without,
 two synthetic histories (masses 0 and 1 kg, T = 219 steps, state (z1, z2, cop) -> action = next
 latent posture, n = 438) stand in. Every 5th step is held out.
-Both libraries fit one GP per action dimension (ARD squared exponential + white noise) with the
-same number of optimiser starts. Writes the keys of issue 5 plus extras (batch throughput, the
-JAX single-state path, sklearn with one start, the sparse hold-out curve).
+Both libraries fit one GP per action dimension (ARD squared exponential + white noise), each with
+its own default search: npimitate ``--restarts`` starts then length-scale hops, scikit-learn
+``--sklearn-restarts`` starts. The hold-out MSE is the median over the ``--repeats`` warm
+fits, each with its own seed (both marginal likelihoods are multimodal on planner histories, so
+the optimum a fit reaches can depend on it); ``holdout_mse_by_seed`` has every seed's. Writes
+the keys of issue 5 plus extras (batch throughput, the JAX single-state path, sklearn with one
+start, the sparse hold-out curve).
 """
 
 from __future__ import annotations
@@ -103,13 +107,29 @@ def _per_call_us(fn, arg, repeats: int, blocks: int = 7) -> tuple[float, float]:
 
 @click.command()
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True)
-@click.option("--restarts", default=4, show_default=True)
+@click.option("--restarts", default=2, show_default=True,
+              help="npimitate's restarts per output (its default; length-scale hops follow)")
+@click.option("--sklearn-restarts", default=4, show_default=True,
+              help="scikit-learn's optimiser starts per output")
 @click.option("--skip-sparse", is_flag=True, help="skip the 100k-point sparse fit")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--repeats", default=3, show_default=True, help="timed repeats of the warm fits")
-@click.option("--plan", "plans", multiple=True, type=click.Path(exists=True, file_okay=False),
-              help="a plan folder whose history is training data (repeat); default synthetic")
-def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int, plans) -> None:
+@click.option(
+    "--plan",
+    "plans",
+    multiple=True,
+    type=click.Path(exists=True, file_okay=False),
+    help="a plan folder whose history is training data (repeat); default synthetic",
+)
+def main(
+    out: Path,
+    restarts: int,
+    sklearn_restarts: int,
+    skip_sparse: bool,
+    seed: int,
+    repeats: int,
+    plans,
+) -> None:
     rng = np.random.default_rng(seed)
     if plans:
         from npimitate.commands.fit_policy import load_histories
@@ -122,20 +142,28 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int, p
     train, test = holdout_split(len(S))
     S_tr, A_tr, S_te, A_te = S[train], A[train], S[test], A[test]
     result: dict = {"n_train": int(len(train)), "n_holdout": int(len(test)), "restarts": restarts,
+                    "sklearn_restarts": sklearn_restarts,
                     "histories": [str(p) for p in plans] or "synthetic"}  # fmt: skip
 
     t0 = time.perf_counter()
     fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed), restarts=restarts)
     cold = time.perf_counter() - t0
     # Warm fits and sklearn fits: median of `repeats` runs (the machine may be shared).
+    # Both marginal likelihoods are multimodal on planner histories, and which optimum a fit
+    # reaches can depend on its seed: the hold-out MSE is reported for every repeat's seed.
     warm_times, sk_times, sk1_times = [], [], []
+    mse_np, mse_sk, hopped, runs = [], [], [], []
     for r in range(repeats):
         t0 = time.perf_counter()
         fit = fit_gp_policy(S_tr, A_tr, rng_key=jax.random.PRNGKey(seed + 1 + r), restarts=restarts)
         warm_times.append(time.perf_counter() - t0)
+        mse_np.append(holdout_mse(fit.predict, S_te, A_te))
+        hopped.append([bool(rep.hopped) for rep in fit.restarts])
+        runs.append(sum(len(rep.losses) + len(rep.hop_losses) for rep in fit.restarts))
         t0 = time.perf_counter()
-        sk = _sklearn_fit(S_tr, A_tr, restarts, seed + r)
+        sk = _sklearn_fit(S_tr, A_tr, sklearn_restarts, seed + r)
         sk_times.append(time.perf_counter() - t0)
+        mse_sk.append(holdout_mse(lambda s, sk=sk: _sklearn_predict(sk, s), S_te, A_te))
         t0 = time.perf_counter()
         _sklearn_fit(S_tr, A_tr, 1, seed + r)
         sk1_times.append(time.perf_counter() - t0)
@@ -147,6 +175,10 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int, p
         "sklearn_one_start": sk1_time,
     }
     result["restarts_agree"] = bool(fit.restarts_agree)
+    result["hops_improved_by_seed"] = hopped
+    # L-BFGS runs of a whole fit (restarts and hops, all outputs); scikit-learn's are
+    # sklearn_restarts per output
+    result["lbfgs_runs_by_seed"] = runs
 
     policy = RuntimePolicy(fit)
     state = S_te[0]
@@ -187,10 +219,12 @@ def main(out: Path, restarts: int, skip_sparse: bool, seed: int, repeats: int, p
 
     lin = fit_linear_policy(S_tr, A_tr)
     result["holdout_mse"] = {
-        "npimitate": holdout_mse(fit.predict, S_te, A_te),
-        "sklearn": holdout_mse(lambda s: _sklearn_predict(sk, s), S_te, A_te),
+        "npimitate": float(np.median(mse_np)),
+        "sklearn": float(np.median(mse_sk)),
         "linear": holdout_mse(lin.predict, S_te, A_te),
     }
+    result["holdout_mse_by_seed"] = {"seeds": [seed + 1 + r for r in range(repeats)],
+                                     "npimitate": mse_np, "sklearn": mse_sk}  # fmt: skip
 
     curve = {}
     for m in (8, 16, 32, 64, 128, len(train)):

@@ -172,23 +172,46 @@ def _condition(kernel, noise, X, y, jitter):
 
 @dataclasses.dataclass(frozen=True)
 class RestartReport:
-    """How the type-II MAP restarts of one action dimension ended.
+    """How the type-II MAP restarts (and length-scale hops) of one action dimension ended.
 
     Attributes:
         losses: final negative log posterior of every restart ``(restarts,)`` (inf if failed).
         unconstrained: final unconstrained hyperparameters ``(restarts, p)``.
         best: index of the best restart.
         agree: indices of restarts within ``loss_tol`` and ``param_tol`` of the best.
+        hop_losses: final loss of every length-scale hop ``(hops,)``, in the order they ran.
+        loss: loss of the chosen hyperparameters (the best restart's, or a hop's if one was lower).
+        hopped: whether a hop found a lower optimum than every restart.
     """
 
     losses: np.ndarray
     unconstrained: np.ndarray
     best: int
     agree: np.ndarray
+    hop_losses: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    loss: float = math.nan
+    hopped: bool = False
 
     @property
     def all_agree(self) -> bool:
-        return len(self.agree) == len(self.losses)
+        """Every restart reached the optimum that was chosen (no hop had to improve on it)."""
+        return len(self.agree) == len(self.losses) and not self.hopped
+
+
+def _distinct(finals: np.ndarray, losses: np.ndarray, param_tol: float) -> list[np.ndarray]:
+    """The finite rows of ``finals`` (sorted best first) that differ from every earlier kept row
+    by more than ``param_tol`` in some coordinate."""
+    kept: list[np.ndarray] = []
+    for v, loss in zip(finals, losses, strict=True):
+        if np.isfinite(loss) and all(np.max(np.abs(v - k)) > param_tol for k in kept):
+            kept.append(v)
+    return kept
+
+
+def _lengthscale_coordinates(template: dict) -> np.ndarray:
+    """Flat indices of the length-scale entries of an unconstrained-parameter dict."""
+    mask = {k: np.full(np.shape(v), "lengthscale" in k, dtype=float) for k, v in template.items()}
+    return np.flatnonzero(np.asarray(ravel_pytree(mask)[0]) > 0.5)
 
 
 def _optimise(
@@ -204,6 +227,8 @@ def _optimise(
     param_tol,
     Z=None,
     method="exact",
+    hop_rounds=0,
+    hop_lengthscale=0.3,
 ):
     starts = _starts(_priors(kernel_prior, noise_prior), rng_key, restarts)
     _, unravel = ravel_pytree(starts[0])
@@ -219,16 +244,15 @@ def _optimise(
             return np.inf, np.zeros_like(grad)
         return value, grad
 
-    losses, finals = [], []
-    for u0 in starts:
-        v0 = np.asarray(ravel_pytree(u0)[0])
+    def minimise(v0):
         res = scipy.optimize.minimize(
             fun, v0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter}
         )
-        losses.append(float(res.fun) if np.isfinite(res.fun) else np.inf)
-        finals.append(np.asarray(res.x))
-    losses = np.asarray(losses)
-    finals = np.stack(finals)
+        return (float(res.fun) if np.isfinite(res.fun) else np.inf), np.asarray(res.x)
+
+    runs = [minimise(np.asarray(ravel_pytree(u0)[0])) for u0 in starts]
+    losses = np.asarray([loss for loss, _ in runs])
+    finals = np.stack([v for _, v in runs])
     if not np.isfinite(losses).any():
         raise RuntimeError(
             f"all {restarts} type-II MAP restarts failed (non-finite marginal likelihood); "
@@ -238,8 +262,33 @@ def _optimise(
     close = (np.abs(losses - losses[best]) <= loss_tol) & (
         np.max(np.abs(finals - finals[best]), axis=1) <= param_tol
     )
-    report = RestartReport(losses, finals, best, np.flatnonzero(close))
-    params = _constrain(unravel(jnp.asarray(finals[best])), kernel_prior, noise_prior)
+    # Length-scale hops. The marginal likelihood of smooth, near-noiseless histories has broad
+    # optima that explain an input by a long length scale (its effect becomes noise or a slow
+    # trend) beside narrower, much higher ones that resolve it; random starts rarely land in
+    # the latter, a short length scale from a broad optimum often does. The first round hops
+    # from every distinct restart optimum (the best one's neighbours need not be the best).
+    loss, v_best, hopped, hop_losses = float(losses[best]), finals[best], False, []
+    coordinates = _lengthscale_coordinates(starts[0])
+    origins = _distinct(finals[np.argsort(losses)], losses[np.argsort(losses)], param_tol)
+    for _ in range(hop_rounds if len(coordinates) else 0):
+        tries = []
+        for origin in origins:
+            for i in coordinates[origin[coordinates] > math.log(2 * hop_lengthscale)]:
+                v0 = origin.copy()
+                v0[i] = math.log(hop_lengthscale)
+                tries.append(minimise(v0))
+                hop_losses.append(tries[-1][0])
+        if not tries:
+            break
+        hop_loss, hop_v = min(tries, key=lambda t: t[0])
+        if not hop_loss < loss - loss_tol:
+            break
+        loss, v_best, hopped = hop_loss, hop_v, True
+        origins = [v_best]
+    report = RestartReport(
+        losses, finals, best, np.flatnonzero(close), np.asarray(hop_losses), loss, hopped
+    )
+    params = _constrain(unravel(jnp.asarray(v_best)), kernel_prior, noise_prior)
     return params, report
 
 
@@ -299,11 +348,13 @@ def fit_gp_policy(
     rng_key: jax.Array,
     kernel_prior: Kernel | None = None,
     noise_prior: dist.Distribution | float | None = None,
-    restarts: int = 4,
+    restarts: int = 2,
     max_iter: int = 200,
     jitter: float = 1e-10,
     loss_tol: float = 1e-2,
     param_tol: float = 0.1,
+    hop_rounds: int = 2,
+    hop_lengthscale: float = 0.3,
 ) -> GPPolicyFit:
     """Type-II MAP fit of the GP policy ``states: (n, d_s) -> actions: (n, d_a)`` (eq. 4-8).
 
@@ -314,17 +365,31 @@ def fit_gp_policy(
             ``default_kernel_prior``); a different kernel or prior is this one argument.
         noise_prior: prior of each dimension's noise variance, or a fixed float.
         restarts: starts per action dimension (restart 0 at the prior medians, the rest at
-            prior draws).
+            prior draws); the length-scale hops below do more for the same cost than more
+            random starts.
         max_iter: L-BFGS iterations per start.
         loss_tol, param_tol: a restart *agrees* with the best when its final loss is within
             ``loss_tol`` nats and every unconstrained (log) hyperparameter within ``param_tol``.
+        hop_rounds: rounds of length-scale hops after the restarts. A hop restarts L-BFGS
+            from an optimum with one length scale set to ``hop_lengthscale``; every length
+            scale longer than twice that is hopped in turn, from every distinct restart
+            optimum in the first round and from the best so far in later ones. The lowest
+            result is kept if it improves the loss by more than ``loss_tol``; a round that
+            improves nothing ends the search. 0 turns hops off.
+        hop_lengthscale: the short length scale a hop tries, in standardised input units.
 
     Returns:
-        ``GPPolicyFit``; ``fit.restarts_agree`` says whether all restarts reached one optimum.
+        ``GPPolicyFit``; ``fit.restarts_agree`` says whether all restarts reached one optimum
+        and no hop found a better one.
     """
     S, A = check_policy_data(states, actions)
     if restarts < 1:
         raise ValueError(f"restarts must be >= 1; got {restarts}")
+    if hop_rounds < 0 or not hop_lengthscale > 0.0:
+        raise ValueError(
+            f"hop_rounds must be >= 0 and hop_lengthscale > 0; got {hop_rounds} and "
+            f"{hop_lengthscale}"
+        )
     kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
     noise_prior = default_noise_prior() if noise_prior is None else noise_prior
     s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
@@ -342,6 +407,8 @@ def fit_gp_policy(
             max_iter,
             loss_tol,
             param_tol,
+            hop_rounds=hop_rounds,
+            hop_lengthscale=hop_lengthscale,
         )
         params = {k: np.asarray(v) for k, v in params.items()}
         noise = params.get("noise_variance", noise_prior)

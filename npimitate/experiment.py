@@ -88,7 +88,7 @@ class LiftExperimentConfig:
     sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     kernel: str = "se"
-    policy_restarts: int = 4
+    policy_restarts: int = 2
     holdout_every: int = 5
     nuts_chains: int = 2
     nuts_warmup: int = 200
@@ -241,7 +241,7 @@ def fit_policies(
     *,
     kernel: str = "se",
     seed: int = 0,
-    restarts: int = 4,
+    restarts: int = 2,
     holdout_every: int = 5,
 ):
     """Fit the GP policy (type-II MAP) and the linear baseline on the histories' training steps.

@@ -47,8 +47,8 @@ inputs_option = click.option(
 @plan_option
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True,
               help="GP kernel (ARD squared exponential is the paper's eq. 5).")  # fmt: skip
-@click.option("--restarts", type=int, default=4, show_default=True,
-              help="Type-II MAP restarts per action dimension.")  # fmt: skip
+@click.option("--restarts", type=int, default=2, show_default=True,
+              help="Type-II MAP restarts per action dimension, then hops.")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seeds the restarts.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for policy.json.")  # fmt: skip

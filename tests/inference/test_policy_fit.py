@@ -48,6 +48,36 @@ def test_map_recovers_lengthscales_and_noise_and_restarts_agree(rng):
     assert all(len(r.losses) == 3 for r in fit.restarts)
 
 
+def test_length_scale_hops_leave_a_broad_optimum_for_the_higher_one():
+    # A slow trend in x0 and a ripple in x1 (a tenth of x1's spread), almost noiseless. From the
+    # prior medians L-BFGS settles where x1's ripple is noise (long x1 length scale); random
+    # restarts rarely do better. A hop that shortens x1's length scale finds the optimum that
+    # resolves the ripple.
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1.0, 1.0, size=(120, 2))
+    y = np.sin(2 * X[:, 0]) + 0.3 * np.sin(16 * X[:, 1]) + 1e-3 * rng.normal(size=120)
+    key = jax.random.PRNGKey(0)
+    broad = fit_gp_policy(X, y[:, None], rng_key=key, restarts=1, hop_rounds=0)
+    hopped = fit_gp_policy(X, y[:, None], rng_key=key, restarts=1)
+    b, h = broad.restarts[0], hopped.restarts[0]
+    assert not b.hopped and b.loss == pytest.approx(b.losses[b.best])
+    assert h.hopped and h.loss < b.loss - 100.0  # nats of log posterior
+    assert len(h.hop_losses) >= 1 and not hopped.restarts_agree
+    assert broad.hyperparameters[0]["lengthscale"][1] > 2.0  # x1 explained away
+    assert hopped.hyperparameters[0]["lengthscale"][1] < 0.6
+    assert (
+        hopped.hyperparameters[0]["noise_variance"]
+        < 1e-3
+        < broad.hyperparameters[0]["noise_variance"]
+    )
+    X_new = rng.uniform(-1.0, 1.0, size=(200, 2))
+    truth = np.sin(2 * X_new[:, 0]) + 0.3 * np.sin(16 * X_new[:, 1])
+    errors = [np.mean((f.predict(X_new)[0][:, 0] - truth) ** 2) for f in (broad, hopped)]
+    assert errors[1] < 0.1 * errors[0]
+    with pytest.raises(ValueError, match="hop_rounds"):
+        fit_gp_policy(X, y[:, None], rng_key=key, hop_rounds=-1)
+
+
 def test_runtime_paths_equal_fit_predict_and_gate_falls_back(rng):
     X, Y = draw_gp(rng, 80)
     fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=1)
