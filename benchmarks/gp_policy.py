@@ -107,10 +107,18 @@ def _per_call_us(fn, arg, repeats: int, blocks: int = 7) -> tuple[float, float]:
 
 @click.command()
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True)
-@click.option("--restarts", default=2, show_default=True,
-              help="npimitate's restarts per output (its default; length-scale hops follow)")
-@click.option("--sklearn-restarts", default=4, show_default=True,
-              help="scikit-learn's optimiser starts per output")
+@click.option(
+    "--restarts",
+    default=2,
+    show_default=True,
+    help="npimitate's restarts per output (its default; length-scale hops follow)",
+)
+@click.option(
+    "--sklearn-restarts",
+    default=4,
+    show_default=True,
+    help="scikit-learn's optimiser starts per output",
+)
 @click.option("--skip-sparse", is_flag=True, help="skip the 100k-point sparse fit")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--repeats", default=3, show_default=True, help="timed repeats of the warm fits")

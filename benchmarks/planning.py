@@ -27,8 +27,12 @@ def main() -> None:
         help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",
     )  # fmt: skip
     parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
-    parser.add_argument("--time-limit", type=float, default=None,
-                        help="planner wall-time bound in s (default: the config's; 0: none)")
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="planner wall-time bound in s (default: the config's; 0: none)",
+    )
     args = parser.parse_args()
 
     import jax

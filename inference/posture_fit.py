@@ -101,8 +101,7 @@ def fit_latent_space(
     guide = AutoDelta(ppca, init_loc_fn=init_to_value(values=init))
     schedule = optax.exponential_decay(learning_rate, num_steps, 0.01)
     svi = SVI(ppca, guide, optax.adam(schedule), Trace_ELBO())
-    result = svi.run(svi_key, num_steps, jnp.asarray(q), latent_dim=latent_dim,
-                     progress_bar=False)
+    result = svi.run(svi_key, num_steps, jnp.asarray(q), latent_dim=latent_dim, progress_bar=False)
     params = guide.median(result.params)
     if not np.all(np.isfinite(np.asarray(result.losses[-1]))):
         raise RuntimeError("fit_latent_space: the PPCA MAP loss became non-finite")

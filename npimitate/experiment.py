@@ -413,8 +413,12 @@ def plan_masses(
 
     return {
         float(m): plan_for_mass(
-            float(m), teacher.path, teacher.latent, seed=seed + 1000 * (i + 1),
-            config=config, progress=progress,
+            float(m),
+            teacher.path,
+            teacher.latent,
+            seed=seed + 1000 * (i + 1),
+            config=config,
+            progress=progress,
         )  # fmt: skip
         for i, m in enumerate(masses_kg)
     }

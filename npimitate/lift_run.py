@@ -310,8 +310,13 @@ class LiftRun:
 
         from npimitate.sim.joints import JOINT_NAMES
 
-        fields = {"joint_angles": ("mass", "time", "joint"), "cop": ("mass", "time"),
-                  "pitch_rate": ("mass", "time"), "failed": ("mass",), "fail_step": ("mass",)}
+        fields = {
+            "joint_angles": ("mass", "time", "joint"),
+            "cop": ("mass", "time"),
+            "pitch_rate": ("mass", "time"),
+            "failed": ("mass",),
+            "fail_step": ("mass",),
+        }
         data = {}
         for field, dims in fields.items():
             data[f"open_loop_{field}"] = (dims, np.asarray(getattr(open_loop, field)))

@@ -74,15 +74,18 @@ def trials_dataset(result) -> xr.Dataset:
             "actions": (("trial", "time", "latent_dim"), np.stack([t.actions for t in trials])),
             "states": (("trial", "time", "state"), np.stack([t.states for t in trials])),
             "joint_angles": (
-                ("trial", "time", "joint"), np.stack([t.joint_angles for t in trials])
+                ("trial", "time", "joint"),
+                np.stack([t.joint_angles for t in trials]),
             ),
             "failed": (("trial",), np.array([t.failed for t in trials], dtype=np.int8)),
             "fail_step": (("trial",), np.array([t.fail_step for t in trials], dtype=np.int64)),
             "predicted_mean": (
-                ("trial", "time", "state"), np.stack([t.predicted_mean for t in trials])
+                ("trial", "time", "state"),
+                np.stack([t.predicted_mean for t in trials]),
             ),
             "predicted_var": (
-                ("trial", "time", "state"), np.stack([t.predicted_var for t in trials])
+                ("trial", "time", "state"),
+                np.stack([t.predicted_var for t in trials]),
             ),
         },
         coords={

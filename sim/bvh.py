@@ -118,8 +118,9 @@ class _Tokens:
 
     def next(self, what: str) -> tuple[str, int]:
         if self.pos >= len(self.items):
-            raise BVHError(f"file ends early, expected {what}", source=self.source,
-                           line=self.last_line)
+            raise BVHError(
+                f"file ends early, expected {what}", source=self.source, line=self.last_line
+            )
         tok = self.items[self.pos]
         self.pos += 1
         return tok
@@ -135,8 +136,9 @@ class _Tokens:
         try:
             value = float(tok)
         except ValueError:
-            raise BVHError(f"{what} is not a number: {tok!r}", source=self.source,
-                           line=line) from None
+            raise BVHError(
+                f"{what} is not a number: {tok!r}", source=self.source, line=line
+            ) from None
         if not math.isfinite(value):
             raise BVHError(f"{what} is not finite: {tok!r}", source=self.source, line=line)
         return value
@@ -170,8 +172,9 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
         tokens.expect("CHANNELS")
         count_tok, count_line = tokens.next("channel count")
         if not count_tok.isdigit() or not 0 < int(count_tok) <= 6:
-            raise BVHError(f"bad channel count {count_tok!r} for {name}", source=source,
-                           line=count_line)
+            raise BVHError(
+                f"bad channel count {count_tok!r} for {name}", source=source, line=count_line
+            )
         chans = []
         for _ in range(int(count_tok)):
             chan, line = tokens.next("channel name")
@@ -192,8 +195,9 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
                 tokens.expect("Site")
                 read_joint(index, True, f"{name}_end")
             else:
-                raise BVHError(f"expected JOINT, End Site or '}}', found {tok!r}", source=source,
-                               line=line)
+                raise BVHError(
+                    f"expected JOINT, End Site or '}}', found {tok!r}", source=source, line=line
+                )
 
     tokens.expect("ROOT")
     root, _ = tokens.next("root name")
@@ -206,26 +210,37 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
 
     frames, frame_time, first_data = _read_motion_header(lines, motion_line, source)
     n_channels = sum(len(c) for c in channels)
-    data_lines = [(i, ln) for i, ln in enumerate(lines[first_data:], start=first_data + 1)
-                  if ln.strip()]
+    data_lines = [
+        (i, ln) for i, ln in enumerate(lines[first_data:], start=first_data + 1) if ln.strip()
+    ]
     if len(data_lines) < frames:
-        raise BVHError(f"truncated: {frames} frames declared, {len(data_lines)} present",
-                       source=source, line=len(lines))
+        raise BVHError(
+            f"truncated: {frames} frames declared, {len(data_lines)} present",
+            source=source,
+            line=len(lines),
+        )
     if len(data_lines) > frames:
-        raise BVHError(f"{len(data_lines)} frame lines present, {frames} declared",
-                       source=source, line=data_lines[frames][0])
+        raise BVHError(
+            f"{len(data_lines)} frame lines present, {frames} declared",
+            source=source,
+            line=data_lines[frames][0],
+        )
     values = np.empty((frames, n_channels))
     for row, (number, line) in enumerate(data_lines):
         parts = line.split()
         if len(parts) != n_channels:
-            raise BVHError(f"frame {row} has {len(parts)} values, expected {n_channels}",
-                           source=source, line=number)
+            raise BVHError(
+                f"frame {row} has {len(parts)} values, expected {n_channels}",
+                source=source,
+                line=number,
+            )
         try:
             values[row] = [float(p) for p in parts]
         except ValueError:
             bad = next(p for p in parts if not _is_float(p))
-            raise BVHError(f"frame {row}: non-numeric value {bad!r}", source=source,
-                           line=number) from None
+            raise BVHError(
+                f"frame {row}: non-numeric value {bad!r}", source=source, line=number
+            ) from None
         if not np.all(np.isfinite(values[row])):
             raise BVHError(f"frame {row}: non-finite value", source=source, line=number)
 
@@ -260,29 +275,34 @@ def _read_motion_header(lines: list[str], motion_line: int, source: str) -> tupl
     """Parse ``Frames:`` and ``Frame Time:``; returns (frames, frame_time, index of first data)."""
     header = [(i, ln.strip()) for i, ln in enumerate(lines) if i > motion_line and ln.strip()]
     if len(header) < 2:
-        raise BVHError("MOTION section lacks 'Frames:' and 'Frame Time:'", source=source,
-                       line=len(lines))
+        raise BVHError(
+            "MOTION section lacks 'Frames:' and 'Frame Time:'", source=source, line=len(lines)
+        )
     (i_frames, frames_ln), (i_time, time_ln) = header[0], header[1]
     if not frames_ln.startswith("Frames:"):
-        raise BVHError(f"expected 'Frames:', found {frames_ln[:40]!r}", source=source,
-                       line=i_frames + 1)
-    count = frames_ln[len("Frames:"):].strip()
+        raise BVHError(
+            f"expected 'Frames:', found {frames_ln[:40]!r}", source=source, line=i_frames + 1
+        )
+    count = frames_ln[len("Frames:") :].strip()
     if not count.isdigit():
-        raise BVHError(f"frame count is not a whole number: {count!r}", source=source,
-                       line=i_frames + 1)
+        raise BVHError(
+            f"frame count is not a whole number: {count!r}", source=source, line=i_frames + 1
+        )
     frames = int(count)
     if frames == 0:
         raise BVHError("zero frames", source=source, line=i_frames + 1)
     if not time_ln.startswith("Frame Time:"):
-        raise BVHError(f"expected 'Frame Time:', found {time_ln[:40]!r}", source=source,
-                       line=i_time + 1)
+        raise BVHError(
+            f"expected 'Frame Time:', found {time_ln[:40]!r}", source=source, line=i_time + 1
+        )
     try:
-        frame_time = float(time_ln[len("Frame Time:"):].strip())
+        frame_time = float(time_ln[len("Frame Time:") :].strip())
     except ValueError:
         frame_time = float("nan")
     if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BVHError(f"frame time must be a positive number, got {time_ln!r}", source=source,
-                       line=i_time + 1)
+        raise BVHError(
+            f"frame time must be a positive number, got {time_ln!r}", source=source, line=i_time + 1
+        )
     return frames, frame_time, i_time + 1
 
 

@@ -58,8 +58,7 @@ _ROTATION = ("Zrotation", "Xrotation", "Yrotation")
 # ankle: shank tilt forward over the flat foot; knee: flexion; shoulder: flexion (arm forward);
 # abduct: arm out to the side; elbow: flexion; inward: internal rotation of the upper arm (turns
 # the bent forearms towards each other).
-_CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee",
-             "shoulder", "abduct", "elbow", "inward")
+_CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee", "shoulder", "abduct", "elbow", "inward")
 _STAND = (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)
 # The bottom of the pick is a squat with the hips back (knees 72 deg), as people lift from the
 # floor: a stiff-legged waist bend (knees 55 deg, pelvis 30 deg) put the robot's centre of mass at
@@ -136,8 +135,9 @@ def synthetic_lift(seed: int = 0) -> BVHMotion:
     parents = np.array([parent for _, parent, _ in _SKELETON], dtype=np.int64)
     offsets = np.array([off for _, _, off in _SKELETON], dtype=np.float64)
     channels = tuple(
-        () if name.endswith("_end") else (("Xposition", "Yposition", "Zposition") + _ROTATION
-                                          if parent < 0 else _ROTATION)
+        ()
+        if name.endswith("_end")
+        else (("Xposition", "Yposition", "Zposition") + _ROTATION if parent < 0 else _ROTATION)
         for name, parent, _ in _SKELETON
     )
     columns = []
@@ -149,8 +149,7 @@ def synthetic_lift(seed: int = 0) -> BVHMotion:
                 columns.append(root)
             columns.append(rot[names[j]])
     values = np.concatenate(columns, axis=1)
-    motion = BVHMotion(SOURCE, names, parents, offsets, channels, 1.0 / FRAME_RATE_HZ,
-                       values, 0.01)
+    motion = BVHMotion(SOURCE, names, parents, offsets, channels, 1.0 / FRAME_RATE_HZ, values, 0.01)
     # Shift the root so the left ankle stays where it stands in the first frame.
     ankle = forward_kinematics(motion)[0][:, names.index("LeftFoot")] / motion.unit_scale
     values = values.copy()

@@ -53,16 +53,34 @@ def latent_dataset(demo, latent, z):
     show_default=True,
     help="'builtin' (the synthetic lift-and-offer) or the path of a BVH file.",
 )
-@click.option("--latent-dim", type=click.IntRange(1, 24), default=2, show_default=True,
-              help="Dimension of the latent posture space (2 in the paper).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the built-in demonstration and of the fit's initialisation.")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Run folder for demo.json, latent_path.nc and figures/.")
+@click.option(
+    "--latent-dim",
+    type=click.IntRange(1, 24),
+    default=2,
+    show_default=True,
+    help="Dimension of the latent posture space (2 in the paper).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seed of the built-in demonstration and of the fit's initialisation.",
+)
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Run folder for demo.json, latent_path.nc and figures/.",
+)
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
-@click.option("--render", is_flag=True,
-              help="Also write figures/filmstrip_render.png with the robot rendered by MuJoCo "
-              "(needs offscreen OpenGL: EGL or OSMesa).")
+@click.option(
+    "--render",
+    is_flag=True,
+    help="Also write figures/filmstrip_render.png with the robot rendered by MuJoCo "
+    "(needs offscreen OpenGL: EGL or OSMesa).",
+)
 def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool) -> None:
     """Import and retarget a demonstration and fit its latent posture space."""
     if source != "builtin" and not Path(source).is_file():
@@ -82,29 +100,43 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
     from npimitate.inference.posture_fit import fit_latent_space
 
     demonstration = load_demonstration(source, seed=seed)
-    latent = fit_latent_space(demonstration.joint_angles, latent_dim,
-                              rng_key=jax.random.key(seed))
+    latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed))
     z = latent.encode(demonstration.joint_angles)
     with atomic_path(run / "latent_path.nc") as tmp:
         latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
     frames = key_frames(demonstration.frames)
     label = "synthetic built-in demonstration" if demonstration.synthetic else Path(source).name
     save_figure(
-        plot_latent_path(z, latent, dt=demonstration.dt, frames=frames,
-                         title=f"Teacher path in latent posture space ({label})"),
+        plot_latent_path(
+            z,
+            latent,
+            dt=demonstration.dt,
+            frames=frames,
+            title=f"Teacher path in latent posture space ({label})",
+        ),
         run / "figures" / "latent_path.png",
     )
     save_figure(
-        plot_filmstrip(demonstration.joint_angles, demonstration.human_positions,
-                       demonstration.human_parents, dt=demonstration.dt, frames=frames,
-                       title=f"{label}: human (top), robot kinematic playback (bottom)"),
+        plot_filmstrip(
+            demonstration.joint_angles,
+            demonstration.human_positions,
+            demonstration.human_parents,
+            dt=demonstration.dt,
+            frames=frames,
+            title=f"{label}: human (top), robot kinematic playback (bottom)",
+        ),
         run / "figures" / "filmstrip.png",
     )
     if render:
         save_figure(
-            plot_rendered_filmstrip(demonstration.joint_angles, demonstration.human_positions,
-                                    demonstration.human_parents, dt=demonstration.dt,
-                                    frames=frames, title=f"{label}: human, robot (MuJoCo)"),
+            plot_rendered_filmstrip(
+                demonstration.joint_angles,
+                demonstration.human_positions,
+                demonstration.human_parents,
+                dt=demonstration.dt,
+                frames=frames,
+                title=f"{label}: human, robot (MuJoCo)",
+            ),
             run / "figures" / "filmstrip_render.png",
         )
     summary = {

@@ -22,8 +22,12 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
             raise ValueError(f"--plan {folder}: that plan is not stable; only stable plans train")
         histories.append(
             history_from_arrays(
-                float(ds.attrs["mass_kg"]), ds["plan"].values, ds["history_states"].values,
-                ds["initial_state"].values, latent_dim, phase=phase,
+                float(ds.attrs["mass_kg"]),
+                ds["plan"].values,
+                ds["history_states"].values,
+                ds["initial_state"].values,
+                latent_dim,
+                phase=phase,
             )  # fmt: skip
         )
     return histories
@@ -72,9 +76,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs) -> None:
         "kernel": kernel,
         "inputs": inputs,
         "restarts_agree": bool(gp.restarts_agree),
-        "hyperparameters": [
-            {k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters
-        ],
+        "hyperparameters": [{k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters],
         "holdout_mse": holdout,
     }
     write_json(folder / "policy.json", summary)

@@ -77,9 +77,7 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
     help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
     "(see npimitate.experiment.POLICY_INPUTS).",
 )
-@click.option(
-    "--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7)."
-)
+@click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 def lift(
     demo: str,
     quick: bool,

@@ -83,8 +83,11 @@ def robot_side_view(q: np.ndarray, side: str = "l") -> dict[str, np.ndarray]:
     shoulder = waist + _rot2(chest_phi, _SHOULDER_FROM_WAIST)
     neck = waist + _rot2(chest_phi, _NECK_FROM_WAIST)
     head = neck + _rot2(chest_phi + a("neck_tilt"), np.array([0.0, _HEAD]))
-    arm = (_ry(-a(f"{side}_shoulder_pitch")) @ _rx(a(f"{side}_shoulder_roll"))
-           @ _rz(a(f"{side}_upperarm_yaw")))
+    arm = (
+        _ry(-a(f"{side}_shoulder_pitch"))
+        @ _rx(a(f"{side}_shoulder_roll"))
+        @ _rz(a(f"{side}_upperarm_yaw"))
+    )
     upper = arm @ np.array([0.0, 0.0, -_UPPER_ARM])
     fore = arm @ _ry(a(f"{side}_elbow")) @ np.array([0.0, 0.0, -_FOREARM])
     elbow = shoulder + _rot2(chest_phi, upper[[0, 2]])
@@ -106,8 +109,14 @@ def robot_side_view(q: np.ndarray, side: str = "l") -> dict[str, np.ndarray]:
 
 
 _ROBOT_BONES = (
-    ("heel", "toe"), ("ankle", "knee"), ("knee", "hip"), ("hip", "waist"),
-    ("waist", "neck"), ("neck", "head"), ("shoulder", "elbow"), ("elbow", "hand"),
+    ("heel", "toe"),
+    ("ankle", "knee"),
+    ("knee", "hip"),
+    ("hip", "waist"),
+    ("waist", "neck"),
+    ("neck", "head"),
+    ("shoulder", "elbow"),
+    ("elbow", "hand"),
 )
 
 

@@ -11,8 +11,15 @@ from npimitate.cli import main
 from npimitate.demonstration import LEAD_IN_S, load_demonstration
 from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
 
-DEMO_KEYS = {"source", "synthetic", "frames", "duration_s", "latent_dim", "explained_variance",
-             "clipped_joints"}
+DEMO_KEYS = {
+    "source",
+    "synthetic",
+    "frames",
+    "duration_s",
+    "latent_dim",
+    "explained_variance",
+    "clipped_joints",
+}
 
 
 def test_load_builtin_demonstration():

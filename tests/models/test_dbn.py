@@ -131,10 +131,11 @@ def test_final_pose_objective_pulls_the_final_posture_to_the_teacher():
     transition, s0, teacher = _system()
     without = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=1e6)
     with_final = _map(transition, s0, teacher, sigma_e=0.5, sigma_c=1e6, sigma_final=0.01)
-    gap = lambda plan: np.abs(  # noqa: E731
-        np.asarray(rollout_mean(transition, jnp.asarray(s0), jnp.asarray(plan))[0])[-1, :D_A]
-        - teacher[-1]
-    ).max()
+
+    def gap(plan):
+        final = np.asarray(rollout_mean(transition, jnp.asarray(s0), jnp.asarray(plan))[0])[-1]
+        return np.abs(final[:D_A] - teacher[-1]).max()
+
     assert gap(with_final) < 0.05 < gap(without)
 
 

@@ -45,9 +45,7 @@ def test_dtc_with_all_points_inducing_is_the_exact_gp(rng, kernel):
 
 
 @pytest.mark.parametrize("kernel", ["se", "matern52"])
-def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from_data(
-    rng, kernel
-):
+def test_fitted_model_recovers_a_linear_transition_and_grows_uncertain_away_from_data(rng, kernel):
     X, Y = _linear_data(rng, 300)
     priors = PlannerConfig(dynamics_kernel=kernel).dynamics_priors()
     model, hyper = fit_sensor_dynamics(

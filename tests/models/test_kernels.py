@@ -51,9 +51,7 @@ def test_white_noise_is_zero_between_distinct_points(rng):
     w = K.White(0.3)
     np.testing.assert_array_equal(w(X1, X2), np.zeros((4, 3)))
     np.testing.assert_allclose(w(X1, X1), 0.3 * np.eye(4))
-    np.testing.assert_allclose(
-        WhiteKernel(0.3)(X1), w(X1, X1)
-    )  # sklearn's white kernel on k(X, X)
+    np.testing.assert_allclose(WhiteKernel(0.3)(X1), w(X1, X1))  # sklearn's white kernel on k(X, X)
 
 
 def test_matern_gradient_finite_on_the_diagonal(rng):

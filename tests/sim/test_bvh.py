@@ -71,8 +71,9 @@ def test_forward_kinematics_known_answer():
 
 
 def test_channel_order_is_respected():
-    swapped = SMALL.replace("CHANNELS 3 Zrotation Xrotation Yrotation",
-                            "CHANNELS 3 Xrotation Zrotation Yrotation")
+    swapped = SMALL.replace(
+        "CHANNELS 3 Zrotation Xrotation Yrotation", "CHANNELS 3 Xrotation Zrotation Yrotation"
+    )
     a = forward_kinematics(parse_bvh(SMALL, unit_scale=0.01))[0][1, 2]
     b = forward_kinematics(parse_bvh(swapped, unit_scale=0.01))[0][1, 2]
     # Swapping channel names also swaps which value is which angle: both are 90 here, but the
@@ -120,14 +121,23 @@ def test_the_three_families(mocap_dir, name, frames, frame_time, joints, unit):
 
 BAD = {
     "truncated": (lambda t: t.rsplit("\n", 2)[0] + "\n", "truncated", 20),
-    "wrong count": (lambda t: t.replace("1 100 0 90 0 0 90 90 0", "1 100 0 90 0 0 90 90"),
-                    "has 8 values, expected 9", 20),
-    "non-numeric": (lambda t: t.replace("1 100 0 90 0 0 90 90 0", "1 100 0 90 x 0 90 90 0"),
-                    "non-numeric value 'x'", 20),
+    "wrong count": (
+        lambda t: t.replace("1 100 0 90 0 0 90 90 0", "1 100 0 90 0 0 90 90"),
+        "has 8 values, expected 9",
+        20,
+    ),
+    "non-numeric": (
+        lambda t: t.replace("1 100 0 90 0 0 90 90 0", "1 100 0 90 x 0 90 90 0"),
+        "non-numeric value 'x'",
+        20,
+    ),
     "no motion": (lambda t: t.split("MOTION")[0], "no MOTION", None),
     "zero frames": (lambda t: t.replace("Frames: 2", "Frames: 0"), "zero frames", 17),
-    "unknown channel": (lambda t: t.replace("CHANNELS 3 Zrotation", "CHANNELS 3 Wrotation"),
-                        "unknown channel 'Wrotation'", 9),
+    "unknown channel": (
+        lambda t: t.replace("CHANNELS 3 Zrotation", "CHANNELS 3 Wrotation"),
+        "unknown channel 'Wrotation'",
+        9,
+    ),
     "bad offset": (lambda t: t.replace("OFFSET 0 10 0", "OFFSET 0 ten 0"), "not a number", 8),
 }
 
@@ -165,16 +175,41 @@ def _valid(m: BVHMotion) -> None:
     assert np.all(np.isfinite(p))
 
 
-_TOKENS = ["{", "}", "JOINT", "End", "Site", "OFFSET", "CHANNELS", "MOTION", "Frames:", "3", "-1",
-           "nan", "1e400", "Xrotation", "Wrotation", "\r\n", "\n", " ", "x", "0.5", ""]
+_TOKENS = [
+    "{",
+    "}",
+    "JOINT",
+    "End",
+    "Site",
+    "OFFSET",
+    "CHANNELS",
+    "MOTION",
+    "Frames:",
+    "3",
+    "-1",
+    "nan",
+    "1e400",
+    "Xrotation",
+    "Wrotation",
+    "\r\n",
+    "\n",
+    " ",
+    "x",
+    "0.5",
+    "",
+]
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     edits=st.lists(
-        st.tuples(st.sampled_from(["delete", "insert", "replace_token", "drop_line", "dup_line"]),
-                  st.integers(0, 10_000), st.sampled_from(_TOKENS)),
-        min_size=1, max_size=4,
+        st.tuples(
+            st.sampled_from(["delete", "insert", "replace_token", "drop_line", "dup_line"]),
+            st.integers(0, 10_000),
+            st.sampled_from(_TOKENS),
+        ),
+        min_size=1,
+        max_size=4,
     )
 )
 def test_mutated_files_give_a_valid_motion_or_a_bvh_error(edits):
@@ -182,7 +217,7 @@ def test_mutated_files_give_a_valid_motion_or_a_bvh_error(edits):
     for op, where, token in edits:
         if op == "delete":
             i = where % len(text) if text else 0
-            text = text[:i] + text[i + 1:]
+            text = text[:i] + text[i + 1 :]
         elif op == "insert":
             i = where % (len(text) + 1)
             text = text[:i] + token + text[i:]
@@ -193,8 +228,9 @@ def test_mutated_files_give_a_valid_motion_or_a_bvh_error(edits):
         else:
             lines = text.split("\n")
             i = where % len(lines)
-            lines = lines[:i] + lines[i + 1:] if op == "drop_line" else (
-                lines[:i + 1] + lines[i:])
+            lines = (
+                lines[:i] + lines[i + 1 :] if op == "drop_line" else (lines[: i + 1] + lines[i:])
+            )
             text = "\n".join(lines)
     try:
         m = parse_bvh(text, source="mutated.bvh")

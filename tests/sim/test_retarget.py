@@ -65,8 +65,9 @@ def test_correspondence_known_answers():
     for side in "lr":
         np.testing.assert_allclose(q[:, JOINT_INDEX[f"{side}_knee_pitch"]], knee, atol=1e-9)
         np.testing.assert_allclose(q[:, JOINT_INDEX[f"{side}_ankle_pitch"]], ankle, atol=1e-9)
-        np.testing.assert_allclose(q[:, JOINT_INDEX[f"{side}_hip_pitch"]],
-                                   pelvis + knee - ankle, atol=1e-9)
+        np.testing.assert_allclose(
+            q[:, JOINT_INDEX[f"{side}_hip_pitch"]], pelvis + knee - ankle, atol=1e-9
+        )
         np.testing.assert_allclose(q[:, JOINT_INDEX[f"{side}_elbow"]], -elbow, atol=1e-9)
         np.testing.assert_allclose(q[:, JOINT_INDEX[f"{side}_hip_roll"]], 0.0, atol=1e-9)
     np.testing.assert_allclose(q[:, JOINT_INDEX["waist_pitch"]], lumbar, atol=1e-9)
@@ -118,8 +119,16 @@ def test_free_arms_map_roll_and_yaw():
 def test_resampling_is_rate_independent():
     fine = synthetic_lift(0)
     coarse = fine.with_frames(slice(None, None, 2))
-    coarse = BVHMotion(coarse.source, coarse.names, coarse.parents, coarse.offsets,
-                       coarse.channels, 2 * fine.frame_time, coarse.values, coarse.unit_scale)
+    coarse = BVHMotion(
+        coarse.source,
+        coarse.names,
+        coarse.parents,
+        coarse.offsets,
+        coarse.channels,
+        2 * fine.frame_time,
+        coarse.values,
+        coarse.unit_scale,
+    )
     a, b = retarget(fine).joint_angles, retarget(coarse).joint_angles
     assert a.shape == b.shape
     assert np.max(np.abs(a - b)) < 0.01
@@ -131,8 +140,16 @@ def test_clipping_is_reported():
     neck_x = 6 + 3 + 1  # root 6 channels, Spine 3, then the Neck's (Z, X, Y)
     assert motion.names[2] == "Neck"
     values[:, neck_x] = -60.0  # head thrown far back: beyond the neck-tilt limit
-    bent = BVHMotion(motion.source, motion.names, motion.parents, motion.offsets,
-                     motion.channels, motion.frame_time, values, motion.unit_scale)
+    bent = BVHMotion(
+        motion.source,
+        motion.names,
+        motion.parents,
+        motion.offsets,
+        motion.channels,
+        motion.frame_time,
+        values,
+        motion.unit_scale,
+    )
     r = retarget(bent)
     assert r.clipped_joints == ("neck_tilt",)
     assert within_limits(r.joint_angles)
