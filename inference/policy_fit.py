@@ -197,6 +197,20 @@ class RestartReport:
         """Every restart reached the optimum that was chosen (no hop had to improve on it)."""
         return len(self.agree) == len(self.losses) and not self.hopped
 
+    def to_dict(self) -> dict:
+        """JSON-ready summary: final losses of restarts and hops (None where one failed)."""
+
+        def finite(values):
+            return [float(v) if np.isfinite(v) else None for v in np.asarray(values, dtype=float)]
+
+        return {
+            "restart_losses": finite(self.losses),
+            "hop_losses": finite(self.hop_losses),
+            "loss": finite([self.loss])[0],
+            "restarts_agree": bool(len(self.agree) == len(self.losses)),
+            "hopped": bool(self.hopped),
+        }
+
 
 def _distinct(finals: np.ndarray, losses: np.ndarray, param_tol: float) -> list[np.ndarray]:
     """The finite rows of ``finals`` (sorted best first) that differ from every earlier kept row

@@ -219,6 +219,7 @@ class LiftRun:
             {
                 "kernel": config.kernel,
                 "restarts_agree": bool(policy.restarts_agree),
+                "optimisation": [r.to_dict() for r in policy.restarts],
                 "hyperparameters": [
                     {k: np.asarray(v).tolist() for k, v in h.items()}
                     for h in policy.hyperparameters

@@ -76,6 +76,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs) -> None:
         "kernel": kernel,
         "inputs": inputs,
         "restarts_agree": bool(gp.restarts_agree),
+        "optimisation": [r.to_dict() for r in gp.restarts],
         "hyperparameters": [{k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters],
         "holdout_mse": holdout,
     }

@@ -14,8 +14,8 @@ from npimitate.cli import main
 from npimitate.experiment import DEFAULT_POLICY_INPUTS
 
 COMMANDS = ("fit-policy", "evaluate")
-POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "restarts_agree", "hyperparameters",
-               "holdout_mse"}  # fmt: skip
+POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "restarts_agree", "optimisation",
+               "hyperparameters", "holdout_mse"}  # fmt: skip
 HOLDOUT_KEYS = {"gp", "linear", "n_train", "n_test"}
 
 
@@ -160,6 +160,10 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     assert summary["kernel"] == "matern52"
     assert summary["inputs"] == "posture+cop"
     assert isinstance(summary["restarts_agree"], bool)
+    assert len(summary["optimisation"]) == 2  # one record per action dimension
+    for record in summary["optimisation"]:
+        assert len(record["restart_losses"]) == 2  # --restarts 2
+        assert record["loss"] <= min(v for v in record["restart_losses"] if v is not None)
     hyperparameters = summary["hyperparameters"]
     assert len(hyperparameters) == 2  # one GP per latent action dimension (z1', z2')
     for h in hyperparameters:

@@ -63,6 +63,9 @@ def test_length_scale_hops_leave_a_broad_optimum_for_the_higher_one():
     assert not b.hopped and b.loss == pytest.approx(b.losses[b.best])
     assert h.hopped and h.loss < b.loss - 100.0  # nats of log posterior
     assert len(h.hop_losses) >= 1 and not hopped.restarts_agree
+    summary = h.to_dict()
+    assert summary["hopped"] and summary["restarts_agree"]  # one restart agrees with itself
+    assert summary["loss"] == pytest.approx(min(summary["hop_losses"]))
     assert broad.hyperparameters[0]["lengthscale"][1] > 2.0  # x1 explained away
     assert hopped.hyperparameters[0]["lengthscale"][1] < 0.6
     assert (
