@@ -31,6 +31,13 @@ DEFAULT_COMPARE_KG: float = 0.25
 FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 0.751, 0.05), 3))
 QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
 
+# The entropy gate's threshold is the largest predictive entropy on the histories' own states plus
+# this margin. Measured (README, "The entropy gate's margin"; 2026-12-14) on four sets of planner
+# histories at margins 0-10 nats: 2 was never worse than the earlier 1 and widened the lifted range
+# on two of them (0-0.3 to 0-0.35 kg; 0-0.3 and 0.4 to 0-0.4 kg); at 4 nats or more the gate
+# hardly acts and the policy falls at masses its fallback would lift.
+ENTROPY_MARGIN_NATS: float = 2.0
+
 
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
 """The GP policy's state. The paper's is the latent posture and the COP. From that state alone
@@ -71,7 +78,7 @@ class LiftExperimentConfig:
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
-        entropy_margin: nats added to the derived threshold.
+        entropy_margin: nats added to the derived threshold (``ENTROPY_MARGIN_NATS``).
         policy_inputs: the policy's state, one of ``POLICY_INPUTS``: ``"posture+cop"`` is the
             paper's (z1, z2, cop); ``"posture+cop+phase"`` adds the phase t / (T - 1) of the
             motion (see ``POLICY_INPUTS``).
@@ -95,7 +102,7 @@ class LiftExperimentConfig:
     nuts_samples: int = 200
     nuts_points: int = 120
     entropy_threshold: float | None = None
-    entropy_margin: float = 1.0
+    entropy_margin: float = ENTROPY_MARGIN_NATS
     policy_inputs: str = DEFAULT_POLICY_INPUTS
     probe_limit: bool = True
     filmstrip: bool = True
@@ -268,7 +275,8 @@ def fit_policies(
     return gp, linear, holdout
 
 
-def policy_controller(latent_space, gp_fit, histories, nominal_actions, *, margin=1.0,
+def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
+                      margin=ENTROPY_MARGIN_NATS,
                       threshold=None) -> PolicyController:  # fmt: skip
     """The closed-loop controller of a fitted GP policy, with its entropy gate.
 
