@@ -193,9 +193,14 @@ class RestartReport:
     hopped: bool = False
 
     @property
+    def restarts_agree(self) -> bool:
+        """Every restart reached the best restart's optimum."""
+        return len(self.agree) == len(self.losses)
+
+    @property
     def all_agree(self) -> bool:
         """Every restart reached the optimum that was chosen (no hop had to improve on it)."""
-        return len(self.agree) == len(self.losses) and not self.hopped
+        return self.restarts_agree and not self.hopped
 
     def to_dict(self) -> dict:
         """JSON-ready summary: final losses of restarts and hops (None where one failed)."""
@@ -207,7 +212,7 @@ class RestartReport:
             "restart_losses": finite(self.losses),
             "hop_losses": finite(self.hop_losses),
             "loss": finite([self.loss])[0],
-            "restarts_agree": bool(len(self.agree) == len(self.losses)),
+            "restarts_agree": self.restarts_agree,
             "hopped": bool(self.hopped),
         }
 
@@ -283,7 +288,8 @@ def _optimise(
     # from every distinct restart optimum (the best one's neighbours need not be the best).
     loss, v_best, hopped, hop_losses = float(losses[best]), finals[best], False, []
     coordinates = _lengthscale_coordinates(starts[0])
-    origins = _distinct(finals[np.argsort(losses)], losses[np.argsort(losses)], param_tol)
+    order = np.argsort(losses)
+    origins = _distinct(finals[order], losses[order], param_tol)
     for _ in range(hop_rounds if len(coordinates) else 0):
         tries = []
         for origin in origins:

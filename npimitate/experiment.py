@@ -275,6 +275,16 @@ def fit_policies(
     return gp, linear, holdout
 
 
+def gate_threshold(variance: np.ndarray, margin: float = ENTROPY_MARGIN_NATS) -> float:
+    """The entropy gate's threshold (nats): the largest joint predictive entropy over the rows of
+    ``variance (n, d_a)`` (the policy's predictive variances on its histories' states) plus
+    ``margin``."""
+    from npimitate.inference.runtime_policy import gaussian_entropy
+
+    entropy = gaussian_entropy(np.maximum(np.asarray(variance), 1e-300)).sum(axis=1)
+    return float(np.max(entropy)) + margin
+
+
 def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
                       margin=ENTROPY_MARGIN_NATS,
                       threshold=None) -> PolicyController:  # fmt: skip
@@ -284,13 +294,12 @@ def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
     plus ``margin``: the policy acts wherever it is about as sure as on its training data, and
     falls back to ``nominal_actions (T, d_a)`` elsewhere.
     """
-    from npimitate.inference.runtime_policy import RuntimePolicy, gaussian_entropy
+    from npimitate.inference.runtime_policy import RuntimePolicy
 
     runtime = RuntimePolicy(gp_fit)
     if threshold is None:
         _, variance = runtime.batch(np.vstack([h.states for h in histories]))
-        entropy = gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
-        threshold = float(np.max(entropy)) + margin
+        threshold = gate_threshold(variance, margin)
     d_s = histories[0].states.shape[1]
     phase_steps = len(nominal_actions) if d_s == latent_space.latent_dim + 2 else None
     return PolicyController(

@@ -82,3 +82,12 @@ def test_history_phase_column_matches_the_controller():
     np.testing.assert_allclose(h.states[:, 3], [0, 0.25, 0.5, 0.75, 1.0])
     np.testing.assert_allclose(h.states[1, :2], observed[0, :2])  # s_t is before a_t
     assert history_from_arrays(0.0, plan, observed, np.zeros(4), 2).states.shape == (5, 3)
+
+
+def test_gate_threshold_is_the_largest_joint_entropy_plus_the_margin():
+    from npimitate.experiment import gate_threshold
+
+    variance = np.array([[1.0, 1.0], [4.0, 0.25], [9.0, 1.0]])  # row 2 is the most uncertain
+    expected = 0.5 * np.log(2 * np.pi * np.e * 9.0) + 0.5 * np.log(2 * np.pi * np.e * 1.0)
+    assert gate_threshold(variance, margin=0.5) == pytest.approx(expected + 0.5)
+    assert gate_threshold(np.zeros((2, 2)), margin=0.0) < -600  # floored, finite
