@@ -248,18 +248,43 @@ class PlanningResult:
             "mean_abs_cop": float(np.mean(np.abs(observed[:, COP]))),
             "mean_abs_gyro": float(np.mean(np.abs(observed[:, PITCH_RATE]))),
             "ppc_coverage_90": predictive_coverage(final, COP),
+            "ppc_cop_bias_sd": predictive_bias(final, COP),
         }
+
+
+def _predicted_and_observed(trial: TrialRecord, index: int):
+    """``(observed, mean, sd)`` of state entry ``index`` over the trial's valid steps, or
+    ``None`` where there is no prediction (exploration rollouts, a failure at step 0)."""
+    steps = trial.fail_step if trial.failed and trial.fail_step >= 0 else len(trial.states)
+    mean = trial.predicted_mean[:steps, index]
+    if steps == 0 or not np.all(np.isfinite(mean)):
+        return None
+    return trial.states[:steps, index], mean, np.sqrt(trial.predicted_var[:steps, index])
 
 
 def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:
     """Share of (valid) time steps whose observed value lies in the model's 90 % band."""
-    steps = trial.fail_step if trial.failed and trial.fail_step >= 0 else len(trial.states)
-    mean = trial.predicted_mean[:steps, index]
-    sd = np.sqrt(trial.predicted_var[:steps, index])
-    obs = trial.states[:steps, index]
-    if steps == 0 or not np.all(np.isfinite(mean)):
+    pieces = _predicted_and_observed(trial, index)
+    if pieces is None:
         return float("nan")
+    obs, mean, sd = pieces
     return float(np.mean(np.abs(obs - mean) <= _Z90 * sd))
+
+
+def predictive_bias(trial: TrialRecord, index: int = COP) -> float:
+    """Mean of (observed - predicted) over the valid steps, in units of the band's RMS standard
+    deviation: 0 for an unbiased prediction, whatever its width.
+
+    A plan is the MAP of the model's own prediction, so where the model is wrong it is wrong in
+    the plan's favour (the optimiser's curse): a positive COP bias says the executed plan leaned
+    further towards the toes than the model that chose it predicted, and it explains a coverage
+    below 90 % that no widening of the noise would fix.
+    """
+    pieces = _predicted_and_observed(trial, index)
+    if pieces is None:
+        return float("nan")
+    obs, mean, sd = pieces
+    return float(np.mean(obs - mean) / np.sqrt(np.mean(sd**2)))
 
 
 # -- data ---------------------------------------------------------------------------------------

@@ -43,6 +43,13 @@ from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_ra
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
 
 
+def fallback_share(gated: np.ndarray, fail_step: int) -> float:
+    """Share of the executed control steps (up to and including a fall) at which the entropy
+    gate handed control to the nominal plan; ``gated (T,)``."""
+    steps = int(fail_step) + 1 if fail_step >= 0 else len(gated)
+    return float(np.mean(np.asarray(gated[:steps], dtype=bool))) if steps else 0.0
+
+
 def mass_tag(mass: float) -> str:
     return f"{mass:.2f}".replace(".", "p")
 
@@ -274,15 +281,17 @@ class LiftRun:
         threshold = controller.entropy_threshold
         stable = []
         results = []
+        gated = []
         for i, m in enumerate(masses):
             self._step("closed-loop policy sweep", i, len(masses))
-            result, *_ = policy_sweep(controller, [m], steps)
+            result, _, _, gated_steps = policy_sweep(controller, [m], steps)
             results.append(result)
+            gated.append(gated_steps[0])
             stable.extend(completed_lifts(result, latent, nominal.teacher))
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_ok = completed_lifts(ol, latent, nominal.teacher)
-        self.write_evaluation(masses, ol, results, open_ok, stable)
+        self.write_evaluation(masses, ol, results, open_ok, stable, np.stack(gated))
         open_loop = {
             "plan_mass_kg": float(nominal.mass_kg),
             "masses_kg": masses,
@@ -299,14 +308,20 @@ class LiftRun:
             "masses_kg": masses,
             "stable": stable,
             "upright": [not bool(r.failed[0]) for r in results],
+            "fallback_share": [
+                fallback_share(g, r.fail_step[0]) for g, r in zip(gated, results, strict=True)
+            ],
             "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
         }
         self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
         self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
         return open_loop, policy_run, controller
 
-    def write_evaluation(self, masses, open_loop, policy_results, open_ok, policy_ok) -> None:
-        """``evaluation.nc``: joint angles and sensor traces of both sweeps, per mass."""
+    def write_evaluation(
+        self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated
+    ) -> None:
+        """``evaluation.nc``: joint angles and sensor traces of both sweeps, per mass, and the
+        steps at which the policy's entropy gate fell back to the nominal plan."""
         import xarray as xr
 
         from npimitate.sim.joints import JOINT_NAMES
@@ -325,12 +340,14 @@ class LiftRun:
             data[f"policy_{field}"] = (dims, np.concatenate(rows))
         data["open_loop_completed_lift"] = ("mass", np.asarray(open_ok, dtype=bool))
         data["policy_completed_lift"] = ("mass", np.asarray(policy_ok, dtype=bool))
+        data["policy_gated"] = (("mass", "time"), np.asarray(policy_gated, dtype=bool))
         ds = xr.Dataset(
             data,
             coords={"mass": np.asarray(masses, dtype=float), "joint": list(JOINT_NAMES)},
             attrs={"description": "open-loop 0 kg plan and closed-loop GP policy, per mass (kg); "
                    "cop in [-1, 1] (heel to toe), pitch_rate in rad/s, joint angles in rad; "
-                   "fail_step -1: no fall"},
+                   "fail_step -1: no fall; policy_gated: the entropy gate handed that step to "
+                   "the nominal 0 kg plan"},
         )  # fmt: skip
         with atomic_path(self.folder / "evaluation.nc") as tmp:
             ds.to_netcdf(str(tmp), engine="h5netcdf")

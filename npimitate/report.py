@@ -5,10 +5,14 @@
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, trials, seconds}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
-    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg},
+    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
     seed, seconds_total, versions {npimitate, jax, numpyro, mujoco, arviz}
+
+``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
+entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was
+mostly that plan, not the GP.
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """
@@ -175,12 +179,16 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "",
         "## Mass sweeps",
         "",
-        "| mass (kg) | open-loop 0 kg plan | GP policy |",
-        "|---|---|---|",
+        "| mass (kg) | open-loop 0 kg plan | GP policy | steps on the 0 kg plan (entropy gate) |",
+        "|---|---|---|---|",
     ]
     open_loop, policy = sweep_outcomes(report["open_loop"]), sweep_outcomes(report["policy"])
+    shares = dict(
+        zip(report["policy"]["masses_kg"], report["policy"].get("fallback_share", []), strict=False)
+    )
     for m in sorted(set(open_loop) | set(policy)):
-        lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} |")
+        share = f"{100 * shares[m]:.0f} %" if m in shares else "—"
+        lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} | {share} |")
     if figures:
         lines += ["", "## Figures", ""]
         for caption, rel in figures.items():

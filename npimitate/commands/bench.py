@@ -11,7 +11,7 @@ import click
 
 from npimitate.runfolder import prepare_run_folder, write_json
 
-BENCHMARKS = ("sim", "gp_policy", "planning")
+BENCHMARKS = ("sim", "gp_policy", "planning", "predictive_check")
 
 
 def benchmarks_folder() -> Path:
@@ -42,7 +42,8 @@ def benchmarks_folder() -> Path:
 )
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 def bench(only: tuple[str, ...], out: Path, force: bool) -> None:
-    """Measure simulator speed, GP-policy fit/query speed and planning cost on this machine.
+    """Measure simulator speed, GP-policy fit/query speed, planning cost and the calibration of
+    the planner's predictions on this machine.
 
     Each benchmark is a script in benchmarks/ that can also be run alone, e.g.
     `python benchmarks/sim.py --out sim.json`. Results are JSON files other tools read.

@@ -4,9 +4,11 @@ Writes into ``--out``: ``plan.nc`` (plan and history H), ``trials.nc`` (every ro
 ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior, stable plans only),
 ``figures/planning.png`` (the paper's figure 3) and ``plan.json`` =
 ``{mass_kg, stable, completes_lift, trials, seconds, latent_rmse_to_teacher, mean_abs_cop,
-mean_abs_gyro, ppc_coverage_90}``. A mass with no stable plan ends after the trial budget with
-``stable: false``; ``completes_lift`` says whether the stable plan did the demonstrated lift
-(``npimitate.experiment.lift_completed``) rather than, say, stand still.
+mean_abs_gyro, ppc_coverage_90, ppc_cop_bias_sd}`` (the last two: the share of steps whose
+executed COP lies in the model's 90 % band, and the mean COP residual in band standard
+deviations, ``npimitate.inference.planning.predictive_bias``). A mass with no stable plan ends
+after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
+the demonstrated lift (``npimitate.experiment.lift_completed``) rather than, say, stand still.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ def test_report_has_the_contract_keys(report):
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
-        "trained_on_kg", "kernel", "masses_kg", "stable", "stable_range_kg"
+        "trained_on_kg", "kernel", "masses_kg", "stable", "stable_range_kg", "fallback_share"
     }  # fmt: skip
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
@@ -59,6 +59,12 @@ def test_evaluation_holds_the_traces_of_both_sweeps(report):
             assert ds[f"{run}_cop"].dims == ("mass", "time")
             assert ds[f"{run}_joint_angles"].shape[-1] == 25
             assert list(ds[f"{run}_completed_lift"].values.astype(bool)) == data[run]["stable"]
+        # the gate's fallback share is the gated share of the steps each run executed
+        gated, fail_step = ds["policy_gated"].values, ds["policy_fail_step"].values
+        for share, row, fell in zip(data["policy"]["fallback_share"], gated, fail_step,
+                                    strict=True):  # fmt: skip
+            steps = fell + 1 if fell >= 0 else row.shape[0]
+            assert share == pytest.approx(row[:steps].mean()) and not row[steps:].any()
 
 
 def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):

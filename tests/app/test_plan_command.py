@@ -9,7 +9,7 @@ import pytest
 from npimitate.cli import main
 
 PLAN_KEYS = {"mass_kg", "stable", "completes_lift", "trials", "seconds", "latent_rmse_to_teacher",
-             "mean_abs_cop", "mean_abs_gyro", "ppc_coverage_90"}  # fmt: skip
+             "mean_abs_cop", "mean_abs_gyro", "ppc_coverage_90", "ppc_cop_bias_sd"}  # fmt: skip
 
 
 def test_negative_mass_is_a_one_line_error(tmp_path, capsys):

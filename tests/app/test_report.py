@@ -31,3 +31,14 @@ def test_stable_range_prefers_the_run_holding_both_trained_masses():
     masses = [0.0, 0.5, 1.0, 1.5]
     assert stable_range(masses, [True, True, True, False], [0.0, 1.0]) == [0.0, 1.0]
     assert stable_range(masses, [True, False, True, True], [0.0, 1.0]) == [0.0, 0.0]
+
+
+def test_fallback_share_counts_the_executed_steps_only():
+    import numpy as np
+
+    from npimitate.lift_run import fallback_share
+
+    gated = np.array([True, False, True, False, False, False])
+    assert fallback_share(gated, -1) == pytest.approx(2 / 6)  # no fall: all six steps
+    assert fallback_share(gated, 2) == pytest.approx(2 / 3)  # fell at step 2: steps 0-2
+    assert fallback_share(gated, 0) == 1.0

@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from npimitate.demonstration import load_demonstration
-from npimitate.inference.planning import PlannerConfig, plan_for_mass
+from npimitate.inference.planning import (
+    COP,
+    PlannerConfig,
+    TrialRecord,
+    plan_for_mass,
+    predictive_bias,
+    predictive_coverage,
+)
 from npimitate.inference.posture_fit import fit_latent_space
 from npimitate.plan_io import read_history, read_trials, write_planning_result
 
@@ -73,3 +80,32 @@ def test_bad_mass_and_teacher_are_value_errors(teacher):
         plan_for_mass(0.0, path[:, 0], latent, config=TINY)
     with pytest.raises(ValueError, match="inducing_size"):
         PlannerConfig(inducing_size=500, hyper_size=200)
+
+
+def _trial(observed, mean, var, fail_step=-1):
+    """A plan trial whose COP column is ``observed`` against a prediction ``(mean, var)``."""
+    T = len(observed)
+    states, pm, pv = np.zeros((T, 4)), np.zeros((T, 4)), np.ones((T, 4))
+    states[:, COP], pm[:, COP], pv[:, COP] = observed, mean, var
+    return TrialRecord(0, "plan", np.zeros((T, 2)), states, np.zeros((T, 25)), fail_step >= 0,
+                       fail_step, pm, pv)  # fmt: skip
+
+
+def test_predictive_check_counts_the_band_and_measures_the_bias_in_band_units():
+    # Residuals 0, 1, 2, 3 against sd 2: within the 90 % band (1.645 sd = 3.29) all four; the
+    # mean residual 1.5 is 0.75 sd.
+    trial = _trial(np.array([0.0, 1.0, 2.0, 3.0]), np.zeros(4), np.full(4, 4.0))
+    assert predictive_coverage(trial) == 1.0
+    assert predictive_bias(trial) == pytest.approx(0.75)
+    # sd 1: residuals 2 and 3 lie outside the band; the bias is 1.5 sd.
+    narrow = _trial(np.array([0.0, 1.0, 2.0, 3.0]), np.zeros(4), np.ones(4))
+    assert predictive_coverage(narrow) == 0.5
+    assert predictive_bias(narrow) == pytest.approx(1.5)
+    # Steps from the failure on do not count: only residuals 0 and 1 remain.
+    failed = _trial(np.array([0.0, 1.0, 9.0, 9.0]), np.zeros(4), np.ones(4), fail_step=2)
+    assert predictive_coverage(failed) == 1.0 and predictive_bias(failed) == pytest.approx(0.5)
+
+
+def test_predictive_check_of_an_unpredicted_rollout_is_nan():
+    trial = _trial(np.zeros(3), np.full(3, np.nan), np.ones(3))
+    assert np.isnan(predictive_coverage(trial)) and np.isnan(predictive_bias(trial))
