@@ -393,6 +393,13 @@ def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps
     return merged, np.stack(actions), np.stack(states), np.stack(gated)
 
 
+def fallback_share(gated: np.ndarray, fail_step: int) -> float:
+    """Share of the executed control steps (up to and including a fall) at which the entropy
+    gate handed control to the nominal plan; ``gated (T,)``."""
+    steps = int(fail_step) + 1 if fail_step >= 0 else len(gated)
+    return float(np.mean(np.asarray(gated[:steps], dtype=bool))) if steps else 0.0
+
+
 @dataclasses.dataclass(frozen=True)
 class Teacher:
     """A demonstration, its latent posture space and the teacher path e_{1:T} ``(T, d)``."""

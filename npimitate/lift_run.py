@@ -28,6 +28,7 @@ from npimitate.experiment import (
     LiftExperimentConfig,
     completed_lifts,
     cop_rmse,
+    fallback_share,
     fit_policies,
     history_from_plan,
     kernel_prior,
@@ -41,13 +42,6 @@ from npimitate.experiment import (
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
-
-
-def fallback_share(gated: np.ndarray, fail_step: int) -> float:
-    """Share of the executed control steps (up to and including a fall) at which the entropy
-    gate handed control to the nominal plan; ``gated (T,)``."""
-    steps = int(fail_step) + 1 if fail_step >= 0 else len(gated)
-    return float(np.mean(np.asarray(gated[:steps], dtype=bool))) if steps else 0.0
 
 
 def mass_tag(mass: float) -> str:

@@ -34,6 +34,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
 
     from npimitate.experiment import (
         completed_lifts,
+        fallback_share,
         fit_policies,
         load_teacher,
         open_loop_sweep,
@@ -52,7 +53,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
     nominal = histories[0].actions
     open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
-    closed, *_ = policy_sweep(controller, sweep, len(nominal))
+    closed, _, _, gated = policy_sweep(controller, sweep, len(nominal))
     trained = [h.mass_kg for h in histories]
     ol_ok = completed_lifts(open_loop, teacher.latent, teacher.path)
     cl_ok = completed_lifts(closed, teacher.latent, teacher.path)
@@ -70,6 +71,9 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
             "inputs": inputs,
             "stable": cl_ok,
             "stable_range_kg": stable_range(sweep, cl_ok, trained),
+            "fallback_share": [
+                fallback_share(g, f) for g, f in zip(gated, closed.fail_step, strict=True)
+            ],
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
         },
         "holdout_mse": holdout,

@@ -194,6 +194,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
         assert all(isinstance(ok, bool) for ok in part["stable"])
         assert len(part["mean_abs_cop"]) == len(sweep)
         assert all(math.isfinite(c) and c >= 0 for c in part["mean_abs_cop"])
+    assert len(policy["fallback_share"]) == len(sweep)
+    assert all(0.0 <= share <= 1.0 for share in policy["fallback_share"])
 
     best = open_loop["max_stable_mass_kg"]
     if open_loop["stable"][0]:  # the largest mass up to which every lighter one was stable

@@ -36,7 +36,7 @@ def test_stable_range_prefers_the_run_holding_both_trained_masses():
 def test_fallback_share_counts_the_executed_steps_only():
     import numpy as np
 
-    from npimitate.lift_run import fallback_share
+    from npimitate.experiment import fallback_share
 
     gated = np.array([True, False, True, False, False, False])
     assert fallback_share(gated, -1) == pytest.approx(2 / 6)  # no fall: all six steps
