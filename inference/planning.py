@@ -73,6 +73,11 @@ class PlannerConfig:
             trial after the first starts its first restart at the previous MAP (same shapes, so
             the compiled program is reused).
         map_restarts, map_steps, map_learning_rate: plan MAP (AutoDelta).
+        plan_basis_steps: the MAP searches plans whose departure from the teacher is a sum of
+            smooth bumps ``plan_basis_steps`` control steps apart (``plan_basis``), so it cannot
+            put a jump between neighbouring steps that the servos could not follow and a policy
+            learned from the plan could not reproduce; the objective is the DBN's, unchanged.
+            ``None``: every a_t is searched freely.
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
         time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
@@ -107,6 +112,7 @@ class PlannerConfig:
     # never seen, and the executed plan falls where the exploration did not.
     map_steps: int = 200
     map_learning_rate: float = 0.002
+    plan_basis_steps: float | None = 6.0
     posterior_rank: int = 4
     posterior_steps: int = 300
     posterior_draws: int = 100
@@ -129,7 +135,7 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("sigma_final", "sigma_smooth"):
+        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps"):
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
@@ -430,25 +436,75 @@ def dbn_kwargs(config: PlannerConfig, teacher_std: np.ndarray) -> dict:
     }
 
 
+@functools.lru_cache(maxsize=8)
+def _plan_basis(steps: int, spacing: float) -> np.ndarray:
+    centres = np.linspace(0.0, steps - 1.0, int(np.ceil((steps - 1) / spacing)) + 1)
+    t = np.arange(steps, dtype=float)[:, None]
+    bumps = np.exp(-0.5 * ((t - centres[None, :]) / spacing) ** 2)
+    basis = bumps / bumps.sum(axis=1, keepdims=True)
+    basis.setflags(write=False)
+    return basis
+
+
+def plan_basis(steps: int, spacing: float) -> np.ndarray:
+    """``(steps, K)`` smooth bumps for a plan's departure from the teacher: Gaussians of width
+    ``spacing`` with centres ``spacing`` steps apart (both ends included), normalised to sum to 1
+    at every step, so a departure ``basis @ w`` is a smooth blend of the ``w`` and never larger
+    than the largest of them (the MAP's trust region is the same as without the basis)."""
+    if steps < 2 or not spacing > 0:
+        raise ValueError(f"plan_basis needs steps >= 2 and spacing > 0, got {steps}, {spacing}")
+    return _plan_basis(int(steps), float(spacing))
+
+
+def smooth_plan_dbn(teacher, initial_state, transition, *, basis, **dbn_kwargs) -> None:
+    """``planning_dbn`` searched over smooth plans: ``actions = teacher + basis @ weights``.
+
+    The log joint is the planning DBN's at those actions, nothing added: the site
+    ``departure_weights (K, d_a)`` carries no prior of its own (its placeholder Normal, which
+    the MAP driver needs to draw a site, is cancelled by a factor), and ``actions`` is fixed to
+    the plan it makes, so the imitation prior, the constraints and every extra objective score
+    it as they score any plan.
+    """
+    import numpyro
+    from numpyro import handlers
+
+    shape = (basis.shape[1], teacher.shape[1])
+    placeholder = dist.Normal(jnp.zeros(shape), 1.0).to_event(2)
+    weights = numpyro.sample("departure_weights", placeholder)
+    numpyro.factor("departure_weights_flat", -placeholder.log_prob(weights))
+    actions = teacher + basis @ weights
+    numpyro.deterministic("plan", actions)
+    with handlers.condition(data={"actions": actions}):
+        planning_dbn(teacher, initial_state, transition, **dbn_kwargs)
+
+
 def infer_plan(
     teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan, teacher_std
 ) -> np.ndarray:
-    """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan``."""
+    """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan`` (projected onto
+    the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set)."""
     from npimitate.inference.map import map_estimate
 
-    fit = map_estimate(
-        planning_dbn,
-        rng_key,
-        jnp.asarray(teacher),
-        jnp.asarray(initial_state),
-        dynamics,
+    teacher = np.asarray(teacher, dtype=float)
+    common = dict(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
         optimizer=_adam(float(config.map_learning_rate)),
-        init_values={"actions": jnp.asarray(init_plan)},
         **dbn_kwargs(config, teacher_std),
     )
-    return np.asarray(fit.params["actions"])
+    if config.plan_basis_steps is None:
+        fit = map_estimate(
+            planning_dbn, rng_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
+            init_values={"actions": jnp.asarray(init_plan)}, **common,
+        )  # fmt: skip
+        return np.asarray(fit.params["actions"])
+    basis = plan_basis(len(teacher), config.plan_basis_steps)
+    start = np.linalg.lstsq(basis, np.asarray(init_plan) - teacher, rcond=None)[0]
+    fit = map_estimate(
+        smooth_plan_dbn, rng_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
+        basis=jnp.asarray(basis), init_values={"departure_weights": jnp.asarray(start)}, **common,
+    )  # fmt: skip
+    return np.asarray(fit.deterministic["plan"])
 
 
 @jax.jit

@@ -62,8 +62,13 @@ _CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee", "shoulder", "abduct", 
 _STAND = (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)
 # The bottom of the pick is a squat with the hips back (knees 72 deg), as people lift from the
 # floor: a stiff-legged waist bend (knees 55 deg, pelvis 30 deg) put the robot's centre of mass at
-# its toes (it fell forward at 1.4 s with no load); this one keeps it over the soles at 0 kg.
-_BOTTOM = (18.0, 30.0, -12.0, 28.0, 72.0, 60.0, 4.0, 20.0, 15.0)
+# its toes (it fell forward at 1.4 s with no load). The shanks tilt 22 deg over the feet and the
+# pelvis 12 deg, which keeps the robot's pressure near mid-foot at the bottom, as a person's is
+# (front-back COP 0.10-0.35 at 0 kg over seeds 0-7, played open loop). An earlier design (shanks
+# 28 deg, pelvis 18 deg) reached 0.66-1.00, the toe edge, so the seed's 4 % amplitude jitter
+# decided whether the robot could do the lift at all (docs/robot.md, "A better-balanced
+# demonstration").
+_BOTTOM = (12.0, 30.0, -12.0, 22.0, 72.0, 60.0, 4.0, 20.0, 15.0)
 _CHEST = (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)
 _OFFER = (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)
 _BODY = slice(0, 5)

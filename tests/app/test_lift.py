@@ -85,9 +85,10 @@ def test_policy_completes_the_lift_from_the_lighter_training_mass(report):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (issue 6): the GP policy falls at the heavier training mass (0.5 kg), whose "
-    "plan runs with the COP at the toe edge and ends with the object drawn in (it does not "
-    "complete the lift itself); small departures from it tip the robot",
+    reason="known gap (issue 6): the GP policy does not lift the heavier training mass (0.5 kg), "
+    "whose plan squats less deep and ends with the object drawn in (it does not complete the lift "
+    "itself), and between the two histories the entropy gate hands every step to the 0 kg plan, "
+    "so the policy's range is the open-loop plan's",
 )
 def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
     data, _ = report

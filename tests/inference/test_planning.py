@@ -13,9 +13,11 @@ from npimitate.inference.planning import (
     COP,
     PlannerConfig,
     TrialRecord,
+    plan_basis,
     plan_for_mass,
     predictive_bias,
     predictive_coverage,
+    smooth_plan_dbn,
 )
 from npimitate.inference.posture_fit import fit_latent_space
 from npimitate.plan_io import read_history, read_trials, write_planning_result
@@ -109,3 +111,45 @@ def test_predictive_check_counts_the_band_and_measures_the_bias_in_band_units():
 def test_predictive_check_of_an_unpredicted_rollout_is_nan():
     trial = _trial(np.zeros(3), np.full(3, np.nan), np.ones(3))
     assert np.isnan(predictive_coverage(trial)) and np.isnan(predictive_bias(trial))
+
+
+def test_plan_basis_is_a_smooth_partition_of_unity():
+    basis = plan_basis(219, 6.0)
+    assert basis.shape == (219, 38)  # centres 0, 5.9, ..., 218: ceil(218 / 6) + 1
+    np.testing.assert_allclose(basis.sum(axis=1), 1.0)
+    # a constant departure is a plan of the basis, exactly
+    np.testing.assert_allclose(basis @ np.full((38, 2), 0.3), 0.3)
+    # weights alternating by the MAP's largest move (+-0.4) blend into steps far below it
+    alternating = 0.4 * (-1.0) ** np.arange(38)
+    assert np.abs(np.diff(basis @ alternating)).max() < 0.05
+    with pytest.raises(ValueError, match="spacing"):
+        plan_basis(219, 0.0)
+
+
+def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does():
+    """The smooth search changes which plans are searched, not how a plan is scored."""
+    import jax.numpy as jnp
+    from numpyro.infer.util import log_density
+
+    from npimitate.models.dbn import planning_dbn
+
+    rng = np.random.default_rng(0)
+    T = 20
+    teacher = jnp.asarray(np.cumsum(0.1 * rng.normal(size=(T, 2)), axis=0))
+    s0 = jnp.asarray(rng.normal(size=4))
+    A, B = 0.1 * rng.normal(size=(4, 4)), 0.5 * rng.normal(size=(4, 2))
+
+    def transition(state, action):
+        return jnp.asarray(A) @ state + jnp.asarray(B) @ action, jnp.full(4, 0.01)
+
+    basis = jnp.asarray(plan_basis(T, 4.0))
+    weights = jnp.asarray(rng.normal(size=(basis.shape[1], 2)))
+    actions = teacher + basis @ weights
+    kwargs = dict(sigma_e=0.3, sigma_c=(0.05, 0.05), sigma_final=0.1, sigma_smooth=0.05)
+    smooth, trace = log_density(
+        smooth_plan_dbn, (teacher, s0, transition), dict(basis=basis, **kwargs),
+        {"departure_weights": weights},
+    )  # fmt: skip
+    plain, _ = log_density(planning_dbn, (teacher, s0, transition), kwargs, {"actions": actions})
+    assert float(smooth) == pytest.approx(float(plain), rel=1e-10)
+    np.testing.assert_allclose(trace["plan"]["value"], actions)
