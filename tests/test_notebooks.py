@@ -34,9 +34,9 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-# Measured here on 2026-12-14: posterior_uncertainty 244 s (cores shared with another job),
-# priors_and_kernels 248 s (NUTS for three of its six candidates; nothing else running),
-# map_planning 134 s.
+# Measured here on 2026-12-14 (session 4, cores shared with a lift run at times): map_planning
+# 117 s, posterior_uncertainty 114 s, priors_and_kernels 233 s (NUTS for three of its six
+# candidates).
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
     pytest.param("posterior_uncertainty", marks=pytest.mark.slow),
