@@ -26,8 +26,10 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpyro
 import numpyro.distributions as dist
 import optax
+from numpyro import handlers
 
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
@@ -465,9 +467,6 @@ def smooth_plan_dbn(teacher, initial_state, transition, *, basis, **dbn_kwargs) 
     the plan it makes, so the imitation prior, the constraints and every extra objective score
     it as they score any plan.
     """
-    import numpyro
-    from numpyro import handlers
-
     shape = (basis.shape[1], teacher.shape[1])
     placeholder = dist.Normal(jnp.zeros(shape), 1.0).to_event(2)
     weights = numpyro.sample("departure_weights", placeholder)

@@ -370,9 +370,16 @@ class LiftRun:
             return None
         mass = above[0]
         result = self.plan(mass, teacher, latent, index=99)
-        verdict = "policy's limit" if result.stable else "robot's limit (no stable plan found)"
+        lifts = bool(self._completes[mass])
+        # a plan that stands without doing the lift is no lift the policy failed to find
+        if lifts:
+            verdict = "policy's limit"
+        elif result.stable:
+            verdict = "robot's limit (a stable plan, but it does not complete the lift)"
+        else:
+            verdict = "robot's limit (no stable plan found)"
         return {"mass_kg": float(mass), "stable_plan_exists": bool(result.stable),
-                "verdict": verdict}  # fmt: skip
+                "plan_completes_lift": bool(lifts), "verdict": verdict}  # fmt: skip
 
     def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
         """The paper's figures 2-7 redrawn from this run."""
