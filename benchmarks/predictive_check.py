@@ -36,28 +36,24 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
 
-    import jax
     import numpy as np
 
-    from npimitate.demonstration import load_demonstration
+    from npimitate.experiment import load_teacher
     from npimitate.inference.planning import (
         PlannerConfig,
         plan_for_mass,
         predictive_bias,
         predictive_coverage,
     )
-    from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.runfolder import write_json
 
     start = time.perf_counter()
-    demo = load_demonstration("builtin")
-    latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(0))
-    teacher = np.asarray(latent.encode(demo.joint_angles))
+    teacher = load_teacher("builtin")
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
     trials = []
     for seed in (int(s) for s in _floats(args.seeds)):
         for mass in _floats(args.masses):
-            result = plan_for_mass(mass, teacher, latent, seed=seed, config=config)
+            result = plan_for_mass(mass, teacher.path, teacher.latent, seed=seed, config=config)
             plans = [t for t in result.trials if t.kind == "plan"]
             for place, trial in enumerate(plans, start=1):
                 trials.append(

@@ -438,16 +438,6 @@ def dbn_kwargs(config: PlannerConfig, teacher_std: np.ndarray) -> dict:
     }
 
 
-@functools.lru_cache(maxsize=8)
-def _plan_basis(steps: int, spacing: float) -> np.ndarray:
-    centres = np.linspace(0.0, steps - 1.0, int(np.ceil((steps - 1) / spacing)) + 1)
-    t = np.arange(steps, dtype=float)[:, None]
-    bumps = np.exp(-0.5 * ((t - centres[None, :]) / spacing) ** 2)
-    basis = bumps / bumps.sum(axis=1, keepdims=True)
-    basis.setflags(write=False)
-    return basis
-
-
 def plan_basis(steps: int, spacing: float) -> np.ndarray:
     """``(steps, K)`` smooth bumps for a plan's departure from the teacher: Gaussians of width
     ``spacing`` with centres ``spacing`` steps apart (both ends included), normalised to sum to 1
@@ -455,7 +445,10 @@ def plan_basis(steps: int, spacing: float) -> np.ndarray:
     than the largest of them (the MAP's trust region is the same as without the basis)."""
     if steps < 2 or not spacing > 0:
         raise ValueError(f"plan_basis needs steps >= 2 and spacing > 0, got {steps}, {spacing}")
-    return _plan_basis(int(steps), float(spacing))
+    centres = np.linspace(0.0, steps - 1.0, int(np.ceil((steps - 1) / spacing)) + 1)
+    t = np.arange(steps, dtype=float)[:, None]
+    bumps = np.exp(-0.5 * ((t - centres[None, :]) / spacing) ** 2)
+    return bumps / bumps.sum(axis=1, keepdims=True)
 
 
 def smooth_plan_dbn(teacher, initial_state, transition, *, basis, **dbn_kwargs) -> None:

@@ -379,7 +379,7 @@ class LiftRun:
         else:
             verdict = "robot's limit (no stable plan found)"
         return {"mass_kg": float(mass), "stable_plan_exists": bool(result.stable),
-                "plan_completes_lift": bool(lifts), "verdict": verdict}  # fmt: skip
+                "plan_completes_lift": lifts, "verdict": verdict}  # fmt: skip
 
     def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
         """The paper's figures 2-7 redrawn from this run."""
