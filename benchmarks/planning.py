@@ -39,7 +39,7 @@ def main() -> None:
     import numpy as np
 
     from npimitate.demonstration import load_demonstration
-    from npimitate.experiment import plan_completes_lift
+    from npimitate.experiment import lift_test, plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
@@ -55,7 +55,9 @@ def main() -> None:
         import dataclasses
 
         config = dataclasses.replace(config, time_limit_s=args.time_limit or None)
-    result = plan_for_mass(args.mass, teacher, latent, seed=args.seed, config=config)
+    result = plan_for_mass(
+        args.mass, teacher, latent, seed=args.seed, config=config, accept=lift_test(latent, teacher)
+    )
     open_loop = rollout_latent_actions(latent, teacher[None], args.mass)
     report = {
         "benchmark": "planning",

@@ -7,7 +7,8 @@ For one object mass:
 2. fit the sparse-GP sensor-dynamics model (``npimitate.models.dynamics``) to all transitions
    seen so far (a fixed-size subsample, so jitted functions keep one shape), hyperparameters by MAP;
 3. infer the MAP plan ``a*_{1:T}`` in the planning DBN (eq. 3, ``npimitate.models.dbn``);
-4. execute ``a*`` open loop. Stable: stop. Otherwise add what was observed and repeat.
+4. execute ``a*`` open loop. Stable (and, with ``accept``, doing the task): stop. Otherwise add
+   what was observed and repeat.
 
 Every rollout is recorded as a ``TrialRecord``; executed plans also carry what the model predicted
 for them. After the trial budget (or time limit) without a stable execution the result says
@@ -208,8 +209,9 @@ class PlanningResult:
     """Outcome of ``plan_for_mass``.
 
     Attributes:
-        mass_kg, stable, reason ("stable", "trial budget spent", "time limit").
-        plan: ``(T, d_a)`` the last executed plan (the stable one when ``stable``).
+        mass_kg, stable, reason ("stable", "trial budget spent", "time limit", or, with an
+            ``accept`` test that no standing plan passed, "stable, not accepted").
+        plan: ``(T, d_a)`` the last executed plan; when ``stable``, the last one that stood.
         history_states: ``(T, d_s)`` observed states of that execution; H = (plan, history_states).
         teacher: ``(T, d_a)``; initial_state: ``(d_s,)``.
         trials: every rollout in order; ``plan_trials`` counts executed plans.
@@ -236,7 +238,9 @@ class PlanningResult:
 
     @property
     def final_trial(self) -> TrialRecord:
-        return [t for t in self.trials if t.kind == "plan"][-1]
+        """The executed plan the result stands for: the last that stood when ``stable``, else the
+        last executed."""
+        return final_plan_trial(self.trials, self.stable)
 
     def metrics(self) -> dict:
         """The summary written to ``plan.json`` (see ``npimitate plan``)."""
@@ -539,6 +543,12 @@ def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarra
     return np.asarray(max(trials, key=score).actions, dtype=float)
 
 
+def final_plan_trial(trials, stable: bool) -> TrialRecord | None:
+    """The last executed plan among ``trials`` that stood (``stable``) or the last at all."""
+    plans = [t for t in trials if t.kind == "plan" and not (stable and t.failed)]
+    return plans[-1] if plans else None
+
+
 def initial_state_for(latent_space, mass: float, *, pose=None) -> np.ndarray:
     """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``."""
     from npimitate.sim.lift_task import LiftTask
@@ -558,6 +568,7 @@ def plan_for_mass(
     progress: Callable[[str, int, int], None] | None = None,
     nthread: int | None = None,
     pose: np.ndarray | None = None,
+    accept: Callable[[TrialRecord], bool] | None = None,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
@@ -571,6 +582,10 @@ def plan_for_mass(
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
         nthread: simulator threads for batched rollouts.
         pose: start pose ``(25,)`` of every episode (default the simulator's ``STAND_POSE``).
+        accept: a further test an executed plan that stood must pass to end the search, such as
+            "it did the demonstrated lift" (``npimitate.experiment.lift_test``); ``None``:
+            standing is enough. When no plan passes it within the budget, the result is the
+            last plan that stood (``stable``, reason "stable, not accepted").
     """
     config = config or PlannerConfig()
     teacher = np.asarray(teacher, dtype=float)
@@ -616,10 +631,20 @@ def plan_for_mass(
     hyper = None
     dynamics = None
     stable, reason = False, "trial budget spent"
+
+    def settle(trial: TrialRecord) -> bool:
+        """Whether an executed plan ends the search; a plan that stood is kept as the result."""
+        nonlocal stable, reason
+        if trial.failed:
+            return False
+        passed = accept is None or bool(accept(trial))
+        stable, reason = True, "stable" if passed else "stable, not accepted"
+        return passed
+
     for trial_number in range(1, config.max_trials + 1):
         elapsed = time.perf_counter() - start
         if trial_number > 1 and config.time_limit_s is not None and elapsed > config.time_limit_s:
-            reason = "time limit"
+            reason = "stable, not accepted (time limit)" if stable else "time limit"
             break
         report(trial_number, "explore", f"({config.explore_rollouts} rollouts)")
         explored = explore_around(
@@ -638,8 +663,7 @@ def plan_for_mass(
                 latent_space, plan[None], mass, nthread=nthread, pose=pose
             )
             trial = record("plan", plan, executed, 0)
-            if not trial.failed:
-                stable, reason = True, "stable"
+            if settle(trial):
                 break
             continue
         report(trial_number, "fit", f"({len(pool)} transitions)")
@@ -666,10 +690,12 @@ def plan_for_mass(
             latent_space, plan[None], mass, nthread=nthread, pose=pose
         )
         trial = record("plan", plan, executed, 0, predicted)
-        if not trial.failed:
-            stable, reason = True, "stable"
+        if settle(trial):
             break
 
+    last = final_plan_trial(trials, stable)
+    if stable:
+        plan = last.actions
     posterior = None
     if stable and dynamics is not None:
         callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
@@ -680,8 +706,6 @@ def plan_for_mass(
             num_steps=config.posterior_steps, num_draws=config.posterior_draws,
             **dbn_kwargs(config, teacher_std),
         )  # fmt: skip
-    final = [t for t in trials if t.kind == "plan"]
-    last = final[-1] if final else None
     seconds = time.perf_counter() - start
     callback(f"plan {mass:g} kg: {reason}", total, total)
     return PlanningResult(

@@ -39,6 +39,14 @@ QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
 ENTROPY_MARGIN_NATS: float = 2.0
 
 
+POLICY_NOISE_VARIANCE: float = 1e-2
+"""The GP policy's noise variance sigma_n^2 (eq. 5, 8) on standardised actions, held fixed: the
+policy fits its histories' actions to within about 10 % of their spread. The histories come from
+a deterministic simulator, so type-II MAP (the paper's rule, ``policy_noise="map"``) drives the
+noise to 1e-8 or less; the GP then interpolates its histories exactly and, between them, where
+the robot's states lie at an untrained mass, extrapolates to actions neither plan takes. README,
+"The GP policy's noise", has the measurement behind the value."""
+
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
 """The GP policy's state. The paper's is the latent posture and the COP. From that state alone
 the policy cannot tell the start of the lift from a moment of standing still (the plans barely
@@ -46,6 +54,16 @@ move in their first steps, so the learned field has a fixed point at the start p
 way down from the way up where the two pass close in latent space. The phase t / (T - 1) of the
 motion separates both; the COP still carries the object's mass."""
 DEFAULT_POLICY_INPUTS = "posture+cop+phase"
+
+
+def check_policy_noise(noise: float | str) -> float | str:
+    """``noise`` if it is ``"map"`` or a finite variance > 0, else a ``ValueError`` naming it."""
+    if isinstance(noise, str):
+        if noise == "map":
+            return noise
+    elif np.isfinite(noise) and noise > 0:
+        return noise
+    raise ValueError(f"policy_noise: expected 'map' or a variance > 0, got {noise!r}")
 
 
 def uses_phase(policy_inputs: str) -> bool:
@@ -75,6 +93,9 @@ class LiftExperimentConfig:
             (0 samples: skipped).
         nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
             leapfrog step factorises the kernel matrix; the MAP policy uses every step).
+        policy_noise: the GP policy's noise variance on standardised actions, held fixed
+            (``POLICY_NOISE_VARIANCE``), or ``"map"``: fitted by type-II MAP under
+            ``npimitate.models.gp.default_noise_prior`` (the paper's rule).
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
@@ -96,6 +117,7 @@ class LiftExperimentConfig:
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     kernel: str = "se"
     policy_restarts: int = 2
+    policy_noise: float | str = POLICY_NOISE_VARIANCE
     holdout_every: int = 5
     nuts_chains: int = 2
     nuts_warmup: int = 200
@@ -122,6 +144,7 @@ class LiftExperimentConfig:
             raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
+        check_policy_noise(self.policy_noise)
         if self.policy_inputs not in POLICY_INPUTS:
             raise ValueError(
                 f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
@@ -198,6 +221,12 @@ def lift_completed(
     return bool(near_bottom and np.linalg.norm(z[-1] - teacher[-1]) < radius)
 
 
+def lift_test(latent_space, teacher: np.ndarray):
+    """The planner's ``accept`` test (``plan_for_mass``): an executed plan that stood must also
+    have done the demonstrated lift (``lift_completed``), or planning goes on."""
+    return lambda trial: lift_completed(trial.joint_angles, latent_space, teacher)
+
+
 def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
     """Per row of a ``RolloutResult``: no failure, final pose reached, and a real lift
     (``lift_completed``)."""
@@ -250,8 +279,11 @@ def fit_policies(
     seed: int = 0,
     restarts: int = 2,
     holdout_every: int = 5,
+    noise: float | str = POLICY_NOISE_VARIANCE,
 ):
-    """Fit the GP policy (type-II MAP) and the linear baseline on the histories' training steps.
+    """Fit the GP policy (type-II MAP of its kernel hyperparameters) and the linear baseline on
+    the histories' training steps; ``noise`` is the GP's noise variance on standardised actions,
+    or ``"map"`` to fit it too (see ``POLICY_NOISE_VARIANCE``).
 
     Returns ``(gp_fit, linear_fit, holdout)`` with ``holdout = {gp, linear, n_train, n_test}``,
     the hold-out MSE of each on every ``holdout_every``-th step.
@@ -264,6 +296,7 @@ def fit_policies(
     gp = fit_gp_policy(
         train_s, train_a, rng_key=jax.random.PRNGKey(seed),
         kernel_prior=kernel_prior(kernel, train_s.shape[1]), restarts=restarts,
+        noise_prior=noise_prior(noise),
     )  # fmt: skip
     linear = fit_linear_policy(train_s, train_a)
     holdout = {
@@ -273,6 +306,18 @@ def fit_policies(
         "n_test": int(len(test_s)),
     }
     return gp, linear, holdout
+
+
+def noise_prior(noise: float | str):
+    """The ``noise_prior`` argument of ``fit_gp_policy`` for a ``policy_noise`` setting: the
+    fixed variance, or ``None`` (the default prior, fitted) for ``"map"``."""
+    return None if check_policy_noise(noise) == "map" else float(noise)
+
+
+def noise_variances(gp_fit) -> list[float]:
+    """The noise variance of each action dimension of a fitted GP policy (standardised units),
+    fixed or fitted."""
+    return [float(h.get("noise_variance", gp_fit.noise_prior)) for h in gp_fit.hyperparameters]
 
 
 def gate_threshold(variance: np.ndarray, margin: float = ENTROPY_MARGIN_NATS) -> float:
@@ -443,6 +488,7 @@ def plan_masses(
             seed=seed + 1000 * (i + 1),
             config=config,
             progress=progress,
+            accept=lift_test(teacher.latent, teacher.path),
         )  # fmt: skip
         for i, m in enumerate(masses_kg)
     }

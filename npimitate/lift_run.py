@@ -32,7 +32,10 @@ from npimitate.experiment import (
     fit_policies,
     history_from_plan,
     kernel_prior,
+    lift_test,
     load_teacher,
+    noise_prior,
+    noise_variances,
     open_loop_sweep,
     plan_completes_lift,
     policy_controller,
@@ -192,6 +195,7 @@ class LiftRun:
             seed=self.config.seed + 1000 * (index + 1),
             config=self.config.planner,
             progress=self.progress,
+            accept=lift_test(latent, teacher),
         )
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
         folder.mkdir(exist_ok=True)
@@ -214,11 +218,14 @@ class LiftRun:
         policy, linear, holdout = fit_policies(
             histories, kernel=config.kernel, seed=config.seed,
             restarts=config.policy_restarts, holdout_every=config.holdout_every,
+            noise=config.policy_noise,
         )  # fmt: skip
         write_json(
             self.folder / "policy" / "policy_map.json",
             {
                 "kernel": config.kernel,
+                "noise": config.policy_noise,
+                "noise_variance": noise_variances(policy),
                 "restarts_agree": bool(policy.restarts_agree),
                 "optimisation": [r.to_dict() for r in policy.restarts],
                 "hyperparameters": [
@@ -250,6 +257,7 @@ class LiftRun:
             train_a,
             rng_key=key,
             kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
+            noise_prior=noise_prior(config.policy_noise),
             num_chains=config.nuts_chains,
             num_warmup=config.nuts_warmup,
             num_samples=config.nuts_samples,
@@ -298,6 +306,8 @@ class LiftRun:
             "trained_on_kg": [float(m) for m in config.train_masses_kg],
             "kernel": config.kernel,
             "inputs": config.policy_inputs,
+            "noise": config.policy_noise,
+            "noise_variance": noise_variances(policy),
             "entropy_threshold_nats": float(threshold),
             "masses_kg": masses,
             "stable": stable,

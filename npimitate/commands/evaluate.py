@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
-from npimitate.commands.lift import mass_list
+from npimitate.commands.lift import mass_list, noise_option
 from npimitate.experiment import KERNELS
 
 
@@ -24,7 +24,8 @@ from npimitate.experiment import KERNELS
               help="Folder for evaluation.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @inputs_option
-def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
+@noise_option
+def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise) -> None:
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
@@ -37,6 +38,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
         fallback_share,
         fit_policies,
         load_teacher,
+        noise_variances,
         open_loop_sweep,
         policy_controller,
         policy_sweep,
@@ -49,7 +51,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)
-    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed)
+    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, noise=policy_noise)
     nominal = histories[0].actions
     open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
@@ -69,6 +71,8 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs) -> None:
             "trained_on_kg": trained,
             "kernel": kernel,
             "inputs": inputs,
+            "noise": policy_noise,
+            "noise_variance": noise_variances(gp),
             "stable": cl_ok,
             "stable_range_kg": stable_range(sweep, cl_ok, trained),
             "fallback_share": [

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.lift import noise_option
 from npimitate.experiment import DEFAULT_POLICY_INPUTS, KERNELS, POLICY_INPUTS, uses_phase
 
 
@@ -58,23 +59,28 @@ inputs_option = click.option(
               help="Folder for policy.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @inputs_option
-def fit_policy(plans, kernel, restarts, seed, out, force, inputs) -> None:
+@noise_option
+def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise) -> None:
     """Fit the GP policy s = (z1, z2, cop[, phase]) -> a = (z1', z2') on the plans' histories
     (eq. 4-8).
 
     Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
     """
-    from npimitate.experiment import fit_policies
+    from npimitate.experiment import fit_policies, noise_variances
     from npimitate.runfolder import prepare_run_folder, write_json
 
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
-    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, restarts=restarts)
+    gp, _, holdout = fit_policies(
+        histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise
+    )
     summary = {
         "trained_on_kg": [h.mass_kg for h in histories],
         "kernel": kernel,
         "inputs": inputs,
+        "noise": policy_noise,
+        "noise_variance": noise_variances(gp),
         "restarts_agree": bool(gp.restarts_agree),
         "optimisation": [r.to_dict() for r in gp.restarts],
         "hyperparameters": [{k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters],

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_INPUTS
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_INPUTS, POLICY_NOISE_VARIANCE
 
 
 def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str):
@@ -23,6 +23,25 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
     if any(not math.isfinite(v) or v < 0 for v in values):
         raise click.BadParameter(f"masses must be finite numbers >= 0 kg, got {text!r}")
     return values
+
+
+def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
+    """Click callback: ``"map"`` or a finite variance > 0 (float)."""
+    from npimitate.experiment import check_policy_noise
+
+    try:
+        return check_policy_noise("map" if text.strip().lower() == "map" else float(text))
+    except ValueError:
+        raise click.BadParameter(f"expected 'map' or a variance > 0, got {text!r}") from None
+
+
+noise_option = click.option(
+    "--policy-noise", default=str(POLICY_NOISE_VARIANCE), show_default=True,
+    callback=policy_noise,
+    help="The GP policy's noise variance on standardised actions, held fixed, or 'map' to fit "
+    "it by type-II MAP as the paper did (on noiseless histories MAP drives it to ~0 and the "
+    "policy extrapolates between them; see README).",
+)  # fmt: skip
 
 
 @click.command("lift")
@@ -77,6 +96,7 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
     help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
     "(see npimitate.experiment.POLICY_INPUTS).",
 )
+@noise_option
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 def lift(
     demo: str,
@@ -88,6 +108,7 @@ def lift(
     compare_mass: float,
     kernel: str,
     policy_inputs: str,
+    policy_noise: float | str,
     no_filmstrip: bool,
 ) -> None:
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
@@ -110,6 +131,7 @@ def lift(
         compare_mass_kg=compare_mass,
         kernel=kernel,
         policy_inputs=policy_inputs,
+        policy_noise=policy_noise,
         filmstrip=not no_filmstrip,
     )
     config = LiftExperimentConfig.quick(**settings) if quick else LiftExperimentConfig(**settings)

@@ -34,14 +34,19 @@ import click
 @click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
          max_trials: int | None) -> None:  # fmt: skip
-    """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan."""
+    """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
+
+    Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
+    budget is spent); a plan that stood without lifting is kept if no later one lifts, with
+    completes_lift false in plan.json.
+    """
     import dataclasses
 
     import jax
     import numpy as np
 
     from npimitate.demonstration import load_demonstration
-    from npimitate.experiment import plan_completes_lift
+    from npimitate.experiment import lift_test, plan_completes_lift
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
@@ -65,7 +70,8 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         teacher = np.asarray(latent.encode(demonstration.joint_angles))
         progress.callback("teacher: latent posture space", 1, 1)
         result = plan_for_mass(mass, teacher, latent, seed=seed, config=config,
-                               progress=progress.callback)  # fmt: skip
+                               progress=progress.callback,
+                               accept=lift_test(latent, teacher))  # fmt: skip
         write_planning_result(folder, result)
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
         completes = plan_completes_lift(result, latent, teacher)

@@ -30,7 +30,8 @@ def test_report_has_the_contract_keys(report):
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
-        "trained_on_kg", "kernel", "masses_kg", "stable", "stable_range_kg", "fallback_share"
+        "trained_on_kg", "kernel", "noise", "noise_variance", "masses_kg", "stable",
+        "stable_range_kg", "fallback_share",
     }  # fmt: skip
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
@@ -83,13 +84,6 @@ def test_policy_completes_the_lift_from_the_lighter_training_mass(report):
     assert lo <= min(policy["trained_on_kg"]) <= hi
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap (issue 6): the GP policy does not lift the heavier training mass (0.5 kg), "
-    "whose plan squats less deep and ends with the object drawn in (it does not complete the lift "
-    "itself), and between the two histories the entropy gate hands every step to the 0 kg plan, "
-    "so the policy's range is the open-loop plan's",
-)
 def test_policy_is_stable_over_a_range_holding_every_training_mass(report):
     data, _ = report
     assert data["policy"]["stable_range_kg"] is not None

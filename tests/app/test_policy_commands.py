@@ -11,11 +11,11 @@ import pytest
 import xarray as xr
 
 from npimitate.cli import main
-from npimitate.experiment import DEFAULT_POLICY_INPUTS
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_NOISE_VARIANCE
 
 COMMANDS = ("fit-policy", "evaluate")
-POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "restarts_agree", "optimisation",
-               "hyperparameters", "holdout_mse"}  # fmt: skip
+POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "noise", "noise_variance", "restarts_agree",
+               "optimisation", "hyperparameters", "holdout_mse"}  # fmt: skip
 HOLDOUT_KEYS = {"gp", "linear", "n_train", "n_test"}
 
 
@@ -118,6 +118,18 @@ def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("command", (*COMMANDS, "lift"))
+@pytest.mark.parametrize("noise", ["0", "-1e-3", "nan", "inf", "fit"])
+def test_bad_policy_noise_is_a_one_line_error(command, noise, tmp_path, capsys):
+    plan = write_fake_plan(tmp_path / "plan")
+    out = tmp_path / "out"
+    argv = [command, "--policy-noise", noise, "--out", str(out)]
+    assert main(argv + ([] if command == "lift" else ["--plan", str(plan)])) == 2
+    err = one_line_error(capsys)
+    assert "--policy-noise" in err and noise in err
+    assert not out.exists()
+
+
 # --- the happy path, on a real plan folder ----------------------------------------------------
 # One quick one-trial 0 kg plan (one to two and a half minutes on 2 loaded cores) serves every
 # test below. A second training mass would cost as much again and, with one trial, does not come
@@ -150,7 +162,7 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
     argv = ["fit-policy", "--plan", str(plan), "--kernel", "matern52", "--inputs", "posture+cop",
-            "--restarts", "2", "--out", str(out), "--force"]  # fmt: skip
+            "--restarts", "2", "--policy-noise", "map", "--out", str(out), "--force"]  # fmt: skip
     assert main(argv) == 0
     assert str(out / "policy.json") in capsys.readouterr().out
     assert (out / "notes.txt").read_text() == "keep me"  # --force writes beside, not over
@@ -159,6 +171,7 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     assert summary["trained_on_kg"] == [0.0]
     assert summary["kernel"] == "matern52"
     assert summary["inputs"] == "posture+cop"
+    assert summary["noise"] == "map"
     assert isinstance(summary["restarts_agree"], bool)
     assert len(summary["optimisation"]) == 2  # one record per action dimension
     for record in summary["optimisation"]:
@@ -169,7 +182,8 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     for h in hyperparameters:
         assert len(h["lengthscale"]) == 3  # ARD over the state (z1, z2, cop): no phase
         assert all(v > 0 for v in h["lengthscale"]) and h["variance"] > 0, h
-        assert h["noise_variance"] > 0, h
+        assert h["noise_variance"] > 0, h  # fitted (--policy-noise map)
+    assert summary["noise_variance"] == [h["noise_variance"] for h in hyperparameters]
     check_holdout(summary["holdout_mse"], steps)
     assert not list(out.glob(".*tmp*"))  # atomic writes leave no temporaries
 
@@ -189,6 +203,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert open_loop["plan_mass_kg"] == 0.0
     assert policy["trained_on_kg"] == [0.0]
     assert policy["kernel"] == "se" and policy["inputs"] == DEFAULT_POLICY_INPUTS  # the defaults
+    assert policy["noise"] == POLICY_NOISE_VARIANCE
+    assert policy["noise_variance"] == [POLICY_NOISE_VARIANCE] * 2  # held, not fitted
     for part in (open_loop, policy):
         assert len(part["stable"]) == len(sweep)
         assert all(isinstance(ok, bool) for ok in part["stable"])

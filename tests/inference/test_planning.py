@@ -13,6 +13,7 @@ from npimitate.inference.planning import (
     COP,
     PlannerConfig,
     TrialRecord,
+    final_plan_trial,
     plan_basis,
     plan_for_mass,
     predictive_bias,
@@ -60,6 +61,44 @@ def test_loop_terminates_records_every_trial_and_round_trips(teacher, tmp_path):
     np.testing.assert_allclose(states, result.history_states)
     assert mass == 0.0
     assert read_trials(tmp_path).sizes["trial"] == len(result.trials)
+
+
+@pytest.mark.slow
+def test_a_plan_that_stands_but_fails_the_accept_test_does_not_end_the_search(teacher):
+    path, latent = teacher
+    seen = []
+
+    def reject(trial):
+        seen.append(trial.index)
+        return False
+
+    result = plan_for_mass(0.0, path, latent, seed=0, config=TINY, accept=reject)
+    standing = [t for t in result.trials if t.kind == "plan" and not t.failed]
+    assert result.plan_trials == TINY.max_trials  # nothing was accepted, so the budget is spent
+    assert seen == [t.index for t in standing]  # asked about every plan that stood, no other
+    assert standing, "at 0 kg the planner's plans stand (the accept test had nothing to judge)"
+    assert result.stable and result.reason == "stable, not accepted"
+    assert result.final_trial is standing[-1]
+    np.testing.assert_array_equal(result.plan, standing[-1].actions)
+    np.testing.assert_array_equal(result.history_states, standing[-1].states)
+    assert result.posterior is not None  # the kept plan gets its posterior as an accepted one
+
+
+def _plan_record(index, kind, failed):
+    T = 3
+    return TrialRecord(
+        index=index, kind=kind, actions=np.full((T, 2), index), states=np.zeros((T, 4)),
+        joint_angles=np.zeros((T, 25)), failed=failed, fail_step=1 if failed else -1,
+        predicted_mean=np.zeros((T, 4)), predicted_var=np.zeros((T, 4)),
+    )  # fmt: skip
+
+
+def test_final_plan_trial_is_the_last_standing_plan_when_stable():
+    trials = [_plan_record(0, "plan", False), _plan_record(1, "explore", False),
+              _plan_record(2, "plan", True)]  # fmt: skip
+    assert final_plan_trial(trials, stable=True).index == 0  # a later fall does not replace it
+    assert final_plan_trial(trials, stable=False).index == 2  # else the last executed plan
+    assert final_plan_trial([_plan_record(0, "explore", False)], stable=False) is None
 
 
 @pytest.mark.slow
