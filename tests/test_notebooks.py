@@ -34,8 +34,8 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-# Measured here on 2026-12-14 (session 4, cores shared with a lift run at times): map_planning
-# 117 s, posterior_uncertainty 114 s, priors_and_kernels 233 s (NUTS for three of its six
+# Measured here on 2026-12-14 (session 5, cores shared with a lift or a test run): map_planning
+# 96 s, posterior_uncertainty 200 s, priors_and_kernels 403 s (NUTS for three of its six
 # candidates).
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
