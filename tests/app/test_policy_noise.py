@@ -1,0 +1,57 @@
+"""The GP policy's noise setting (``npimitate.experiment.POLICY_NOISE_VARIANCE``): held where it is
+given, fitted with ``"map"``, and bad values refused by name."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from npimitate.experiment import (
+    POLICY_NOISE_VARIANCE,
+    History,
+    LiftExperimentConfig,
+    check_policy_noise,
+    fit_policies,
+    noise_variances,
+)
+
+
+def two_histories(steps: int = 40) -> list[History]:
+    """Two deterministic histories, as a simulator gives them: actions a smooth function of the
+    phase, shifted with the mass, states (z1, z2, cop, phase)."""
+    phase = np.linspace(0.0, 1.0, steps)
+    histories = []
+    for mass in (0.0, 0.5):
+        actions = np.column_stack([np.sin(3 * phase) + mass, np.cos(2 * phase) - 0.5 * mass])
+        states = np.column_stack(
+            [actions[:, 0] - 0.05, actions[:, 1], 0.2 + mass + 0 * phase, phase]
+        )
+        histories.append(History(mass, states, actions))
+    return histories
+
+
+def test_fit_policies_holds_the_noise_it_is_given():
+    fit, _, holdout = fit_policies(two_histories(), noise=0.02, restarts=1)
+    assert noise_variances(fit) == [0.02, 0.02]
+    assert all("noise_variance" not in h for h in fit.hyperparameters)
+    assert math.isfinite(holdout["gp"])
+
+
+def test_map_noise_is_fitted_and_the_default_is_held():
+    fitted, _, _ = fit_policies(two_histories(), noise="map", restarts=1)
+    values = noise_variances(fitted)
+    assert all("noise_variance" in h for h in fitted.hyperparameters)
+    # noiseless histories: type-II MAP takes the noise far below the held default
+    assert all(0 < v < 0.1 * POLICY_NOISE_VARIANCE for v in values), values
+    held, _, _ = fit_policies(two_histories(), restarts=1)
+    assert noise_variances(held) == [POLICY_NOISE_VARIANCE] * 2
+
+
+@pytest.mark.parametrize("bad", [0.0, -1e-3, float("nan"), float("inf"), "mle", "MAP"])
+def test_bad_noise_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match="policy_noise"):
+        check_policy_noise(bad)
+    with pytest.raises(ValueError, match="policy_noise"):
+        LiftExperimentConfig(policy_noise=bad)
