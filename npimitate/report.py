@@ -175,10 +175,17 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
             f"| {mass:.2f} | {plan['stable']} | {plan.get('completes_lift', '—')} | "
             f"{plan['trials']} | {seconds:.1f} |"
         )
+    lines += ["", "## Mass sweeps", ""]
+    if "noise_variance" in report["policy"]:
+        policy_run = report["policy"]
+        noise = ", ".join(f"{v:.3g}" for v in policy_run["noise_variance"])
+        rule = "fitted by type-II MAP" if policy_run.get("noise") == "map" else "held fixed"
+        lines += [
+            f"GP policy: kernel `{policy_run['kernel']}`, state `{policy_run.get('inputs', '?')}`, "
+            f"noise variance {noise} (standardised actions, {rule}).",
+            "",
+        ]
     lines += [
-        "",
-        "## Mass sweeps",
-        "",
         "| mass (kg) | open-loop 0 kg plan | GP policy | steps on the 0 kg plan (entropy gate) |",
         "|---|---|---|---|",
     ]

@@ -42,3 +42,25 @@ def test_fallback_share_counts_the_executed_steps_only():
     assert fallback_share(gated, -1) == pytest.approx(2 / 6)  # no fall: all six steps
     assert fallback_share(gated, 2) == pytest.approx(2 / 3)  # fell at step 2: steps 0-2
     assert fallback_share(gated, 0) == 1.0
+
+
+def test_report_md_says_how_the_policy_noise_was_set():
+    from npimitate.report import render_markdown
+
+    report = {
+        "seed": 0, "seconds_total": 1.0,
+        "demo": {"source": "builtin", "frames": 3, "synthetic": True},
+        "latent": {"dim": 2, "explained_variance": 0.9}, "plans": [],
+        "open_loop": {"masses_kg": [0.0], "stable": [True], "max_stable_mass_kg": 0.0},
+        "policy": {"trained_on_kg": [0.0], "kernel": "se", "inputs": "posture+cop+phase",
+                   "masses_kg": [0.0], "stable": [True], "stable_range_kg": [0.0, 0.0],
+                   "fallback_share": [0.0],
+                   "noise": 0.01, "noise_variance": [0.01, 0.01]},
+        "holdout_mse": {"gp": 1e-4, "linear": 1e-3},
+        "policy_vs_plan": {"mass_kg": 0.25, "cop_rmse_policy": 0.1, "cop_rmse_open_loop": 0.1},
+    }  # fmt: skip
+    held = render_markdown(report, {}, "npimitate lift", "today")
+    assert "noise variance 0.01, 0.01 (standardised actions, held fixed)" in held
+    report["policy"].update(noise="map", noise_variance=[2e-9, 3e-9])
+    fitted = render_markdown(report, {}, "npimitate lift", "today")
+    assert "noise variance 2e-09, 3e-09 (standardised actions, fitted by type-II MAP)" in fitted
