@@ -40,12 +40,21 @@ ENTROPY_MARGIN_NATS: float = 2.0
 
 
 POLICY_NOISE_VARIANCE: float = 1e-2
-"""The GP policy's noise variance sigma_n^2 (eq. 5, 8) on standardised actions, held fixed: the
-policy fits its histories' actions to within about 10 % of their spread. The histories come from
-a deterministic simulator, so type-II MAP (the paper's rule, ``policy_noise="map"``) drives the
-noise to 1e-8 or less; the GP then interpolates its histories exactly and, between them, where
-the robot's states lie at an untrained mass, extrapolates to actions neither plan takes. README,
-"The GP policy's noise", has the measurement behind the value."""
+"""The GP policy's noise variance sigma_n^2 (eq. 5, 8) on standardised actions when it is held
+fixed and no selection is made (``policy_noise=0.01``; the fallback of ``"select"``). The
+histories come from a deterministic simulator, so type-II MAP (the paper's rule,
+``policy_noise="map"``) drives the noise to 1e-8 or less: the GP then interpolates its
+histories exactly, and the entropy gate, whose threshold is derived from the GP's own variance on
+the histories, hands every step between them to the nominal plan. README, "The GP policy's
+noise", has the measurements."""
+
+POLICY_NOISE_GRID: tuple[float, ...] = (1e-3, 3e-3, 1e-2, 3e-2)
+"""Candidates of ``policy_noise="select"``, smallest first: the policy takes the smallest noise
+whose gated closed-loop policy completes the lift at every training mass (a check on the
+training tasks only; the untrained masses are never looked at). On the histories measured, the
+best fixed value differed between runs (0.001 on some, 0.01 on others)."""
+
+DEFAULT_POLICY_NOISE = "select"
 
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
 """The GP policy's state. The paper's is the latent posture and the COP. From that state alone
@@ -57,13 +66,58 @@ DEFAULT_POLICY_INPUTS = "posture+cop+phase"
 
 
 def check_policy_noise(noise: float | str) -> float | str:
-    """``noise`` if it is ``"map"`` or a finite variance > 0, else a ``ValueError`` naming it."""
+    """``noise`` if it is ``"select"``, ``"map"`` or a finite variance > 0, else a
+    ``ValueError`` naming it."""
     if isinstance(noise, str):
-        if noise == "map":
+        if noise in ("select", "map"):
             return noise
     elif np.isfinite(noise) and noise > 0:
         return noise
-    raise ValueError(f"policy_noise: expected 'map' or a variance > 0, got {noise!r}")
+    raise ValueError(f"policy_noise: expected 'select', 'map' or a variance > 0, got {noise!r}")
+
+
+def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VARIANCE):
+    """The smallest variance of ``grid`` for which ``lifts(noise)`` (one bool per training mass)
+    is all true, else ``default``; returns ``(noise, tried)`` with ``tried`` a list of
+    ``{noise_variance, lifts}`` records in the order tried (it stops at the first success)."""
+    tried = []
+    for noise in sorted(float(v) for v in grid):
+        ok = [bool(v) for v in lifts(noise)]
+        tried.append({"noise_variance": noise, "lifts": ok})
+        if all(ok):
+            return noise, tried
+    return float(default), tried
+
+
+def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
+                        kernel: str = "se", seed: int = 0, restarts: int = 2,
+                        holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
+                        grid: Sequence[float] = POLICY_NOISE_GRID):  # fmt: skip
+    """``policy_noise="select"``: fit the policy at each noise of ``grid`` (smallest first) and run
+    it, gated, closed loop at the training masses; keep the first that completes the lift at all
+    of them (``choose_noise``; ``POLICY_NOISE_VARIANCE`` if none does).
+
+    Returns ``(noise, tried, fits)`` with ``fits`` the ``fit_policies`` result at ``noise``.
+    """
+    fits = {}
+    masses = [h.mass_kg for h in histories]
+    steps = len(histories[0].actions)
+
+    def lifts(noise):
+        fits[noise] = fit_policies(
+            histories, kernel=kernel, seed=seed, restarts=restarts,
+            holdout_every=holdout_every, noise=noise,
+        )  # fmt: skip
+        controller = policy_controller(
+            latent_space, fits[noise][0], histories, histories[0].actions, margin=margin
+        )
+        result, *_ = policy_sweep(controller, masses, steps)
+        return completed_lifts(result, latent_space, teacher)
+
+    noise, tried = choose_noise(grid, lifts)
+    if noise not in fits:
+        lifts(noise)
+    return noise, tried, fits[noise]
 
 
 def uses_phase(policy_inputs: str) -> bool:
@@ -93,9 +147,10 @@ class LiftExperimentConfig:
             (0 samples: skipped).
         nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
             leapfrog step factorises the kernel matrix; the MAP policy uses every step).
-        policy_noise: the GP policy's noise variance on standardised actions, held fixed
-            (``POLICY_NOISE_VARIANCE``), or ``"map"``: fitted by type-II MAP under
-            ``npimitate.models.gp.default_noise_prior`` (the paper's rule).
+        policy_noise: the GP policy's noise variance on standardised actions: ``"select"``
+            (default) picks it from ``POLICY_NOISE_GRID`` by a closed-loop check at the training
+            masses (``select_policy_noise``); a number holds it fixed; ``"map"`` fits it by
+            type-II MAP under ``npimitate.models.gp.default_noise_prior`` (the paper's rule).
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
@@ -117,7 +172,7 @@ class LiftExperimentConfig:
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
     kernel: str = "se"
     policy_restarts: int = 2
-    policy_noise: float | str = POLICY_NOISE_VARIANCE
+    policy_noise: float | str = DEFAULT_POLICY_NOISE
     holdout_every: int = 5
     nuts_chains: int = 2
     nuts_warmup: int = 200
@@ -309,9 +364,11 @@ def fit_policies(
 
 
 def noise_prior(noise: float | str):
-    """The ``noise_prior`` argument of ``fit_gp_policy`` for a ``policy_noise`` setting: the
-    fixed variance, or ``None`` (the default prior, fitted) for ``"map"``."""
-    return None if check_policy_noise(noise) == "map" else float(noise)
+    """The ``noise_prior`` argument of ``fit_gp_policy`` for a noise variance or ``"map"``: the
+    fixed variance, or ``None`` (the default prior, fitted)."""
+    if check_policy_noise(noise) == "select":
+        raise ValueError("policy_noise: 'select' is resolved by select_policy_noise, not here")
+    return None if noise == "map" else float(noise)
 
 
 def noise_variances(gp_fit) -> list[float]:

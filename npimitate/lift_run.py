@@ -40,6 +40,7 @@ from npimitate.experiment import (
     plan_completes_lift,
     policy_controller,
     policy_sweep,
+    select_policy_noise,
     stack_histories,
 )
 from npimitate.progress import ProgressCallback, silent
@@ -108,8 +109,8 @@ class LiftRun:
             for m in config.train_masses_kg
         ]
 
-        policy, linear, holdout_mse = self.fit_policy(histories, policy_key)
-        self.nuts(histories, nuts_key)
+        policy, linear, holdout_mse = self.fit_policy(histories, policy_key, latent, teacher)
+        self.nuts(histories, nuts_key, policy)
 
         nominal = plans[config.train_masses_kg[0]]
         open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
@@ -212,20 +213,37 @@ class LiftRun:
             )
         return result
 
-    def fit_policy(self, histories: list[History], key):
+    def fit_policy(self, histories: list[History], key, latent, teacher):
         config = self.config
         self._step("GP policy (type-II MAP)", 0, 1)
-        policy, linear, holdout = fit_policies(
-            histories, kernel=config.kernel, seed=config.seed,
-            restarts=config.policy_restarts, holdout_every=config.holdout_every,
-            noise=config.policy_noise,
+        settings = dict(
+            kernel=config.kernel, seed=config.seed, restarts=config.policy_restarts,
+            holdout_every=config.holdout_every,
         )  # fmt: skip
+        self._noise_selection = None
+        if config.policy_noise == "select":
+            noise, tried, fits = select_policy_noise(
+                latent, teacher, histories, margin=config.entropy_margin, **settings
+            )
+            policy, linear, holdout = fits
+            self._noise_selection = tried
+            self.log(
+                "policy noise: "
+                + ", ".join(
+                    f"{t['noise_variance']:g} {'lifts' if all(t['lifts']) else 'fails'}"
+                    for t in tried
+                )
+                + f" at the training masses -> {noise:g}"
+            )
+        else:
+            policy, linear, holdout = fit_policies(histories, noise=config.policy_noise, **settings)
         write_json(
             self.folder / "policy" / "policy_map.json",
             {
                 "kernel": config.kernel,
                 "noise": config.policy_noise,
                 "noise_variance": noise_variances(policy),
+                "noise_selection": self._noise_selection,
                 "restarts_agree": bool(policy.restarts_agree),
                 "optimisation": [r.to_dict() for r in policy.restarts],
                 "hyperparameters": [
@@ -242,7 +260,7 @@ class LiftRun:
         )
         return policy, linear, holdout
 
-    def nuts(self, histories: list[History], key) -> None:
+    def nuts(self, histories: list[History], key, policy) -> None:
         from npimitate.inference.policy_fit import sample_gp_policy
 
         config = self.config
@@ -257,7 +275,9 @@ class LiftRun:
             train_a,
             rng_key=key,
             kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
-            noise_prior=noise_prior(config.policy_noise),
+            noise_prior=noise_prior(
+                "map" if config.policy_noise == "map" else noise_variances(policy)[0]
+            ),
             num_chains=config.nuts_chains,
             num_warmup=config.nuts_warmup,
             num_samples=config.nuts_samples,
@@ -308,6 +328,7 @@ class LiftRun:
             "inputs": config.policy_inputs,
             "noise": config.policy_noise,
             "noise_variance": noise_variances(policy),
+            "noise_selection": self._noise_selection,
             "entropy_threshold_nats": float(threshold),
             "masses_kg": masses,
             "stable": stable,

@@ -8,7 +8,7 @@ import click
 
 from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
 from npimitate.commands.lift import mass_list, noise_option
-from npimitate.experiment import KERNELS
+from npimitate.experiment import DEFAULT_POLICY_NOISE, KERNELS
 
 
 @click.command("evaluate")
@@ -24,7 +24,7 @@ from npimitate.experiment import KERNELS
               help="Folder for evaluation.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @inputs_option
-@noise_option
+@noise_option(DEFAULT_POLICY_NOISE)
 def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise) -> None:
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
@@ -42,6 +42,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
         open_loop_sweep,
         policy_controller,
         policy_sweep,
+        select_policy_noise,
         uses_phase,
     )
     from npimitate.report import max_stable_mass, stable_range
@@ -51,7 +52,13 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)
-    gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, noise=policy_noise)
+    selection = None
+    if policy_noise == "select":
+        _, selection, (gp, _, holdout) = select_policy_noise(
+            teacher.latent, teacher.path, histories, kernel=kernel, seed=seed
+        )
+    else:
+        gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, noise=policy_noise)
     nominal = histories[0].actions
     open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
@@ -73,6 +80,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
             "inputs": inputs,
             "noise": policy_noise,
             "noise_variance": noise_variances(gp),
+            "noise_selection": selection,
             "stable": cl_ok,
             "stable_range_kg": stable_range(sweep, cl_ok, trained),
             "fallback_share": [

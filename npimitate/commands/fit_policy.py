@@ -7,7 +7,13 @@ from pathlib import Path
 import click
 
 from npimitate.commands.lift import noise_option
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, KERNELS, POLICY_INPUTS, uses_phase
+from npimitate.experiment import (
+    DEFAULT_POLICY_INPUTS,
+    KERNELS,
+    POLICY_INPUTS,
+    POLICY_NOISE_VARIANCE,
+    uses_phase,
+)
 
 
 def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
@@ -59,7 +65,7 @@ inputs_option = click.option(
               help="Folder for policy.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @inputs_option
-@noise_option
+@noise_option(str(POLICY_NOISE_VARIANCE))
 def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise) -> None:
     """Fit the GP policy s = (z1, z2, cop[, phase]) -> a = (z1', z2') on the plans' histories
     (eq. 4-8).
@@ -70,6 +76,11 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise) 
     from npimitate.experiment import fit_policies, noise_variances
     from npimitate.runfolder import prepare_run_folder, write_json
 
+    if policy_noise == "select":
+        raise click.BadParameter(
+            "'select' runs the policy on the robot; use `npimitate evaluate` or `lift`",
+            param_hint="--policy-noise",
+        )
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     gp, _, holdout = fit_policies(

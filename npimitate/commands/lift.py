@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_INPUTS, POLICY_NOISE_VARIANCE
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, DEFAULT_POLICY_NOISE, POLICY_INPUTS
 
 
 def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str):
@@ -26,22 +26,28 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
 
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
-    """Click callback: ``"map"`` or a finite variance > 0 (float)."""
+    """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
     from npimitate.experiment import check_policy_noise
 
+    word = text.strip().lower()
     try:
-        return check_policy_noise("map" if text.strip().lower() == "map" else float(text))
+        return check_policy_noise(word if word in ("select", "map") else float(text))
     except ValueError:
-        raise click.BadParameter(f"expected 'map' or a variance > 0, got {text!r}") from None
+        raise click.BadParameter(
+            f"expected 'select', 'map' or a variance > 0, got {text!r}"
+        ) from None
 
 
-noise_option = click.option(
-    "--policy-noise", default=str(POLICY_NOISE_VARIANCE), show_default=True,
-    callback=policy_noise,
-    help="The GP policy's noise variance on standardised actions, held fixed, or 'map' to fit "
-    "it by type-II MAP as the paper did (on noiseless histories MAP drives it to ~0 and the "
-    "policy extrapolates between them; see README).",
-)  # fmt: skip
+def noise_option(default: str):
+    """The ``--policy-noise`` option with its default (``"select"`` where the command can run
+    the robot)."""
+    return click.option(
+        "--policy-noise", default=default, show_default=True, callback=policy_noise,
+        help="The GP policy's noise variance on standardised actions: 'select' picks the "
+        "smallest of npimitate.experiment.POLICY_NOISE_GRID whose policy lifts every training "
+        "mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as the paper "
+        "did (on noiseless histories MAP drives it to ~0; see README).",
+    )  # fmt: skip
 
 
 @click.command("lift")
@@ -96,7 +102,7 @@ noise_option = click.option(
     help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
     "(see npimitate.experiment.POLICY_INPUTS).",
 )
-@noise_option
+@noise_option(DEFAULT_POLICY_NOISE)
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 def lift(
     demo: str,

@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 
 from npimitate.cli import main
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_NOISE_VARIANCE
+from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_NOISE_GRID, POLICY_NOISE_VARIANCE
 
 COMMANDS = ("fit-policy", "evaluate")
 POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "noise", "noise_variance", "restarts_agree",
@@ -130,6 +130,16 @@ def test_bad_policy_noise_is_a_one_line_error(command, noise, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_select_noise_needs_the_robot(tmp_path, capsys):
+    plan = write_fake_plan(tmp_path / "plan")
+    out = tmp_path / "out"
+    argv = ["fit-policy", "--plan", str(plan), "--policy-noise", "select", "--out", str(out)]
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert "--policy-noise" in err and "evaluate" in err
+    assert not out.exists()
+
+
 # --- the happy path, on a real plan folder ----------------------------------------------------
 # One quick one-trial 0 kg plan (one to two and a half minutes on 2 loaded cores) serves every
 # test below. A second training mass would cost as much again and, with one trial, does not come
@@ -203,8 +213,13 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert open_loop["plan_mass_kg"] == 0.0
     assert policy["trained_on_kg"] == [0.0]
     assert policy["kernel"] == "se" and policy["inputs"] == DEFAULT_POLICY_INPUTS  # the defaults
-    assert policy["noise"] == POLICY_NOISE_VARIANCE
-    assert policy["noise_variance"] == [POLICY_NOISE_VARIANCE] * 2  # held, not fitted
+    # the default picks the noise from the grid by a closed-loop check at the training mass
+    assert policy["noise"] == "select"
+    last = policy["noise_selection"][-1]
+    expected = last["noise_variance"] if all(last["lifts"]) else POLICY_NOISE_VARIANCE
+    assert policy["noise_variance"] == [expected] * 2  # held, not fitted
+    tried = [t["noise_variance"] for t in policy["noise_selection"]]
+    assert tried == sorted(POLICY_NOISE_GRID)[: len(tried)]
     for part in (open_loop, policy):
         assert len(part["stable"]) == len(sweep)
         assert all(isinstance(ok, bool) for ok in part["stable"])
