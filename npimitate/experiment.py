@@ -49,10 +49,11 @@ the histories, hands every step between them to the nominal plan. README, "The G
 noise", has the measurements."""
 
 POLICY_NOISE_GRID: tuple[float, ...] = (1e-3, 3e-3, 1e-2, 3e-2)
-"""Candidates of ``policy_noise="select"``, smallest first: the policy takes the smallest noise
-whose gated closed-loop policy completes the lift at every training mass (a check on the
-training tasks only; the untrained masses are never looked at). On the histories measured, the
-best fixed value differed between runs (0.001 on some, 0.01 on others)."""
+"""Candidates of ``policy_noise="select"``: the policy takes the largest noise, i.e. the
+smoothest policy, whose gated closed loop still completes the lift at every training mass (a
+check on the training tasks only; the untrained masses are never looked at). On the histories
+measured, the best fixed value differed between runs (0.001 on some, 0.01 on others), and too
+much noise makes a policy that stands still instead of lifting at its heavier training mass."""
 
 DEFAULT_POLICY_NOISE = "select"
 
@@ -77,11 +78,12 @@ def check_policy_noise(noise: float | str) -> float | str:
 
 
 def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VARIANCE):
-    """The smallest variance of ``grid`` for which ``lifts(noise)`` (one bool per training mass)
+    """The largest variance of ``grid`` for which ``lifts(noise)`` (one bool per training mass)
     is all true, else ``default``; returns ``(noise, tried)`` with ``tried`` a list of
-    ``{noise_variance, lifts}`` records in the order tried (it stops at the first success)."""
+    ``{noise_variance, lifts}`` records in the order tried (largest first; it stops at the first
+    success)."""
     tried = []
-    for noise in sorted(float(v) for v in grid):
+    for noise in sorted((float(v) for v in grid), reverse=True):
         ok = [bool(v) for v in lifts(noise)]
         tried.append({"noise_variance": noise, "lifts": ok})
         if all(ok):
@@ -93,7 +95,7 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
                         kernel: str = "se", seed: int = 0, restarts: int = 2,
                         holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
                         grid: Sequence[float] = POLICY_NOISE_GRID):  # fmt: skip
-    """``policy_noise="select"``: fit the policy at each noise of ``grid`` (smallest first) and run
+    """``policy_noise="select"``: fit the policy at each noise of ``grid`` (largest first) and run
     it, gated, closed loop at the training masses; keep the first that completes the lift at all
     of them (``choose_noise``; ``POLICY_NOISE_VARIANCE`` if none does).
 
@@ -148,9 +150,10 @@ class LiftExperimentConfig:
         nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
             leapfrog step factorises the kernel matrix; the MAP policy uses every step).
         policy_noise: the GP policy's noise variance on standardised actions: ``"select"``
-            (default) picks it from ``POLICY_NOISE_GRID`` by a closed-loop check at the training
-            masses (``select_policy_noise``); a number holds it fixed; ``"map"`` fits it by
-            type-II MAP under ``npimitate.models.gp.default_noise_prior`` (the paper's rule).
+            (default) picks the largest of ``POLICY_NOISE_GRID`` that passes a closed-loop check
+            at the training masses (``select_policy_noise``); a number holds it fixed; ``"map"``
+            fits it by type-II MAP under ``npimitate.models.gp.default_noise_prior`` (the
+            paper's rule).
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).

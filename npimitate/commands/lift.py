@@ -44,9 +44,9 @@ def noise_option(default: str):
     return click.option(
         "--policy-noise", default=default, show_default=True, callback=policy_noise,
         help="The GP policy's noise variance on standardised actions: 'select' picks the "
-        "smallest of npimitate.experiment.POLICY_NOISE_GRID whose policy lifts every training "
-        "mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as the paper "
-        "did (on noiseless histories MAP drives it to ~0; see README).",
+        "largest of npimitate.experiment.POLICY_NOISE_GRID whose policy still lifts every "
+        "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
+        "the paper did (on noiseless histories MAP drives it to ~0; see README).",
     )  # fmt: skip
 
 

@@ -219,7 +219,7 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     expected = last["noise_variance"] if all(last["lifts"]) else POLICY_NOISE_VARIANCE
     assert policy["noise_variance"] == [expected] * 2  # held, not fitted
     tried = [t["noise_variance"] for t in policy["noise_selection"]]
-    assert tried == sorted(POLICY_NOISE_GRID)[: len(tried)]
+    assert tried == sorted(POLICY_NOISE_GRID, reverse=True)[: len(tried)]
     for part in (open_loop, policy):
         assert len(part["stable"]) == len(sweep)
         assert all(isinstance(ok, bool) for ok in part["stable"])

@@ -59,23 +59,23 @@ def test_bad_noise_is_refused_by_name(bad):
         LiftExperimentConfig(policy_noise=bad)
 
 
-def test_choose_noise_takes_the_smallest_that_lifts_every_training_mass():
+def test_choose_noise_takes_the_largest_that_lifts_every_training_mass():
     asked = []
 
     def lifts(noise):
         asked.append(noise)
-        return [True, noise >= 0.01]  # the light mass always, the heavy one from 0.01 up
+        return [True, noise <= 0.01]  # too smooth a policy stops lifting the heavy mass
 
-    noise, tried = choose_noise([0.03, 0.001, 0.01], lifts, default=0.5)
+    noise, tried = choose_noise([0.001, 0.03, 0.01], lifts, default=0.5)
     assert noise == 0.01
-    assert asked == [0.001, 0.01]  # smallest first, and no further once one passes
-    assert tried == [{"noise_variance": 0.001, "lifts": [True, False]},
+    assert asked == [0.03, 0.01]  # largest first, and no further once one passes
+    assert tried == [{"noise_variance": 0.03, "lifts": [True, False]},
                      {"noise_variance": 0.01, "lifts": [True, True]}]  # fmt: skip
 
 
 def test_choose_noise_falls_back_to_the_default_when_none_lifts():
     noise, tried = choose_noise([0.001, 0.01], lambda noise: [True, False], default=0.5)
-    assert noise == 0.5 and [t["noise_variance"] for t in tried] == [0.001, 0.01]
+    assert noise == 0.5 and [t["noise_variance"] for t in tried] == [0.01, 0.001]
 
 
 def test_select_is_a_setting_not_a_prior():
