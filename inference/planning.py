@@ -694,7 +694,7 @@ def plan_for_mass(
             break
 
     last = final_plan_trial(trials, stable)
-    if stable:
+    if last is not None:
         plan = last.actions
     posterior = None
     if stable and dynamics is not None:
@@ -710,7 +710,7 @@ def plan_for_mass(
     callback(f"plan {mass:g} kg: {reason}", total, total)
     return PlanningResult(
         mass_kg=float(mass), stable=stable, reason=reason,
-        plan=plan if last is None else last.actions,
+        plan=plan,
         history_states=nan_like if last is None else last.states,
         teacher=teacher, initial_state=initial_state, trials=tuple(trials), dynamics=dynamics,
         posterior=posterior, seconds=seconds, config=config,

@@ -34,7 +34,6 @@ from npimitate.experiment import (
     kernel_prior,
     lift_test,
     load_teacher,
-    noise_prior,
     noise_variances,
     open_loop_sweep,
     plan_completes_lift,
@@ -275,9 +274,7 @@ class LiftRun:
             train_a,
             rng_key=key,
             kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
-            noise_prior=noise_prior(
-                "map" if config.policy_noise == "map" else noise_variances(policy)[0]
-            ),
+            noise_prior=policy.noise_prior,  # the MAP fit's: a fixed variance or the prior
             num_chains=config.nuts_chains,
             num_warmup=config.nuts_warmup,
             num_samples=config.nuts_samples,
