@@ -163,6 +163,9 @@ class LiftExperimentConfig:
             motion (see ``POLICY_INPUTS``).
         probe_limit: plan at the first mass above the policy's stable range, to tell whether the
             policy or the robot is the limit.
+        holding_grid: points per axis of the grid over the lift test's disc around the offering
+            pose, each held still with every swept mass (``npimitate.holding``): the heaviest
+            mass the robot can end a lift with. 0 skips it.
         filmstrip: render the paper's figure 7.
     """
 
@@ -185,6 +188,7 @@ class LiftExperimentConfig:
     entropy_margin: float = ENTROPY_MARGIN_NATS
     policy_inputs: str = DEFAULT_POLICY_INPUTS
     probe_limit: bool = True
+    holding_grid: int = 7
     filmstrip: bool = True
 
     def __post_init__(self):
@@ -203,6 +207,12 @@ class LiftExperimentConfig:
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
         check_policy_noise(self.policy_noise)
+        grid = self.holding_grid
+        if not isinstance(grid, int) or isinstance(grid, bool) or grid == 1 or grid < 0:
+            raise ValueError(
+                f"holding_grid: expected 0 (off) or at least 2 points per axis, "
+                f"got {self.holding_grid!r}"
+            )
         if self.policy_inputs not in POLICY_INPUTS:
             raise ValueError(
                 f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
@@ -225,6 +235,7 @@ class LiftExperimentConfig:
             nuts_samples=100,
             nuts_points=60,
             probe_limit=False,
+            holding_grid=5,
         )
         settings.update(overrides)
         return cls(**settings)
@@ -253,6 +264,10 @@ COP_FILTER = 0.3
 a temporal filtering algorithm" (section II-A); raw corner-sensor COP jitters with every contact
 transient, and a policy with a short COP length scale turns that jitter into jerky actions."""
 
+LIFT_TOLERANCE = 0.5
+"""Radius of the lift test (``lift_completed``) around the teacher's deepest and final postures,
+in units of the teacher path's spread in latent space."""
+
 
 def filter_cop(cop: np.ndarray, weight: float = COP_FILTER) -> np.ndarray:
     """Causal exponential filter of a COP series ``(T,)``, starting at its first reading."""
@@ -266,8 +281,9 @@ def filter_cop(cop: np.ndarray, weight: float = COP_FILTER) -> np.ndarray:
 
 
 def lift_completed(
-    joint_angles: np.ndarray, latent_space, teacher: np.ndarray, *, tolerance: float = 0.5
-) -> bool:
+    joint_angles: np.ndarray, latent_space, teacher: np.ndarray, *,
+    tolerance: float = LIFT_TOLERANCE,
+) -> bool:  # fmt: skip
     """Whether a run ``joint_angles (T, 25)`` did the lift: it passed near the teacher's deepest
     point and ended near its final (offering) posture, both within ``tolerance`` times the teacher
     path's spread in latent space. Standing still is not a lift, even if nothing fell."""

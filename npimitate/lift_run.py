@@ -9,6 +9,8 @@ Artifacts in the run folder (all written atomically; nothing pickled):
 - ``policy/policy_map.json`` (MAP hyperparameters, restarts), ``policy/policy_nuts.nc``
   (InferenceData of NUTS over the hyperparameters), ``policy/histories.nc``;
 - ``evaluation.nc``: sensor traces of both sweeps;
+- ``holding_map.json``: which swept masses each posture near the offering pose holds still
+  (``npimitate.holding``), summarised in ``report.json``'s ``robot_limit``;
 - ``figures/*.png``: the paper's figures 2-7 redrawn from this run.
 """
 
@@ -72,6 +74,7 @@ class LiftRun:
         self.log = log
         self.figures: dict[str, str] = {}
         self._completes: dict[float, bool] = {}  # per planned mass: the plan does the lift
+        self._holding = None  # npimitate.holding.HoldingMap, when computed
 
     # -- helpers ---------------------------------------------------------------------------
     def _save_figure(self, caption: str, name: str, fig) -> None:
@@ -115,6 +118,7 @@ class LiftRun:
         open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent) if config.probe_limit else None
+        robot_limit = self.robot_limit(latent, teacher, policy_run["masses_kg"])
 
         report = {
             "schema": SCHEMA,
@@ -142,6 +146,7 @@ class LiftRun:
             "holdout_mse": holdout_mse,
             "policy_vs_plan": comparison,
             "limit_probe": probe,
+            "robot_limit": robot_limit,
             "seed": int(config.seed),
             "seconds_total": float(time.perf_counter() - started),
             "versions": versions(),
@@ -409,6 +414,34 @@ class LiftRun:
         return {"mass_kg": float(mass), "stable_plan_exists": bool(result.stable),
                 "plan_completes_lift": lifts, "verdict": verdict}  # fmt: skip
 
+    def robot_limit(self, latent, teacher, masses) -> dict | None:
+        """The holding map near the offering pose (``npimitate.holding``): which swept masses
+        some posture that would pass the lift test can hold still. ``holding_map.json`` keeps
+        every posture's result."""
+        from npimitate.holding import offering_pose_holding
+
+        if not self.config.holding_grid:
+            return None
+        holding = offering_pose_holding(
+            latent, teacher, masses, per_axis=self.config.holding_grid, progress=self.progress
+        )
+        write_json(
+            self.folder / "holding_map.json",
+            {
+                **holding.summary(),
+                "points": holding.points.tolist(),
+                "held": holding.held.tolist(),
+            },
+        )
+        self._holding = holding
+        limit = holding.max_held_kg()
+        self.log(
+            "holding map: "
+            + ("no posture near the offering pose holds any swept mass" if limit is None else
+               f"the heaviest mass a posture near the offering pose holds still is {limit:g} kg")
+        )  # fmt: skip
+        return holding.summary()
+
     def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
         """The paper's figures 2-7 redrawn from this run."""
         from npimitate.figures.latent import plot_latent_path
@@ -471,6 +504,12 @@ class LiftRun:
         self._save_figure("Fig. 6: policy vs plan", "fig6_policy_vs_plan.png", fig)
         if config.filmstrip:
             self.filmstrip(latent, plans, nominal)
+        if self._holding is not None:
+            from npimitate.figures.holding import plot_holding_map
+
+            fig = plot_holding_map(self._holding, teacher)
+            self._save_figure("Robot's limit: holding map near the offering pose",
+                              "holding_map.png", fig)  # fmt: skip
         self._step("figures", 6, 6)
 
     def filmstrip(self, latent, plans, nominal) -> None:

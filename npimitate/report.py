@@ -8,7 +8,15 @@
     policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
+    limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict} or null,
+    robot_limit {pose, centre, radius, postures, hold_s, masses_kg, share_held, max_held_kg}
+        or null,
     seed, seconds_total, versions {npimitate, jax, numpyro, mujoco, arviz}
+
+``robot_limit`` is the holding map of ``npimitate.holding``: of the postures on a grid over the
+lift test's disc around the offering pose, the share that holds each swept mass still, and the
+heaviest mass any of them holds. A lift must end in that disc, so above ``max_held_kg`` no plan
+and no policy can complete it.
 
 ``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
 entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was
@@ -33,6 +41,8 @@ PAPER = {
     "policy_stable_range_kg": [0.0, 1.2],
     "holdout_mse": {"gp": 0.023, "linear": 0.339},
     "latent_explained_variance": 0.98,
+    # "0-1.2 kg, the whole feasible range": above 1.2 kg the ankle servos cannot hold the load
+    "feasible_max_kg": 1.2,
 }
 
 
@@ -134,7 +144,50 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
             f"{_fmt(report['policy_vs_plan']['cop_rmse_policy'])} / "
             f"{_fmt(report['policy_vs_plan']['cop_rmse_open_loop'])}",
         ),
+    ] + _robot_limit_rows(report)
+
+
+def _robot_limit_rows(report: dict) -> list[tuple[str, str, str]]:
+    limit = report.get("robot_limit")
+    if not limit:
+        return []
+    return [
+        (
+            "heaviest mass a posture near the offering pose holds still (kg)",
+            f"{PAPER['feasible_max_kg']:.1f} (feasible range)",
+            _fmt(limit["max_held_kg"], ".3g"),
+        )
     ]
+
+
+def limit_lines(report: dict) -> list[str]:
+    """report.md's "Where the policy stops" section: the limit probe and the holding map."""
+    probe, limit = report.get("limit_probe"), report.get("robot_limit")
+    if not probe and not limit:
+        return []
+    lines = ["", "## Where the policy stops", ""]
+    if probe:
+        lines += [
+            f"Planned at {probe['mass_kg']:g} kg, the first swept mass above the policy's range: "
+            f"stable plan {'found' if probe['stable_plan_exists'] else 'not found'}, "
+            f"{'it completes' if probe['plan_completes_lift'] else 'no plan completes'} the lift "
+            f"— {probe['verdict']}.",
+            "",
+        ]
+    if limit:
+        shares = ", ".join(
+            f"{m:g} kg {100 * s:.0f} %"
+            for m, s in zip(limit["masses_kg"], limit["share_held"], strict=True)
+        )
+        heaviest = limit["max_held_kg"]
+        lines += [
+            f"Holding map: {limit['postures']} postures within the lift test's radius "
+            f"({limit['radius']:.3g} latent units) of the offering pose, each held still for "
+            f"{limit['hold_s']:.0f} s. Share that holds: {shares}. "
+            + ("None holds any swept mass." if heaviest is None else
+               f"Heaviest held: {heaviest:g} kg; no lift can end with more."),
+        ]  # fmt: skip
+    return lines
 
 
 def sweep_outcomes(run: dict) -> dict[float, str]:
@@ -196,6 +249,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     for m in sorted(set(open_loop) | set(policy)):
         share = f"{100 * shares[m]:.0f} %" if m in shares else "—"
         lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} | {share} |")
+    lines += limit_lines(report)
     if figures:
         lines += ["", "## Figures", ""]
         for caption, rel in figures.items():

@@ -12,7 +12,7 @@ pytestmark = pytest.mark.slow
 
 REPORT_KEYS = {
     "schema", "demo", "latent", "plans", "open_loop", "policy", "holdout_mse",
-    "policy_vs_plan", "seed", "seconds_total", "versions",
+    "policy_vs_plan", "limit_probe", "robot_limit", "seed", "seconds_total", "versions",
 }  # fmt: skip
 
 
@@ -40,12 +40,16 @@ def test_report_has_the_contract_keys(report):
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
+    limit = data["robot_limit"]
+    assert set(limit) >= {"radius", "postures", "hold_s", "masses_kg", "share_held", "max_held_kg"}
+    assert limit["masses_kg"] == data["policy"]["masses_kg"]
+    assert len(limit["share_held"]) == len(limit["masses_kg"])
     for run in ("open_loop", "policy"):
         upright, stable = data[run]["upright"], data[run]["stable"]
         assert len(upright) == len(data[run]["masses_kg"])
         assert all(up or not ok for up, ok in zip(upright, stable, strict=True))
     for name in ("report.md", "demo.json", "latent_path.nc", "policy/policy_nuts.nc",
-                 "evaluation.nc"):  # fmt: skip
+                 "evaluation.nc", "holding_map.json", "figures/holding_map.png"):  # fmt: skip
         assert (out / name).is_file(), name
     assert len(list((out / "figures").glob("*.png"))) >= 5
 

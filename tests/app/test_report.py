@@ -64,3 +64,32 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["policy"].update(noise="map", noise_variance=[2e-9, 3e-9])
     fitted = render_markdown(report, {}, "npimitate lift", "today")
     assert "noise variance 2e-09, 3e-09 (standardised actions, fitted by type-II MAP)" in fitted
+
+
+def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
+    from npimitate.report import comparison_rows, limit_lines
+
+    report = {
+        "limit_probe": {"mass_kg": 0.55, "stable_plan_exists": True, "plan_completes_lift": True,
+                        "verdict": "policy's limit"},
+        "robot_limit": {"pose": "offering", "centre": [0.0, 0.0], "radius": 0.4, "postures": 29,
+                        "hold_s": 3.0, "masses_kg": [0.0, 0.5, 1.0],
+                        "share_held": [1.0, 0.25, 0.0], "max_held_kg": 0.5},
+    }  # fmt: skip
+    text = "\n".join(limit_lines(report))
+    assert "Planned at 0.55 kg" in text and "policy's limit" in text
+    assert "0 kg 100 %, 0.5 kg 25 %, 1 kg 0 %" in text
+    assert "Heaviest held: 0.5 kg" in text
+    report["robot_limit"].update(share_held=[0.0, 0.0, 0.0], max_held_kg=None)
+    assert "None holds any swept mass" in "\n".join(limit_lines(report))
+    assert limit_lines({"limit_probe": None, "robot_limit": None}) == []
+    base = {
+        "latent": {"explained_variance": [0.9]},
+        "open_loop": {"max_stable_mass_kg": 0.4},
+        "policy": {"trained_on_kg": [0.0, 0.5], "stable_range_kg": [0.0, 0.5]},
+        "holdout_mse": {"gp": 1e-4, "linear": 1e-3},
+        "policy_vs_plan": {"mass_kg": 0.25, "cop_rmse_policy": 0.1, "cop_rmse_open_loop": 0.1},
+    }
+    assert len(comparison_rows({**base, "robot_limit": None})) + 1 == len(
+        comparison_rows({**base, "robot_limit": {"max_held_kg": 0.5}})
+    )

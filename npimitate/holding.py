@@ -1,0 +1,153 @@
+"""Which masses the robot can hold still, at postures of the latent plane near the offering pose.
+
+A lift is complete when the motion ends within the lift tolerance of the teacher's final
+(offering) posture (``npimitate.experiment.lift_completed``), so a mass that no posture in that
+disc can hold still is a mass no plan and no policy can lift: the robot's limit, not the learner's.
+``holding_map`` measures it with the simulator alone: each posture of a grid over the disc is
+decoded to joint targets, placed on the floor holding the object (``sim.lift_task.settled_start``)
+and held for ``hold_steps`` control steps; it holds if nothing fails (``FailureBounds``).
+
+Holding still is necessary for ending a lift there, not sufficient: the motion must also get there
+without falling, which is what the planner searches for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from npimitate.experiment import LIFT_TOLERANCE
+from npimitate.progress import ProgressCallback, silent
+from npimitate.sim.lift_task import CONTROL_DT
+
+HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
+
+
+@dataclasses.dataclass(frozen=True)
+class HoldingMap:
+    """Result of ``holding_map``.
+
+    Attributes:
+        points: ``(N, d)`` latent postures tried.
+        masses_kg: ``(M,)`` object masses tried, ascending.
+        held: ``(N, M)`` whether posture n held mass m still for ``hold_steps``.
+        centre: ``(d,)`` the disc's centre (the offering pose); radius: its radius.
+        hold_steps: control steps each posture was held.
+    """
+
+    points: np.ndarray
+    masses_kg: np.ndarray
+    held: np.ndarray
+    centre: np.ndarray
+    radius: float
+    hold_steps: int
+
+    @property
+    def hold_s(self) -> float:
+        """Seconds each posture was held."""
+        return float(self.hold_steps * CONTROL_DT)
+
+    def share_held(self) -> np.ndarray:
+        """``(M,)`` share of the postures that hold each mass."""
+        return self.held.mean(axis=0)
+
+    def heaviest_held(self) -> np.ndarray:
+        """``(N,)`` heaviest tried mass each posture holds; NaN where it holds none."""
+        heaviest = np.full(len(self.points), np.nan)
+        for n, row in enumerate(self.held):
+            if row.any():
+                heaviest[n] = self.masses_kg[row].max()
+        return heaviest
+
+    def max_held_kg(self) -> float | None:
+        """The heaviest tried mass that some posture holds (None: none holds any)."""
+        held = self.held.any(axis=0)
+        return float(self.masses_kg[held].max()) if held.any() else None
+
+    def summary(self) -> dict:
+        """JSON-ready summary (``report.json``'s ``robot_limit``)."""
+        return {
+            "pose": "offering",
+            "centre": [float(v) for v in self.centre],
+            "radius": float(self.radius),
+            "postures": int(len(self.points)),
+            "hold_s": self.hold_s,
+            "masses_kg": [float(m) for m in self.masses_kg],
+            "share_held": [float(s) for s in self.share_held()],
+            "max_held_kg": self.max_held_kg(),
+        }
+
+
+def disc_grid(centre: np.ndarray, radius: float, per_axis: int) -> np.ndarray:
+    """Points of a square grid with ``per_axis`` points per axis, inside the disc (2-D latent).
+
+    Returns ``(N, 2)``; the centre is included when ``per_axis`` is odd.
+    """
+    centre = np.asarray(centre, dtype=float)
+    if centre.shape != (2,):
+        raise ValueError(f"centre: expected shape (2,) (a 2-D latent point), got {centre.shape}")
+    if not radius > 0:
+        raise ValueError(f"radius: expected a positive radius, got {radius!r}")
+    if per_axis < 2:
+        raise ValueError(f"per_axis: expected at least 2 points per axis, got {per_axis}")
+    axis = np.linspace(-1.0, 1.0, per_axis)
+    unit = np.array([(a, b) for a in axis for b in axis if a * a + b * b <= 1.0 + 1e-9])
+    if len(unit) == 0:
+        raise ValueError(f"per_axis: a grid of {per_axis} per axis has no point inside the disc")
+    return centre + radius * unit
+
+
+def holding_map(
+    latent_space,
+    points: np.ndarray,
+    masses_kg: Sequence[float],
+    *,
+    centre: np.ndarray | None = None,
+    radius: float = np.nan,
+    hold_steps: int = HOLD_STEPS,
+    nthread: int | None = None,
+    progress: ProgressCallback = silent,
+) -> HoldingMap:
+    """Hold each latent posture ``points (N, d)`` still with each mass; see the module docstring.
+
+    ``centre`` and ``radius`` only describe where the points came from (``disc_grid``).
+    """
+    from npimitate.sim.rollout import rollout
+
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != latent_space.latent_dim or len(points) == 0:
+        raise ValueError(
+            f"points: expected shape (N, {latent_space.latent_dim}) with N >= 1, got {points.shape}"
+        )
+    masses = np.asarray(sorted(float(m) for m in masses_kg))
+    if masses.size == 0:
+        raise ValueError("masses_kg: expected at least one mass")
+    if hold_steps < 1:
+        raise ValueError(f"hold_steps: expected a positive number of steps, got {hold_steps}")
+    poses = np.asarray(latent_space.decode(points), dtype=float)
+    held = np.zeros((len(points), masses.size), dtype=bool)
+    for n, pose in enumerate(poses):
+        progress("holding map", n, len(points))
+        targets = np.broadcast_to(pose, (masses.size, hold_steps, pose.shape[0]))
+        result = rollout(targets, masses, nthread=nthread, pose=pose)
+        held[n] = ~np.asarray(result.failed)
+    progress("holding map", len(points), len(points))
+    return HoldingMap(
+        points=points, masses_kg=masses, held=held,
+        centre=points.mean(axis=0) if centre is None else np.asarray(centre, dtype=float),
+        radius=float(radius), hold_steps=int(hold_steps),
+    )  # fmt: skip
+
+
+def offering_pose_holding(
+    latent_space, teacher: np.ndarray, masses_kg: Sequence[float], *, per_axis: int = 7,
+    tolerance: float = LIFT_TOLERANCE, **kwargs,
+) -> HoldingMap:  # fmt: skip
+    """``holding_map`` over the disc of the lift test around the teacher's final posture
+    (radius ``tolerance`` times the teacher path's spread, as ``lift_completed``)."""
+    teacher = np.asarray(teacher, dtype=float)
+    radius = tolerance * float(np.linalg.norm(teacher.std(0)))
+    points = disc_grid(teacher[-1], radius, per_axis)
+    return holding_map(latent_space, points, masses_kg, centre=teacher[-1], radius=radius, **kwargs)

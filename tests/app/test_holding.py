@@ -1,0 +1,73 @@
+"""The holding map: which masses postures near the offering pose hold still (real simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from npimitate.holding import HoldingMap, disc_grid, holding_map, offering_pose_holding
+
+
+@pytest.mark.parametrize(("per_axis", "count"), [(3, 5), (5, 13), (7, 29)])
+def test_disc_grid_keeps_the_grid_points_inside_the_disc(per_axis, count):
+    centre = np.array([0.3, -0.2])
+    points = disc_grid(centre, 0.5, per_axis)
+    assert points.shape == (count, 2)
+    assert np.all(np.linalg.norm(points - centre, axis=1) <= 0.5 + 1e-12)
+    assert np.any(np.all(np.isclose(points, centre), axis=1))  # odd: the centre is a point
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"centre": np.zeros(3), "radius": 1.0, "per_axis": 3}, "centre"),
+        ({"centre": np.zeros(2), "radius": 0.0, "per_axis": 3}, "radius"),
+        ({"centre": np.zeros(2), "radius": 1.0, "per_axis": 1}, "per_axis"),
+        ({"centre": np.zeros(2), "radius": 1.0, "per_axis": 2}, "per_axis"),
+    ],
+)
+def test_disc_grid_refuses_bad_arguments_by_name(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        disc_grid(**kwargs)
+
+
+def test_summaries_of_a_known_map():
+    held = np.array([[True, True, False], [True, False, False], [False, False, False]])
+    hmap = HoldingMap(
+        points=np.zeros((3, 2)), masses_kg=np.array([0.0, 0.5, 1.0]), held=held,
+        centre=np.zeros(2), radius=1.0, hold_steps=10,
+    )  # fmt: skip
+    np.testing.assert_allclose(hmap.share_held(), [2 / 3, 1 / 3, 0.0])
+    np.testing.assert_array_equal(hmap.heaviest_held(), [0.5, 0.0, np.nan])
+    assert hmap.max_held_kg() == 0.5
+    summary = hmap.summary()
+    assert summary["max_held_kg"] == 0.5 and summary["hold_s"] == pytest.approx(0.32)
+    none = HoldingMap(np.zeros((1, 2)), np.array([1.0]), np.array([[False]]), np.zeros(2), 1.0, 1)
+    assert none.max_held_kg() is None
+
+
+@pytest.fixture(scope="module")
+def teacher():
+    from npimitate.experiment import load_teacher
+
+    return load_teacher("builtin", seed=0)
+
+
+@pytest.mark.slow
+def test_every_posture_near_the_offering_pose_holds_no_load_and_none_holds_1p5_kg(teacher):
+    # docs/robot.md: the offering pose tips forward past about 0.5 kg, and 1.5 kg tips even the
+    # hips-back posture, which lies off the demonstration's plane
+    hmap = offering_pose_holding(teacher.latent, teacher.path, [1.5, 0.0], per_axis=3)
+    assert hmap.points.shape == (5, 2)
+    np.testing.assert_array_equal(hmap.masses_kg, [0.0, 1.5])
+    assert hmap.held[:, 0].all()
+    assert not hmap.held[:, 1].any()
+    assert hmap.max_held_kg() == 0.0
+    assert hmap.radius == pytest.approx(0.5 * np.linalg.norm(teacher.path.std(0)))
+
+
+def test_holding_map_refuses_points_of_the_wrong_shape(teacher):
+    with pytest.raises(ValueError, match=r"points: expected shape \(N, 2\).*\(4, 3\)"):
+        holding_map(teacher.latent, np.zeros((4, 3)), [0.0])
+    with pytest.raises(ValueError, match="masses_kg"):
+        holding_map(teacher.latent, np.zeros((4, 2)), [])
