@@ -34,7 +34,7 @@ from numpyro import handlers
 
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
-from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths
+from npimitate.models.dbn import planning_dbn, rollout_gain, rollout_mean, sample_paths
 from npimitate.models.dynamics import (
     STATE_NAMES,
     SensorDynamics,
@@ -82,6 +82,9 @@ class PlannerConfig:
             learned from the plan could not reproduce; the objective is the DBN's, unchanged.
             ``None``: every a_t is searched freely.
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
+        posterior_check_scale: the posterior is fitted a second time from a starting width this
+            many times larger, and called converged only if both fits level off at the same
+            width (``fit_plan_posterior(check_scale=...)``); None: one fit, no check.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
         time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
     """
@@ -119,6 +122,7 @@ class PlannerConfig:
     posterior_rank: int = 4
     posterior_steps: int = 300
     posterior_draws: int = 100
+    posterior_check_scale: float | None = 5.0
     predictive_paths: int = 64
     time_limit_s: float | None = 240.0
 
@@ -138,7 +142,7 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps"):
+        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale"):
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
@@ -261,6 +265,9 @@ class PlanningResult:
             "mean_abs_gyro": float(np.mean(np.abs(observed[:, PITCH_RATE]))),
             "ppc_coverage_90": predictive_coverage(final, COP),
             "ppc_cop_bias_sd": predictive_bias(final, COP),
+            # the low-rank SVI posterior: has its ELBO levelled off, and how ill-conditioned is
+            # it (log10 of the learned model's amplification of a state error over the plan)
+            "posterior": None if self.posterior is None else dict(self.posterior.diagnostics),
         }
 
 
@@ -704,7 +711,13 @@ def plan_for_mass(
             planning_dbn, post_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
             init_values={"actions": jnp.asarray(plan)}, rank=config.posterior_rank,
             num_steps=config.posterior_steps, num_draws=config.posterior_draws,
-            **dbn_kwargs(config, teacher_std),
+            check_scale=config.posterior_check_scale, **dbn_kwargs(config, teacher_std),
+        )  # fmt: skip
+        gain = np.asarray(rollout_gain(dynamics, jnp.asarray(initial_state), jnp.asarray(plan)))
+        posterior = dataclasses.replace(
+            posterior,
+            diagnostics={**posterior.diagnostics,
+                         "model_gain_log10": float(np.sum(np.log10(gain)))},
         )  # fmt: skip
     seconds = time.perf_counter() - start
     callback(f"plan {mass:g} kg: {reason}", total, total)

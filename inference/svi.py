@@ -18,6 +18,9 @@ from numpyro.infer import SVI, Predictive, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal
 from numpyro.infer.initialization import init_to_value
 
+SD_AGREEMENT = (0.8, 1.25)
+"""Range of the ratio of the fitted widths from two starts that counts as the same width."""
+
 
 @dataclasses.dataclass(frozen=True)
 class PlanPosterior:
@@ -29,12 +32,43 @@ class PlanPosterior:
             (``actions (num_draws, T, d_a)``, ``state_mean (num_draws, T, d_s)``, ...).
         mean: site name -> the guide's location of the latent sites (``actions (T, d_a)``).
         params: the guide's fitted parameters.
+        diagnostics: convergence checks (see ``fit_plan_posterior``); ``sd_over_init_scale`` is
+            the median posterior standard deviation of the latent sites over the guide's
+            starting scale.
     """
 
     losses: np.ndarray
     draws: dict[str, np.ndarray]
     mean: dict[str, np.ndarray]
     params: dict
+    diagnostics: dict = dataclasses.field(default_factory=dict)
+
+
+MIN_ELBO_WINDOW = 10
+
+
+def elbo_trend(
+    losses: np.ndarray, window: float = 0.1, *, min_window: int = MIN_ELBO_WINDOW
+) -> dict:
+    """Whether a (noisy) ELBO trace has levelled off.
+
+    Compares the mean loss of the last ``window`` share of the steps with that of the window
+    before it, in standard errors of their difference: ``change_se``. It is converged when the
+    change is within 2 standard errors (a trace that is still falling is not). A step size
+    decayed to nearly nothing levels a trace too, so read it beside ``sd_over_init_scale``.
+
+    Returns ``{"converged": bool, "change_se": float, "window": int}``.
+    """
+    losses = np.asarray(losses, dtype=float)
+    n = max(min_window, int(round(window * len(losses))))
+    if losses.ndim != 1 or len(losses) < 2 * n:
+        raise ValueError(
+            f"losses: expected a 1-D trace of at least {2 * n} steps, got shape {losses.shape}"
+        )
+    before, last = losses[-2 * n : -n], losses[-n:]
+    se = np.sqrt((before.var(ddof=1) + last.var(ddof=1)) / n)
+    change = float((before.mean() - last.mean()) / se) if se > 0 else 0.0
+    return {"converged": bool(abs(change) <= 2.0), "change_se": change, "window": int(n)}
 
 
 def fit_plan_posterior(
@@ -47,6 +81,7 @@ def fit_plan_posterior(
     learning_rate: float | optax.Schedule = 0.01,
     init_scale: float = 0.01,
     num_draws: int = 100,
+    check_scale: float | None = None,
     **kwargs,
 ) -> PlanPosterior:
     """Fit ``AutoLowRankMultivariateNormal`` to ``model(*args, **kwargs)`` and draw from it.
@@ -59,6 +94,13 @@ def fit_plan_posterior(
         num_steps, learning_rate: Adam steps and step size (a number or an optax schedule).
         init_scale: initial posterior standard deviation in the unconstrained space.
         num_draws: number of guide draws returned (with the model's deterministic sites).
+        check_scale: fit a second time from ``check_scale * init_scale`` and compare the fitted
+            widths (``diagnostics["sd_ratio_between_starts"]``, the median ratio of the marginal
+            standard deviations). None: one fit.
+
+    ``PlanPosterior.diagnostics``: ``elbo_level`` and ``elbo_change_se`` (``elbo_trend``),
+    ``sd_over_init_scale``, and ``converged``: the ELBO levelled off and, with ``check_scale``,
+    so did the second fit's and both found the same width (ratio within ``SD_AGREEMENT``).
 
     Raises:
         ValueError: the ELBO turned non-finite.
@@ -67,34 +109,73 @@ def fit_plan_posterior(
         raise ValueError(
             f"rank, num_steps and num_draws must be >= 1, got {rank}, {num_steps}, {num_draws}"
         )
-    init_loc_fn = init_to_value(values=init_values) if init_values else None
-    guide_kwargs = {"rank": rank, "init_scale": init_scale}
-    if init_loc_fn is not None:
-        guide_kwargs["init_loc_fn"] = init_loc_fn
-    guide = AutoLowRankMultivariateNormal(model, **guide_kwargs)
-    svi = SVI(model, guide, optax.adam(learning_rate), Trace_ELBO())
+    if check_scale is not None and not (check_scale > 0 and check_scale != 1):
+        raise ValueError(f"check_scale: expected a positive factor other than 1, got {check_scale}")
     fit_key, draw_key = jax.random.split(rng_key)
-    result = svi.run(fit_key, num_steps, *args, progress_bar=False, **kwargs)
-    losses = np.asarray(result.losses)
-    if not np.all(np.isfinite(losses)):
-        first = int(np.argmax(~np.isfinite(losses)))
-        raise ValueError(f"plan posterior: the ELBO turned non-finite at step {first}")
-    draws_latent = guide.sample_posterior(draw_key, result.params, sample_shape=(num_draws,))
+
+    def fit(scale):
+        guide_kwargs = {"rank": rank, "init_scale": scale}
+        if init_values:
+            guide_kwargs["init_loc_fn"] = init_to_value(values=init_values)
+        guide = AutoLowRankMultivariateNormal(model, **guide_kwargs)
+        svi = SVI(model, guide, optax.adam(learning_rate), Trace_ELBO())
+        result = svi.run(fit_key, num_steps, *args, progress_bar=False, **kwargs)
+        losses = np.asarray(result.losses)
+        if not np.all(np.isfinite(losses)):
+            first = int(np.argmax(~np.isfinite(losses)))
+            raise ValueError(f"plan posterior: the ELBO turned non-finite at step {first}")
+        latent = guide.sample_posterior(draw_key, result.params, sample_shape=(num_draws,))
+        # the width of the sampled sites only (the draws carry deterministic sites too)
+        sites = [
+            name for name, site in guide.prototype_trace.items()
+            if site["type"] == "sample" and not site["is_observed"]
+        ]  # fmt: skip
+        sd = np.concatenate([np.ravel(np.asarray(latent[name]).std(0)) for name in sites])
+        return guide, result, losses, latent, sd
+
+    guide, result, losses, draws_latent, sd = fit(init_scale)
     predictive = Predictive(model, posterior_samples=draws_latent)
     draws = predictive(jax.random.fold_in(draw_key, 1), *args, **kwargs)
     draws = {name: np.asarray(v) for name, v in {**draws, **draws_latent}.items()}
     # the guide is Gaussian in unconstrained space; its median is its location (the mean for
     # real-valued sites such as the actions)
     mean = {name: np.asarray(v) for name, v in guide.median(result.params).items()}
-    return PlanPosterior(losses=losses, draws=draws, mean=mean, params=result.params)
+    trend = _trend(losses)
+    diagnostics = {
+        "elbo_level": trend["converged"],
+        "elbo_change_se": trend["change_se"],
+        "sd_over_init_scale": float(np.median(sd) / init_scale),
+        "converged": trend["converged"],
+    }
+    if check_scale is not None:
+        # the same fit from a starting width check_scale times larger: a fitted width is the
+        # posterior's only if both starts reach it
+        *_, check_losses, _, check_sd = fit(init_scale * check_scale)
+        ratio = float(np.median(check_sd / sd))
+        agree = SD_AGREEMENT[0] <= ratio <= SD_AGREEMENT[1]
+        diagnostics.update(
+            check_init_scale=float(init_scale * check_scale),
+            sd_ratio_between_starts=ratio,
+            converged=bool(trend["converged"] and _trend(check_losses)["converged"] and agree),
+        )
+    return PlanPosterior(
+        losses=losses, draws=draws, mean=mean, params=result.params, diagnostics=diagnostics
+    )
+
+
+def _trend(losses: np.ndarray) -> dict:
+    """``elbo_trend``, or "not levelled" for a trace too short to tell."""
+    if len(losses) < 2 * MIN_ELBO_WINDOW:
+        return {"converged": False, "change_se": float("nan"), "window": 0}
+    return elbo_trend(losses)
 
 
 def plan_inference_data(posterior: PlanPosterior, *, observed: dict | None = None):
     """ArviZ ``InferenceData`` from guide draws (ArviZ has no SVI converter).
 
     Groups: ``posterior`` (one chain of guide draws: ``actions``, ``state_mean``, ...),
-    ``sample_stats`` holding the negative-ELBO trace as ``loss`` over ``step``, and optionally
-    ``observed_data``.
+    ``sample_stats`` holding the negative-ELBO trace as ``loss`` over ``step`` (its attributes:
+    ``PlanPosterior.diagnostics``, booleans as 0/1), and optionally ``observed_data``.
     """
     import arviz as az
     import xarray as xr
@@ -110,6 +191,8 @@ def plan_inference_data(posterior: PlanPosterior, *, observed: dict | None = Non
         "state_step_var": ["time", "state"],
     }
     idata = az.from_dict(posterior=posterior_vars, observed_data=observed or None, dims=dims)
-    trace = xr.Dataset({"loss": ("step", posterior.losses)})
+    # netCDF attributes hold numbers and strings, not booleans
+    attrs = {k: int(v) if isinstance(v, bool) else v for k, v in posterior.diagnostics.items()}
+    trace = xr.Dataset({"loss": ("step", posterior.losses)}, attrs=attrs)
     idata.add_groups({"sample_stats": trace})
     return idata

@@ -57,6 +57,25 @@ def rollout_mean(transition: Callable, initial_state: jax.Array, actions: jax.Ar
     return states, step_var
 
 
+def rollout_gain(transition: Callable, initial_state: jax.Array, actions: jax.Array) -> jax.Array:
+    """How strongly the learned mean dynamics amplify a perturbation of the state, per step.
+
+    Returns ``(T,)``: the spectral radius of the Jacobian ``d s_{t+1} / d s_t`` of the mean
+    transition ``s + delta(s, a_t)``, at each state of the mean rollout of ``actions (T, d_a)``.
+    Above 1, the model lets a small error grow at that step. The sum of their logarithms bounds
+    how steep the planning DBN's log density is in the early actions: where it is large, the
+    posterior over plans is badly conditioned (its curvature spans many orders of magnitude).
+    """
+    states, _ = rollout_mean(transition, initial_state, actions)
+    previous = jnp.concatenate([jnp.asarray(initial_state)[None], states[:-1]], axis=0)
+
+    def step_map(state, action):
+        return state + transition(state, action)[0]
+
+    jacobians = jax.vmap(jax.jacfwd(step_map, argnums=0))(previous, jnp.asarray(actions))
+    return jnp.max(jnp.abs(jnp.linalg.eigvals(jacobians)), axis=-1)
+
+
 def planning_dbn(
     teacher: jax.Array,
     initial_state: jax.Array,

@@ -97,6 +97,7 @@ class LiftRun:
         key, policy_key, nuts_key = jax.random.split(key, 3)
 
         demo, latent, teacher = self.teacher()
+        robot_limit = self.robot_limit(latent, teacher, self.swept_masses())
         masses = list(dict.fromkeys([*config.train_masses_kg, config.compare_mass_kg]))
         plans = {m: self.plan(m, teacher, latent, i) for i, m in enumerate(masses)}
         for m in config.train_masses_kg:
@@ -118,7 +119,6 @@ class LiftRun:
         open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent) if config.probe_limit else None
-        robot_limit = self.robot_limit(latent, teacher, policy_run["masses_kg"])
 
         report = {
             "schema": SCHEMA,
@@ -138,6 +138,10 @@ class LiftRun:
                     "completes_lift": self._completes[m],
                     "trials": int(r.plan_trials),
                     "seconds": float(r.seconds),
+                    # the low-rank SVI posterior's checks (inference.svi.fit_plan_posterior)
+                    "posterior_converged": (
+                        None if r.posterior is None else bool(r.posterior.diagnostics["converged"])
+                    ),
                 }
                 for m, r in plans.items()
             ],
@@ -288,11 +292,16 @@ class LiftRun:
             posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
         self._step("GP policy (NUTS over hyperparameters)", 1, 1)
 
+    def swept_masses(self) -> list[float]:
+        """The evaluation sweeps' masses. The training masses are always swept: "does the policy
+        hold what it was trained on" must be measured, not inferred from the neighbouring masses
+        of a coarse sweep."""
+        config = self.config
+        return sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
+
     def sweeps(self, latent, nominal, policy, histories):
         config = self.config
-        # the training masses are always swept: "does the policy hold what it was trained on"
-        # must be measured, not inferred from the neighbouring masses of a coarse sweep
-        masses = sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
+        masses = self.swept_masses()
         steps = nominal.plan.shape[0]
         self._step("open-loop sweep of the 0 kg plan", 0, 1)
         ol = open_loop_sweep(latent, nominal.plan, masses)
@@ -440,6 +449,12 @@ class LiftRun:
             + ("no posture near the offering pose holds any swept mass" if limit is None else
                f"the heaviest mass a posture near the offering pose holds still is {limit:g} kg")
         )  # fmt: skip
+        for m in self.config.train_masses_kg:
+            if limit is None or m > limit + 1e-9:
+                self.log(
+                    f"holding map: warning: no posture near the offering pose holds the training "
+                    f"mass {m:g} kg still, so no {m:g} kg plan can complete the lift"
+                )
         return holding.summary()
 
     def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:

@@ -55,6 +55,13 @@ def test_loop_terminates_records_every_trial_and_round_trips(teacher, tmp_path):
     assert events[-1][1] == events[-1][2]  # progress ends complete
     metrics = result.metrics()
     assert metrics["trials"] == result.plan_trials and metrics["stable"] == result.stable
+    if result.stable:  # the posterior's convergence checks travel with the plan
+        checks = metrics["posterior"]
+        assert set(checks) >= {"converged", "elbo_level", "sd_ratio_between_starts",
+                               "model_gain_log10"}  # fmt: skip
+        assert isinstance(checks["converged"], bool) and np.isfinite(checks["model_gain_log10"])
+    else:
+        assert metrics["posterior"] is None
     write_planning_result(tmp_path, result)
     actions, states, mass = read_history(tmp_path)
     np.testing.assert_allclose(actions, result.plan)

@@ -11,8 +11,8 @@ import optax
 import pytest
 
 from npimitate.inference.map import map_estimate
-from npimitate.inference.svi import fit_plan_posterior, plan_inference_data
-from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths
+from npimitate.inference.svi import elbo_trend, fit_plan_posterior, plan_inference_data
+from npimitate.models.dbn import planning_dbn, rollout_gain, rollout_mean, sample_paths
 
 T, D_S, D_A = 6, 4, 2
 # a decaying step so Adam settles on the optimum instead of hovering around it
@@ -41,8 +41,12 @@ def _system(seed=0, var=0.0):
     return LinearTransition(jnp.asarray(A), jnp.asarray(B), jnp.full(D_S, var)), s0, teacher
 
 
-def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3), sigma_s2=None):
-    """States are affine in the stacked actions: s = G a + g; the MAP solves a linear system."""
+def _closed_form(
+    transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3), sigma_s2=None, *,
+    covariance=False,
+):  # fmt: skip
+    """States are affine in the stacked actions: s = G a + g; the MAP solves a linear system.
+    ``covariance``: also return the posterior covariance of the stacked actions."""
     A = np.asarray(transition.A)
     B = np.asarray(transition.B)
     step = np.eye(D_S) + A
@@ -63,7 +67,8 @@ def _closed_form(transition, s0, teacher, sigma_e, sigma_c2, constrained=(2, 3),
         D = np.kron(np.diff(np.eye(T), axis=0), np.eye(D_A))
         precision = precision + D.T @ D / sigma_s2
         rhs = rhs + D.T @ D @ teacher.reshape(-1) / sigma_s2
-    return np.linalg.solve(precision, rhs).reshape(T, D_A)
+    mean = np.linalg.solve(precision, rhs).reshape(T, D_A)
+    return (mean, np.linalg.inv(precision)) if covariance else mean
 
 
 def _map(transition, s0, teacher, **kwargs):
@@ -156,6 +161,65 @@ def test_low_rank_posterior_mean_is_near_the_map():
     idata = plan_inference_data(posterior)
     assert idata.posterior["actions"].shape == (1, 400, T, D_A)
     assert idata.sample_stats["loss"].shape == (1500,)
+    assert posterior.diagnostics["converged"]
+    assert idata.sample_stats.attrs["converged"] == 1
+
+
+def test_svi_posterior_recovers_the_exact_gaussian_posterior_of_a_linear_system():
+    # linear transition, Gaussian terms: the posterior over plans is Gaussian with a known
+    # covariance; a guide of (nearly) full rank with a constant step must find its width
+    transition, s0, teacher = _system()
+    args = (jnp.asarray(teacher), jnp.asarray(s0), transition)
+    best, cov = _closed_form(transition, s0, teacher, 0.5, 0.04, covariance=True)
+    posterior = fit_plan_posterior(
+        planning_dbn, jax.random.PRNGKey(1), *args, init_values={"actions": jnp.asarray(best)},
+        rank=T * D_A - 1, num_steps=3000, learning_rate=0.01, init_scale=0.01, num_draws=2000,
+        check_scale=5.0, sigma_e=0.5, sigma_c=0.2,
+    )  # fmt: skip
+    exact_sd = np.sqrt(np.diag(cov)).reshape(T, D_A)
+    ratio = posterior.draws["actions"].std(0) / exact_sd
+    assert 0.9 < np.median(ratio) < 1.1 and 0.8 < ratio.min() and ratio.max() < 1.2, ratio
+    # a constant step leaves the location jittering by a fraction of the posterior's width
+    assert np.all(np.abs(posterior.mean["actions"] - best) < 0.3 * exact_sd)
+    # both starts (0.01 and 0.05) find the same width, which is not where either started
+    assert posterior.diagnostics["converged"]
+    assert 0.9 < posterior.diagnostics["sd_ratio_between_starts"] < 1.1
+    assert posterior.diagnostics["sd_over_init_scale"] > 10
+
+
+def test_posterior_check_flags_a_width_that_depends_on_the_start():
+    transition, s0, teacher = _system()
+    args = (jnp.asarray(teacher), jnp.asarray(s0), transition)
+    best = _closed_form(transition, s0, teacher, 0.5, 0.04)
+    # 20 steps at a small step size: each fit keeps roughly the width it started with
+    posterior = fit_plan_posterior(
+        planning_dbn, jax.random.PRNGKey(1), *args, init_values={"actions": jnp.asarray(best)},
+        rank=2, num_steps=40, learning_rate=1e-3, init_scale=0.01, check_scale=5.0,
+        sigma_e=0.5, sigma_c=0.2,
+    )  # fmt: skip
+    assert posterior.diagnostics["sd_ratio_between_starts"] > 3
+    assert not posterior.diagnostics["converged"]
+    with pytest.raises(ValueError, match="check_scale"):
+        fit_plan_posterior(planning_dbn, jax.random.PRNGKey(1), *args, check_scale=1.0,
+                           sigma_e=0.5, sigma_c=0.2)  # fmt: skip
+
+
+def test_elbo_trend_tells_a_level_trace_from_a_falling_one():
+    rng = np.random.default_rng(0)
+    level = 100.0 + rng.normal(size=400)
+    falling = np.linspace(200.0, 100.0, 400) + rng.normal(size=400)
+    assert elbo_trend(level)["converged"]
+    trend = elbo_trend(falling)
+    assert not trend["converged"] and trend["change_se"] > 2 and trend["window"] == 40
+    with pytest.raises(ValueError, match="losses"):
+        elbo_trend(np.ones(15))
+
+
+def test_rollout_gain_of_a_linear_transition_is_the_spectral_radius_of_its_step():
+    transition, s0, teacher = _system()
+    gain = np.asarray(rollout_gain(transition, jnp.asarray(s0), jnp.asarray(teacher)))
+    step = np.eye(D_S) + np.asarray(transition.A)
+    np.testing.assert_allclose(gain, np.full(T, np.abs(np.linalg.eigvals(step)).max()), rtol=1e-9)
 
 
 @jax.tree_util.register_dataclass
