@@ -288,11 +288,23 @@ def lift_completed(
     point and ended near its final (offering) posture, both within ``tolerance`` times the teacher
     path's spread in latent space. Standing still is not a lift, even if nothing fell."""
     z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)
+    radius = lift_radius(teacher, tolerance)
+    poses = lift_key_poses(teacher)
+    near_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1)) < radius
+    return bool(near_bottom and np.linalg.norm(z[-1] - poses["offering"]) < radius)
+
+
+def lift_key_poses(teacher: np.ndarray) -> dict[str, np.ndarray]:
+    """The two latent postures of the lift test: ``"deepest"``, the teacher's point farthest from
+    its start, and ``"offering"``, its final point."""
     teacher = np.asarray(teacher, dtype=float)
-    radius = tolerance * float(np.linalg.norm(teacher.std(0)))
-    bottom = teacher[np.argmax(np.linalg.norm(teacher - teacher[0], axis=1))]
-    near_bottom = np.min(np.linalg.norm(z - bottom, axis=1)) < radius
-    return bool(near_bottom and np.linalg.norm(z[-1] - teacher[-1]) < radius)
+    deepest = teacher[np.argmax(np.linalg.norm(teacher - teacher[0], axis=1))]
+    return {"deepest": deepest, "offering": teacher[-1]}
+
+
+def lift_radius(teacher: np.ndarray, tolerance: float = LIFT_TOLERANCE) -> float:
+    """The lift test's radius in latent space: ``tolerance`` times the teacher path's spread."""
+    return tolerance * float(np.linalg.norm(np.asarray(teacher, dtype=float).std(0)))
 
 
 def lift_test(latent_space, teacher: np.ndarray):

@@ -1,11 +1,14 @@
-"""Which masses the robot can hold still, at postures of the latent plane near the offering pose.
+"""Which masses the robot can hold still, at postures of the latent plane near the lift's key poses.
 
-A lift is complete when the motion ends within the lift tolerance of the teacher's final
-(offering) posture (``npimitate.experiment.lift_completed``), so a mass that no posture in that
-disc can hold still is a mass no plan and no policy can lift: the robot's limit, not the learner's.
-``holding_map`` measures it with the simulator alone: each posture of a grid over the disc is
-decoded to joint targets, placed on the floor holding the object (``sim.lift_task.settled_start``)
-and held for ``hold_steps`` control steps; it holds if nothing fails (``FailureBounds``).
+A lift is complete when the motion passes within the lift tolerance of the teacher's deepest
+posture and ends within it of the teacher's final (offering) posture
+(``npimitate.experiment.lift_completed``). A mass that no posture in the offering disc can hold
+still is a mass no plan and no policy can lift: the robot's limit, not the learner's. Near the
+deepest posture the motion only has to pass, so a disc there that holds nothing says the motion
+must go through it without stopping. ``holding_map`` measures this with the simulator alone: each
+posture of a grid over a disc is decoded to joint targets, placed on the floor holding the object
+(``sim.lift_task.settled_start``) and held for ``hold_steps`` control steps; it holds if nothing
+fails (``FailureBounds``).
 
 Holding still is necessary for ending a lift there, not sufficient: the motion must also get there
 without falling, which is what the planner searches for.
@@ -18,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from npimitate.experiment import LIFT_TOLERANCE
+from npimitate.experiment import LIFT_TOLERANCE, lift_key_poses, lift_radius
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import CONTROL_DT
 
@@ -67,9 +70,8 @@ class HoldingMap:
         return float(self.masses_kg[held].max()) if held.any() else None
 
     def summary(self) -> dict:
-        """JSON-ready summary (``report.json``'s ``robot_limit``)."""
+        """JSON-ready summary (one pose of ``robot_limit``)."""
         return {
-            "pose": "offering",
             "centre": [float(v) for v in self.centre],
             "radius": float(self.radius),
             "postures": int(len(self.points)),
@@ -109,6 +111,7 @@ def holding_map(
     hold_steps: int = HOLD_STEPS,
     nthread: int | None = None,
     progress: ProgressCallback = silent,
+    label: str = "holding map",
 ) -> HoldingMap:
     """Hold each latent posture ``points (N, d)`` still with each mass; see the module docstring.
 
@@ -129,11 +132,11 @@ def holding_map(
     poses = np.asarray(latent_space.decode(points), dtype=float)
     held = np.zeros((len(points), masses.size), dtype=bool)
     for n, pose in enumerate(poses):
-        progress("holding map", n, len(points))
+        progress(label, n, len(points))
         targets = np.broadcast_to(pose, (masses.size, hold_steps, pose.shape[0]))
         result = rollout(targets, masses, nthread=nthread, pose=pose)
         held[n] = ~np.asarray(result.failed)
-    progress("holding map", len(points), len(points))
+    progress(label, len(points), len(points))
     return HoldingMap(
         points=points, masses_kg=masses, held=held,
         centre=points.mean(axis=0) if centre is None else np.asarray(centre, dtype=float),
@@ -141,13 +144,38 @@ def holding_map(
     )  # fmt: skip
 
 
-def offering_pose_holding(
+def lift_pose_holding(
     latent_space, teacher: np.ndarray, masses_kg: Sequence[float], *, per_axis: int = 7,
     tolerance: float = LIFT_TOLERANCE, **kwargs,
-) -> HoldingMap:  # fmt: skip
-    """``holding_map`` over the disc of the lift test around the teacher's final posture
-    (radius ``tolerance`` times the teacher path's spread, as ``lift_completed``)."""
-    teacher = np.asarray(teacher, dtype=float)
-    radius = tolerance * float(np.linalg.norm(teacher.std(0)))
-    points = disc_grid(teacher[-1], radius, per_axis)
-    return holding_map(latent_space, points, masses_kg, centre=teacher[-1], radius=radius, **kwargs)
+) -> dict[str, HoldingMap]:  # fmt: skip
+    """``holding_map`` over the lift test's discs around the teacher's ``"deepest"`` and
+    ``"offering"`` postures (``npimitate.experiment.lift_key_poses``; radius ``tolerance`` times
+    the teacher path's spread, as ``lift_completed``)."""
+    radius = lift_radius(teacher, tolerance)
+    return {
+        name: holding_map(
+            latent_space,
+            disc_grid(centre, radius, per_axis),
+            masses_kg,
+            centre=centre,
+            radius=radius,
+            **kwargs,
+        )  # fmt: skip
+        for name, centre in lift_key_poses(teacher).items()
+    }
+
+
+def robot_limit(maps: dict[str, HoldingMap]) -> dict:
+    """``report.json``'s ``robot_limit`` from ``lift_pose_holding``: ``max_held_kg`` is the
+    heaviest mass some posture near the offering pose holds still (the most a lift can end with),
+    ``poses`` the summary of every disc."""
+    first = next(iter(maps.values()))
+    return {
+        "max_held_kg": maps["offering"].max_held_kg(),
+        "hold_s": first.hold_s,
+        "masses_kg": [float(m) for m in first.masses_kg],
+        "poses": {
+            name: {k: v for k, v in hmap.summary().items() if k not in ("hold_s", "masses_kg")}
+            for name, hmap in maps.items()
+        },
+    }

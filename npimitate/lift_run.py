@@ -9,8 +9,8 @@ Artifacts in the run folder (all written atomically; nothing pickled):
 - ``policy/policy_map.json`` (MAP hyperparameters, restarts), ``policy/policy_nuts.nc``
   (InferenceData of NUTS over the hyperparameters), ``policy/histories.nc``;
 - ``evaluation.nc``: sensor traces of both sweeps;
-- ``holding_map.json``: which swept masses each posture near the offering pose holds still
-  (``npimitate.holding``), summarised in ``report.json``'s ``robot_limit``;
+- ``holding_map.json``: which swept masses each posture near the lift's deepest and offering
+  poses holds still (``npimitate.holding``), summarised in ``report.json``'s ``robot_limit``;
 - ``figures/*.png``: the paper's figures 2-7 redrawn from this run.
 """
 
@@ -74,7 +74,7 @@ class LiftRun:
         self.log = log
         self.figures: dict[str, str] = {}
         self._completes: dict[float, bool] = {}  # per planned mass: the plan does the lift
-        self._holding = None  # npimitate.holding.HoldingMap, when computed
+        self._holding = None  # pose -> npimitate.holding.HoldingMap, when computed
 
     # -- helpers ---------------------------------------------------------------------------
     def _save_figure(self, caption: str, name: str, fig) -> None:
@@ -424,38 +424,48 @@ class LiftRun:
                 "plan_completes_lift": lifts, "verdict": verdict}  # fmt: skip
 
     def robot_limit(self, latent, teacher, masses) -> dict | None:
-        """The holding map near the offering pose (``npimitate.holding``): which swept masses
-        some posture that would pass the lift test can hold still. ``holding_map.json`` keeps
-        every posture's result."""
-        from npimitate.holding import offering_pose_holding
+        """The holding maps near the lift test's key poses (``npimitate.holding``): which swept
+        masses postures that pass the lift test can hold still. ``holding_map.json`` keeps every
+        posture's result."""
+        from npimitate.holding import lift_pose_holding, robot_limit
 
         if not self.config.holding_grid:
             return None
-        holding = offering_pose_holding(
+        maps = lift_pose_holding(
             latent, teacher, masses, per_axis=self.config.holding_grid, progress=self.progress
         )
         write_json(
             self.folder / "holding_map.json",
             {
-                **holding.summary(),
-                "points": holding.points.tolist(),
-                "held": holding.held.tolist(),
+                name: {**hmap.summary(), "points": hmap.points.tolist(), "held": hmap.held.tolist()}
+                for name, hmap in maps.items()
             },
         )
-        self._holding = holding
-        limit = holding.max_held_kg()
+        self._holding = maps
+        summary = robot_limit(maps)
+        limit = summary["max_held_kg"]
         self.log(
             "holding map: "
             + ("no posture near the offering pose holds any swept mass" if limit is None else
                f"the heaviest mass a posture near the offering pose holds still is {limit:g} kg")
         )  # fmt: skip
-        for m in self.config.train_masses_kg:
-            if limit is None or m > limit + 1e-9:
-                self.log(
-                    f"holding map: warning: no posture near the offering pose holds the training "
-                    f"mass {m:g} kg still, so no {m:g} kg plan can complete the lift"
-                )
-        return holding.summary()
+        deepest = maps["deepest"].max_held_kg()
+
+        def above(held):
+            heavier = [m for m in self.config.train_masses_kg if held is None or m > held + 1e-9]
+            return ", ".join(f"{m:g}" for m in heavier)
+
+        if above(limit):
+            self.log(
+                f"holding map: warning: no posture near the offering pose holds the training "
+                f"mass(es) {above(limit)} kg still, so no plan for them can complete the lift"
+            )
+        if above(deepest):
+            self.log(
+                f"holding map: warning: no posture near the deepest pose holds {above(deepest)} kg "
+                "still; a lift must pass through it without stopping"
+            )
+        return summary
 
     def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
         """The paper's figures 2-7 redrawn from this run."""
@@ -523,7 +533,7 @@ class LiftRun:
             from npimitate.figures.holding import plot_holding_map
 
             fig = plot_holding_map(self._holding, teacher)
-            self._save_figure("Robot's limit: holding map near the offering pose",
+            self._save_figure("Robot's limit: holding maps near the lift's key poses",
                               "holding_map.png", fig)  # fmt: skip
         self._step("figures", 6, 6)
 

@@ -9,14 +9,15 @@
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict} or null,
-    robot_limit {pose, centre, radius, postures, hold_s, masses_kg, share_held, max_held_kg}
+    robot_limit {max_held_kg, hold_s, masses_kg,
+                 poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
     seed, seconds_total, versions {npimitate, jax, numpyro, mujoco, arviz}
 
-``robot_limit`` is the holding map of ``npimitate.holding``: of the postures on a grid over the
-lift test's disc around the offering pose, the share that holds each swept mass still, and the
-heaviest mass any of them holds. A lift must end in that disc, so above ``max_held_kg`` no plan
-and no policy can complete it.
+``robot_limit`` holds the holding maps of ``npimitate.holding``: of the postures on a grid over
+each of the lift test's discs (around the teacher's deepest and offering poses), the share that
+holds each swept mass still, and the heaviest mass any of them holds. A lift must end in the
+offering disc, so above ``max_held_kg`` (the offering disc's) no plan and no policy completes it.
 
 ``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
 entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was
@@ -175,18 +176,30 @@ def limit_lines(report: dict) -> list[str]:
             "",
         ]
     if limit:
-        shares = ", ".join(
-            f"{m:g} kg {100 * s:.0f} %"
-            for m, s in zip(limit["masses_kg"], limit["share_held"], strict=True)
-        )
         heaviest = limit["max_held_kg"]
         lines += [
-            f"Holding map: {limit['postures']} postures within the lift test's radius "
-            f"({limit['radius']:.3g} latent units) of the offering pose, each held still for "
-            f"{limit['hold_s']:.0f} s. Share that holds: {shares}. "
-            + ("None holds any swept mass." if heaviest is None else
-               f"Heaviest held: {heaviest:g} kg; no lift can end with more."),
-        ]  # fmt: skip
+            f"Holding maps: postures within the lift test's radius of its key poses, each held "
+            f"still for {limit['hold_s']:.0f} s with the object (`holding_map.json`). A lift must "
+            "pass near the deepest pose and end near the offering pose.",
+            "",
+            "| pose | postures | "
+            + " | ".join(f"{m:g} kg" for m in limit["masses_kg"])
+            + " | heaviest held |",
+            "|---|---|" + "---|" * len(limit["masses_kg"]) + "---|",
+        ]
+        for name, pose in limit["poses"].items():
+            cells = " | ".join(f"{100 * s:.0f} %" for s in pose["share_held"])
+            held = pose["max_held_kg"]
+            lines.append(
+                f"| {name} | {pose['postures']} | {cells} | "
+                f"{'none' if held is None else f'{held:g} kg'} |"
+            )
+        lines += [
+            "",
+            "No posture near the offering pose holds any swept mass."
+            if heaviest is None
+            else f"No lift can end holding more than {heaviest:g} kg.",
+        ]
     return lines
 
 

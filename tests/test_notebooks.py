@@ -35,8 +35,8 @@ def test_notebook_is_stored_without_outputs(name):
 
 
 # Measured here on 2026-12-14 (session 5, cores shared with a lift or a test run): map_planning
-# 96 s, posterior_uncertainty 200 s, priors_and_kernels 403 s (NUTS for three of its six
-# candidates).
+# 96 s (152 s in session 6, with the plan posterior fitted twice), posterior_uncertainty 200 s,
+# priors_and_kernels 403 s (NUTS for three of its six candidates).
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
     pytest.param("posterior_uncertainty", marks=pytest.mark.slow),

@@ -1,49 +1,54 @@
-"""The holding map (``npimitate.holding``): the heaviest mass each posture near the offering pose
-holds still, drawn in latent space beside the teacher path and the lift test's disc."""
+"""The holding maps (``npimitate.holding``): the heaviest mass each posture near the lift's key
+poses holds still, drawn in latent space over the teacher path and the lift test's discs."""
 
 from __future__ import annotations
 
 import numpy as np
 from matplotlib.figure import Figure
 
+MARKERS = {"deepest": "v", "offering": "*"}
 
-def plot_holding_map(holding, teacher: np.ndarray, *, title: str | None = None) -> Figure:
-    """Scatter of ``holding.points`` coloured by the heaviest mass held (crosses: none held),
-    over the teacher path ``(T, 2)`` and the circle of the lift test."""
+
+def plot_holding_map(maps: dict, teacher: np.ndarray, *, title: str | None = None) -> Figure:
+    """Scatter of each map's postures coloured by the heaviest mass held (red crosses: none),
+    over the teacher path ``(T, 2)`` and the discs of the lift test. ``maps``: pose name ->
+    ``HoldingMap`` (``lift_pose_holding``)."""
     teacher = np.asarray(teacher, dtype=float)
-    fig = Figure(figsize=(6.0, 5.0))
+    fig = Figure(figsize=(6.5, 5.0))
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(teacher[:, 0], teacher[:, 1], color="0.6", lw=1.0, label="teacher path")
-    ax.plot(*teacher[-1], marker="*", ms=12, color="k", ls="none", label="offering pose")
-    if np.isfinite(holding.radius):
-        angle = np.linspace(0.0, 2.0 * np.pi, 200)
-        ax.plot(
-            holding.centre[0] + holding.radius * np.cos(angle),
-            holding.centre[1] + holding.radius * np.sin(angle),
-            color="k", ls="--", lw=0.8, label="lift test radius",
+    masses = np.concatenate([h.masses_kg for h in maps.values()])
+    angle = np.linspace(0.0, 2.0 * np.pi, 200)
+    scatter, limits, crossed = None, [], False
+    for i, (name, holding) in enumerate(maps.items()):
+        ax.plot(*holding.centre, marker=MARKERS.get(name, "o"), ms=12, color="k", ls="none",
+                label=f"{name} pose")  # fmt: skip
+        if np.isfinite(holding.radius):
+            ax.plot(
+                holding.centre[0] + holding.radius * np.cos(angle),
+                holding.centre[1] + holding.radius * np.sin(angle),
+                color="k", ls="--", lw=0.8, label="lift test radius" if i == 0 else None,
+            )  # fmt: skip
+        heaviest = holding.heaviest_held()
+        some = np.isfinite(heaviest)
+        scatter = ax.scatter(
+            holding.points[some, 0], holding.points[some, 1], c=heaviest[some], cmap="viridis",
+            vmin=float(masses.min()), vmax=float(masses.max()), s=60, edgecolors="k", zorder=3,
         )  # fmt: skip
-    heaviest = holding.heaviest_held()
-    some = np.isfinite(heaviest)
-    masses = holding.masses_kg
-    scatter = ax.scatter(
-        holding.points[some, 0], holding.points[some, 1], c=heaviest[some], cmap="viridis",
-        vmin=float(masses.min()), vmax=float(masses.max()), s=70, edgecolors="k", zorder=3,
-    )  # fmt: skip
-    if (~some).any():
-        ax.scatter(
-            holding.points[~some, 0], holding.points[~some, 1], marker="x", color="r", s=50,
-            zorder=3, label="holds no tried mass",
-        )  # fmt: skip
+        if (~some).any():
+            ax.scatter(
+                holding.points[~some, 0], holding.points[~some, 1], marker="x", color="r", s=45,
+                zorder=3, label=None if crossed else "holds no tried mass",
+            )  # fmt: skip
+            crossed = True
+        limit = holding.max_held_kg()
+        limits.append(f"{name}: {'none' if limit is None else f'{limit:g} kg'}")
     fig.colorbar(scatter, ax=ax, label="heaviest mass held still (kg)")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
     ax.set_aspect("equal", adjustable="datalim")
-    limit = holding.max_held_kg()
-    ax.set_title(
-        title
-        or "Postures near the offering pose: heaviest mass held still "
-        f"{holding.hold_s:.0f} s (max {'none' if limit is None else f'{limit:g} kg'})",
-        fontsize=9,
-    )
+    hold_s = next(iter(maps.values())).hold_s
+    summary = "; ".join(limits)
+    ax.set_title(title or f"Heaviest mass held still for {hold_s:.0f} s ({summary})", fontsize=9)
     ax.legend(fontsize=7, loc="best")
     return fig

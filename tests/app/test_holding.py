@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.holding import HoldingMap, disc_grid, holding_map, offering_pose_holding
+from npimitate.holding import HoldingMap, disc_grid, holding_map, lift_pose_holding, robot_limit
 
 
 @pytest.mark.parametrize(("per_axis", "count"), [(3, 5), (5, 13), (7, 29)])
@@ -54,16 +54,21 @@ def teacher():
 
 
 @pytest.mark.slow
-def test_every_posture_near_the_offering_pose_holds_no_load_and_none_holds_1p5_kg(teacher):
-    # docs/robot.md: the offering pose tips forward past about 0.5 kg, and 1.5 kg tips even the
-    # hips-back posture, which lies off the demonstration's plane
-    hmap = offering_pose_holding(teacher.latent, teacher.path, [1.5, 0.0], per_axis=3)
-    assert hmap.points.shape == (5, 2)
-    np.testing.assert_array_equal(hmap.masses_kg, [0.0, 1.5])
-    assert hmap.held[:, 0].all()
-    assert not hmap.held[:, 1].any()
-    assert hmap.max_held_kg() == 0.0
-    assert hmap.radius == pytest.approx(0.5 * np.linalg.norm(teacher.path.std(0)))
+def test_the_offering_pose_holds_no_load_but_not_1p5_kg_and_the_squat_holds_both(teacher):
+    # docs/robot.md: the offering pose tips forward past about 0.5 kg; the squat's bottom keeps
+    # the hips back and the centre of mass low, and holds 1.5 kg
+    maps = lift_pose_holding(teacher.latent, teacher.path, [1.5, 0.0], per_axis=3)
+    assert set(maps) == {"deepest", "offering"}
+    offering, deepest = maps["offering"], maps["deepest"]
+    assert offering.points.shape == (5, 2)
+    np.testing.assert_array_equal(offering.masses_kg, [0.0, 1.5])
+    assert offering.held[:, 0].all() and not offering.held[:, 1].any()
+    assert deepest.held[2].all()  # the disc's centre: the teacher's deepest posture itself
+    np.testing.assert_allclose(offering.centre, teacher.path[-1])
+    assert offering.radius == pytest.approx(0.5 * np.linalg.norm(teacher.path.std(0)))
+    summary = robot_limit(maps)
+    assert summary["max_held_kg"] == 0.0 and summary["poses"]["deepest"]["max_held_kg"] == 1.5
+    assert summary["masses_kg"] == [0.0, 1.5]
 
 
 def test_holding_map_refuses_points_of_the_wrong_shape(teacher):

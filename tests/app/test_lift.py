@@ -42,9 +42,13 @@ def test_report_has_the_contract_keys(report):
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     limit = data["robot_limit"]
-    assert set(limit) >= {"radius", "postures", "hold_s", "masses_kg", "share_held", "max_held_kg"}
+    assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
     assert limit["masses_kg"] == data["policy"]["masses_kg"]
-    assert len(limit["share_held"]) == len(limit["masses_kg"])
+    assert set(limit["poses"]) == {"deepest", "offering"}
+    for pose in limit["poses"].values():
+        assert set(pose) >= {"centre", "radius", "postures", "share_held", "max_held_kg"}
+        assert len(pose["share_held"]) == len(limit["masses_kg"])
+    assert limit["max_held_kg"] == limit["poses"]["offering"]["max_held_kg"]
     for run in ("open_loop", "policy"):
         upright, stable = data[run]["upright"], data[run]["stable"]
         assert len(upright) == len(data[run]["masses_kg"])

@@ -72,16 +72,23 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
     report = {
         "limit_probe": {"mass_kg": 0.55, "stable_plan_exists": True, "plan_completes_lift": True,
                         "verdict": "policy's limit"},
-        "robot_limit": {"pose": "offering", "centre": [0.0, 0.0], "radius": 0.4, "postures": 29,
-                        "hold_s": 3.0, "masses_kg": [0.0, 0.5, 1.0],
-                        "share_held": [1.0, 0.25, 0.0], "max_held_kg": 0.5},
+        "robot_limit": {
+            "max_held_kg": 0.5, "hold_s": 3.0, "masses_kg": [0.0, 0.5, 1.0],
+            "poses": {
+                "deepest": {"postures": 29, "share_held": [1.0, 1.0, 0.5], "max_held_kg": 1.0},
+                "offering": {"postures": 29, "share_held": [1.0, 0.25, 0.0], "max_held_kg": 0.5},
+            },
+        },
     }  # fmt: skip
     text = "\n".join(limit_lines(report))
     assert "Planned at 0.55 kg" in text and "policy's limit" in text
-    assert "0 kg 100 %, 0.5 kg 25 %, 1 kg 0 %" in text
-    assert "Heaviest held: 0.5 kg" in text
-    report["robot_limit"].update(share_held=[0.0, 0.0, 0.0], max_held_kg=None)
-    assert "None holds any swept mass" in "\n".join(limit_lines(report))
+    assert "| deepest | 29 | 100 % | 100 % | 50 % | 1 kg |" in text
+    assert "| offering | 29 | 100 % | 25 % | 0 % | 0.5 kg |" in text
+    assert "No lift can end holding more than 0.5 kg" in text
+    report["robot_limit"]["max_held_kg"] = None
+    assert "No posture near the offering pose holds any swept mass" in "\n".join(
+        limit_lines(report)
+    )
     assert limit_lines({"limit_probe": None, "robot_limit": None}) == []
     base = {
         "latent": {"explained_variance": [0.9]},
