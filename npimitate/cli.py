@@ -1,8 +1,8 @@
 """The ``npimitate`` command line.
 
 Subcommands: ``lift`` (the whole experiment), ``demo``, ``plan``, ``fit-policy``, ``evaluate``,
-``bench``. Bad input (a malformed file, an impossible option, an existing run folder) exits with
-status 2 and a one-line message on stderr, never a traceback.
+``hold-map``, ``bench``. Bad input (a malformed file, an impossible option, an existing run
+folder) exits with status 2 and a one-line message on stderr, never a traceback.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "npimitate.commands.evaluate:evaluate",
     "lift": "npimitate.commands.lift:lift",
     "bench": "npimitate.commands.bench:bench",
+    "hold-map": "npimitate.commands.hold_map:hold_map",
 }
 
 

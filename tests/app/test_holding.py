@@ -76,3 +76,37 @@ def test_holding_map_refuses_points_of_the_wrong_shape(teacher):
         holding_map(teacher.latent, np.zeros((4, 3)), [0.0])
     with pytest.raises(ValueError, match="masses_kg"):
         holding_map(teacher.latent, np.zeros((4, 2)), [])
+
+
+@pytest.mark.slow
+def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, capsys):
+    import json
+
+    from npimitate.cli import main
+
+    out = tmp_path / "hold"
+    assert main(["hold-map", "--masses", "0,1.5", "--grid", "3", "--out", str(out)]) == 0
+    data = json.loads((out / "holding_map.json").read_text())
+    assert data["robot_limit"]["max_held_kg"] == 0.0  # as the test above, through the command
+    assert set(data["postures"]) == {"deepest", "offering"}
+    assert len(data["postures"]["offering"]["held"]) == 5
+    assert (out / "holding_map.png").stat().st_size > 0
+    assert "heaviest mass a lift can end with: 0 kg" in capsys.readouterr().out
+    assert main(["hold-map", "--masses", "0", "--grid", "3", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--masses", "0,-1"], "--masses"),
+        (["--grid", "2"], "--grid"),
+        (["--demo", "no-such-file.bvh"], "--demo"),
+    ],
+)
+def test_hold_map_command_refuses_bad_input_in_one_line(argv, named, tmp_path, capsys):
+    from npimitate.cli import main
+
+    assert main(["hold-map", *argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert named in err and err.count("\n") == 1
