@@ -40,11 +40,14 @@ from npimitate.models.dynamics import (
     SensorDynamics,
     condition_sensor_dynamics,
     dynamics_kernel,
+    linear_prior_mean,
     sensor_dynamics_model,
 )
 
 # z (2) + cop + pitch rate; the constrained entries of the state.
 COP, PITCH_RATE = STATE_NAMES.index("cop"), STATE_NAMES.index("pitch_rate")
+DYNAMICS_PRIOR_MEANS = ("zero", "linear")
+"""Prior means of the sensor-dynamics GP (``PlannerConfig.dynamics_prior_mean``)."""
 # two-sided 90 % interval of a Gaussian
 _Z90 = 1.6448536269514722
 
@@ -69,6 +72,9 @@ class PlannerConfig:
             teacher (fraction of teacher std); None: off (eq. 3 alone).
         dynamics_kernel: kernel of the sensor-dynamics GP, a key of
             ``npimitate.models.dynamics.DYNAMICS_KERNELS`` (``"se"``, ``"matern32"``, ...).
+        dynamics_prior_mean: the dynamics GP's prior mean, ``"zero"`` (the paper's) or
+            ``"linear"``: an affine map of state and action fitted by least squares, which the GP
+            corrects (``npimitate.models.dynamics.linear_prior_mean``).
         dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
             scale)`` of the LogNormal priors of its (standardised) length scales, signal
             variances and noise variances.
@@ -105,6 +111,7 @@ class PlannerConfig:
     sigma_final: float | None = 0.05
     sigma_smooth: float | None = 0.05
     dynamics_kernel: str = "se"
+    dynamics_prior_mean: str = "zero"
     dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_noise_prior: tuple[float, float] = (-3.0, 1.5)
@@ -147,6 +154,11 @@ class PlannerConfig:
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
         dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
+        if self.dynamics_prior_mean not in DYNAMICS_PRIOR_MEANS:
+            raise ValueError(
+                f"PlannerConfig.dynamics_prior_mean must be one of {DYNAMICS_PRIOR_MEANS}, "
+                f"got {self.dynamics_prior_mean!r}"
+            )
         for name in ("dynamics_lengthscale_prior", "dynamics_variance_prior",
                      "dynamics_noise_prior"):  # fmt: skip
             loc_scale = getattr(self, name)
@@ -179,6 +191,7 @@ class PlannerConfig:
             "lengthscale_prior": dist.LogNormal(*self.dynamics_lengthscale_prior),
             "variance_prior": dist.LogNormal(*self.dynamics_variance_prior),
             "noise_prior": dist.LogNormal(*self.dynamics_noise_prior),
+            "prior_mean": self.dynamics_prior_mean,
         }
 
 
@@ -374,6 +387,7 @@ def _adam(learning_rate: float) -> optax.GradientTransformation:
 
 
 _condition = jax.jit(condition_sensor_dynamics, static_argnames="kernel")
+_linear_mean = jax.jit(linear_prior_mean)
 
 
 def fit_sensor_dynamics(
@@ -388,6 +402,7 @@ def fit_sensor_dynamics(
     learning_rate: float = 0.05,
     init_values: dict | None = None,
     kernel: str = "se",
+    prior_mean: str = "zero",
     **priors,
 ) -> tuple[SensorDynamics, dict]:
     """MAP hyperparameters of the sparse GP on ``inputs (n, d_x)``, ``deltas (n, d_s)``; condition.
@@ -395,7 +410,9 @@ def fit_sensor_dynamics(
     The hyperparameters are fitted on the first ``hyper_size`` rows (default all; pass shuffled
     data), with the inducing inputs drawn among them; the model is conditioned on all ``n`` rows.
     ``kernel`` and ``priors`` (``lengthscale_prior``, ``variance_prior``, ``noise_prior``) go to
-    ``sensor_dynamics_model``. Returns the conditioned model and the MAP hyperparameters (for
+    ``sensor_dynamics_model``. ``prior_mean``: ``"zero"`` or ``"linear"``
+    (``npimitate.models.dynamics.linear_prior_mean``, fitted on all rows; the hyperparameters are
+    then fitted to what it leaves). Returns the conditioned model and the MAP hyperparameters (for
     warm starts).
     """
     from npimitate.inference.map import map_estimate
@@ -405,6 +422,12 @@ def fit_sensor_dynamics(
     y_mean, y_scale = deltas.mean(0), np.maximum(deltas.std(0), 1e-6)
     x = (inputs - x_mean) / x_scale
     y = (deltas - y_mean) / y_scale
+    if prior_mean not in DYNAMICS_PRIOR_MEANS:
+        raise ValueError(f"prior_mean: expected one of {DYNAMICS_PRIOR_MEANS}, got {prior_mean!r}")
+    mean_weights = None
+    if prior_mean == "linear":
+        mean_weights = _linear_mean(jnp.asarray(x), jnp.asarray(y))
+        y = y - np.asarray(x @ np.asarray(mean_weights)[:-1] + np.asarray(mean_weights)[-1])
     pick_key, fit_key = jax.random.split(rng_key)
     hyper_size = len(x) if hyper_size is None else hyper_size
     if not inducing_size <= hyper_size <= len(x):
@@ -431,7 +454,8 @@ def fit_sensor_dynamics(
     hyper = {k: jnp.asarray(fit.params[k]) for k in ("variance", "lengthscale", "noise")}
     dynamics = _condition(
         jnp.asarray(inputs), jnp.asarray(deltas), jnp.asarray(inducing_index), **hyper,
-        x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale, kernel=kernel,
+        x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale,
+        mean_weights=mean_weights, kernel=kernel,
     )  # fmt: skip
     return dynamics, hyper
 

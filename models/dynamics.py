@@ -22,6 +22,10 @@ Two pieces live here:
 
 Inputs and outputs are standardised by the caller-supplied scales stored in ``SensorDynamics`` so
 that the default priors (unit-scale length scales and signal variances) are sensible.
+
+The GP's prior mean is zero by default. ``linear_prior_mean`` fits an affine map of the
+(standardised) inputs to the changes by least squares; conditioned with it, the GP models only the
+residual, and far from the data the model falls back to the affine map instead of to "no change".
 """
 
 from __future__ import annotations
@@ -145,6 +149,8 @@ class SensorDynamics:
         precision_gap: ``(d_s, m, m)`` ``K_mm^-1 - Sigma``; the latent variance is
             ``k(x, x) - k_m(x)^T precision_gap k_m(x)``.
         x_mean, x_scale: ``(d_x,)`` input standardisation; y_mean, y_scale: ``(d_s,)`` outputs.
+        mean_weights: ``(d_x + 1, d_s)`` affine prior mean in standardised units (last row: the
+            offset), ``[x, 1] @ mean_weights``; zeros for the zero prior mean.
         kernel: name of the ARD kernel (static, a key of ``DYNAMICS_KERNELS``).
     """
 
@@ -158,6 +164,7 @@ class SensorDynamics:
     x_scale: jax.Array
     y_mean: jax.Array
     y_scale: jax.Array
+    mean_weights: jax.Array
     kernel: str = dataclasses.field(default="se", metadata={"static": True})
 
     @property
@@ -182,12 +189,29 @@ class SensorDynamics:
         mean, var = jax.vmap(one_output)(
             self.variance, self.lengthscale, self.noise, self.weights, self.precision_gap
         )
-        return (mean.T * self.y_scale + self.y_mean, var.T * self.y_scale**2)
+        mean = mean.T + _affine(x, self.mean_weights)
+        return (mean * self.y_scale + self.y_mean, var.T * self.y_scale**2)
 
     def __call__(self, state: jax.Array, action: jax.Array):
         """One step: ``state (d_s,)``, ``action (d_a,)`` -> (delta_mean, delta_var), each (d_s,)."""
         mean, var = self.predict(jnp.concatenate([state, action])[None, :])
         return mean[0], var[0]
+
+
+def _affine(x: jax.Array, mean_weights: jax.Array) -> jax.Array:
+    """``[x, 1] @ mean_weights`` for ``x (k, d_x)``."""
+    return x @ mean_weights[:-1] + mean_weights[-1]
+
+
+def linear_prior_mean(x: jax.Array, y: jax.Array, *, ridge: float = 1e-6) -> jax.Array:
+    """Least-squares affine map ``[x, 1] @ W ~ y`` of standardised inputs ``x (n, d_x)`` to
+    standardised changes ``y (n, d_s)``: ``W (d_x + 1, d_s)``, a ridge of ``ridge * n`` keeping
+    it defined when inputs are collinear (e.g. repeated rows)."""
+    _check_2d("x", x)
+    _check_2d("y", y)
+    design = jnp.concatenate([x, jnp.ones((x.shape[0], 1))], axis=1)
+    gram = design.T @ design + ridge * x.shape[0] * jnp.eye(design.shape[1])
+    return jnp.linalg.solve(gram, design.T @ y)
 
 
 def condition_sensor_dynamics(
@@ -202,6 +226,7 @@ def condition_sensor_dynamics(
     x_scale: jax.Array,
     y_mean: jax.Array,
     y_scale: jax.Array,
+    mean_weights: jax.Array | None = None,
     kernel: str = "se",
 ) -> SensorDynamics:
     """Condition the DTC GP on raw training pairs and return the forward model.
@@ -212,12 +237,16 @@ def condition_sensor_dynamics(
         variance, lengthscale, noise: hyperparameters as sampled by ``sensor_dynamics_model``
             (standardised units), shapes ``(d_s,)``, ``(d_s, d_x)``, ``(d_s,)``.
         x_mean, x_scale, y_mean, y_scale: standardisation, ``(d_x,)`` and ``(d_s,)``.
+        mean_weights: ``(d_x + 1, d_s)`` affine prior mean (``linear_prior_mean``) in standardised
+            units; the GP is conditioned on what it leaves. None: the zero prior mean.
         kernel: the kernel name the hyperparameters were fitted with.
     """
     _check_2d("inputs", inputs)
     _check_2d("deltas", deltas)
     x = (inputs - x_mean) / x_scale
-    y = (deltas - y_mean) / y_scale
+    if mean_weights is None:
+        mean_weights = jnp.zeros((x.shape[1] + 1, deltas.shape[1]))
+    y = (deltas - y_mean) / y_scale - _affine(x, mean_weights)
     z = x[inducing_index]
     m = z.shape[0]
 
@@ -246,5 +275,6 @@ def condition_sensor_dynamics(
         x_scale=jnp.asarray(x_scale),
         y_mean=jnp.asarray(y_mean),
         y_scale=jnp.asarray(y_scale),
+        mean_weights=jnp.asarray(mean_weights),
         kernel=kernel,
     )

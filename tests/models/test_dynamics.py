@@ -11,6 +11,7 @@ from npimitate.inference.planning import PlannerConfig, fit_sensor_dynamics
 from npimitate.models.dynamics import (
     DYNAMICS_KERNELS,
     condition_sensor_dynamics,
+    linear_prior_mean,
 )
 
 
@@ -92,3 +93,35 @@ def test_planner_config_names_the_dynamics_kernels_and_checks_priors():
     assert priors["kernel"] == "matern32"
     assert float(priors["lengthscale_prior"].loc) == 0.5
     assert quick.max_trials == PlannerConfig.quick().max_trials
+    assert priors["prior_mean"] == "zero"
+    with pytest.raises(ValueError, match="dynamics_prior_mean"):
+        PlannerConfig(dynamics_prior_mean="quadratic")
+
+
+def test_linear_prior_mean_recovers_an_affine_map(rng):
+    x = rng.normal(size=(50, 6))
+    W = rng.normal(size=(7, 4))
+    y = x @ W[:-1] + W[-1]
+    np.testing.assert_allclose(linear_prior_mean(jnp.asarray(x), jnp.asarray(y)), W, atol=1e-4)
+    with pytest.raises(ValueError, match="y must have shape"):
+        linear_prior_mean(jnp.asarray(x), jnp.asarray(y[:, 0]))
+
+
+def test_with_a_linear_prior_mean_the_model_extrapolates_the_linear_transition(rng):
+    X, Y = _linear_data(rng, 300)
+    truth = lambda x: np.column_stack([  # noqa: E731
+        0.3 * (x[:, 4] - x[:, 0]), 0.3 * (x[:, 5] - x[:, 1]),
+        0.2 * x[:, 4] - 0.5 * x[:, 2], -0.4 * x[:, 3] + 0.1 * x[:, 5],
+    ])  # fmt: skip
+    far = _linear_data(rng, 50)[0] + 4.0  # beyond the data, where the zero-mean GP reverts
+    errors = {}
+    for prior_mean in ("zero", "linear"):
+        model, _ = fit_sensor_dynamics(
+            X, Y, jax.random.PRNGKey(0), inducing_size=48, hyper_size=200, restarts=1,
+            num_steps=120, prior_mean=prior_mean,
+        )  # fmt: skip
+        mean, _ = model.predict(far)
+        errors[prior_mean] = np.sqrt(np.mean((np.asarray(mean) - truth(far)) ** 2))
+    assert errors["linear"] < 0.05 * truth(far).std() < errors["zero"], errors
+    with pytest.raises(ValueError, match="prior_mean"):
+        fit_sensor_dynamics(X, Y, jax.random.PRNGKey(0), inducing_size=30, prior_mean="cubic")
