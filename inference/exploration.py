@@ -66,15 +66,27 @@ def explore_around(
     *,
     correlation_steps: float = 12.0,
     bound: float | np.ndarray | None = None,
+    ramp_steps: float = 0.0,
 ) -> np.ndarray:
-    """Perturbed copies of ``plan: (T, d_a)``, shape ``(num, T, d_a)``."""
+    """Perturbed copies of ``plan: (T, d_a)``, shape ``(num, T, d_a)``.
+
+    ``ramp_steps``: the perturbations fade in from zero over this many control steps (a smooth
+    step), so every copy starts where the plan starts instead of jumping off the start posture
+    at its first step; 0: no ramp.
+    """
     plan = np.asarray(plan, dtype=float)
     if plan.ndim != 2:
         raise ValueError(f"plan must have shape (T, d_a), got {plan.shape}")
+    if not ramp_steps >= 0:
+        raise ValueError(f"ramp_steps must be >= 0, got {ramp_steps!r}")
     scale = np.broadcast_to(np.asarray(scale, float), plan.shape[1:])
-    return plan[None] + smooth_perturbations(
+    perturbations = smooth_perturbations(
         rng, num, plan.shape[0], scale, correlation_steps=correlation_steps, bound=bound
     )
+    if ramp_steps > 0:
+        u = np.minimum(np.arange(plan.shape[0]) / ramp_steps, 1.0)
+        perturbations = perturbations * (u * u * (3.0 - 2.0 * u))[None, :, None]
+    return plan[None] + perturbations
 
 
 def rollout_latent_actions(

@@ -15,7 +15,9 @@ Over t = 1..T:
   ``d_t = a_t - e_t``, changes by ``d_t - d_{t-1} ~ N(0, sigma_smooth^2)`` per step (a Gaussian
   random walk observed at zero). Eq. 3 alone ties each a_t to e_t independently, so nothing stops
   the MAP plan from jumping between neighbouring steps where the constraints pull them apart;
-  servos cannot follow such jumps, and a policy learned from the plan cannot reproduce them.
+  servos cannot follow such jumps, and a policy learned from the plan cannot reproduce them. The
+  walk starts where the robot stands: ``d_{-1} = z_0 - e_0`` with ``z_0`` the posture part of
+  ``initial_state``, so the first step scores the jump ``a_0 - z_0`` from the start posture.
 
 The MAP of ``actions`` under this model is eq. 3, ``argmax_a P(a_{1:T} | e_{1:T}, c_{1:T})``.
 
@@ -144,10 +146,12 @@ def planning_dbn(
         numpyro.factor("model_uncertainty", -0.5 * jnp.sum(step_var[:, idx] / scale2))
     if sigma_smooth is not None:
         departure = actions - teacher
+        # the departure before the first action: where the robot stands, against e_0
+        before = (initial_state[:d_a] - teacher[0])[None]
         numpyro.sample(
             "smoothness",
-            dist.Normal(jnp.diff(departure, axis=0), sigma_smooth).to_event(2),
-            obs=jnp.zeros((T - 1, d_a)),
+            dist.Normal(jnp.diff(departure, axis=0, prepend=before), sigma_smooth).to_event(2),
+            obs=jnp.zeros((T, d_a)),
         )
     if sigma_final is not None:
         numpyro.sample(

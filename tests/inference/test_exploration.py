@@ -35,3 +35,16 @@ def test_bad_settings_are_value_errors(bad):
     kwargs = {"scale": 0.1, "correlation_steps": 5.0, "bound": None, **bad}
     with pytest.raises(ValueError):
         smooth_perturbations(np.random.default_rng(0), 2, 10, **kwargs)
+
+
+def test_explore_around_fades_the_perturbations_in_from_the_start():
+    plan = np.column_stack([np.linspace(0, 1, 60), np.zeros(60)])
+    ramped = explore_around(plan, np.random.default_rng(0), 200, 0.1, ramp_steps=16)
+    free = explore_around(plan, np.random.default_rng(0), 200, 0.1)
+    np.testing.assert_array_equal(ramped[:, 0], np.broadcast_to(plan[0], (200, 2)))  # starts on
+    np.testing.assert_array_equal(ramped[:, 16:], free[:, 16:])  # the same draws after the ramp
+    spread = np.abs(ramped - plan).mean(axis=(0, 2))
+    assert np.all(np.diff(spread[:17]) > 0)  # grows over the ramp
+    assert np.abs(free[:, 0] - plan[0]).mean() > 0.05  # without it, the first step jumps
+    with pytest.raises(ValueError, match="ramp_steps"):
+        explore_around(plan, np.random.default_rng(0), 2, 0.1, ramp_steps=-1)

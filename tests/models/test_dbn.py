@@ -63,10 +63,13 @@ def _closed_form(
     precision = np.eye(T * D_A) / sigma_e**2 + Gc.T @ Gc / sigma_c2
     rhs = teacher.reshape(-1) / sigma_e**2 - Gc.T @ gc / sigma_c2
     if sigma_s2 is not None:
-        # Random walk on the departure d = a - e: |D (a - e)|^2 / sigma_s2, D the step difference.
-        D = np.kron(np.diff(np.eye(T), axis=0), np.eye(D_A))
+        # Random walk on the departure d = a - e from d_{-1} = z_0 - e_0 (z_0: the posture part
+        # of s0): |D (a - e) - c|^2 / sigma_s2, D the step difference with d_0 - d_{-1} first.
+        D = np.kron(np.eye(T) - np.eye(T, k=-1), np.eye(D_A))
+        c = np.zeros(T * D_A)
+        c[:D_A] = s0[:D_A] - teacher[0]
         precision = precision + D.T @ D / sigma_s2
-        rhs = rhs + D.T @ D @ teacher.reshape(-1) / sigma_s2
+        rhs = rhs + D.T @ (D @ teacher.reshape(-1) + c) / sigma_s2
     mean = np.linalg.solve(precision, rhs).reshape(T, D_A)
     return (mean, np.linalg.inv(precision)) if covariance else mean
 
@@ -97,6 +100,9 @@ def test_smoothness_objective_matches_closed_form_and_smooths_the_departure():
     rough = _closed_form(transition, s0, teacher, 0.5, 0.2**2)
     jump = lambda plan: np.abs(np.diff(plan - teacher, axis=0)).max()  # noqa: E731
     assert jump(found) < 0.5 * jump(rough)
+    # the first action stays near the start posture: no jump off the standing pose
+    start = lambda plan: np.abs(plan[0] - s0[:D_A]).max()  # noqa: E731
+    assert start(found) < 0.5 * start(rough)
 
 
 def test_constant_model_variance_leaves_the_map_unchanged():
