@@ -99,8 +99,8 @@ def fit_plan_posterior(
             standard deviations). None: one fit.
 
     ``PlanPosterior.diagnostics``: ``elbo_level`` and ``elbo_change_se`` (``elbo_trend``),
-    ``sd_over_init_scale``, and ``converged``: the ELBO levelled off and, with ``check_scale``,
-    so did the second fit's and both found the same width (ratio within ``SD_AGREEMENT``).
+    ``sd_over_init_scale``, and ``converged``: with ``check_scale``, both ELBOs levelled off and
+    both fits found the same width (ratio within ``SD_AGREEMENT``); None without it.
 
     Raises:
         ValueError: the ELBO turned non-finite.
@@ -145,7 +145,7 @@ def fit_plan_posterior(
         "elbo_level": trend["converged"],
         "elbo_change_se": trend["change_se"],
         "sd_over_init_scale": float(np.median(sd) / init_scale),
-        "converged": trend["converged"],
+        "converged": None,  # not checked: one fit cannot tell a learned width from its start
     }
     if check_scale is not None:
         # the same fit from a starting width check_scale times larger: a fitted width is the
@@ -191,8 +191,12 @@ def plan_inference_data(posterior: PlanPosterior, *, observed: dict | None = Non
         "state_step_var": ["time", "state"],
     }
     idata = az.from_dict(posterior=posterior_vars, observed_data=observed or None, dims=dims)
-    # netCDF attributes hold numbers and strings, not booleans
-    attrs = {k: int(v) if isinstance(v, bool) else v for k, v in posterior.diagnostics.items()}
+    # netCDF attributes hold numbers and strings, not booleans or None (left out: not checked)
+    attrs = {
+        k: int(v) if isinstance(v, bool) else v
+        for k, v in posterior.diagnostics.items()
+        if v is not None
+    }
     trace = xr.Dataset({"loss": ("step", posterior.losses)}, attrs=attrs)
     idata.add_groups({"sample_stats": trace})
     return idata

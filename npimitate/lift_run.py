@@ -139,8 +139,8 @@ class LiftRun:
                     "trials": int(r.plan_trials),
                     "seconds": float(r.seconds),
                     # the low-rank SVI posterior's checks (inference.svi.fit_plan_posterior)
-                    "posterior_converged": (
-                        None if r.posterior is None else bool(r.posterior.diagnostics["converged"])
+                    "posterior_converged": (  # None: no posterior, or not checked
+                        None if r.posterior is None else r.posterior.diagnostics["converged"]
                     ),
                 }
                 for m, r in plans.items()

@@ -240,9 +240,13 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     for plan in report["plans"]:
         mass, seconds = plan["mass_kg"], plan["seconds"]
         converged = plan.get("posterior_converged")
+        if not plan["stable"]:
+            converged = "—"  # no posterior
+        elif converged is None:
+            converged = "not checked"
         lines.append(
             f"| {mass:.2f} | {plan['stable']} | {plan.get('completes_lift', '—')} | "
-            f"{plan['trials']} | {seconds:.1f} | {'—' if converged is None else converged} |"
+            f"{plan['trials']} | {seconds:.1f} | {converged} |"
         )
     lines += ["", "## Mass sweeps", ""]
     if "noise_variance" in report["policy"]:

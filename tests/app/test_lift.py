@@ -36,7 +36,8 @@ def test_report_has_the_contract_keys(report):
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
         assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]
-        assert plan["posterior_converged"] in ((True, False) if plan["stable"] else (None,))
+        # --quick fits each plan posterior once, unchecked (PlannerConfig.quick)
+        assert plan["posterior_converged"] is None
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}

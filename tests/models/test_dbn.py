@@ -167,8 +167,10 @@ def test_low_rank_posterior_mean_is_near_the_map():
     idata = plan_inference_data(posterior)
     assert idata.posterior["actions"].shape == (1, 400, T, D_A)
     assert idata.sample_stats["loss"].shape == (1500,)
-    assert posterior.diagnostics["converged"]
-    assert idata.sample_stats.attrs["converged"] == 1
+    # one fit: the ELBO has levelled off, but whether the width is learned is not checked
+    assert posterior.diagnostics["elbo_level"] and posterior.diagnostics["converged"] is None
+    assert idata.sample_stats.attrs["elbo_level"] == 1
+    assert "converged" not in idata.sample_stats.attrs
 
 
 def test_svi_posterior_recovers_the_exact_gaussian_posterior_of_a_linear_system():
