@@ -1,6 +1,8 @@
 """Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the built-in demo.
 
-Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. Run alone with
+Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. The report's ``holding`` says
+whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where
+none near the offering pose does, no plan can complete the lift. Run alone with
 ``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
 ``npimitate bench --only planning``. Also reports the teacher path executed open loop at the same
 mass, to show what planning buys.
@@ -75,6 +77,10 @@ def main() -> None:
         },
     }
     report["demo"] = args.demo
+    # can the robot hold this mass still near the lift's key poses at all? (npimitate.holding)
+    from npimitate.holding import lift_pose_holding, robot_limit
+
+    report["holding"] = robot_limit(lift_pose_holding(latent, teacher, [0.0, args.mass]))
     if args.figure:
         from npimitate.figures.planning import save_planning_figure
         from npimitate.plan_io import trials_dataset
