@@ -38,6 +38,7 @@ from npimitate.models.dbn import planning_dbn, rollout_gain, rollout_mean, sampl
 from npimitate.models.dynamics import (
     STATE_NAMES,
     SensorDynamics,
+    affine_mean,
     condition_sensor_dynamics,
     dynamics_kernel,
     linear_prior_mean,
@@ -439,7 +440,7 @@ def fit_sensor_dynamics(
     mean_weights = None
     if prior_mean == "linear":
         mean_weights = _linear_mean(jnp.asarray(x), jnp.asarray(y))
-        y = y - np.asarray(x @ np.asarray(mean_weights)[:-1] + np.asarray(mean_weights)[-1])
+        y = y - np.asarray(affine_mean(jnp.asarray(x), mean_weights))
     pick_key, fit_key = jax.random.split(rng_key)
     hyper_size = len(x) if hyper_size is None else hyper_size
     if not inducing_size <= hyper_size <= len(x):

@@ -189,7 +189,7 @@ class SensorDynamics:
         mean, var = jax.vmap(one_output)(
             self.variance, self.lengthscale, self.noise, self.weights, self.precision_gap
         )
-        mean = mean.T + _affine(x, self.mean_weights)
+        mean = mean.T + affine_mean(x, self.mean_weights)
         return (mean * self.y_scale + self.y_mean, var.T * self.y_scale**2)
 
     def __call__(self, state: jax.Array, action: jax.Array):
@@ -198,8 +198,8 @@ class SensorDynamics:
         return mean[0], var[0]
 
 
-def _affine(x: jax.Array, mean_weights: jax.Array) -> jax.Array:
-    """``[x, 1] @ mean_weights`` for ``x (k, d_x)``."""
+def affine_mean(x: jax.Array, mean_weights: jax.Array) -> jax.Array:
+    """The affine prior mean ``[x, 1] @ mean_weights`` for standardised ``x (k, d_x)``."""
     return x @ mean_weights[:-1] + mean_weights[-1]
 
 
@@ -246,7 +246,7 @@ def condition_sensor_dynamics(
     x = (inputs - x_mean) / x_scale
     if mean_weights is None:
         mean_weights = jnp.zeros((x.shape[1] + 1, deltas.shape[1]))
-    y = (deltas - y_mean) / y_scale - _affine(x, mean_weights)
+    y = (deltas - y_mean) / y_scale - affine_mean(x, mean_weights)
     z = x[inducing_index]
     m = z.shape[0]
 

@@ -85,6 +85,13 @@ def _from_retargeted(
     )
 
 
+def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> None:
+    """Raise ``FileNotFoundError`` naming ``option`` unless ``source`` is ``"builtin"`` or an
+    existing file: commands call it before they create their output folder."""
+    if not (isinstance(source, str) and source == BUILTIN) and not Path(source).is_file():
+        raise FileNotFoundError(f"{option}: no such BVH file: {source}")
+
+
 def load_demonstration(source: str | os.PathLike = BUILTIN, *, seed: int = 0) -> Demonstration:
     """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
     219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by

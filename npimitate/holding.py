@@ -165,6 +165,18 @@ def lift_pose_holding(
     }
 
 
+def holding_record(maps: dict[str, HoldingMap]) -> dict:
+    """``holding_map.json``: ``robot_limit`` and, per pose, every posture's latent point and
+    which masses it held (``postures {pose: {points (N, d), held (N, M)}}``)."""
+    return {
+        "robot_limit": robot_limit(maps),
+        "postures": {
+            name: {"points": hmap.points.tolist(), "held": hmap.held.tolist()}
+            for name, hmap in maps.items()
+        },
+    }
+
+
 def robot_limit(maps: dict[str, HoldingMap]) -> dict:
     """``report.json``'s ``robot_limit`` from ``lift_pose_holding``: ``max_held_kg`` is the
     heaviest mass some posture near the offering pose holds still (the most a lift can end with),

@@ -427,22 +427,17 @@ class LiftRun:
         """The holding maps near the lift test's key poses (``npimitate.holding``): which swept
         masses postures that pass the lift test can hold still. ``holding_map.json`` keeps every
         posture's result."""
-        from npimitate.holding import lift_pose_holding, robot_limit
+        from npimitate.holding import holding_record, lift_pose_holding
 
         if not self.config.holding_grid:
             return None
         maps = lift_pose_holding(
             latent, teacher, masses, per_axis=self.config.holding_grid, progress=self.progress
         )
-        write_json(
-            self.folder / "holding_map.json",
-            {
-                name: {**hmap.summary(), "points": hmap.points.tolist(), "held": hmap.held.tolist()}
-                for name, hmap in maps.items()
-            },
-        )
+        record = holding_record(maps)
+        write_json(self.folder / "holding_map.json", record)
         self._holding = maps
-        summary = robot_limit(maps)
+        summary = record["robot_limit"]
         limit = summary["max_held_kg"]
         self.log(
             "holding map: "

@@ -83,8 +83,9 @@ def latent_dataset(demo, latent, z):
 )
 def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool) -> None:
     """Import and retarget a demonstration and fit its latent posture space."""
-    if source != "builtin" and not Path(source).is_file():
-        raise FileNotFoundError(f"--demo: BVH file not found: {source}")
+    from npimitate.demonstration import require_demo_source
+
+    require_demo_source(source)
     run = prepare_run_folder(out, force=force)
 
     import jax

@@ -47,14 +47,14 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from rich.console import Console
     from rich.table import Table
 
+    from npimitate.demonstration import require_demo_source
     from npimitate.experiment import load_teacher
     from npimitate.figures.holding import plot_holding_map
-    from npimitate.holding import lift_pose_holding, robot_limit
+    from npimitate.holding import holding_record, lift_pose_holding, robot_limit
     from npimitate.progress import Progress
     from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
 
-    if demo != "builtin" and not Path(demo).is_file():
-        raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    require_demo_source(demo)
     folder = prepare_run_folder(out or Path("runs/hold-map"), force=force)
     teacher = load_teacher(demo, seed=seed)
     with Progress() as progress:
@@ -62,14 +62,7 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
             teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback
         )
     summary = robot_limit(maps)
-    write_json(
-        folder / "holding_map.json",
-        {
-            "demo": demo, "seed": seed, "robot_limit": summary,
-            "postures": {name: {"points": h.points.tolist(), "held": h.held.tolist()}
-                         for name, h in maps.items()},
-        },
-    )  # fmt: skip
+    write_json(folder / "holding_map.json", {"demo": demo, "seed": seed, **holding_record(maps)})
     fig = plot_holding_map(maps, teacher.path)
     with atomic_path(folder / "holding_map.png") as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")

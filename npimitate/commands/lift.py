@@ -126,6 +126,7 @@ def lift(
     """
     from rich.console import Console
 
+    from npimitate.demonstration import require_demo_source
     from npimitate.experiment import LiftExperimentConfig, run_lift_experiment
     from npimitate.progress import Progress
     from npimitate.report import summary_table
@@ -141,8 +142,7 @@ def lift(
         filmstrip=not no_filmstrip,
     )
     config = LiftExperimentConfig.quick(**settings) if quick else LiftExperimentConfig(**settings)
-    if demo != "builtin" and not Path(demo).is_file():
-        raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    require_demo_source(demo)
     with Progress() as progress:
         report = run_lift_experiment(
             config, out, force=force, progress=progress.callback, log=progress.log
