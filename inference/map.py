@@ -29,6 +29,8 @@ from numpyro import handlers
 from numpyro.distributions.transforms import biject_to
 from numpyro.infer.util import constrain_fn, log_density
 
+from npimitate.inference.compiled import CallSignature, hashable
+
 DEFAULT_OPTIMIZER = optax.adam(0.02)
 """Adam with step 0.02 in unconstrained space; one shared object so compilations are reused."""
 
@@ -83,44 +85,18 @@ def _latent_sites(model, rng_key, args, kwargs) -> dict[str, dict]:
     return sites
 
 
-# --------------------------------------------------------------------------- static/dynamic args
-def _is_dynamic(leaf) -> bool:
-    if isinstance(leaf, bool | np.bool_):
-        return False
-    return isinstance(leaf, np.ndarray | jax.Array | float | np.floating)
-
-
-def _hashable(x):
-    try:
-        hash(x)
-    except TypeError:
-        return ("unhashable", type(x).__name__, id(x))
-    return (type(x).__name__, x)
-
-
 _COMPILED: dict[tuple, tuple[Callable, list]] = {}
 
 
-def _compiled_runner(model, optimizer, num_steps, treedef, dyn_mask, static_leaves):
+def _compiled_runner(model, optimizer, num_steps, signature: CallSignature):
     """The jitted ``(u0: restarts x unconstrained, dyn_leaves) -> (u, losses, final)``, cached."""
-    key = (
-        model,
-        _hashable(optimizer),
-        num_steps,
-        treedef,
-        tuple(dyn_mask),
-        tuple(_hashable(s) for s in static_leaves),
-    )
+    key = (model, hashable(optimizer), num_steps, *signature.key())
     hit = _COMPILED.get(key)
     if hit is not None:
         return hit[0]
     user_optimizer = optimizer
     optimizer = optax.with_extra_args_support(optimizer)
-
-    def rebuild(dyn_leaves):
-        it_dyn, it_static = iter(dyn_leaves), iter(static_leaves)
-        leaves = [next(it_dyn) if d else next(it_static) for d in dyn_mask]
-        return jax.tree_util.tree_unflatten(treedef, leaves)
+    rebuild = signature.rebuilder()
 
     def run_one(u0, dyn_leaves):
         args, kwargs = rebuild(dyn_leaves)
@@ -151,7 +127,7 @@ def _compiled_runner(model, optimizer, num_steps, treedef, dyn_mask, static_leav
 
     runner = jax.jit(jax.vmap(run_one, in_axes=(0, None)))
     # The static leaves are kept alive with the cache entry, so ids in the key stay unique.
-    _COMPILED[key] = (runner, [user_optimizer, *static_leaves])
+    _COMPILED[key] = (runner, [user_optimizer, *signature.static])
     return runner
 
 
@@ -236,11 +212,8 @@ def map_estimate(
                 f"init_values names unknown latent sites {unknown}; sites: {list(sites)}"
             )
 
-    leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
-    dyn_mask = [_is_dynamic(leaf) for leaf in leaves]
-    dyn_leaves = [jnp.asarray(leaf) for leaf, d in zip(leaves, dyn_mask, strict=True) if d]
-    static_leaves = [leaf for leaf, d in zip(leaves, dyn_mask, strict=True) if not d]
-    runner = _compiled_runner(model, optimizer, num_steps, treedef, dyn_mask, static_leaves)
+    signature = CallSignature.of(args, kwargs)
+    runner = _compiled_runner(model, optimizer, num_steps, signature)
 
     kept_u, kept_losses, kept_final = [], [], []
     dropped = 0
@@ -254,7 +227,7 @@ def map_estimate(
             init_scale,
             keep_first=attempt == 0,
         )
-        u, losses, final = runner(u0, dyn_leaves)
+        u, losses, final = runner(u0, signature.dynamic)
         losses = np.asarray(losses)
         final = np.asarray(final)
         ok = np.isfinite(final) & np.isfinite(losses).all(axis=1)

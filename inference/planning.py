@@ -96,8 +96,8 @@ class PlannerConfig:
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
         posterior_check_scale: the posterior is fitted a second time from a starting width this
             many times larger, and called converged only if both fits level off at the same
-            width (``fit_plan_posterior(check_scale=...)``); None: one fit, unchecked
-            (``quick()``: its second fit, compiled anew, cost about 40 s of a 3-minute run).
+            width (``fit_plan_posterior(check_scale=...)``; both fits, and every plan's, share one
+            compiled program, so the check costs a second or two); None: one fit, unchecked.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
         time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
     """
@@ -193,7 +193,6 @@ class PlannerConfig:
             max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
             dynamics_steps=80, map_restarts=1,
             posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=None,
-            posterior_check_scale=None,
         )  # fmt: skip
         return cls(**{**settings, **overrides})
 

@@ -12,11 +12,14 @@ import dataclasses
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import optax
 from numpyro.infer import SVI, Predictive, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal
 from numpyro.infer.initialization import init_to_value
+
+from npimitate.inference.compiled import CallSignature, hashable
 
 SD_AGREEMENT = (0.8, 1.25)
 """Range of the ratio of the fitted widths from two starts that counts as the same width."""
@@ -112,34 +115,35 @@ def fit_plan_posterior(
     if check_scale is not None and not (check_scale > 0 and check_scale != 1):
         raise ValueError(f"check_scale: expected a positive factor other than 1, got {check_scale}")
     fit_key, draw_key = jax.random.split(rng_key)
+    signature = CallSignature.of(args, kwargs)
+    init_state, run_steps, draw_sites, svi = _compiled_fit(
+        model, rank, learning_rate, num_steps, num_draws, signature
+    )
+    guide = svi.guide
 
     def fit(scale):
-        guide_kwargs = {"rank": rank, "init_scale": scale}
-        if init_values:
-            guide_kwargs["init_loc_fn"] = init_to_value(values=init_values)
-        guide = AutoLowRankMultivariateNormal(model, **guide_kwargs)
-        svi = SVI(model, guide, optax.adam(learning_rate), Trace_ELBO())
-        result = svi.run(fit_key, num_steps, *args, progress_bar=False, **kwargs)
-        losses = np.asarray(result.losses)
+        state = init_state(fit_key, init_values or {}, scale, signature.dynamic)
+        state, losses = run_steps(state, signature.dynamic)
+        params = svi.get_params(state)
+        losses = np.asarray(losses)
         if not np.all(np.isfinite(losses)):
             first = int(np.argmax(~np.isfinite(losses)))
             raise ValueError(f"plan posterior: the ELBO turned non-finite at step {first}")
-        latent = guide.sample_posterior(draw_key, result.params, sample_shape=(num_draws,))
+        latent = guide.sample_posterior(draw_key, params, sample_shape=(num_draws,))
         # the width of the sampled sites only (the draws carry deterministic sites too)
         sites = [
             name for name, site in guide.prototype_trace.items()
             if site["type"] == "sample" and not site["is_observed"]
         ]  # fmt: skip
         sd = np.concatenate([np.ravel(np.asarray(latent[name]).std(0)) for name in sites])
-        return guide, result, losses, latent, sd
+        return params, losses, latent, sd
 
-    guide, result, losses, draws_latent, sd = fit(init_scale)
-    predictive = Predictive(model, posterior_samples=draws_latent)
-    draws = predictive(jax.random.fold_in(draw_key, 1), *args, **kwargs)
+    params, losses, draws_latent, sd = fit(init_scale)
+    draws = draw_sites(jax.random.fold_in(draw_key, 1), draws_latent, signature.dynamic)
     draws = {name: np.asarray(v) for name, v in {**draws, **draws_latent}.items()}
     # the guide is Gaussian in unconstrained space; its median is its location (the mean for
     # real-valued sites such as the actions)
-    mean = {name: np.asarray(v) for name, v in guide.median(result.params).items()}
+    mean = {name: np.asarray(v) for name, v in guide.median(params).items()}
     trend = _trend(losses)
     diagnostics = {
         "elbo_level": trend["converged"],
@@ -159,8 +163,62 @@ def fit_plan_posterior(
             converged=bool(trend["converged"] and _trend(check_losses)["converged"] and agree),
         )
     return PlanPosterior(
-        losses=losses, draws=draws, mean=mean, params=result.params, diagnostics=diagnostics
+        losses=losses, draws=draws, mean=mean, params=params, diagnostics=diagnostics
     )
+
+
+_COMPILED: dict[tuple, tuple] = {}
+
+
+def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: CallSignature):
+    """Jitted programs for ``fit_plan_posterior``, cached per (model, rank, step size, steps,
+    draws, static arguments), so a second start and the plans of other masses (the same shapes)
+    reuse them instead of compiling anew:
+
+    - ``init_state(key, init_values, init_scale, dyn_leaves) -> svi_state``: the guide located at
+      ``init_values`` with marginal widths ``init_scale``;
+    - ``run_steps(svi_state, dyn_leaves) -> (svi_state, losses)``: ``num_steps`` SVI steps;
+    - ``draw_sites(key, latent_draws, dyn_leaves) -> model sites`` at guide draws;
+
+    and the ``SVI`` whose guide they share. The guide's structure comes from the first call:
+    a model whose latent supports depend on the values of array arguments is not supported.
+    """
+    key = (model, rank, hashable(learning_rate), num_steps, num_draws, *signature.key())
+    hit = _COMPILED.get(key)
+    if hit is not None:
+        return hit[0]
+    rebuild = signature.rebuilder()
+    args, kwargs = rebuild(signature.dynamic)
+    guide = AutoLowRankMultivariateNormal(model, rank=rank)
+    svi = SVI(model, guide, optax.adam(learning_rate), Trace_ELBO())
+    svi.init(jax.random.PRNGKey(0), *args, **kwargs)  # sets the guide's structure up
+    scale_param = f"{guide.prefix}_scale"
+    latent_dim = guide.latent_dim
+
+    @jax.jit
+    def init_state(rng_key, init_values, init_scale, dynamic):
+        args, kwargs = rebuild(dynamic)
+        start = AutoLowRankMultivariateNormal(
+            model, rank=rank, init_loc_fn=init_to_value(values=init_values)
+        )
+        widths = {scale_param: jnp.full(latent_dim, init_scale)}
+        start_svi = SVI(model, start, optax.adam(learning_rate), Trace_ELBO())
+        return start_svi.init(rng_key, *args, init_params=widths, **kwargs)
+
+    @jax.jit
+    def run_steps(state, dynamic):
+        args, kwargs = rebuild(dynamic)
+        return jax.lax.scan(lambda s, _: svi.update(s, *args, **kwargs), state, None, num_steps)
+
+    @jax.jit
+    def draw_sites(rng_key, latent, dynamic):
+        args, kwargs = rebuild(dynamic)
+        return Predictive(model, posterior_samples=latent)(rng_key, *args, **kwargs)
+
+    programs = (init_state, run_steps, draw_sites, svi)
+    # the static leaves (and a schedule) live as long as the entry, so ids in the key stay unique
+    _COMPILED[key] = (programs, [learning_rate, *signature.static])
+    return programs
 
 
 def _trend(losses: np.ndarray) -> dict:

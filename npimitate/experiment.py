@@ -20,6 +20,7 @@ import numpy as np
 from npimitate.controller import PolicyController, motion_phase
 from npimitate.inference.planning import PlannerConfig, PlanningResult
 from npimitate.progress import ProgressCallback, silent
+from npimitate.sim.robot import ServoGains, servo_gains_in_effect
 
 # The simulated robot holds about half of what the paper's HOAP-2 held (docs/robot.md: with its
 # arms extended it tips over its toes at 0.6-0.75 kg, where the paper's robot held 1.2 kg), and a
@@ -167,6 +168,9 @@ class LiftExperimentConfig:
             pose, each held still with every swept mass (``npimitate.holding``): the heaviest
             mass the robot can end a lift with. 0 skips it.
         filmstrip: render the paper's figure 7.
+        servo: the joint servo gains the robot is simulated with (``sim.robot.ServoGains``);
+            ``None``: as modelled (kp 40 N m/rad, kv 2 N m s/rad; ``docs/robot.md``). Reported
+            as ``report.json["robot"]``.
     """
 
     demo: str = "builtin"
@@ -190,6 +194,7 @@ class LiftExperimentConfig:
     probe_limit: bool = True
     holding_grid: int = 7
     filmstrip: bool = True
+    servo: ServoGains | None = None
 
     def __post_init__(self):
         if not self.train_masses_kg:
@@ -213,6 +218,8 @@ class LiftExperimentConfig:
                 f"holding_grid: expected 0 (off) or at least 2 points per axis, "
                 f"got {self.holding_grid!r}"
             )
+        if self.servo is not None and not isinstance(self.servo, ServoGains):
+            raise TypeError(f"servo: expected ServoGains or None, got {type(self.servo).__name__}")
         if self.policy_inputs not in POLICY_INPUTS:
             raise ValueError(
                 f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
@@ -600,5 +607,6 @@ def run_lift_experiment(
     from npimitate.lift_run import LiftRun
 
     started = time.perf_counter()
-    run = LiftRun(config, out, force=force, progress=progress, log=log)
-    return run.execute(started)
+    with servo_gains_in_effect(config.servo):
+        run = LiftRun(config, out, force=force, progress=progress, log=log)
+        return run.execute(started)

@@ -47,6 +47,7 @@ from npimitate.experiment import (
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
+from npimitate.sim.robot import robot_settings
 
 
 def mass_tag(mass: float) -> str:
@@ -151,6 +152,7 @@ class LiftRun:
             "policy_vs_plan": comparison,
             "limit_probe": probe,
             "robot_limit": robot_limit,
+            "robot": robot_settings(),
             "seed": int(config.seed),
             "seconds_total": float(time.perf_counter() - started),
             "versions": versions(),

@@ -12,7 +12,8 @@
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
-    seed, seconds_total, versions {npimitate, jax, numpyro, mujoco, arviz}
+    robot {servo_kp, servo_kv}, seed, seconds_total,
+    versions {npimitate, jax, numpyro, mujoco, arviz}
 
 ``robot_limit`` holds the holding maps of ``npimitate.holding``: of the postures on a grid over
 each of the lift test's discs (around the teacher's deepest and offering poses), the share that
@@ -216,6 +217,12 @@ def sweep_outcomes(run: dict) -> dict[float, str]:
     return outcomes
 
 
+def _robot_line(robot: dict | None) -> str:
+    if not robot:
+        return ""
+    return f" Servos: kp {robot['servo_kp']:g} N m/rad, kv {robot['servo_kv']:g} N m s/rad."
+
+
 def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:
     """``report.md``: the paper's table beside the measured one, the plans, and the figures."""
     demo = report["demo"]
@@ -223,7 +230,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "# npimitate lift report",
         "",
         f"Command: `{command}` — {date}, seed {report['seed']}, "
-        f"{report['seconds_total']:.0f} s in all.",
+        f"{report['seconds_total']:.0f} s in all." + _robot_line(report.get("robot")),
         "",
         f"Demonstration: `{demo['source']}` ({demo['frames']} frames"
         + (", **synthetic** built-in teacher" if demo["synthetic"] else "")

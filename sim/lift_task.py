@@ -9,7 +9,7 @@ on the floor with zero penetration, and the robot settles for ``SETTLE_S`` holdi
 gravity is ramped smoothly from 0 to g over ``GRAVITY_RAMP_S`` (so robot and object weight come on
 quasi-statically), with ``SETTLE_DAMPING`` added to every hinge until ``SETTLE_FREE_STEPS`` steps
 after the ramp (damping moves no equilibrium, it only removes the sway); the settled state (clock
-reset to 0) and the solver warm start are the start, cached per (mass, pose).
+reset to 0) and the solver warm start are the start, cached per (mass, pose, servo gains).
 
 Failure (``FailureBounds``), checked after every control step: torso tilt past a bound, a sole
 off flat contact (foot tilt or sole height past a bound), or a non-finite / diverging state. After
@@ -27,9 +27,12 @@ import numpy as np
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
 from npimitate.sim.robot import (
     RobotIndex,
+    ServoGains,
     check_actuator_order,
     load_model,
+    servo_gains,
     set_object_mass,
+    set_servo_gains,
     validate_mass,
 )
 from npimitate.sim.sensors import (
@@ -223,26 +226,30 @@ def settled_start(
 
 
 _START_CACHE_SIZE = 256
-_start_model: list[tuple[mujoco.MjModel, TaskKinematics]] = []
+_start_models: dict[ServoGains, tuple[mujoco.MjModel, TaskKinematics]] = {}
 
 
 @lru_cache(maxsize=_START_CACHE_SIZE)
-def _cached_start(mass: float, pose_bytes: bytes) -> tuple[np.ndarray, np.ndarray]:
-    if not _start_model:
+def _cached_start(
+    mass: float, pose_bytes: bytes, gains: ServoGains
+) -> tuple[np.ndarray, np.ndarray]:
+    if gains not in _start_models:
         model = load_model()
-        _start_model.append((model, TaskKinematics(model)))
-    model, kin = _start_model[0]
+        set_servo_gains(model, gains)
+        _start_models[gains] = (model, TaskKinematics(model))
+    model, kin = _start_models[gains]
     set_object_mass(model, mass)
     return settled_start(model, kin, np.frombuffer(pose_bytes, dtype=np.float64))
 
 
 def start_state(mass: float, pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Settled start of ``hoap2.xml`` holding ``mass`` kg at ``pose (25,)``, cached.
+    """Settled start of ``hoap2.xml`` holding ``mass`` kg at ``pose (25,)``, with the current
+    servo gains (``robot.servo_gains``), cached.
 
     Returns copies of ``(state (nstate,), warmstart (nv,))``; see ``settled_start``.
     """
     q = validate_pose(pose)
-    state, warmstart = _cached_start(validate_mass(mass), q.tobytes())
+    state, warmstart = _cached_start(validate_mass(mass), q.tobytes(), servo_gains())
     return state.copy(), warmstart.copy()
 
 

@@ -6,6 +6,8 @@ Everything is looked up by name; the joint order is ``npimitate.sim.joints.JOINT
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import resources
 
@@ -23,10 +25,118 @@ SOLE_SITES = ("l_sole_site", "r_sole_site")
 PAD_GEOM_SUFFIX = "_pad"
 
 
-def load_model() -> mujoco.MjModel:
-    """Compile ``hoap2.xml`` (object mass 0 kg)."""
+GRIP_SUFFIX = "_hand_grip"
+
+
+@dataclass(frozen=True)
+class ServoGains:
+    """Position-servo gains of every joint but the hand grips.
+
+    Attributes:
+        kp: stiffness, N m/rad (``hoap2.xml``: 40).
+        kv: velocity gain (damping), N m s/rad (``hoap2.xml``: 2).
+
+    The torque limit (+-9 N m) is not a gain and stays as modelled.
+    """
+
+    kp: float
+    kv: float
+
+    def __post_init__(self):
+        for name, positive in (("kp", True), ("kv", False)):
+            value = getattr(self, name)
+            ok = (
+                isinstance(value, int | float) and not isinstance(value, bool)
+                and math.isfinite(value) and (value > 0 if positive else value >= 0)
+            )  # fmt: skip
+            if not ok:
+                bound = "> 0" if positive else ">= 0"
+                raise ValueError(f"servo {name}: expected a finite number {bound}, got {value!r}")
+
+
+_servo_override: ServoGains | None = None
+
+
+def use_servo_gains(gains: ServoGains | None) -> None:
+    """Simulate every joint servo with ``gains`` from now on, in this process (``None``: as
+    modelled in ``hoap2.xml``). Models compiled afterwards (``load_model``, and the rollouts' and
+    settled starts' caches, which are keyed by the gains) use them; a ``LiftTask`` made earlier
+    keeps its own. Servo stiffness is the one robot figure the published HOAP-2 data leave open
+    (``docs/robot.md``), so it is a setting, reported with every result."""
+    global _servo_override
+    if gains is not None and not isinstance(gains, ServoGains):
+        raise TypeError(f"gains: expected ServoGains or None, got {type(gains).__name__}")
+    _servo_override = gains
+
+
+@contextmanager
+def servo_gains_in_effect(gains: ServoGains | None) -> Iterator[ServoGains]:
+    """``use_servo_gains(gains)`` inside a ``with`` block, the previous setting restored after;
+    yields the gains in effect (``None``: the setting in effect stays)."""
+    previous = _servo_override
+    if gains is not None:
+        use_servo_gains(gains)
+    try:
+        yield servo_gains()
+    finally:
+        use_servo_gains(previous)
+
+
+def servo_gains() -> ServoGains:
+    """The joint servo gains the simulator uses now (``use_servo_gains``, else the model's)."""
+    return _servo_override if _servo_override is not None else modelled_servo_gains()
+
+
+def robot_settings() -> dict:
+    """The simulated robot's settings as written into result files: ``{servo_kp, servo_kv}``."""
+    gains = servo_gains()
+    return {"servo_kp": float(gains.kp), "servo_kv": float(gains.kv)}
+
+
+def _compile() -> mujoco.MjModel:
     xml = resources.files("npimitate.sim").joinpath(MODEL_FILE).read_text()
     return mujoco.MjModel.from_xml_string(xml)
+
+
+def _joint_servos(model: mujoco.MjModel) -> list[int]:
+    return [i for i in range(model.nu) if not model.actuator(i).name.endswith(GRIP_SUFFIX)]
+
+
+def read_servo_gains(model: mujoco.MjModel) -> ServoGains:
+    """The gains of a compiled model's joint servos (they must all be the same)."""
+    servos = _joint_servos(model)
+    kp = {float(model.actuator_gainprm[i, 0]) for i in servos}
+    kv = {float(-model.actuator_biasprm[i, 2]) for i in servos}
+    if len(kp) != 1 or len(kv) != 1:
+        raise ValueError(f"model: the joint servos have different gains (kp {kp}, kv {kv})")
+    return ServoGains(kp=kp.pop(), kv=kv.pop())
+
+
+_modelled: list[ServoGains] = []
+
+
+def modelled_servo_gains() -> ServoGains:
+    """The joint servo gains written in ``hoap2.xml``."""
+    if not _modelled:
+        _modelled.append(read_servo_gains(_compile()))
+    return _modelled[0]
+
+
+def set_servo_gains(model: mujoco.MjModel, gains: ServoGains) -> None:
+    """Set the joint servos' gains in place on a compiled position-actuator model
+    (force ``kp (target - q) - kv qdot``); the grips keep theirs."""
+    for i in _joint_servos(model):
+        model.actuator_gainprm[i, 0] = gains.kp
+        model.actuator_biasprm[i, 1] = -gains.kp
+        model.actuator_biasprm[i, 2] = -gains.kv
+
+
+def load_model() -> mujoco.MjModel:
+    """Compile ``hoap2.xml`` (object mass 0 kg) with the current servo gains (``servo_gains``)."""
+    model = _compile()
+    if _servo_override is not None:
+        set_servo_gains(model, _servo_override)
+    return model
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,14 @@ from npimitate.sim.lift_task import (
     validate_pose,
     validate_targets,
 )
-from npimitate.sim.robot import load_model, set_object_mass, validate_mass
+from npimitate.sim.robot import (
+    ServoGains,
+    load_model,
+    servo_gains,
+    set_object_mass,
+    set_servo_gains,
+    validate_mass,
+)
 
 __all__ = ["RolloutResult", "closed_loop", "rollout"]
 
@@ -55,10 +62,15 @@ class RolloutResult(NamedTuple):
     states: np.ndarray | None = None
 
 
-@lru_cache(maxsize=1)
 def _base_model() -> tuple[mujoco.MjModel, TaskKinematics]:
-    """The compiled model, compiled once; rows get copies, so it is never changed."""
+    """The compiled model with the current servo gains; rows get copies, so it is never changed."""
+    return _compiled_model(servo_gains())
+
+
+@lru_cache(maxsize=2)
+def _compiled_model(gains: ServoGains) -> tuple[mujoco.MjModel, TaskKinematics]:
     model = load_model()
+    set_servo_gains(model, gains)
     return model, TaskKinematics(model)
 
 

@@ -29,8 +29,52 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
-    policy falls back to where its entropy gate says it is unsure. Writes evaluation.json.
+    policy falls back to where its entropy gate says it is unsure. The robot is simulated with
+    the servo gains the plans were made with (their plan.json). Writes evaluation.json.
     """
+    from npimitate.experiment import uses_phase
+    from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.sim.robot import servo_gains_in_effect
+
+    sweep = list(sweep)
+    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
+    servo = servo_of_plans(plans)
+    folder = prepare_run_folder(out, force=force)
+    with servo_gains_in_effect(servo):
+        result = _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise)
+    write_json(folder / "evaluation.json", result)
+    click.echo(
+        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
+        f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
+        f"{folder / 'evaluation.json'}"
+    )
+
+
+def servo_of_plans(plan_folders):
+    """The servo gains the plans were made with (their ``plan.json`` ``robot``; the model's for
+    a plan.json without it); every plan must agree, since the sweeps simulate the same robot."""
+    import json
+
+    from npimitate.sim.robot import ServoGains, modelled_servo_gains
+
+    seen = {}
+    for folder in plan_folders:
+        path = Path(folder) / "plan.json"
+        robot = json.loads(path.read_text()).get("robot") if path.is_file() else None
+        seen[str(folder)] = (
+            ServoGains(kp=robot["servo_kp"], kv=robot["servo_kv"]) if robot
+            else modelled_servo_gains()
+        )  # fmt: skip
+    if len(set(seen.values())) > 1:
+        listed = ", ".join(f"{f}: kp {g.kp:g}, kv {g.kv:g}" for f, g in seen.items())
+        raise click.BadParameter(
+            f"the plans were made with different servo gains ({listed}); evaluate plans of one "
+            "robot", param_hint="--plan",
+        )  # fmt: skip
+    return next(iter(seen.values()))
+
+
+def _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise) -> dict:
     import numpy as np
 
     from npimitate.experiment import (
@@ -43,14 +87,10 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
         policy_controller,
         policy_sweep,
         select_policy_noise,
-        uses_phase,
     )
     from npimitate.report import max_stable_mass, stable_range
-    from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.sim.robot import robot_settings
 
-    sweep = list(sweep)
-    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
-    folder = prepare_run_folder(out, force=force)
     teacher = load_teacher(demo, seed=seed)
     selection = None
     if policy_noise == "select":
@@ -89,10 +129,6 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
         },
         "holdout_mse": holdout,
+        "robot": robot_settings(),
     }
-    write_json(folder / "evaluation.json", result)
-    click.echo(
-        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
-        f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
-        f"{folder / 'evaluation.json'}"
-    )
+    return result

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import mass_list
+from npimitate.commands.lift import mass_list, servo_from_options, servo_options
 
 
 @click.command("hold-map")
@@ -35,8 +35,9 @@ from npimitate.commands.lift import mass_list
     help="Output folder (default runs/hold-map).",
 )  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@servo_options
 def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Path | None,
-             force: bool) -> None:  # fmt: skip
+             force: bool, servo_kp: float | None, servo_kv: float | None) -> None:  # fmt: skip
     """Hold postures near the lift test's deepest and offering poses still, with each mass.
 
     Each posture of a grid over the lift test's disc around each key pose (radius: half the
@@ -53,16 +54,20 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from npimitate.holding import holding_record, lift_pose_holding, robot_limit
     from npimitate.progress import Progress
     from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
+    from npimitate.sim.robot import robot_settings, servo_gains_in_effect
 
+    servo = servo_from_options(servo_kp, servo_kv)
     require_demo_source(demo)
     folder = prepare_run_folder(out or Path("runs/hold-map"), force=force)
     teacher = load_teacher(demo, seed=seed)
-    with Progress() as progress:
+    with servo_gains_in_effect(servo), Progress() as progress:
         maps = lift_pose_holding(
             teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback
         )
+        robot = robot_settings()
     summary = robot_limit(maps)
-    write_json(folder / "holding_map.json", {"demo": demo, "seed": seed, **holding_record(maps)})
+    record = {"demo": demo, "seed": seed, "robot": robot, **holding_record(maps)}
+    write_json(folder / "holding_map.json", record)
     fig = plot_holding_map(maps, teacher.path)
     with atomic_path(folder / "holding_map.png") as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")

@@ -9,11 +9,13 @@ import click
 from npimitate.experiment import DEFAULT_POLICY_INPUTS, DEFAULT_POLICY_NOISE, POLICY_INPUTS
 
 
-def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str):
+def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
     """Click callback: comma-separated masses -> ``tuple`` of finite floats >= 0 kg (click names
-    the option in its errors)."""
+    the option in its errors); an unset option (None) stays None."""
     import math
 
+    if text is None:
+        return None
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
@@ -48,6 +50,36 @@ def noise_option(default: str):
         "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
         "the paper did (on noiseless histories MAP drives it to ~0; see README).",
     )  # fmt: skip
+
+
+def servo_options(command):
+    """``--servo-kp`` and ``--servo-kv``: the joint servo gains to simulate (default: the
+    model's); read them with ``servo_from_options``."""
+    command = click.option(
+        "--servo-kv", type=float, default=None,
+        help="Joint servo velocity gain, N m s/rad (default: the model's, 2).",
+    )(command)  # fmt: skip
+    return click.option(
+        "--servo-kp", type=float, default=None,
+        help="Joint servo stiffness, N m/rad (default: the model's, 40; docs/robot.md measures "
+        "how the robot's load limit depends on it).",
+    )(command)  # fmt: skip
+
+
+def servo_from_options(kp: float | None, kv: float | None):
+    """``ServoGains`` from ``--servo-kp/--servo-kv`` (an unset one keeps the model's value), or
+    None when neither is set."""
+    from npimitate.sim.robot import ServoGains, modelled_servo_gains
+
+    if kp is None and kv is None:
+        return None
+    modelled = modelled_servo_gains()
+    try:
+        return ServoGains(
+            kp=modelled.kp if kp is None else kp, kv=modelled.kv if kv is None else kv
+        )
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--servo-kp/--servo-kv") from None
 
 
 @click.command("lift")
@@ -89,6 +121,13 @@ def noise_option(default: str):
     help="An untrained mass (kg), planned too, to compare the policy with its plan (fig. 6).",
 )
 @click.option(
+    "--sweep-masses",
+    default=None,
+    callback=mass_list,
+    help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-0.75 "
+    "in 0.05 steps; --quick: 0-0.75 in 0.125 steps); the training masses are always added.",
+)
+@click.option(
     "--kernel",
     default="se",
     show_default=True,
@@ -104,6 +143,7 @@ def noise_option(default: str):
 )
 @noise_option(DEFAULT_POLICY_NOISE)
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
+@servo_options
 def lift(
     demo: str,
     quick: bool,
@@ -112,10 +152,13 @@ def lift(
     force: bool,
     train_masses: tuple[float, ...],
     compare_mass: float,
+    sweep_masses: tuple[float, ...] | None,
     kernel: str,
     policy_inputs: str,
     policy_noise: float | str,
     no_filmstrip: bool,
+    servo_kp: float | None,
+    servo_kv: float | None,
 ) -> None:
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
 
@@ -140,7 +183,10 @@ def lift(
         policy_inputs=policy_inputs,
         policy_noise=policy_noise,
         filmstrip=not no_filmstrip,
+        servo=servo_from_options(servo_kp, servo_kv),
     )
+    if sweep_masses is not None:
+        settings["sweep_masses_kg"] = sweep_masses
     config = LiftExperimentConfig.quick(**settings) if quick else LiftExperimentConfig(**settings)
     require_demo_source(demo)
     with Progress() as progress:

@@ -4,9 +4,10 @@ Writes into ``--out``: ``plan.nc`` (plan and history H), ``trials.nc`` (every ro
 ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior, stable plans only),
 ``figures/planning.png`` (the paper's figure 3) and ``plan.json`` =
 ``{mass_kg, stable, completes_lift, trials, seconds, latent_rmse_to_teacher, mean_abs_cop,
-mean_abs_gyro, ppc_coverage_90, ppc_cop_bias_sd}`` (the last two: the share of steps whose
-executed COP lies in the model's 90 % band, and the mean COP residual in band standard
-deviations, ``npimitate.inference.planning.predictive_bias``). A mass with no stable plan ends
+mean_abs_gyro, ppc_coverage_90, ppc_cop_bias_sd, robot {servo_kp, servo_kv}, ...}`` (``ppc_*``:
+the share of steps whose executed COP lies in the model's 90 % band, and the mean COP residual
+in band standard deviations, ``npimitate.inference.planning.predictive_bias``; ``robot``: the
+servo gains simulated, ``--servo-kp/--servo-kv``). A mass with no stable plan ends
 after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
 the demonstrated lift (``npimitate.experiment.lift_completed``) rather than, say, stand still.
 """
@@ -16,6 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+
+from npimitate.commands.lift import servo_from_options, servo_options
 
 
 @click.command("plan")
@@ -32,8 +35,10 @@ import click
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @click.option("--quick", is_flag=True, help="Small planner settings (PlannerConfig.quick()).")
 @click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
+@servo_options
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
-         max_trials: int | None) -> None:  # fmt: skip
+         max_trials: int | None, servo_kp: float | None,
+         servo_kv: float | None) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
@@ -53,17 +58,19 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.plan_io import trials_dataset, write_planning_result
     from npimitate.progress import Progress
     from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.sim.robot import robot_settings, servo_gains_in_effect
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
     if demo != "builtin" and not Path(demo).is_file():
         raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    servo = servo_from_options(servo_kp, servo_kv)
     config = PlannerConfig.quick() if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
     folder = prepare_run_folder(out or Path(f"runs/plan-{mass:g}kg"), force=force)
 
-    with Progress() as progress:
+    with servo_gains_in_effect(servo), Progress() as progress:
         progress.callback("teacher: latent posture space", 0, 1)
         demonstration = load_demonstration(demo, seed=seed)
         latent = fit_latent_space(demonstration.joint_angles, 2, rng_key=jax.random.PRNGKey(seed))
@@ -76,7 +83,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
         completes = plan_completes_lift(result, latent, teacher)
         summary = {**result.metrics(), "completes_lift": completes, "demo": demo, "seed": seed,
-                   "reason": result.reason}  # fmt: skip
+                   "robot": robot_settings(), "reason": result.reason}  # fmt: skip
         write_json(folder / "plan.json", summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(

@@ -102,6 +102,7 @@ def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, ca
         (["--masses", "0,-1"], "--masses"),
         (["--grid", "2"], "--grid"),
         (["--demo", "no-such-file.bvh"], "--demo"),
+        (["--servo-kp", "0"], "--servo-kp"),
     ],
 )
 def test_hold_map_command_refuses_bad_input_in_one_line(argv, named, tmp_path, capsys):
@@ -110,3 +111,20 @@ def test_hold_map_command_refuses_bad_input_in_one_line(argv, named, tmp_path, c
     assert main(["hold-map", *argv, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert named in err and err.count("\n") == 1
+
+
+def test_hold_map_command_simulates_the_servo_gains_it_is_given(tmp_path):
+    import json
+
+    from npimitate.cli import main
+    from npimitate.sim.robot import modelled_servo_gains, servo_gains
+
+    out = tmp_path / "stiff"
+    argv = ["hold-map", "--masses", "1.0", "--grid", "3", "--servo-kp", "150", "--servo-kv", "5"]
+    assert main([*argv, "--out", str(out)]) == 0
+    data = json.loads((out / "holding_map.json").read_text())
+    assert data["robot"] == {"servo_kp": 150.0, "servo_kv": 5.0}
+    # the model's servos hold nothing heavy near the offering pose (test above); stiff ones
+    # hold 1.0 kg there (docs/robot.md, "Servo stiffness")
+    assert data["robot_limit"]["max_held_kg"] == 1.0
+    assert servo_gains() == modelled_servo_gains()  # the command's setting does not outlive it

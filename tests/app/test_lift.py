@@ -36,8 +36,11 @@ def test_report_has_the_contract_keys(report):
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
         assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]
-        # --quick fits each plan posterior once, unchecked (PlannerConfig.quick)
-        assert plan["posterior_converged"] is None
+        # every stable plan's posterior is fitted from two starting widths and checked
+        if plan["stable"]:
+            assert isinstance(plan["posterior_converged"], bool)
+        else:
+            assert plan["posterior_converged"] is None
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}

@@ -107,6 +107,18 @@ def test_existing_non_empty_out_folder_is_refused_without_force(command, tmp_pat
     assert (out / "old.txt").read_text() == "keep me"
 
 
+def test_evaluate_refuses_plans_made_with_different_servo_gains(tmp_path, capsys):
+    soft = write_fake_plan(tmp_path / "soft")
+    stiff = write_fake_plan(tmp_path / "stiff", mass_kg=1.0)
+    (soft / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 40.0, "servo_kv": 2.0}}))
+    (stiff / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 150.0, "servo_kv": 5.0}}))
+    argv = ["evaluate", "--plan", str(soft), "--plan", str(stiff), "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert "--plan" in err and "servo gains" in err and "kp 150" in err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("masses", ["a,b", "-0.5", "0,-1", "0,nan", "inf", ","])
 def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
     plan = tmp_path / "plan"

@@ -212,6 +212,42 @@ def test_posterior_check_flags_a_width_that_depends_on_the_start():
                            sigma_e=0.5, sigma_c=0.2)  # fmt: skip
 
 
+def test_posterior_fits_reuse_one_compiled_program_and_match_a_fresh_one():
+    from npimitate.inference import svi as svi_module
+
+    transition, s0, teacher = _system()
+    kwargs = {"rank": 2, "num_steps": 60, "learning_rate": 0.01, "num_draws": 50,
+              "check_scale": 5.0, "sigma_e": 0.5, "sigma_c": 0.2}  # fmt: skip
+
+    def fit(path, scale):
+        args = (jnp.asarray(path), jnp.asarray(s0), transition)
+        start = {"actions": jnp.asarray(path)}
+        return fit_plan_posterior(planning_dbn, jax.random.PRNGKey(3), *args, init_values=start,
+                                  init_scale=scale, **kwargs)  # fmt: skip
+
+    fit(teacher, 0.01)
+    n_compiled = len(svi_module._COMPILED)
+    # another teacher path (new data, same shapes) and another starting width: no new program
+    other = teacher + 0.3
+    reused = fit(other, 0.02)
+    assert len(svi_module._COMPILED) == n_compiled
+    svi_module._COMPILED.clear()
+    fresh = fit(other, 0.02)
+    np.testing.assert_allclose(reused.losses, fresh.losses, rtol=1e-6)
+    np.testing.assert_allclose(reused.mean["actions"], fresh.mean["actions"], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(reused.draws["state_mean"], fresh.draws["state_mean"], rtol=1e-6,
+                               atol=1e-9)  # fmt: skip
+    # the compiled start puts the guide where it is told: at the path, with the given width
+    start = fit_plan_posterior(
+        planning_dbn, jax.random.PRNGKey(3), jnp.asarray(other), jnp.asarray(s0), transition,
+        init_values={"actions": jnp.asarray(other)}, init_scale=0.02,
+        **{**kwargs, "num_steps": 1, "learning_rate": 1e-9, "num_draws": 400},
+    )  # fmt: skip
+    np.testing.assert_allclose(start.mean["actions"], other, atol=1e-6)
+    assert 0.9 < start.diagnostics["sd_over_init_scale"] < 1.1
+    assert 0.9 < start.diagnostics["sd_ratio_between_starts"] / 5.0 < 1.1
+
+
 def test_elbo_trend_tells_a_level_trace_from_a_falling_one():
     rng = np.random.default_rng(0)
     level = 100.0 + rng.normal(size=400)
