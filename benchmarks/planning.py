@@ -4,8 +4,8 @@ Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. The report's `
 whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where
 none near the offering pose does, no plan can complete the lift. Run alone with
 ``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
-``npimitate bench --only planning``. Also reports the teacher path executed open loop at the same
-mass, to show what planning buys.
+``npimitate bench --only planning``; ``--servo-kp/--servo-kv`` simulate other servo gains.
+Also reports the teacher path executed open loop at the same mass, to show what planning buys.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ def main() -> None:
         help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",
     )  # fmt: skip
     parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
+    parser.add_argument("--servo-kp", type=float, default=None, help="joint servo stiffness")
+    parser.add_argument("--servo-kv", type=float, default=None, help="joint servo velocity gain")
     parser.add_argument(
         "--time-limit",
         type=float,
@@ -46,7 +48,18 @@ def main() -> None:
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.runfolder import write_json
+    from npimitate.sim.robot import (
+        ServoGains,
+        modelled_servo_gains,
+        robot_settings,
+        use_servo_gains,
+    )
 
+    if args.servo_kp is not None or args.servo_kv is not None:
+        modelled = modelled_servo_gains()
+        kp = modelled.kp if args.servo_kp is None else args.servo_kp
+        kv = modelled.kv if args.servo_kv is None else args.servo_kv
+        use_servo_gains(ServoGains(kp=kp, kv=kv))
     start = time.perf_counter()
     demo = load_demonstration(args.demo, seed=args.seed)
     latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(args.seed))
@@ -65,6 +78,7 @@ def main() -> None:
         "benchmark": "planning",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "config": "quick" if args.quick else "default",
+        "robot": robot_settings(),
         "teacher_seconds": teacher_s,
         **result.metrics(),
         "completes_lift": plan_completes_lift(result, latent, teacher),
