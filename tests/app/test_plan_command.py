@@ -38,6 +38,7 @@ def test_quick_plan_writes_every_artifact(tmp_path):
     summary = json.loads((out / "plan.json").read_text())
     assert PLAN_KEYS <= set(summary)
     assert summary["mass_kg"] == 0.0 and summary["trials"] == 1
+    assert summary["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}  # the model's servos
     assert isinstance(summary["completes_lift"], bool)
     assert summary["stable"] or not summary["completes_lift"]
     for name in ("plan.nc", "trials.nc", "figures/planning.png"):

@@ -142,6 +142,22 @@ def test_bad_policy_noise_is_a_one_line_error(command, noise, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("command", "option", "value"),
+    [("lift", "--servo-kp", "-1"), ("lift", "--servo-kv", "nan"), ("plan", "--servo-kp", "0"),
+     ("lift", "--sweep-masses", "0,-0.5")],
+)  # fmt: skip
+def test_bad_servo_gains_and_sweep_are_one_line_errors(command, option, value, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = [command, option, value, "--out", str(out)] + (
+        ["--mass", "0"] if command == "plan" else []
+    )
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert option.split("-")[-1] in err and ("servo" in err or "masses" in err)
+    assert not out.exists()
+
+
 def test_select_noise_needs_the_robot(tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
     out = tmp_path / "out"
@@ -218,8 +234,10 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert main(["evaluate", "--plan", str(plan), "--masses", "0,0.25", "--out", str(out)]) == 0
     assert str(out / "evaluation.json") in capsys.readouterr().out
     result = json.loads((out / "evaluation.json").read_text())
-    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse"}
+    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse", "robot"}
     assert result["masses_kg"] == sweep
+    # the robot the plan was made with (its plan.json): the model's servos
+    assert result["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}
 
     open_loop, policy = result["open_loop"], result["policy"]
     assert open_loop["plan_mass_kg"] == 0.0
