@@ -93,7 +93,10 @@ class PlannerConfig:
             put a jump between neighbouring steps that the servos could not follow and a policy
             learned from the plan could not reproduce; the objective is the DBN's, unchanged.
             ``None``: every a_t is searched freely.
-        posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan.
+        posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan. The
+            width needs many constant-size Adam steps to settle: on seed 0, 300 steps left the
+            two starts' widths a factor 2.5 apart for the full 0.5 kg plan, 3000 brought them
+            within 1 % (quick 0 kg plan: 1.27 at 300, 1.02 at 1000).
         posterior_check_scale: the posterior is fitted a second time from a starting width this
             many times larger, and called converged only if both fits level off at the same
             width (``fit_plan_posterior(check_scale=...)``; both fits, and every plan's, share one
@@ -135,7 +138,7 @@ class PlannerConfig:
     map_learning_rate: float = 0.002
     plan_basis_steps: float | None = 6.0
     posterior_rank: int = 4
-    posterior_steps: int = 300
+    posterior_steps: int = 3000
     posterior_draws: int = 100
     posterior_check_scale: float | None = 5.0
     predictive_paths: int = 64
@@ -192,7 +195,7 @@ class PlannerConfig:
         settings = dict(
             max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
             dynamics_steps=80, map_restarts=1,
-            posterior_steps=100, posterior_draws=40, predictive_paths=32, time_limit_s=None,
+            posterior_steps=1000, posterior_draws=40, predictive_paths=32, time_limit_s=None,
         )  # fmt: skip
         return cls(**{**settings, **overrides})
 
