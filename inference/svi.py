@@ -105,6 +105,10 @@ def fit_plan_posterior(
     ``sd_over_init_scale``, and ``converged``: with ``check_scale``, both ELBOs levelled off and
     both fits found the same width (ratio within ``SD_AGREEMENT``); None without it.
 
+    Calls with the same model, rank, step size, steps, draws and static arguments share one
+    compiled program whatever the array arguments' values (``_compiled_fit``; pass the same
+    schedule object to reuse it), so the check's second fit and later plans cost no compilation.
+
     Raises:
         ValueError: the ELBO turned non-finite.
     """
