@@ -230,6 +230,30 @@ class LiftExperimentConfig:
         """Whether the policy's state includes the motion's phase."""
         return uses_phase(self.policy_inputs)
 
+    def command_line(self) -> str:
+        """The ``npimitate lift`` command with the options that set this configuration's
+        choices of demonstration, seed, masses and servos (``--quick`` when the planner is
+        quick's); other settings have no command-line option and are not shown."""
+        quick = self.planner == PlannerConfig.quick()
+        parts = ["npimitate lift"] + (["--quick"] if quick else [])
+
+        def listed(values) -> str:
+            return ",".join(f"{m:g}" for m in values)
+
+        if self.demo != "builtin":
+            parts.append(f"--demo {self.demo}")
+        if self.seed:
+            parts.append(f"--seed {self.seed}")
+        if tuple(self.train_masses_kg) != DEFAULT_TRAIN_KG:
+            parts.append(f"--train-masses {listed(self.train_masses_kg)}")
+        if self.compare_mass_kg != DEFAULT_COMPARE_KG:
+            parts.append(f"--compare-mass {self.compare_mass_kg:g}")
+        if tuple(self.sweep_masses_kg) != (QUICK_SWEEP_KG if quick else FULL_SWEEP_KG):
+            parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
+        if self.servo is not None:
+            parts.append(f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
+        return " ".join(parts)
+
     @classmethod
     def quick(cls, **overrides) -> LiftExperimentConfig:
         """A small configuration for tests and notebooks (a few minutes on 2 cores)."""

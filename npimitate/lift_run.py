@@ -159,7 +159,7 @@ class LiftRun:
         }
         self.figures_of_run(demo, latent, teacher, plans, histories, policy, controller)
         write_json(self.folder / "report.json", report)
-        command = "npimitate lift" + (f" --demo {config.demo}" if config.demo != "builtin" else "")
+        command = config.command_line()
         date = datetime.date.today().isoformat()
         write_text(self.folder / "report.md", render_markdown(report, self.figures, command, date))
         return report

@@ -64,6 +64,11 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["policy"].update(noise="map", noise_variance=[2e-9, 3e-9])
     fitted = render_markdown(report, {}, "npimitate lift", "today")
     assert "noise variance 2e-09, 3e-09 (standardised actions, fitted by type-II MAP)" in fitted
+    # the servo gains simulated are stated beside the command (report.json "robot")
+    assert "Servos:" not in fitted  # an older report without them
+    report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}
+    stiff = render_markdown(report, {}, "npimitate lift", "today")
+    assert "Servos: kp 150 N m/rad, kv 5 N m s/rad." in stiff.splitlines()[2]
 
 
 def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
@@ -100,3 +105,20 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
     assert len(comparison_rows({**base, "robot_limit": None})) + 1 == len(
         comparison_rows({**base, "robot_limit": {"max_held_kg": 0.5}})
     )
+
+
+def test_report_md_command_states_the_options_that_set_the_run():
+    from npimitate.experiment import LiftExperimentConfig
+    from npimitate.sim.robot import ServoGains
+
+    assert LiftExperimentConfig().command_line() == "npimitate lift"
+    assert LiftExperimentConfig.quick().command_line() == "npimitate lift --quick"
+    stiff = LiftExperimentConfig.quick(
+        seed=2, train_masses_kg=(0.0, 1.0), compare_mass_kg=0.5, servo=ServoGains(150.0, 5.0)
+    )
+    assert stiff.command_line() == (
+        "npimitate lift --quick --seed 2 --train-masses 0,1 --compare-mass 0.5 "
+        "--servo-kp 150 --servo-kv 5"
+    )
+    swept = LiftExperimentConfig(sweep_masses_kg=(0.0, 0.5, 1.5))
+    assert swept.command_line() == "npimitate lift --sweep-masses 0,0.5,1.5"
