@@ -48,18 +48,9 @@ def main() -> None:
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.runfolder import write_json
-    from npimitate.sim.robot import (
-        ServoGains,
-        modelled_servo_gains,
-        robot_settings,
-        use_servo_gains,
-    )
+    from npimitate.sim.robot import robot_settings, servo_gains_from, use_servo_gains
 
-    if args.servo_kp is not None or args.servo_kv is not None:
-        modelled = modelled_servo_gains()
-        kp = modelled.kp if args.servo_kp is None else args.servo_kp
-        kv = modelled.kv if args.servo_kv is None else args.servo_kv
-        use_servo_gains(ServoGains(kp=kp, kv=kv))
+    use_servo_gains(servo_gains_from(args.servo_kp, args.servo_kv))
     start = time.perf_counter()
     demo = load_demonstration(args.demo, seed=args.seed)
     latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(args.seed))

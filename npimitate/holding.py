@@ -166,10 +166,14 @@ def lift_pose_holding(
 
 
 def holding_record(maps: dict[str, HoldingMap]) -> dict:
-    """``holding_map.json``: ``robot_limit`` and, per pose, every posture's latent point and
-    which masses it held (``postures {pose: {points (N, d), held (N, M)}}``)."""
+    """``holding_map.json``: ``robot_limit``, the servo gains simulated (``robot``; call it while
+    they are in effect) and, per pose, every posture's latent point and which masses it held
+    (``postures {pose: {points (N, d), held (N, M)}}``)."""
+    from npimitate.sim.robot import robot_settings
+
     return {
         "robot_limit": robot_limit(maps),
+        "robot": robot_settings(),
         "postures": {
             name: {"points": hmap.points.tolist(), "held": hmap.held.tolist()}
             for name, hmap in maps.items()

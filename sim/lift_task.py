@@ -32,7 +32,6 @@ from npimitate.sim.robot import (
     load_model,
     servo_gains,
     set_object_mass,
-    set_servo_gains,
     validate_mass,
 )
 from npimitate.sim.sensors import (
@@ -234,8 +233,7 @@ def _cached_start(
     mass: float, pose_bytes: bytes, gains: ServoGains
 ) -> tuple[np.ndarray, np.ndarray]:
     if gains not in _start_models:
-        model = load_model()
-        set_servo_gains(model, gains)
+        model = load_model(gains)
         _start_models[gains] = (model, TaskKinematics(model))
     model, kin = _start_models[gains]
     set_object_mass(model, mass)

@@ -87,6 +87,15 @@ def servo_gains() -> ServoGains:
     return _servo_override if _servo_override is not None else modelled_servo_gains()
 
 
+def servo_gains_from(kp: float | None = None, kv: float | None = None) -> ServoGains | None:
+    """``ServoGains`` with ``kp`` and ``kv`` where given and the model's values where not; None
+    when neither is given (command-line options that leave the model as it is)."""
+    if kp is None and kv is None:
+        return None
+    modelled = modelled_servo_gains()
+    return ServoGains(kp=modelled.kp if kp is None else kp, kv=modelled.kv if kv is None else kv)
+
+
 def robot_settings() -> dict:
     """The simulated robot's settings as written into result files: ``{servo_kp, servo_kv}``."""
     gains = servo_gains()
@@ -131,11 +140,11 @@ def set_servo_gains(model: mujoco.MjModel, gains: ServoGains) -> None:
         model.actuator_biasprm[i, 2] = -gains.kv
 
 
-def load_model() -> mujoco.MjModel:
-    """Compile ``hoap2.xml`` (object mass 0 kg) with the current servo gains (``servo_gains``)."""
+def load_model(gains: ServoGains | None = None) -> mujoco.MjModel:
+    """Compile ``hoap2.xml`` (object mass 0 kg) with the servo ``gains`` (default: the current
+    ones, ``servo_gains``)."""
     model = _compile()
-    if _servo_override is not None:
-        set_servo_gains(model, _servo_override)
+    set_servo_gains(model, servo_gains() if gains is None else gains)
     return model
 
 

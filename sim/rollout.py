@@ -34,7 +34,6 @@ from npimitate.sim.robot import (
     load_model,
     servo_gains,
     set_object_mass,
-    set_servo_gains,
     validate_mass,
 )
 
@@ -69,8 +68,7 @@ def _base_model() -> tuple[mujoco.MjModel, TaskKinematics]:
 
 @lru_cache(maxsize=2)
 def _compiled_model(gains: ServoGains) -> tuple[mujoco.MjModel, TaskKinematics]:
-    model = load_model()
-    set_servo_gains(model, gains)
+    model = load_model(gains)
     return model, TaskKinematics(model)
 
 

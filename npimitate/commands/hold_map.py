@@ -51,10 +51,10 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from npimitate.demonstration import require_demo_source
     from npimitate.experiment import load_teacher
     from npimitate.figures.holding import plot_holding_map
-    from npimitate.holding import holding_record, lift_pose_holding, robot_limit
+    from npimitate.holding import holding_record, lift_pose_holding
     from npimitate.progress import Progress
     from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
-    from npimitate.sim.robot import robot_settings, servo_gains_in_effect
+    from npimitate.sim.robot import servo_gains_in_effect
 
     servo = servo_from_options(servo_kp, servo_kv)
     require_demo_source(demo)
@@ -64,9 +64,8 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
         maps = lift_pose_holding(
             teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback
         )
-        robot = robot_settings()
-    summary = robot_limit(maps)
-    record = {"demo": demo, "seed": seed, "robot": robot, **holding_record(maps)}
+        record = {"demo": demo, "seed": seed, **holding_record(maps)}
+    summary = record["robot_limit"]
     write_json(folder / "holding_map.json", record)
     fig = plot_holding_map(maps, teacher.path)
     with atomic_path(folder / "holding_map.png") as tmp:

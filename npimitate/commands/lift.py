@@ -69,15 +69,10 @@ def servo_options(command):
 def servo_from_options(kp: float | None, kv: float | None):
     """``ServoGains`` from ``--servo-kp/--servo-kv`` (an unset one keeps the model's value), or
     None when neither is set."""
-    from npimitate.sim.robot import ServoGains, modelled_servo_gains
+    from npimitate.sim.robot import servo_gains_from
 
-    if kp is None and kv is None:
-        return None
-    modelled = modelled_servo_gains()
     try:
-        return ServoGains(
-            kp=modelled.kp if kp is None else kp, kv=modelled.kv if kv is None else kv
-        )
+        return servo_gains_from(kp, kv)
     except ValueError as err:
         raise click.BadParameter(str(err), param_hint="--servo-kp/--servo-kv") from None
 

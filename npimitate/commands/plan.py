@@ -50,7 +50,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import jax
     import numpy as np
 
-    from npimitate.demonstration import load_demonstration
+    from npimitate.demonstration import load_demonstration, require_demo_source
     from npimitate.experiment import lift_test, plan_completes_lift
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
@@ -62,8 +62,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
-    if demo != "builtin" and not Path(demo).is_file():
-        raise FileNotFoundError(f"--demo: no such BVH file: {demo}")
+    require_demo_source(demo)
     servo = servo_from_options(servo_kp, servo_kv)
     config = PlannerConfig.quick() if quick else PlannerConfig()
     if max_trials is not None:
