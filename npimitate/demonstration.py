@@ -11,6 +11,15 @@ Every episode starts in the robot's standing pose (``npimitate.sim.lift_task.STA
 synthetic lift is generated to start there; a recording starts wherever the person stood, so its
 path is preceded by a ``LEAD_IN_S`` minimum-jerk move from the standing pose into its first frame
 (the robot would otherwise jump into it in one control step and fall).
+
+A recording is of a person, whose proportions are not the robot's: the same segment directions can
+put the robot's centre of mass beyond its toes where the person's was over the feet (the CMU
+pick-up clip: 91 % of the way to the toe pads at 0 kg, placed rigidly on the floor). Recordings are
+therefore balanced (:func:`npimitate.sim.balance.balance_postures`): where a retargeted posture's
+static centre of mass at 0 kg lies more than ``RECORDING_BALANCE_LIMIT`` over the feet (-1 heel
+pads .. +1 toe pads), its legs are turned back about the ankles just enough, the chest keeping
+its orientation, as a person shifts the hips back. The built-in lift is generated for this robot
+(its postures stay within 0.17) and is used as generated; ``balance_limit`` sets either.
 """
 
 from __future__ import annotations
@@ -21,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from npimitate.sim.balance import balance_postures
 from npimitate.sim.bvh import read_bvh
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.retarget import CONTROL_DT, Retargeted, lead_in, retarget
@@ -29,6 +39,10 @@ from npimitate.sim.synthetic_teacher import synthetic_lift
 BUILTIN = "builtin"
 LEAD_IN_S = 0.5
 """Seconds of the move from the standing pose into a recording's first frame."""
+RECORDING_BALANCE_LIMIT = 0.0
+"""Bound on a recording's static centre of mass at 0 kg over the feet (-1 heels .. +1 toes): the
+middle of the feet, where a person standing keeps it."""
+_DEFAULT = object()
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,9 @@ class Demonstration:
         dropped_tpose: whether a calibration T-pose first frame was dropped.
         lead_in_frames: frames of the move from the standing pose that precede the recording
             (0 for the built-in demonstration); the human is shown still in its first pose there.
+        balance_limit: the bound the postures were balanced to, or None where they were not.
+        balance_lean: ``(T,)`` the lean of the legs applied to each frame (rad; 0 where none was,
+            and in the lead-in).
     """
 
     source: str
@@ -59,16 +76,44 @@ class Demonstration:
     human_parents: np.ndarray
     dropped_tpose: bool = False
     lead_in_frames: int = 0
+    balance_limit: float | None = None
+    balance_lean: np.ndarray | None = None
 
     @property
     def dt(self) -> float:
         return CONTROL_DT
 
 
+    @property
+    def balanced_frames(self) -> int:
+        """Frames whose legs ``balance_postures`` turned back."""
+        return 0 if self.balance_lean is None else int(np.count_nonzero(self.balance_lean))
+
+    def balance_record(self) -> dict:
+        """``{limit, frames, max_lean_rad}`` for result files (``limit`` None: not balanced)."""
+        lean = np.zeros(1) if self.balance_lean is None else self.balance_lean
+        return {
+            "limit": self.balance_limit,
+            "frames": self.balanced_frames,
+            "max_lean_rad": float(lean.max()),
+        }
+
+
 def _from_retargeted(
-    source: str, synthetic: bool, r: Retargeted, parents, lead_in_frames: int = 0
+    source: str,
+    synthetic: bool,
+    r: Retargeted,
+    parents,
+    lead_in_frames: int = 0,
+    balance_limit: float | None = None,
 ) -> Demonstration:
-    q = lead_in(r.joint_angles, STAND_POSE, lead_in_frames)
+    q, lean = r.joint_angles, None
+    if balance_limit is not None:
+        balanced = balance_postures(q, limit=balance_limit)
+        q = balanced.joint_angles
+        lean = np.concatenate([np.zeros(lead_in_frames), balanced.lean])
+        lean.setflags(write=False)
+    q = lead_in(q, STAND_POSE, lead_in_frames)
     q.setflags(write=False)
     still = np.repeat(r.human_positions[:1], lead_in_frames, axis=0)
     return Demonstration(
@@ -82,6 +127,8 @@ def _from_retargeted(
         human_parents=np.asarray(parents),
         dropped_tpose=r.dropped_tpose,
         lead_in_frames=lead_in_frames,
+        balance_limit=balance_limit,
+        balance_lean=lean,
     )
 
 
@@ -92,20 +139,31 @@ def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> No
         raise FileNotFoundError(f"{option}: no such BVH file: {source}")
 
 
-def load_demonstration(source: str | os.PathLike = BUILTIN, *, seed: int = 0) -> Demonstration:
+def load_demonstration(
+    source: str | os.PathLike = BUILTIN, *, seed: int = 0, balance_limit=_DEFAULT
+) -> Demonstration:
     """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
     219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by
     ``LEAD_IN_S`` of lead-in from the standing pose).
+
+    ``balance_limit``: balance the retargeted postures to this bound (a float in (-1, 1)), or
+    None for none; by default recordings are balanced to ``RECORDING_BALANCE_LIMIT`` and the
+    built-in lift is not.
 
     Raises:
         FileNotFoundError: the file does not exist.
         npimitate.sim.bvh.BVHError: the file is malformed (the message names the file and line).
         ValueError: the skeleton lacks joints the correspondence needs (all listed).
+        ValueError: ``balance_limit`` is not strictly between -1 and 1.
     """
     if isinstance(source, str) and source == BUILTIN:
         motion = synthetic_lift(seed)
-        return _from_retargeted(BUILTIN, True, retarget(motion), motion.parents)
+        limit = None if balance_limit is _DEFAULT else balance_limit
+        return _from_retargeted(BUILTIN, True, retarget(motion), motion.parents, 0, limit)
     path = Path(source)
     motion = read_bvh(path)
     frames = int(round(LEAD_IN_S / CONTROL_DT))
-    return _from_retargeted(os.fspath(source), False, retarget(motion), motion.parents, frames)
+    limit = RECORDING_BALANCE_LIMIT if balance_limit is _DEFAULT else balance_limit
+    return _from_retargeted(
+        os.fspath(source), False, retarget(motion), motion.parents, frames, limit
+    )

@@ -127,6 +127,7 @@ class LiftRun:
                 "source": str(demo.source),
                 "frames": int(demo.frames),
                 "synthetic": bool(demo.synthetic),
+                "balance": demo.balance_record(),
             },
             "latent": {
                 "dim": int(latent.latent_dim),
@@ -182,6 +183,7 @@ class LiftRun:
                 "latent_dim": int(latent.latent_dim),
                 "explained_variance": [float(v) for v in latent.explained_variance],
                 "clipped_joints": list(demo.clipped_joints),
+                "balance": demo.balance_record(),
             },
         )
         with atomic_path(self.folder / "latent_path.nc") as tmp:

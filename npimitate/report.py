@@ -223,6 +223,16 @@ def _robot_line(robot: dict | None) -> str:
     return f" Servos: kp {robot['servo_kp']:g} N m/rad, kv {robot['servo_kv']:g} N m s/rad."
 
 
+def _balance_line(balance: dict | None) -> str:
+    if not balance or balance["limit"] is None or balance["frames"] == 0:
+        return ""
+    return (
+        f" Balanced for this robot: {balance['frames']} frames' legs turned back (at most "
+        f"{balance['max_lean_rad']:.3f} rad) to keep the static centre of mass at 0 kg within "
+        f"{balance['limit']:g} of the feet (-1 heels, +1 toes)."
+    )
+
+
 def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:
     """``report.md``: the paper's table beside the measured one, the plans, and the figures."""
     demo = report["demo"]
@@ -234,7 +244,8 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         "",
         f"Demonstration: `{demo['source']}` ({demo['frames']} frames"
         + (", **synthetic** built-in teacher" if demo["synthetic"] else "")
-        + ").",
+        + ")."
+        + _balance_line(demo.get("balance")),
         "",
         "| quantity | paper (HOAP-2, Webots) | measured (npimitate, MuJoCo) |",
         "|---|---|---|",

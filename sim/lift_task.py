@@ -89,14 +89,17 @@ over the ankles), forearms forward holding the object in front of the thighs."""
 class FailureBounds:
     """When the robot counts as fallen (all angles in rad, lengths in m, speeds in rad/s or m/s).
 
-    ``torso_tilt``: angle of the chest's z axis from vertical (80 degrees: a deliberate bow of the
-    lift stays below it, so it only catches a fall); ``foot_tilt``: angle of either sole
+    ``torso_tilt``: angle of the chest's z axis from vertical (126 degrees). A lift's deliberate
+    bow stays below it: the CMU pick-up clip bows the chest to 1.84 rad (105 degrees, past
+    horizontal), which the earlier bound of 1.4 rad (80 degrees) counted as a fall. A robot that
+    tips over with its feet planted lifts a heel or a toe first, which ``foot_tilt`` catches;
+    ``foot_tilt``: angle of either sole
     from horizontal (0.05 rad lifts a heel or toe by about 5 mm); ``sole_height``: height of either
     sole above its resting height; ``max_speed``: any generalised velocity beyond it means MuJoCo
     diverged.
     """
 
-    torso_tilt: float = 1.4
+    torso_tilt: float = 2.2
     foot_tilt: float = 0.05
     sole_height: float = 0.01
     max_speed: float = 100.0

@@ -1,7 +1,9 @@
 """``npimitate demo``: import and retarget a demonstration, fit its latent posture space.
 
 Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, latent_dim,
-explained_variance, clipped_joints}``), ``latent_path.nc`` (netCDF: the teacher path z, the robot
+explained_variance, clipped_joints, balance}``; ``balance``: ``{limit, frames, max_lean_rad}``, the
+frames whose legs the retargeting turned back to balance the robot, see
+:mod:`npimitate.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the robot
 joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
 ``figures/filmstrip.png`` (human above robot at key frames), and with ``--render``
 ``figures/filmstrip_render.png`` (the robot rendered by MuJoCo). Every file is written atomically.
@@ -148,11 +150,18 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
         "latent_dim": latent_dim,
         "explained_variance": [float(v) for v in latent.explained_variance],
         "clipped_joints": list(demonstration.clipped_joints),
+        "balance": demonstration.balance_record(),
     }
     write_json(run / "demo.json", summary)
     total = sum(summary["explained_variance"])
     click.echo(
         f"{label}: {summary['frames']} frames ({summary['duration_s']:.2f} s), "
         f"{latent_dim} latent dims explain {100 * total:.1f} % of the joint-angle variance; "
-        f"wrote {run}"
+        + (
+            f"{demonstration.balanced_frames} frames balanced (legs turned back by up to "
+            f"{summary['balance']['max_lean_rad']:.3f} rad); "
+            if demonstration.balanced_frames
+            else ""
+        )
+        + f"wrote {run}"
     )

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from npimitate.cli import main
-from npimitate.demonstration import LEAD_IN_S, load_demonstration
+from npimitate.demonstration import LEAD_IN_S, RECORDING_BALANCE_LIMIT, load_demonstration
+from npimitate.sim.balance import static_support_positions
 from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
 
 DEMO_KEYS = {
@@ -19,6 +20,7 @@ DEMO_KEYS = {
     "latent_dim",
     "explained_variance",
     "clipped_joints",
+    "balance",
 }
 
 
@@ -31,6 +33,12 @@ def test_load_builtin_demonstration():
     np.testing.assert_array_equal(d.joint_angles, load_demonstration(seed=0).joint_angles)
     with pytest.raises(ValueError):
         d.joint_angles[0, 0] = 1.0  # read-only
+    # generated for this robot, it is used as generated (and needs no balancing at 0.2)
+    assert d.balance_limit is None and d.balanced_frames == 0
+    assert d.balance_record() == {"limit": None, "frames": 0, "max_lean_rad": 0.0}
+    np.testing.assert_array_equal(
+        load_demonstration(seed=0, balance_limit=0.2).joint_angles, d.joint_angles
+    )
 
 
 @pytest.mark.mocap
@@ -43,6 +51,19 @@ def test_load_file_demonstration(mocap_dir):
     assert d.dropped_tpose
     np.testing.assert_array_equal(d.joint_angles[0], STAND_POSE)
     np.testing.assert_array_equal(d.human_positions[0], d.human_positions[d.lead_in_frames])
+    # balanced for the robot: the bend put its centre of mass 91 % of the way to the toe pads
+    recorded = slice(d.lead_in_frames, None)
+    raw = load_demonstration(str(path), balance_limit=None)
+    assert raw.balance_lean is None
+    assert static_support_positions(raw.joint_angles[recorded]).max() > 0.8
+    assert d.balance_limit == RECORDING_BALANCE_LIMIT and d.balanced_frames > 0
+    assert (d.balance_lean[: d.lead_in_frames] == 0).all() and d.balance_lean.max() < 0.3
+    after = static_support_positions(d.joint_angles[recorded])
+    assert after.max() <= RECORDING_BALANCE_LIMIT + 1e-6
+    # recorded frames that needed no lean are the raw ones, bit for bit (the lead-in moves into
+    # the first recorded frame, which may have been leaned)
+    kept = (d.balance_lean == 0) & (np.arange(d.frames) >= d.lead_in_frames)
+    np.testing.assert_array_equal(d.joint_angles[kept], raw.joint_angles[kept])
 
 
 def test_demo_builtin_writes_the_run_folder(tmp_path, capsys):
@@ -81,6 +102,9 @@ def test_demo_pick_up_clip(mocap_dir, tmp_path):
     summary = json.loads((out / "demo.json").read_text())
     assert summary["synthetic"] is False and summary["frames"] == 122 + round(LEAD_IN_S / 0.032)
     assert 0.5 < sum(summary["explained_variance"]) <= 1.0
+    balance = summary["balance"]
+    assert balance["limit"] == RECORDING_BALANCE_LIMIT and balance["frames"] > 0
+    assert 0.0 < balance["max_lean_rad"] < 0.3
 
 
 def test_demo_malformed_file_names_file_and_line(tmp_path, capsys):
