@@ -20,6 +20,13 @@ static centre of mass at 0 kg lies more than ``RECORDING_BALANCE_LIMIT`` over th
 pads .. +1 toe pads), its legs are turned back about the ankles just enough, the chest keeping
 its orientation, as a person shifts the hips back. The built-in lift is generated for this robot
 (its postures stay within 0.17) and is used as generated; ``balance_limit`` sets either.
+
+A person also moves faster than this robot's servos can follow with torque to spare: the servos
+are rated 5 rad/s, and at speed their velocity gain uses up torque (2 N m s/rad of a 9 N m
+rating), so that at 2.5 rad/s about half is left. A demonstration whose fastest joint moves faster
+than ``MAX_JOINT_SPEED`` is slowed down uniformly until it does not
+(:func:`npimitate.sim.retarget.pace`; the CMU pick-up clip's shoulders reach 6.3 rad/s, so it is
+played 2.5 times slower; the built-in lift's fastest joint moves at 0.92 rad/s and is unchanged).
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ import numpy as np
 from npimitate.sim.balance import balance_postures
 from npimitate.sim.bvh import read_bvh
 from npimitate.sim.lift_task import STAND_POSE
-from npimitate.sim.retarget import CONTROL_DT, Retargeted, lead_in, retarget
+from npimitate.sim.retarget import CONTROL_DT, Retargeted, joint_speed, lead_in, pace, retarget
 from npimitate.sim.synthetic_teacher import synthetic_lift
 
 BUILTIN = "builtin"
@@ -42,6 +49,8 @@ LEAD_IN_S = 0.5
 RECORDING_BALANCE_LIMIT = 0.0
 """Bound on a recording's static centre of mass at 0 kg over the feet (-1 heels .. +1 toes): the
 middle of the feet, where a person standing keeps it."""
+MAX_JOINT_SPEED = 2.5
+"""Fastest joint speed (rad/s) a demonstration may ask of the robot; faster ones are slowed."""
 _DEFAULT = object()
 
 
@@ -64,6 +73,9 @@ class Demonstration:
         balance_limit: the bound the postures were balanced to, or None where they were not.
         balance_lean: ``(T,)`` the lean of the legs applied to each frame (rad; 0 where none was,
             and in the lead-in).
+        speed_limit: the fastest joint speed (rad/s) the motion was paced to, or None.
+        time_scale: how many times slower than demonstrated the motion is played (1.0: as
+            demonstrated).
     """
 
     source: str
@@ -78,6 +90,8 @@ class Demonstration:
     lead_in_frames: int = 0
     balance_limit: float | None = None
     balance_lean: np.ndarray | None = None
+    speed_limit: float | None = None
+    time_scale: float = 1.0
 
     @property
     def dt(self) -> float:
@@ -88,6 +102,10 @@ class Demonstration:
     def balanced_frames(self) -> int:
         """Frames whose legs ``balance_postures`` turned back."""
         return 0 if self.balance_lean is None else int(np.count_nonzero(self.balance_lean))
+
+    def pace_record(self) -> dict:
+        """``{speed_limit_rad_s, time_scale}`` for result files."""
+        return {"speed_limit_rad_s": self.speed_limit, "time_scale": self.time_scale}
 
     def balance_record(self) -> dict:
         """``{limit, frames, max_lean_rad}`` for result files (``limit`` None: not balanced)."""
@@ -106,8 +124,13 @@ def _from_retargeted(
     parents,
     lead_in_frames: int = 0,
     balance_limit: float | None = None,
+    speed_limit: float | None = MAX_JOINT_SPEED,
 ) -> Demonstration:
-    q, lean = r.joint_angles, None
+    q, human, lean, time_scale = r.joint_angles, r.human_positions, None, 1.0
+    if speed_limit is not None:
+        speed = joint_speed(q)
+        q, time_scale = pace(q, speed, speed_limit)
+        human, _ = pace(human, speed, speed_limit)
     if balance_limit is not None:
         balanced = balance_postures(q, limit=balance_limit)
         q = balanced.joint_angles
@@ -115,7 +138,7 @@ def _from_retargeted(
         lean.setflags(write=False)
     q = lead_in(q, STAND_POSE, lead_in_frames)
     q.setflags(write=False)
-    still = np.repeat(r.human_positions[:1], lead_in_frames, axis=0)
+    still = np.repeat(human[:1], lead_in_frames, axis=0)
     return Demonstration(
         source=source,
         synthetic=synthetic,
@@ -123,12 +146,14 @@ def _from_retargeted(
         frames=int(q.shape[0]),
         duration_s=q.shape[0] * CONTROL_DT,
         clipped_joints=r.clipped_joints,
-        human_positions=np.concatenate([still, r.human_positions]),
+        human_positions=np.concatenate([still, human]),
         human_parents=np.asarray(parents),
         dropped_tpose=r.dropped_tpose,
         lead_in_frames=lead_in_frames,
         balance_limit=balance_limit,
         balance_lean=lean,
+        speed_limit=speed_limit,
+        time_scale=float(time_scale),
     )
 
 
@@ -140,7 +165,11 @@ def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> No
 
 
 def load_demonstration(
-    source: str | os.PathLike = BUILTIN, *, seed: int = 0, balance_limit=_DEFAULT
+    source: str | os.PathLike = BUILTIN,
+    *,
+    seed: int = 0,
+    balance_limit=_DEFAULT,
+    speed_limit: float | None = MAX_JOINT_SPEED,
 ) -> Demonstration:
     """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
     219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by
@@ -148,22 +177,26 @@ def load_demonstration(
 
     ``balance_limit``: balance the retargeted postures to this bound (a float in (-1, 1)), or
     None for none; by default recordings are balanced to ``RECORDING_BALANCE_LIMIT`` and the
-    built-in lift is not.
+    built-in lift is not. ``speed_limit``: slow the motion down until no joint moves faster
+    (rad/s; None: as demonstrated).
 
     Raises:
         FileNotFoundError: the file does not exist.
         npimitate.sim.bvh.BVHError: the file is malformed (the message names the file and line).
         ValueError: the skeleton lacks joints the correspondence needs (all listed).
-        ValueError: ``balance_limit`` is not strictly between -1 and 1.
+        ValueError: ``balance_limit`` is not strictly between -1 and 1, or ``speed_limit`` is
+            not a positive speed.
     """
     if isinstance(source, str) and source == BUILTIN:
         motion = synthetic_lift(seed)
         limit = None if balance_limit is _DEFAULT else balance_limit
-        return _from_retargeted(BUILTIN, True, retarget(motion), motion.parents, 0, limit)
+        return _from_retargeted(
+            BUILTIN, True, retarget(motion), motion.parents, 0, limit, speed_limit
+        )
     path = Path(source)
     motion = read_bvh(path)
     frames = int(round(LEAD_IN_S / CONTROL_DT))
     limit = RECORDING_BALANCE_LIMIT if balance_limit is _DEFAULT else balance_limit
     return _from_retargeted(
-        os.fspath(source), False, retarget(motion), motion.parents, frames, limit
+        os.fspath(source), False, retarget(motion), motion.parents, frames, limit, speed_limit
     )

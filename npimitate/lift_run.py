@@ -128,6 +128,7 @@ class LiftRun:
                 "frames": int(demo.frames),
                 "synthetic": bool(demo.synthetic),
                 "balance": demo.balance_record(),
+                "pace": demo.pace_record(),
             },
             "latent": {
                 "dim": int(latent.latent_dim),
@@ -184,6 +185,7 @@ class LiftRun:
                 "explained_variance": [float(v) for v in latent.explained_variance],
                 "clipped_joints": list(demo.clipped_joints),
                 "balance": demo.balance_record(),
+                "pace": demo.pace_record(),
             },
         )
         with atomic_path(self.folder / "latent_path.nc") as tmp:

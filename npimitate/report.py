@@ -223,6 +223,15 @@ def _robot_line(robot: dict | None) -> str:
     return f" Servos: kp {robot['servo_kp']:g} N m/rad, kv {robot['servo_kv']:g} N m s/rad."
 
 
+def _pace_line(pace: dict | None) -> str:
+    if not pace or pace["time_scale"] == 1.0:
+        return ""
+    return (
+        f" Played {pace['time_scale']:.2f} times slower than demonstrated, so that no joint moves "
+        f"faster than {pace['speed_limit_rad_s']:g} rad/s."
+    )
+
+
 def _balance_line(balance: dict | None) -> str:
     if not balance or balance["limit"] is None or balance["frames"] == 0:
         return ""
@@ -245,7 +254,8 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         f"Demonstration: `{demo['source']}` ({demo['frames']} frames"
         + (", **synthetic** built-in teacher" if demo["synthetic"] else "")
         + ")."
-        + _balance_line(demo.get("balance")),
+        + _balance_line(demo.get("balance"))
+        + _pace_line(demo.get("pace")),
         "",
         "| quantity | paper (HOAP-2, Webots) | measured (npimitate, MuJoCo) |",
         "|---|---|---|",

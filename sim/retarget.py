@@ -291,6 +291,39 @@ def lead_in(q: np.ndarray, start_pose: np.ndarray, frames: int) -> np.ndarray:
     return np.concatenate([start + blend[:, None] * (q[0] - start), q])
 
 
+def joint_speed(q: np.ndarray, dt: float = CONTROL_DT) -> float:
+    """The fastest joint speed (rad/s) of the series ``q (F, 25)`` sampled every ``dt`` s."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != N_JOINTS:
+        raise ValueError(f"q: expected shape (F, {N_JOINTS}), got {q.shape}")
+    return float(np.abs(np.diff(q, axis=0)).max() / dt) if len(q) > 1 else 0.0
+
+
+def pace(
+    series: np.ndarray, speed: float, max_speed: float
+) -> tuple[np.ndarray, float]:
+    """Slow ``series (F, ...)`` down uniformly so that a motion whose fastest joint moves at
+    ``speed`` rad/s moves at most at ``max_speed``: linear resampling onto
+    ``ceil((F - 1) * speed / max_speed) + 1`` frames, same first and last frame.
+
+    Returns ``(series, factor)``: ``factor`` is the ratio of the new duration to the old (>= 1);
+    a motion already within ``max_speed`` is returned as it is, with factor 1.0. Linear
+    interpolation divides every frame-to-frame step by at least ``factor``, so no speed grows.
+    """
+    series = np.asarray(series, dtype=np.float64)
+    if not (np.isfinite(max_speed) and max_speed > 0):
+        raise ValueError(f"max_speed: expected a positive speed in rad/s, got {max_speed}")
+    frames = series.shape[0]
+    if speed <= max_speed or frames < 2:
+        return series, 1.0
+    new_frames = int(np.ceil((frames - 1) * speed / max_speed)) + 1
+    t = np.linspace(0.0, frames - 1, new_frames)
+    left = np.minimum(np.floor(t).astype(int), frames - 2)
+    w = (t - left).reshape((-1,) + (1,) * (series.ndim - 1))
+    paced = (1 - w) * series[left] + w * series[left + 1]
+    return paced, (new_frames - 1) / (frames - 1)
+
+
 def is_tpose(positions: np.ndarray, marks: dict[str, int]) -> bool:
     """Whether one frame's positions ``(J, 3)`` show both upper arms held out sideways."""
     frame = heading_frame(positions[None], marks)[0]

@@ -1,8 +1,9 @@
 """``npimitate demo``: import and retarget a demonstration, fit its latent posture space.
 
 Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, latent_dim,
-explained_variance, clipped_joints, balance}``; ``balance``: ``{limit, frames, max_lean_rad}``, the
-frames whose legs the retargeting turned back to balance the robot, see
+explained_variance, clipped_joints, balance, pace}``; ``balance``: ``{limit, frames, max_lean_rad}``,
+the frames whose legs the retargeting turned back to balance the robot; ``pace``:
+``{speed_limit_rad_s, time_scale}``, how much slower than demonstrated the motion is played; see
 :mod:`npimitate.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the robot
 joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
 ``figures/filmstrip.png`` (human above robot at key frames), and with ``--render``
@@ -151,12 +152,19 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
         "explained_variance": [float(v) for v in latent.explained_variance],
         "clipped_joints": list(demonstration.clipped_joints),
         "balance": demonstration.balance_record(),
+        "pace": demonstration.pace_record(),
     }
     write_json(run / "demo.json", summary)
     total = sum(summary["explained_variance"])
     click.echo(
         f"{label}: {summary['frames']} frames ({summary['duration_s']:.2f} s), "
         f"{latent_dim} latent dims explain {100 * total:.1f} % of the joint-angle variance; "
+        + (
+            f"played {demonstration.time_scale:.2f} times slower (joints at most "
+            f"{demonstration.speed_limit:g} rad/s); "
+            if demonstration.time_scale != 1.0
+            else ""
+        )
         + (
             f"{demonstration.balanced_frames} frames balanced (legs turned back by up to "
             f"{summary['balance']['max_lean_rad']:.3f} rad); "

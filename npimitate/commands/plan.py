@@ -82,7 +82,8 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
         completes = plan_completes_lift(result, latent, teacher)
         summary = {**result.metrics(), "completes_lift": completes, "demo": demo, "seed": seed,
-                   "balance": demonstration.balance_record(), "robot": robot_settings(), "reason": result.reason}  # fmt: skip
+                   "balance": demonstration.balance_record(), "pace": demonstration.pace_record(),
+                   "robot": robot_settings(), "reason": result.reason}  # fmt: skip
         write_json(folder / "plan.json", summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from npimitate.cli import main
-from npimitate.demonstration import LEAD_IN_S, RECORDING_BALANCE_LIMIT, load_demonstration
+from npimitate.demonstration import (
+    LEAD_IN_S,
+    MAX_JOINT_SPEED,
+    RECORDING_BALANCE_LIMIT,
+    load_demonstration,
+)
 from npimitate.sim.balance import static_support_positions
+from npimitate.sim.retarget import joint_speed
 from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
 
 DEMO_KEYS = {
@@ -21,6 +27,7 @@ DEMO_KEYS = {
     "explained_variance",
     "clipped_joints",
     "balance",
+    "pace",
 }
 
 
@@ -36,6 +43,7 @@ def test_load_builtin_demonstration():
     # generated for this robot, it is used as generated (and needs no balancing at 0.2)
     assert d.balance_limit is None and d.balanced_frames == 0
     assert d.balance_record() == {"limit": None, "frames": 0, "max_lean_rad": 0.0}
+    assert d.time_scale == 1.0  # its joints stay below MAX_JOINT_SPEED
     np.testing.assert_array_equal(
         load_demonstration(seed=0, balance_limit=0.2).joint_angles, d.joint_angles
     )
@@ -46,8 +54,14 @@ def test_load_file_demonstration(mocap_dir):
     path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
     d = load_demonstration(str(path))
     assert not d.synthetic and d.source == str(path)
-    # 122 recorded frames after the T-pose, preceded by the lead-in from the standing pose
-    assert d.lead_in_frames == round(LEAD_IN_S / d.dt) and d.frames == 122 + d.lead_in_frames
+    # 122 recorded frames after the T-pose, played slower (the shoulders reach 6.3 rad/s),
+    # preceded by the lead-in from the standing pose
+    assert d.lead_in_frames == round(LEAD_IN_S / d.dt)
+    assert d.speed_limit == MAX_JOINT_SPEED and 2.0 < d.time_scale < 3.0
+    assert d.frames == round(121 * d.time_scale) + 1 + d.lead_in_frames
+    assert joint_speed(d.joint_angles[d.lead_in_frames :]) <= MAX_JOINT_SPEED + 1e-3
+    as_recorded = load_demonstration(str(path), speed_limit=None)
+    assert as_recorded.frames == 122 + d.lead_in_frames and as_recorded.time_scale == 1.0
     assert d.dropped_tpose
     np.testing.assert_array_equal(d.joint_angles[0], STAND_POSE)
     np.testing.assert_array_equal(d.human_positions[0], d.human_positions[d.lead_in_frames])
@@ -100,7 +114,9 @@ def test_demo_pick_up_clip(mocap_dir, tmp_path):
     path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
     assert main(["demo", "--demo", str(path), "--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
-    assert summary["synthetic"] is False and summary["frames"] == 122 + round(LEAD_IN_S / 0.032)
+    assert summary["synthetic"] is False and summary["frames"] > 2 * 122
+    assert summary["pace"]["speed_limit_rad_s"] == MAX_JOINT_SPEED
+    assert 2.0 < summary["pace"]["time_scale"] < 3.0
     assert 0.5 < sum(summary["explained_variance"]) <= 1.0
     balance = summary["balance"]
     assert balance["limit"] == RECORDING_BALANCE_LIMIT and balance["frames"] > 0

@@ -121,3 +121,27 @@ def test_a_lean_the_joint_limits_stop_short_is_reported():
 def test_bad_input_is_refused_by_name(poses, limit, match):
     with pytest.raises(ValueError, match=match):
         balance_postures(poses, limit=limit)
+
+
+def _bow_episode(target: np.ndarray) -> tuple[LiftTask, float]:
+    """Bow smoothly from the standing pose into ``target`` over 60 steps and hold it for 40;
+    returns the task and the largest chest tilt from vertical (rad)."""
+    task = LiftTask()
+    task.reset(0.0)
+    chest = task.model.site("imu_site").id
+    tilt = 0.0
+    for k in range(100):
+        s = min(1.0, k / 60)
+        s = s * s * (3 - 2 * s)
+        task.step((1 - s) * STAND_POSE + s * target)
+        tilt = max(tilt, float(np.arccos(task.data.site_xmat[chest][8])))
+    return task, tilt
+
+
+def test_a_balanced_bow_past_horizontal_stands_and_the_unbalanced_one_falls():
+    bow = _posture(waist_pitch=1.0, hip_pitch=0.8, knee_pitch=0.3, shoulder_pitch=1.2)
+    balanced = balance_postures(bow[None], limit=0.0).joint_angles[0]
+    task, tilt = _bow_episode(balanced)
+    assert not task.failed and tilt > np.pi / 2  # the chest past horizontal is not a fall
+    task, _ = _bow_episode(bow)
+    assert task.failed  # over the toes: a heel lifts

@@ -74,7 +74,7 @@ def test_a_tighter_bound_fails_sooner():
     for side in "lr":
         lean[JOINT_INDEX[f"{side}_ankle_pitch"]] = 0.3
     strict = LiftTask(FailureBounds(foot_tilt=0.01))
-    loose = LiftTask(FailureBounds(foot_tilt=1.0, torso_tilt=1.5, sole_height=1.0))
+    loose = LiftTask(FailureBounds(foot_tilt=1.0, torso_tilt=2.5, sole_height=1.0))
     for t in (strict, loose):
         t.reset(0.0)
         for _ in range(40):

@@ -11,7 +11,9 @@ from npimitate.sim.retarget import (
     CONTROL_DT,
     HELD_CONSTANT,
     find_landmarks,
+    joint_speed,
     lead_in,
+    pace,
     plant_feet,
     retarget,
     robot_angles,
@@ -245,6 +247,31 @@ def test_lead_in_moves_smoothly_from_the_start_pose(rng):
     np.testing.assert_array_equal(lead_in(q, start, 0), q)
     with pytest.raises(ValueError, match="start_pose"):
         lead_in(q, np.zeros(24), 4)
+
+
+def test_pace_slows_a_fast_motion_to_the_limit_and_keeps_its_path():
+    t = np.linspace(0.0, 1.0, 41)
+    q = np.zeros((41, 25))
+    q[:, 3] = np.sin(np.pi * t)  # one joint out and back: a known fastest step
+    speed = joint_speed(q)
+    assert speed == pytest.approx(np.abs(np.diff(q[:, 3])).max() / CONTROL_DT)
+    paced, factor = pace(q, speed, speed / 2.5)
+    assert factor >= 2.5 and paced.shape[0] == int(np.ceil(40 * 2.5)) + 1
+    assert joint_speed(paced) <= speed / 2.5 + 1e-12
+    np.testing.assert_array_equal(paced[[0, -1]], q[[0, -1]])
+    # the same path: every paced frame lies on the original polyline (here, the sine's range)
+    assert paced[:, 3].max() <= 1.0 and paced[:, 3].max() > 0.99
+    np.testing.assert_array_equal(np.delete(paced, 3, axis=1), 0.0)
+    # within the limit: the same array, factor 1
+    same, one = pace(q, speed, speed)
+    assert one == 1.0
+    np.testing.assert_array_equal(same, q)
+    with pytest.raises(ValueError, match="max_speed: expected a positive speed"):
+        pace(q, speed, 0.0)
+
+
+def test_builtin_needs_no_pacing(builtin):
+    assert joint_speed(builtin.joint_angles) < 1.0  # rad/s; MAX_JOINT_SPEED is 2.5
 
 
 @pytest.mark.mocap
