@@ -573,14 +573,20 @@ class Teacher:
     path: np.ndarray
 
 
-def load_teacher(demo: str = "builtin", *, latent_dim: int = 2, seed: int = 0) -> Teacher:
-    """Load (and retarget) a demonstration and fit its latent posture space (section II-B)."""
+def load_teacher(
+    demo: str = "builtin", *, latent_dim: int = 2, seed: int = 0, **retargeting
+) -> Teacher:
+    """Load (and retarget) a demonstration and fit its latent posture space (section II-B).
+
+    ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
+    (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
+    pacing; the commands use the defaults."""
     import jax
 
     from npimitate.demonstration import load_demonstration
     from npimitate.inference.posture_fit import fit_latent_space
 
-    demonstration = load_demonstration(demo, seed=seed)
+    demonstration = load_demonstration(demo, seed=seed, **retargeting)
     latent = fit_latent_space(
         demonstration.joint_angles, latent_dim, rng_key=jax.random.PRNGKey(seed)
     )
