@@ -97,7 +97,6 @@ class Demonstration:
     def dt(self) -> float:
         return CONTROL_DT
 
-
     @property
     def balanced_frames(self) -> int:
         """Frames whose legs ``balance_postures`` turned back."""

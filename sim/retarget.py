@@ -299,9 +299,7 @@ def joint_speed(q: np.ndarray, dt: float = CONTROL_DT) -> float:
     return float(np.abs(np.diff(q, axis=0)).max() / dt) if len(q) > 1 else 0.0
 
 
-def pace(
-    series: np.ndarray, speed: float, max_speed: float
-) -> tuple[np.ndarray, float]:
+def pace(series: np.ndarray, speed: float, max_speed: float) -> tuple[np.ndarray, float]:
     """Slow ``series (F, ...)`` down uniformly so that a motion whose fastest joint moves at
     ``speed`` rad/s moves at most at ``max_speed``: linear resampling onto
     ``ceil((F - 1) * speed / max_speed) + 1`` frames, same first and last frame.

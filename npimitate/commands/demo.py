@@ -1,11 +1,11 @@
 """``npimitate demo``: import and retarget a demonstration, fit its latent posture space.
 
 Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, latent_dim,
-explained_variance, clipped_joints, balance, pace}``; ``balance``: ``{limit, frames, max_lean_rad}``,
-the frames whose legs the retargeting turned back to balance the robot; ``pace``:
+explained_variance, clipped_joints, balance, pace}``; ``balance``: ``{limit, frames,
+max_lean_rad}``, the frames whose legs the retargeting turned back to balance the robot; ``pace``:
 ``{speed_limit_rad_s, time_scale}``, how much slower than demonstrated the motion is played; see
-:mod:`npimitate.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the robot
-joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
+:mod:`npimitate.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the robot joint
+angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
 ``figures/filmstrip.png`` (human above robot at key frames), and with ``--render``
 ``figures/filmstrip_render.png`` (the robot rendered by MuJoCo). Every file is written atomically.
 """

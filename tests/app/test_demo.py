@@ -15,8 +15,8 @@ from npimitate.demonstration import (
     load_demonstration,
 )
 from npimitate.sim.balance import static_support_positions
-from npimitate.sim.retarget import joint_speed
 from npimitate.sim.lift_task import EPISODE_STEPS, STAND_POSE
+from npimitate.sim.retarget import joint_speed
 
 DEMO_KEYS = {
     "source",

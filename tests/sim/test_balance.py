@@ -74,7 +74,8 @@ def test_the_waist_takes_the_lean_the_hips_have_no_room_for():
     for side in "lr":
         q[JOINT_INDEX[f"{side}_hip_pitch"]] = JOINT_LIMITS[JOINT_INDEX["l_hip_pitch"], 1] - 0.02
     leaned = lean_legs_back(q, 0.1)
-    assert leaned[JOINT_INDEX["l_hip_pitch"]] == pytest.approx(JOINT_LIMITS[JOINT_INDEX["l_hip_pitch"], 1])
+    hip_limit = JOINT_LIMITS[JOINT_INDEX["l_hip_pitch"], 1]
+    assert leaned[JOINT_INDEX["l_hip_pitch"]] == pytest.approx(hip_limit)
     assert leaned[JOINT_INDEX["waist_pitch"]] - q[JOINT_INDEX["waist_pitch"]] == pytest.approx(0.08)
     np.testing.assert_allclose(_chest_axes(leaned), _chest_axes(q), atol=1e-9)
 
