@@ -237,8 +237,8 @@ def _balance_line(balance: dict | None) -> str:
         return ""
     return (
         f" Balanced for this robot: {balance['frames']} frames' legs turned back (at most "
-        f"{balance['max_lean_rad']:.3f} rad) to keep the static centre of mass at 0 kg within "
-        f"{balance['limit']:g} of the feet (-1 heels, +1 toes)."
+        f"{balance['max_lean_rad']:.3f} rad) so that the static centre of mass at 0 kg lies at "
+        f"most at {balance['limit']:g} on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)."
     )
 
 

@@ -69,6 +69,23 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}
     stiff = render_markdown(report, {}, "npimitate lift", "today")
     assert "Servos: kp 150 N m/rad, kv 5 N m s/rad." in stiff.splitlines()[2]
+    # a demonstration balanced and paced for the robot says so on its line; one used as
+    # demonstrated (the built-in lift) says nothing of either
+    report["demo"].update(
+        balance={"limit": None, "frames": 0, "max_lean_rad": 0.0},
+        pace={"speed_limit_rad_s": 2.5, "time_scale": 1.0},
+    )
+    plain = render_markdown(report, {}, "npimitate lift", "today")
+    assert "Balanced" not in plain and "slower" not in plain
+    report["demo"].update(
+        source="clip.bvh", synthetic=False,
+        balance={"limit": 0.0, "frames": 306, "max_lean_rad": 0.242},
+        pace={"speed_limit_rad_s": 2.5, "time_scale": 2.52},
+    )  # fmt: skip
+    (line,) = [x for x in render_markdown(report, {}, "c", "d").splitlines() if "clip.bvh" in x]
+    assert "306 frames' legs turned back (at most 0.242 rad)" in line
+    assert "at most at 0 on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)" in line
+    assert "Played 2.52 times slower than demonstrated" in line and "2.5 rad/s" in line
 
 
 def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
