@@ -53,9 +53,8 @@ class SupportGeometry:
         """The static centre of mass of ``pose (25,)`` placed rigidly on the floor, soles level:
         -1 over the heel pads, +1 over the toe pads."""
         place_on_floor(self.model, self.data, self.kin, pose)
-        forward = self.data.xmat[self._root].reshape(3, 3)[:, 0]
-        forward = np.array([forward[0], forward[1], 0.0])
-        forward /= np.linalg.norm(forward)
+        # the soles are level, so a sole's x axis is the feet's horizontal forward direction
+        forward = self.data.site_xmat[self.kin.index.sole_sites[0]].reshape(3, 3)[:, 0]
         front = self.data.site_xpos[self._front].mean(axis=0) @ forward
         back = self.data.site_xpos[self._back].mean(axis=0) @ forward
         com = self.data.subtree_com[self._root] @ forward
