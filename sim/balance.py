@@ -27,9 +27,6 @@ from npimitate.sim.lift_task import TaskKinematics, place_on_floor
 from npimitate.sim.robot import ROBOT_ROOT_BODY, load_model, set_object_mass, validate_mass
 from npimitate.sim.sensors import FRONT, PRESSURE_SENSORS
 
-BALANCE_LIMIT = 0.5
-"""Default bound on the static centre of mass's position over the feet (-1 heels .. +1 toes)."""
-
 _ANKLES = (JOINT_INDEX["l_ankle_pitch"], JOINT_INDEX["r_ankle_pitch"])
 _HIPS = (JOINT_INDEX["l_hip_pitch"], JOINT_INDEX["r_hip_pitch"])
 _WAIST = JOINT_INDEX["waist_pitch"]
@@ -105,10 +102,6 @@ class Balanced:
     mass_kg: float
 
     @property
-    def corrected_frames(self) -> int:
-        return int(np.count_nonzero(self.lean > 0.0))
-
-    @property
     def unbalanced_frames(self) -> int:
         """Frames still beyond the bound (the joint limits stopped the lean)."""
         return int(np.count_nonzero(self.after > self.limit + 1e-6))
@@ -121,9 +114,7 @@ def static_support_positions(poses: np.ndarray, mass: float = 0.0) -> np.ndarray
     return np.array([geometry.position(p) for p in poses])
 
 
-def balance_postures(
-    poses: np.ndarray, *, limit: float = BALANCE_LIMIT, mass: float = 0.0
-) -> Balanced:
+def balance_postures(poses: np.ndarray, *, limit: float, mass: float = 0.0) -> Balanced:
     """Lean each posture of ``poses (T, 25)`` back just enough that its static centre of mass,
     holding ``mass`` kg, is at most ``limit`` over the feet (-1 heels .. +1 toes); postures
     already within it are returned unchanged, bit for bit.

@@ -92,11 +92,10 @@ class FailureBounds:
     ``torso_tilt``: angle of the chest's z axis from vertical (126 degrees). A lift's deliberate
     bow stays below it: the CMU pick-up clip bows the chest to 1.84 rad (105 degrees, past
     horizontal), which the earlier bound of 1.4 rad (80 degrees) counted as a fall. A robot that
-    tips over with its feet planted lifts a heel or a toe first, which ``foot_tilt`` catches;
-    ``foot_tilt``: angle of either sole
-    from horizontal (0.05 rad lifts a heel or toe by about 5 mm); ``sole_height``: height of either
-    sole above its resting height; ``max_speed``: any generalised velocity beyond it means MuJoCo
-    diverged.
+    tips over with its feet planted lifts a heel or a toe first, which ``foot_tilt`` catches.
+    ``foot_tilt``: angle of either sole from horizontal (0.05 rad lifts a heel or toe by about
+    5 mm); ``sole_height``: height of either sole above its resting height; ``max_speed``: any
+    generalised velocity beyond it means MuJoCo diverged.
     """
 
     torso_tilt: float = 2.2
