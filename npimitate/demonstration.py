@@ -102,6 +102,11 @@ class Demonstration:
         """Frames whose legs ``balance_postures`` turned back."""
         return 0 if self.balance_lean is None else int(np.count_nonzero(self.balance_lean))
 
+    def retargeting(self) -> dict:
+        """The ``load_demonstration`` options that reproduce these postures:
+        ``{balance_limit, speed_limit}``."""
+        return {"balance_limit": self.balance_limit, "speed_limit": self.speed_limit}
+
     def pace_record(self) -> dict:
         """``{speed_limit_rad_s, time_scale}`` for result files."""
         return {"speed_limit_rad_s": self.speed_limit, "time_scale": self.time_scale}
@@ -156,6 +161,36 @@ def _from_retargeted(
     )
 
 
+def check_retargeting(balance_limit=None, speed_limit=None) -> None:
+    """Raise ``ValueError`` naming the option unless ``balance_limit`` is None or strictly
+    between -1 and 1 and ``speed_limit`` is None or a finite speed > 0 rad/s."""
+    if balance_limit is not None and not (
+        isinstance(balance_limit, int | float) and -1.0 < balance_limit < 1.0
+    ):
+        raise ValueError(
+            f"balance_limit: expected None or a position strictly between -1 (heels) and 1 "
+            f"(toes), got {balance_limit!r}"
+        )
+    if speed_limit is not None and not (
+        isinstance(speed_limit, int | float) and np.isfinite(speed_limit) and speed_limit > 0
+    ):
+        raise ValueError(
+            f"speed_limit: expected None or a finite speed > 0 rad/s, got {speed_limit!r}"
+        )
+
+
+def retargeting_from_records(balance: dict | None, pace: dict | None) -> dict:
+    """``load_demonstration`` options from a result file's ``balance`` and ``pace`` records
+    (``Demonstration.balance_record``, ``pace_record``); an absent record leaves its option out
+    (the default)."""
+    options = {}
+    if balance is not None:
+        options["balance_limit"] = balance["limit"]
+    if pace is not None:
+        options["speed_limit"] = pace["speed_limit_rad_s"]
+    return options
+
+
 def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> None:
     """Raise ``FileNotFoundError`` naming ``option`` unless ``source`` is ``"builtin"`` or an
     existing file: commands call it before they create their output folder."""
@@ -186,6 +221,7 @@ def load_demonstration(
         ValueError: ``balance_limit`` is not strictly between -1 and 1, or ``speed_limit`` is
             not a positive speed.
     """
+    check_retargeting(None if balance_limit is _DEFAULT else balance_limit, speed_limit)
     if isinstance(source, str) and source == BUILTIN:
         motion = synthetic_lift(seed)
         limit = None if balance_limit is _DEFAULT else balance_limit

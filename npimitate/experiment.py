@@ -171,6 +171,10 @@ class LiftExperimentConfig:
         servo: the joint servo gains the robot is simulated with (``sim.robot.ServoGains``);
             ``None``: as modelled (kp 40 N m/rad, kv 2 N m s/rad; ``docs/robot.md``). Reported
             as ``report.json["robot"]``.
+        retargeting: ``npimitate.demonstration.load_demonstration`` options
+            (``balance_limit``, ``speed_limit``; a value None switches the rule off); empty: the
+            demonstration's defaults. Recorded as ``report.json["demo"]`` ``balance`` and
+            ``pace``.
     """
 
     demo: str = "builtin"
@@ -195,6 +199,7 @@ class LiftExperimentConfig:
     holding_grid: int = 7
     filmstrip: bool = True
     servo: ServoGains | None = None
+    retargeting: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         if not self.train_masses_kg:
@@ -220,6 +225,15 @@ class LiftExperimentConfig:
             )
         if self.servo is not None and not isinstance(self.servo, ServoGains):
             raise TypeError(f"servo: expected ServoGains or None, got {type(self.servo).__name__}")
+        from npimitate.demonstration import check_retargeting
+
+        unknown = set(self.retargeting) - {"balance_limit", "speed_limit"}
+        if unknown:
+            raise ValueError(
+                f"retargeting: expected the options balance_limit and speed_limit, got "
+                f"{sorted(unknown)}"
+            )
+        check_retargeting(**self.retargeting)
         if self.policy_inputs not in POLICY_INPUTS:
             raise ValueError(
                 f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
@@ -252,6 +266,11 @@ class LiftExperimentConfig:
             parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
         if self.servo is not None:
             parts.append(f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
+        for key, option in (("balance_limit", "--balance-limit"),
+                            ("speed_limit", "--max-joint-speed")):  # fmt: skip
+            if key in self.retargeting:
+                value = self.retargeting[key]
+                parts.append(f"{option} {'none' if value is None else format(value, 'g')}")
         return " ".join(parts)
 
     @classmethod

@@ -171,9 +171,11 @@ class LiftRun:
 
         self._step("teacher and latent space", 0, 1)
         loaded = load_teacher(
-            self.config.demo, latent_dim=self.config.latent_dim, seed=self.config.seed
-        )
+            self.config.demo, latent_dim=self.config.latent_dim, seed=self.config.seed,
+            **self.config.retargeting,
+        )  # fmt: skip
         demo, latent, teacher = loaded.demo, loaded.latent, loaded.path
+        self._demonstration = demo
         write_json(
             self.folder / "demo.json",
             {
@@ -202,12 +204,14 @@ class LiftRun:
     def plan(self, mass: float, teacher, latent, index: int):
         from npimitate.inference.planning import plan_for_mass
         from npimitate.plan_io import write_planning_result
+        from npimitate.provenance import SUMMARY_FILE, plan_origin_record
 
+        planning_seed = self.config.seed + 1000 * (index + 1)
         result = plan_for_mass(
             mass,
             teacher,
             latent,
-            seed=self.config.seed + 1000 * (index + 1),
+            seed=planning_seed,
             config=self.config.planner,
             progress=self.progress,
             accept=lift_test(latent, teacher),
@@ -215,11 +219,19 @@ class LiftRun:
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
         folder.mkdir(exist_ok=True)
         write_planning_result(folder, result)
+        self._completes[mass] = plan_completes_lift(result, latent, teacher)
+        origin = plan_origin_record(
+            self._demonstration, demo=self.config.demo, seed=self.config.seed
+        )
+        write_json(
+            folder / SUMMARY_FILE,
+            {**result.metrics(), "completes_lift": self._completes[mass], **origin,
+             "planning_seed": planning_seed, "reason": result.reason},
+        )  # fmt: skip
         self.log(
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
         )
-        self._completes[mass] = plan_completes_lift(result, latent, teacher)
         if result.stable and not self._completes[mass]:
             self.log(
                 f"plan {mass:g} kg: warning: stable but it does not do the demonstrated lift "

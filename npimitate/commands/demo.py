@@ -16,6 +16,7 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.lift import retargeting_from_options, retargeting_options
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
 
 
@@ -84,10 +85,13 @@ def latent_dataset(demo, latent, z):
     help="Also write figures/filmstrip_render.png with the robot rendered by MuJoCo "
     "(needs offscreen OpenGL: EGL or OSMesa).",
 )
-def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool) -> None:
+@retargeting_options
+def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool,
+         balance_limit, max_joint_speed) -> None:  # fmt: skip
     """Import and retarget a demonstration and fit its latent posture space."""
     from npimitate.demonstration import require_demo_source
 
+    retargeting = retargeting_from_options(balance_limit, max_joint_speed)
     require_demo_source(source)
     run = prepare_run_folder(out, force=force)
 
@@ -103,7 +107,7 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
     )
     from npimitate.inference.posture_fit import fit_latent_space
 
-    demonstration = load_demonstration(source, seed=seed)
+    demonstration = load_demonstration(source, seed=seed, **retargeting)
     latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed))
     z = latent.encode(demonstration.joint_angles)
     with atomic_path(run / "latent_path.nc") as tmp:

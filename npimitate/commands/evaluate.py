@@ -13,13 +13,15 @@ from npimitate.experiment import DEFAULT_POLICY_NOISE, KERNELS
 
 @click.command("evaluate")
 @plan_option
-@click.option("--demo", default="builtin", show_default=True,
-              help="The demonstration of the plans (rebuilds the latent space).")  # fmt: skip
+@click.option("--demo", default=None,
+              help="The demonstration of the plans (rebuilds the latent space); default: the one "
+              "their plan.json records, else builtin.")  # fmt: skip
 @click.option("--masses", "sweep", default="0,0.25,0.5,0.75", show_default=True,
               callback=mass_list, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="The plans' seed (same latent space); seeds the fit.")  # fmt: skip
+@click.option("--seed", type=int, default=None,
+              help="The seed of the plans' latent space, which also seeds the fit; default: the "
+              "one their plan.json records, else 0.")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for evaluation.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
@@ -29,19 +31,25 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
-    policy falls back to where its entropy gate says it is unsure. The robot is simulated with
-    the servo gains the plans were made with (their plan.json). Writes evaluation.json.
+    policy falls back to where its entropy gate says it is unsure. The teacher and the robot are
+    rebuilt as the plans were made (their plan.json: demonstration, seed, retargeting rules,
+    servo gains), and plans made differently are refused. Writes evaluation.json.
     """
+    from npimitate.demonstration import require_demo_source
     from npimitate.experiment import uses_phase
     from npimitate.runfolder import prepare_run_folder, write_json
-    from npimitate.sim.robot import servo_gains_in_effect
+    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
 
     sweep = list(sweep)
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
-    servo = servo_of_plans(plans)
+    origin = origin_of_plans(plans)
+    demo = recorded_or_given("--demo", demo, origin.demo, "builtin")
+    seed = recorded_or_given("--seed", seed, origin.seed, 0)
+    require_demo_source(demo)
     folder = prepare_run_folder(out, force=force)
-    with servo_gains_in_effect(servo):
-        result = _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise)
+    with servo_gains_in_effect(origin.servo or modelled_servo_gains()):
+        result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
+                           retargeting=origin.retargeting_options)  # fmt: skip
     write_json(folder / "evaluation.json", result)
     click.echo(
         f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
@@ -50,31 +58,35 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
     )
 
 
-def servo_of_plans(plan_folders):
-    """The servo gains the plans were made with (their ``plan.json`` ``robot``; the model's for
-    a plan.json without it); every plan must agree, since the sweeps simulate the same robot."""
-    import json
+def origin_of_plans(plan_folders):
+    """``npimitate.provenance.common_origin`` of the plans, its refusal as a ``--plan`` error."""
+    from npimitate.provenance import common_origin
 
-    from npimitate.sim.robot import ServoGains, modelled_servo_gains
+    try:
+        return common_origin(plan_folders)
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--plan") from None
 
-    seen = {}
-    for folder in plan_folders:
-        path = Path(folder) / "plan.json"
-        robot = json.loads(path.read_text()).get("robot") if path.is_file() else None
-        seen[str(folder)] = (
-            ServoGains(kp=robot["servo_kp"], kv=robot["servo_kv"]) if robot
-            else modelled_servo_gains()
-        )  # fmt: skip
-    if len(set(seen.values())) > 1:
-        listed = ", ".join(f"{f}: kp {g.kp:g}, kv {g.kv:g}" for f, g in seen.items())
+
+def recorded_or_given(option: str, given, recorded, default):
+    """The value of ``option``: as given, else as the plans recorded it, else ``default``; a
+    given value the plans contradict is refused (it would rebuild another teacher)."""
+    from npimitate.provenance import same_demo
+
+    if given is None:
+        return default if recorded is None else recorded
+    same = same_demo(str(given), str(recorded)) if option == "--demo" else given == recorded
+    if recorded is not None and not same:
         raise click.BadParameter(
-            f"the plans were made with different servo gains ({listed}); evaluate plans of one "
-            "robot", param_hint="--plan",
-        )  # fmt: skip
-    return next(iter(seen.values()))
+            f"the plans were made with {option} {recorded} (their plan.json), not {given}; "
+            "leave the option out to use theirs",
+            param_hint=option,
+        )
+    return given
 
 
-def _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise) -> dict:
+def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
+              retargeting=None) -> dict:  # fmt: skip
     import numpy as np
 
     from npimitate.experiment import (
@@ -91,7 +103,7 @@ def _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise) -> dic
     from npimitate.report import max_stable_mass, stable_range
     from npimitate.sim.robot import robot_settings
 
-    teacher = load_teacher(demo, seed=seed)
+    teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
     selection = None
     if policy_noise == "select":
         _, selection, (gp, _, holdout) = select_policy_noise(
@@ -129,6 +141,12 @@ def _evaluate(histories, demo, sweep, kernel, seed, inputs, policy_noise) -> dic
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
         },
         "holdout_mse": holdout,
+        "teacher": {
+            "demo": str(demo),
+            "seed": int(seed),
+            "balance": teacher.demo.balance_record(),
+            "pace": teacher.demo.pace_record(),
+        },
         "robot": robot_settings(),
     }
     return result

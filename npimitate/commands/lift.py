@@ -77,6 +77,54 @@ def servo_from_options(kp: float | None, kv: float | None):
         raise click.BadParameter(str(err), param_hint="--servo-kp/--servo-kv") from None
 
 
+_OFF = object()
+"""What ``--balance-limit none`` parses to: the rule switched off (None in Python, where None on
+the command line means "not given")."""
+
+
+def _limit_or_none(ctx, param, text: str | None):
+    """Click callback: an unset option stays None (not given); ``"none"`` switches the rule off
+    (``_OFF``); otherwise a float."""
+    if text is None:
+        return None
+    if text.strip().lower() == "none":
+        return _OFF
+    try:
+        return float(text)
+    except ValueError:
+        raise click.BadParameter(f"expected a number or 'none', got {text!r}") from None
+
+
+def retargeting_options(command):
+    """``--balance-limit`` and ``--max-joint-speed``: the retargeting rules of
+    ``npimitate.demonstration`` (default: its own); read them with ``retargeting_from_options``."""
+    command = click.option(
+        "--max-joint-speed", default=None, callback=_limit_or_none,
+        help="Slow the demonstration down until no joint moves faster (rad/s), or 'none' to play "
+        "it as demonstrated (default: npimitate.demonstration.MAX_JOINT_SPEED, 2.5).",
+    )(command)  # fmt: skip
+    return click.option(
+        "--balance-limit", default=None, callback=_limit_or_none,
+        help="Balance the postures' static centre of mass at 0 kg to at most this far over the "
+        "feet (-1 heels .. 1 toes), or 'none' (default: recordings 0, the built-in lift none).",
+    )(command)  # fmt: skip
+
+
+def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
+    """``load_demonstration`` options from ``--balance-limit/--max-joint-speed``: only those
+    given, each checked (``npimitate.demonstration.check_retargeting``)."""
+    from npimitate.demonstration import check_retargeting
+
+    given = {"balance_limit": balance_limit, "speed_limit": max_joint_speed}
+    options = {k: (None if v is _OFF else v) for k, v in given.items() if v is not None}
+    try:
+        check_retargeting(**options)
+    except ValueError as err:
+        name = "--balance-limit" if str(err).startswith("balance") else "--max-joint-speed"
+        raise click.BadParameter(str(err).split(": ", 1)[1], param_hint=name) from None
+    return options
+
+
 @click.command("lift")
 @click.option(
     "--demo",
@@ -139,6 +187,7 @@ def servo_from_options(kp: float | None, kv: float | None):
 @noise_option(DEFAULT_POLICY_NOISE)
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 @servo_options
+@retargeting_options
 def lift(
     demo: str,
     quick: bool,
@@ -154,6 +203,8 @@ def lift(
     no_filmstrip: bool,
     servo_kp: float | None,
     servo_kv: float | None,
+    balance_limit,
+    max_joint_speed,
 ) -> None:
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
 
@@ -179,6 +230,7 @@ def lift(
         policy_noise=policy_noise,
         filmstrip=not no_filmstrip,
         servo=servo_from_options(servo_kp, servo_kv),
+        retargeting=retargeting_from_options(balance_limit, max_joint_speed),
     )
     if sweep_masses is not None:
         settings["sweep_masses_kg"] = sweep_masses

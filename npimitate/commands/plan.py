@@ -18,7 +18,12 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import servo_from_options, servo_options
+from npimitate.commands.lift import (
+    retargeting_from_options,
+    retargeting_options,
+    servo_from_options,
+    servo_options,
+)
 
 
 @click.command("plan")
@@ -36,9 +41,10 @@ from npimitate.commands.lift import servo_from_options, servo_options
 @click.option("--quick", is_flag=True, help="Small planner settings (PlannerConfig.quick()).")
 @click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
 @servo_options
+@retargeting_options
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
-         max_trials: int | None, servo_kp: float | None,
-         servo_kv: float | None) -> None:  # fmt: skip
+         max_trials: int | None, servo_kp: float | None, servo_kv: float | None,
+         balance_limit, max_joint_speed) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
@@ -57,13 +63,15 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.plan_io import trials_dataset, write_planning_result
     from npimitate.progress import Progress
+    from npimitate.provenance import SUMMARY_FILE, plan_origin_record
     from npimitate.runfolder import prepare_run_folder, write_json
-    from npimitate.sim.robot import robot_settings, servo_gains_in_effect
+    from npimitate.sim.robot import servo_gains_in_effect
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
     require_demo_source(demo)
     servo = servo_from_options(servo_kp, servo_kv)
+    retargeting = retargeting_from_options(balance_limit, max_joint_speed)
     config = PlannerConfig.quick() if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
@@ -71,7 +79,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
 
     with servo_gains_in_effect(servo), Progress() as progress:
         progress.callback("teacher: latent posture space", 0, 1)
-        demonstration = load_demonstration(demo, seed=seed)
+        demonstration = load_demonstration(demo, seed=seed, **retargeting)
         latent = fit_latent_space(demonstration.joint_angles, 2, rng_key=jax.random.PRNGKey(seed))
         teacher = np.asarray(latent.encode(demonstration.joint_angles))
         progress.callback("teacher: latent posture space", 1, 1)
@@ -81,10 +89,10 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         write_planning_result(folder, result)
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
         completes = plan_completes_lift(result, latent, teacher)
-        summary = {**result.metrics(), "completes_lift": completes, "demo": demo, "seed": seed,
-                   "balance": demonstration.balance_record(), "pace": demonstration.pace_record(),
-                   "robot": robot_settings(), "reason": result.reason}  # fmt: skip
-        write_json(folder / "plan.json", summary)
+        summary = {**result.metrics(), "completes_lift": completes,
+                   **plan_origin_record(demonstration, demo=demo, seed=seed),
+                   "planning_seed": seed, "reason": result.reason}  # fmt: skip
+        write_json(folder / SUMMARY_FILE, summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(
             f"{verdict} for {mass:g} kg after {result.plan_trials} trials "

@@ -123,6 +123,36 @@ def test_demo_pick_up_clip(mocap_dir, tmp_path):
     assert 0.0 < balance["max_lean_rad"] < 0.3
 
 
+@pytest.mark.mocap
+def test_demo_retargeting_rules_can_be_switched_off(mocap_dir, tmp_path):
+    out = tmp_path / "cmu-raw"
+    path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
+    argv = ["demo", "--demo", str(path), "--balance-limit", "none", "--max-joint-speed", "none"]
+    assert main(argv + ["--out", str(out)]) == 0
+    summary = json.loads((out / "demo.json").read_text())
+    assert summary["balance"] == {"limit": None, "frames": 0, "max_lean_rad": 0.0}
+    assert summary["pace"] == {"speed_limit_rad_s": None, "time_scale": 1.0}
+    raw = load_demonstration(path, balance_limit=None, speed_limit=None)
+    assert summary["frames"] == raw.frames < 0.5 * load_demonstration(path).frames
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--balance-limit", "1"), ("--balance-limit", "-1.5"), ("--balance-limit", "toes"),
+     ("--max-joint-speed", "0"), ("--max-joint-speed", "-2"), ("--max-joint-speed", "inf"),
+     ("--max-joint-speed", "fast")],
+)  # fmt: skip
+@pytest.mark.parametrize("command", ["demo", "plan", "lift"])
+def test_bad_retargeting_rule_is_a_one_line_error(command, option, value, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = [command, option, value, "--out", str(out)]
+    argv += ["--mass", "0"] if command == "plan" else []
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and option in err and value in err, err
+    assert not out.exists()
+
+
 def test_demo_malformed_file_names_file_and_line(tmp_path, capsys):
     bad = tmp_path / "broken.bvh"
     bad.write_text(

@@ -61,6 +61,14 @@ def test_report_has_the_contract_keys(report):
                  "evaluation.nc", "holding_map.json", "figures/holding_map.png"):  # fmt: skip
         assert (out / name).is_file(), name
     assert len(list((out / "figures").glob("*.png"))) >= 5
+    # every plan folder says what it was made from, so that `npimitate evaluate` rebuilds it
+    summaries = [json.loads(p.read_text()) for p in sorted(out.glob("plans/*/plan.json"))]
+    assert len(summaries) == len(list(out.glob("plans/*/plan.nc"))) >= 2
+    for summary in summaries:
+        assert summary["demo"] == "builtin" and summary["seed"] == data["seed"]
+        assert summary["robot"] == data["robot"]
+        assert summary["balance"] == data["demo"]["balance"]
+        assert summary["pace"] == data["demo"]["pace"]
 
 
 def test_evaluation_holds_the_traces_of_both_sweeps(report):

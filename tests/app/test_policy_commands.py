@@ -119,6 +119,44 @@ def test_evaluate_refuses_plans_made_with_different_servo_gains(tmp_path, capsys
     assert not (tmp_path / "out").exists()
 
 
+def test_evaluate_refuses_plans_of_different_retargeting_rules(tmp_path, capsys):
+    paced = write_fake_plan(tmp_path / "paced")
+    raw = write_fake_plan(tmp_path / "raw", mass_kg=1.0)
+    for folder, speed in ((paced, 2.5), (raw, None)):
+        record = {"pace": {"speed_limit_rad_s": speed, "time_scale": 1.0}}
+        (folder / "plan.json").write_text(json.dumps(record))
+    argv = ["evaluate", "--plan", str(paced), "--plan", str(raw), "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert "--plan" in err and "retargeting rules" in err and "speed_limit None" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "given", "recorded"), [("--seed", "3", 0), ("--demo", "builtin", "clip.bvh")]
+)
+def test_evaluate_refuses_a_teacher_the_plans_were_not_made_with(
+    option, given, recorded, tmp_path, capsys
+):
+    plan = write_fake_plan(tmp_path / "plan")
+    key = option.lstrip("-")
+    (plan / "plan.json").write_text(json.dumps({key: recorded}))
+    argv = ["evaluate", "--plan", str(plan), option, given, "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert option in err and str(recorded) in err and "plan.json" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_evaluate_names_a_recorded_demonstration_it_cannot_find(tmp_path, capsys):
+    plan = write_fake_plan(tmp_path / "plan")
+    (plan / "plan.json").write_text(json.dumps({"demo": str(tmp_path / "gone.bvh")}))
+    assert main(["evaluate", "--plan", str(plan), "--out", str(tmp_path / "out")]) == 2
+    err = one_line_error(capsys)
+    assert "--demo" in err and "gone.bvh" in err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("masses", ["a,b", "-0.5", "0,-1", "0,nan", "inf", ","])
 def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
     plan = tmp_path / "plan"
@@ -234,10 +272,14 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert main(["evaluate", "--plan", str(plan), "--masses", "0,0.25", "--out", str(out)]) == 0
     assert str(out / "evaluation.json") in capsys.readouterr().out
     result = json.loads((out / "evaluation.json").read_text())
-    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse", "robot"}
+    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse", "teacher", "robot"}
     assert result["masses_kg"] == sweep
-    # the robot the plan was made with (its plan.json): the model's servos
-    assert result["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}
+    # the teacher and the robot the plan was made with (its plan.json): the built-in lift,
+    # seed 0, not balanced, paced to the default speed, the model's servos
+    recorded = json.loads((plan / "plan.json").read_text())
+    assert result["teacher"] == {k: recorded[k] for k in ("demo", "seed", "balance", "pace")}
+    assert result["teacher"]["demo"] == "builtin" and result["teacher"]["seed"] == 0
+    assert result["robot"] == recorded["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}
 
     open_loop, policy = result["open_loop"], result["policy"]
     assert open_loop["plan_mass_kg"] == 0.0

@@ -139,3 +139,20 @@ def test_report_md_command_states_the_options_that_set_the_run():
     )
     swept = LiftExperimentConfig(sweep_masses_kg=(0.0, 0.5, 1.5))
     assert swept.command_line() == "npimitate lift --sweep-masses 0,0.5,1.5"
+    raw = LiftExperimentConfig(retargeting={"balance_limit": None, "speed_limit": 4.0})
+    assert raw.command_line() == "npimitate lift --balance-limit none --max-joint-speed 4"
+
+
+@pytest.mark.parametrize(
+    ("retargeting", "words"),
+    [({"balance_limit": 1.0}, ["balance_limit", "-1", "1"]),
+     ({"speed_limit": 0.0}, ["speed_limit", "> 0"]),
+     ({"lean": 0.1}, ["retargeting", "lean"])],
+)  # fmt: skip
+def test_bad_retargeting_in_the_config_names_it(retargeting, words):
+    from npimitate.experiment import LiftExperimentConfig
+
+    with pytest.raises(ValueError) as err:
+        LiftExperimentConfig(retargeting=retargeting)
+    for word in words:
+        assert word in str(err.value), (word, str(err.value))

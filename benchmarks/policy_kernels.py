@@ -1,0 +1,116 @@
+"""How the GP policy's mass range depends on its kernel: refit the policy of finished lift runs
+with each kernel and sweep it closed loop.
+
+    python benchmarks/policy_kernels.py --run RUN [--run RUN2 ...] --out FILE.json
+        [--kernels se,matern52] [--masses 0,0.1,...,1.2] [--inputs posture+cop+phase]
+
+Each ``RUN`` is a folder written by ``npimitate lift``. Its training plans (``plans/<mass>kg``,
+the masses of ``report.json``'s ``policy.trained_on_kg``) are the histories; the teacher is
+rebuilt as the run built it (``report.json``: demonstration, seed, retargeting records, servo
+gains); the policy's noise is selected as the run did (``policy_noise="select"``, on the training
+masses only). Nothing is re-planned, so every kernel sees the same histories, and the first
+kernel is normally the run's own: its row reproduces the run's policy sweep (a check).
+
+Writes ``{"rows": [{run, seed, kernel, masses_kg, stable, stable_range_kg, noise_variance,
+holdout_mse_gp}], "contiguous_to_kg": {kernel: [per run]}, "seconds"}``, and prints one line per
+row (``#`` lifted, ``.`` not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def run_origin(run: Path) -> dict:
+    """What the lift run at ``run`` was made from, from its ``report.json``."""
+    from npimitate.demonstration import retargeting_from_records
+    from npimitate.sim.robot import ServoGains
+
+    report = json.loads((run / "report.json").read_text())
+    demo = report["demo"]
+    robot = report.get("robot")
+    return {
+        "demo": demo["source"],
+        "seed": int(report["seed"]),
+        "trained_on_kg": report["policy"]["trained_on_kg"],
+        "retargeting": retargeting_from_records(demo.get("balance"), demo.get("pace")),
+        "servo": ServoGains(robot["servo_kp"], robot["servo_kv"]) if robot else None,
+        "report": report,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", action="append", required=True, type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--kernels", default="se,matern52")
+    parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
+    parser.add_argument("--inputs", default="posture+cop+phase")
+    args = parser.parse_args()
+
+    from npimitate.commands.evaluate import evaluate_plans
+    from npimitate.commands.fit_policy import load_histories
+    from npimitate.experiment import KERNELS, uses_phase
+    from npimitate.lift_run import mass_tag
+    from npimitate.report import stable_range
+    from npimitate.runfolder import write_json
+    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
+
+    kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
+    unknown = sorted(set(kernels) - set(KERNELS))
+    if unknown:
+        parser.error(f"--kernels: unknown {unknown}; expected names of {list(KERNELS)}")
+    masses = _floats(args.masses)
+    started = time.perf_counter()
+    rows = []
+    for run in args.run:
+        origin = run_origin(run)
+        plans = [run / "plans" / f"{mass_tag(m)}kg" for m in origin["trained_on_kg"]]
+        histories = load_histories(plans, latent_dim=2, phase=uses_phase(args.inputs))
+        for kernel in kernels:
+            with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
+                result = evaluate_plans(
+                    histories, origin["demo"], masses, kernel, origin["seed"], args.inputs,
+                    "select", retargeting=origin["retargeting"],
+                )  # fmt: skip
+            stable = result["policy"]["stable"]
+            row = {
+                "run": str(run),
+                "seed": origin["seed"],
+                "kernel": kernel,
+                "masses_kg": masses,
+                "stable": stable,
+                "stable_range_kg": stable_range(masses, stable, origin["trained_on_kg"]),
+                "noise_variance": result["policy"]["noise_variance"][0],
+                "holdout_mse_gp": result["holdout_mse"]["gp"],
+            }
+            rows.append(row)
+            marks = "".join("#" if ok else "." for ok in stable)
+            line = f"{run.name:>20} seed {origin['seed']} {kernel:>12} {marks} "
+            print(line + f"{row['stable_range_kg']} noise {row['noise_variance']:g}", flush=True)
+    write_json(
+        args.out,
+        {
+            "rows": rows,
+            "contiguous_to_kg": {
+                k: [
+                    r["stable_range_kg"] and r["stable_range_kg"][1]
+                    for r in rows
+                    if r["kernel"] == k
+                ]
+                for k in kernels
+            },  # fmt: skip
+            "seconds": time.perf_counter() - started,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

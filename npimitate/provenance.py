@@ -1,0 +1,131 @@
+"""What a plan was made from, as its folder's ``plan.json`` records it, and the check that plans
+used together were made from the same.
+
+A plan is only meaningful in the latent space and on the robot it was made with: the
+demonstration, the seed of the latent space, the retargeting rules that turned the demonstration
+into robot postures (``npimitate.demonstration``: balance and pacing) and the servo gains
+simulated. ``plan_origin_record`` writes them into ``plan.json`` (``npimitate plan`` and every
+plan of ``npimitate lift``); ``common_origin`` reads them back from several plan folders and
+refuses plans made from different ones, so that ``npimitate evaluate`` rebuilds the teacher and
+the robot the plans were made with rather than its defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+SUMMARY_FILE = "plan.json"
+
+
+def plan_origin_record(demonstration, *, demo: str, seed: int) -> dict:
+    """The ``plan.json`` keys that say what a plan was made from: ``demo`` (as given), ``seed``
+    (of the latent space), ``balance`` and ``pace`` (the demonstration's retargeting records) and
+    ``robot`` (the servo gains in effect now)."""
+    from npimitate.sim.robot import robot_settings
+
+    return {
+        "demo": str(demo),
+        "seed": int(seed),
+        "balance": demonstration.balance_record(),
+        "pace": demonstration.pace_record(),
+        "robot": robot_settings(),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanOrigin:
+    """What plans were made from; a field is None where no ``plan.json`` recorded it.
+
+    Attributes:
+        demo: the demonstration as given to the command that planned (``"builtin"`` or a path).
+        seed: the seed of the latent space.
+        retargeting: ``load_demonstration`` options (``balance_limit``, ``speed_limit``).
+        servo: ``npimitate.sim.robot.ServoGains`` simulated.
+    """
+
+    demo: str | None = None
+    seed: int | None = None
+    retargeting: tuple[tuple[str, float | None], ...] | None = None
+    servo: object | None = None
+
+    @property
+    def retargeting_options(self) -> dict:
+        """``retargeting`` as keyword arguments (empty where unknown: the defaults)."""
+        return dict(self.retargeting or ())
+
+
+def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
+    """The origin recorded in ``folder/plan.json`` (every field None without the file).
+
+    Raises:
+        ValueError: ``plan.json`` is not readable JSON (the message names the file).
+    """
+    from npimitate.demonstration import retargeting_from_records
+    from npimitate.sim.robot import ServoGains
+
+    path = Path(folder) / SUMMARY_FILE
+    if not path.is_file():
+        return PlanOrigin()
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a readable plan summary ({err})") from None
+    robot = record.get("robot")
+    retargeting = retargeting_from_records(record.get("balance"), record.get("pace"))
+    return PlanOrigin(
+        demo=record.get("demo"),
+        seed=record.get("seed"),
+        retargeting=tuple(sorted(retargeting.items())) if retargeting else None,
+        servo=ServoGains(kp=robot["servo_kp"], kv=robot["servo_kv"]) if robot else None,
+    )
+
+
+def _describe(field: str, value) -> str:
+    if field == "servo":
+        return f"kp {value.kp:g}, kv {value.kv:g}"
+    if field == "retargeting":
+        return ", ".join(f"{k} {v}" for k, v in value)
+    return str(value)
+
+
+def same_demo(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    if "builtin" in (a, b):
+        return False
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
+def common_origin(folders) -> PlanOrigin:
+    """The origin shared by the plan folders; a field none of them records stays None.
+
+    Raises:
+        ValueError: two folders record different values of a field (the message names the
+            field, the folders and their values).
+    """
+    origins = {str(f): plan_origin(f) for f in folders}
+    shared = {}
+    labels = {
+        "demo": "demonstrations",
+        "seed": "latent-space seeds",
+        "retargeting": "retargeting rules",
+        "servo": "servo gains",
+    }
+    for field, label in labels.items():
+        seen = {f: getattr(o, field) for f, o in origins.items() if getattr(o, field) is not None}
+        values = list(seen.values())
+        same = same_demo if field == "demo" else (lambda a, b: a == b)
+        if any(not same(values[0], v) for v in values[1:]):
+            listed = "; ".join(f"{f}: {_describe(field, v)}" for f, v in seen.items())
+            raise ValueError(
+                f"the plans were made with different {label} ({listed}); use plans of one "
+                "teacher and one robot together"
+            )
+        shared[field] = values[0] if values else None
+    return PlanOrigin(**shared)

@@ -1,0 +1,99 @@
+"""``npimitate.provenance``: what plans were made from, read back from their plan.json, and the
+refusal of plans made from different teachers or robots."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from npimitate.demonstration import load_demonstration, retargeting_from_records
+from npimitate.provenance import SUMMARY_FILE, common_origin, plan_origin, plan_origin_record
+from npimitate.sim.robot import ServoGains, servo_gains_in_effect
+
+
+def write_origin(folder, **changes):
+    """A plan folder whose plan.json holds the origin of a built-in plan, with ``changes``."""
+    folder.mkdir(parents=True)
+    record = {
+        "demo": "builtin",
+        "seed": 0,
+        "balance": {"limit": None, "frames": 0, "max_lean_rad": 0.0},
+        "pace": {"speed_limit_rad_s": 2.5, "time_scale": 1.0},
+        "robot": {"servo_kp": 40.0, "servo_kv": 2.0},
+    }
+    record.update(changes)
+    (folder / SUMMARY_FILE).write_text(json.dumps(record))
+    return folder
+
+
+def test_record_round_trips_to_the_options_that_rebuild_the_demonstration(tmp_path):
+    demonstration = load_demonstration("builtin", balance_limit=0.1, speed_limit=0.5)
+    with servo_gains_in_effect(ServoGains(kp=150.0, kv=5.0)):
+        record = plan_origin_record(demonstration, demo="builtin", seed=3)
+    folder = tmp_path / "plan"
+    folder.mkdir()
+    (folder / SUMMARY_FILE).write_text(json.dumps(record))
+    origin = plan_origin(folder)
+    assert origin.demo == "builtin" and origin.seed == 3
+    assert origin.servo == ServoGains(kp=150.0, kv=5.0)
+    assert origin.retargeting_options == {"balance_limit": 0.1, "speed_limit": 0.5}
+    rebuilt = load_demonstration("builtin", **origin.retargeting_options)
+    assert rebuilt.frames == demonstration.frames > 219  # paced to 0.5 rad/s: slower
+    assert (rebuilt.joint_angles == demonstration.joint_angles).all()
+
+
+def test_a_folder_without_plan_json_records_nothing(tmp_path):
+    (tmp_path / "bare").mkdir()
+    origin = plan_origin(tmp_path / "bare")
+    assert (origin.demo, origin.seed, origin.retargeting, origin.servo) == (None,) * 4
+    assert origin.retargeting_options == {}
+    assert retargeting_from_records(None, None) == {}
+
+
+def test_agreeing_plans_share_their_origin(tmp_path):
+    a = write_origin(tmp_path / "a")
+    b = write_origin(tmp_path / "b")
+    (tmp_path / "c").mkdir()  # no plan.json: it does not vote
+    origin = common_origin([a, b, tmp_path / "c"])
+    assert origin.demo == "builtin" and origin.seed == 0
+    assert origin.servo == ServoGains(kp=40.0, kv=2.0)
+    assert origin.retargeting_options == {"balance_limit": None, "speed_limit": 2.5}
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        ({"demo": "clip.bvh"}, ["demonstrations", "builtin", "clip.bvh"]),
+        ({"seed": 4}, ["latent-space seeds", "4"]),
+        ({"pace": {"speed_limit_rad_s": None, "time_scale": 1.0}}, ["retargeting rules", "None"]),
+        ({"balance": {"limit": 0.2, "frames": 3, "max_lean_rad": 0.1}}, ["balance_limit 0.2"]),
+        ({"robot": {"servo_kp": 150.0, "servo_kv": 5.0}}, ["servo gains", "kp 150, kv 5"]),
+    ],
+)
+def test_plans_made_differently_are_refused_with_both_named(tmp_path, changes, words):
+    a = write_origin(tmp_path / "a")
+    b = write_origin(tmp_path / "b", **changes)
+    with pytest.raises(ValueError) as err:
+        common_origin([a, b])
+    message = str(err.value)
+    assert str(a) in message and str(b) in message
+    for word in words:
+        assert word in message, (word, message)
+
+
+def test_the_same_file_given_two_ways_is_one_demonstration(tmp_path, monkeypatch):
+    clip = tmp_path / "clip.bvh"
+    clip.write_text("")
+    monkeypatch.chdir(tmp_path)
+    a = write_origin(tmp_path / "a", demo="clip.bvh")
+    b = write_origin(tmp_path / "b", demo=str(clip))
+    assert common_origin([a, b]).demo == "clip.bvh"
+
+
+def test_unreadable_plan_json_names_the_file(tmp_path):
+    folder = tmp_path / "plan"
+    folder.mkdir()
+    (folder / SUMMARY_FILE).write_text("{not json")
+    with pytest.raises(ValueError, match="plan.json: not a readable plan summary"):
+        plan_origin(folder)
