@@ -583,6 +583,40 @@ def fallback_share(gated: np.ndarray, fail_step: int) -> float:
     return float(np.mean(np.asarray(gated[:steps], dtype=bool))) if steps else 0.0
 
 
+BLEND_MIN_GAP = 0.25
+"""``history_blend`` ignores the steps where the two histories' postures are closer than this
+share of their median distance: there the blend is ill-defined (0/0 where they meet)."""
+
+
+def history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray, *,
+                  min_gap: float = BLEND_MIN_GAP) -> np.ndarray:  # fmt: skip
+    """Where a closed-loop latent path lies between two histories, step by step: ``(T,)``, the
+    projection of ``path[t] - lighter[t]`` onto ``heavier[t] - lighter[t]`` (0: the lighter
+    history's posture, 1: the heavier one's; NaN at the steps ``min_gap`` leaves out and where
+    ``path`` is NaN, i.e. after a fall).
+
+    A policy that interpolates between its histories by the object's mass blends in proportion
+    to it (0.5 halfway between the training masses); one that follows a history whatever the mass
+    does not (README, "The GP policy's kernel, seed by seed"). ``path, lighter, heavier: (T, d)``.
+    """
+    arrays = {"path": path, "lighter": lighter, "heavier": heavier}
+    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+    shapes = {k: v.shape for k, v in arrays.items()}
+    if len(set(shapes.values())) != 1 or arrays["path"].ndim != 2:
+        raise ValueError(f"history_blend: expected three (T, d) arrays of one shape, got {shapes}")
+    gap = arrays["heavier"] - arrays["lighter"]
+    norm2 = np.sum(gap**2, axis=1)
+    keep = (norm2 > 0) & (norm2 >= (min_gap * np.median(np.sqrt(norm2))) ** 2)
+    blend = np.sum((arrays["path"] - arrays["lighter"]) * gap, axis=1) / np.where(keep, norm2, 1.0)
+    return np.where(keep, blend, np.nan)
+
+
+def mean_history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray) -> float | None:
+    """Mean of ``history_blend`` over the steps it defines (None if it defines none)."""
+    blend = history_blend(path, lighter, heavier)
+    return float(np.nanmean(blend)) if np.any(np.isfinite(blend)) else None
+
+
 @dataclasses.dataclass(frozen=True)
 class Teacher:
     """A demonstration, its latent posture space and the teacher path e_{1:T} ``(T, d)``."""

@@ -36,6 +36,7 @@ from npimitate.experiment import (
     kernel_prior,
     lift_test,
     load_teacher,
+    mean_history_blend,
     noise_variances,
     open_loop_sweep,
     plan_completes_lift,
@@ -333,12 +334,20 @@ class LiftRun:
         stable = []
         results = []
         gated = []
+        blends = []
+        ordered = sorted(histories, key=lambda h: h.mass_kg)
+        d = latent.latent_dim
         for i, m in enumerate(masses):
             self._step("closed-loop policy sweep", i, len(masses))
-            result, _, _, gated_steps = policy_sweep(controller, [m], steps)
+            result, _, states, gated_steps = policy_sweep(controller, [m], steps)
             results.append(result)
             gated.append(gated_steps[0])
             stable.extend(completed_lifts(result, latent, nominal.teacher))
+            blends.append(
+                None if len(ordered) < 2 else mean_history_blend(
+                    states[0, :, :d], ordered[0].states[:, :d], ordered[-1].states[:, :d]
+                )
+            )  # fmt: skip
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_ok = completed_lifts(ol, latent, nominal.teacher)
@@ -366,6 +375,9 @@ class LiftRun:
                 fallback_share(g, r.fail_step[0]) for g, r in zip(gated, results, strict=True)
             ],
             "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
+            # where the closed-loop posture lies between the lightest (0) and heaviest (1)
+            # training histories, averaged over the motion (experiment.history_blend)
+            "history_blend": blends,
         }
         self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
         self.log(f"policy stable over {policy_run['stable_range_kg']} kg")

@@ -5,7 +5,8 @@
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
-    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share},
+    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share,
+            history_blend},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict} or null,
@@ -23,6 +24,12 @@ offering disc, so above ``max_held_kg`` (the offering disc's) no plan and no pol
 ``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
 entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was
 mostly that plan, not the GP.
+
+``policy.history_blend`` is, per swept mass, where the closed-loop latent posture lay between the
+lightest (0) and the heaviest (1) training histories, averaged over the motion
+(``npimitate.experiment.history_blend``; null with one training mass). A policy that
+interpolates by the object's mass blends in proportion to it; one that follows a history
+whatever the mass shows about the same blend at every mass.
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """

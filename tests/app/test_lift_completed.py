@@ -43,3 +43,32 @@ def test_tolerance_is_relative_to_the_teachers_spread(teacher):
     far = path + 0.8 * spread * direction
     assert lift_completed(decoded(teacher, near), teacher.latent, path, tolerance=0.5)
     assert not lift_completed(decoded(teacher, far), teacher.latent, path, tolerance=0.5)
+
+
+def test_history_blend_recovers_the_mixture_of_two_histories():
+    from npimitate.experiment import history_blend, mean_history_blend
+
+    rng = np.random.default_rng(3)
+    lighter = rng.normal(size=(50, 2))
+    heavier = lighter + rng.normal(size=(50, 2))
+    heavier[10] = lighter[10]  # the histories meet: the blend is undefined there
+    path = 0.3 * lighter + 0.7 * heavier
+    # a component across the histories' difference does not move the blend
+    across = np.stack([-(heavier - lighter)[:, 1], (heavier - lighter)[:, 0]], axis=1)
+    blend = history_blend(path + 0.5 * across, lighter, heavier)
+    assert np.isnan(blend[10])
+    np.testing.assert_allclose(np.delete(blend, 10), 0.7, atol=1e-12)
+    assert mean_history_blend(path, lighter, heavier) == pytest.approx(0.7, abs=1e-12)
+    np.testing.assert_allclose(np.delete(history_blend(lighter, lighter, heavier), 10), 0.0)
+    fallen = path.copy()
+    fallen[30:] = np.nan  # after a fall the controller's records are NaN
+    assert np.isnan(history_blend(fallen, lighter, heavier)[30:]).all()
+    assert mean_history_blend(fallen, lighter, heavier) == pytest.approx(0.7, abs=1e-12)
+    assert mean_history_blend(path, lighter, lighter) is None  # the histories never differ
+
+
+def test_history_blend_names_mismatched_shapes():
+    from npimitate.experiment import history_blend
+
+    with pytest.raises(ValueError, match=r"history_blend: .*'lighter': \(40, 2\)"):
+        history_blend(np.zeros((50, 2)), np.zeros((40, 2)), np.zeros((50, 2)))
