@@ -612,9 +612,16 @@ def history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray, *,
 
 
 def mean_history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray) -> float | None:
-    """Mean of ``history_blend`` over the steps it defines (None if it defines none)."""
+    """The one blend ``w`` that best places the whole path, ``path ~ lighter + w (heavier -
+    lighter)`` in least squares over the steps ``history_blend`` defines: its per-step values
+    weighted by the histories' squared distance, so the steps where they nearly meet count
+    little. None if it defines no step."""
     blend = history_blend(path, lighter, heavier)
-    return float(np.nanmean(blend)) if np.any(np.isfinite(blend)) else None
+    keep = np.isfinite(blend)
+    if not np.any(keep):
+        return None
+    weight = np.sum((np.asarray(heavier, float) - np.asarray(lighter, float)) ** 2, axis=1)[keep]
+    return float(np.sum(weight * blend[keep]) / np.sum(weight))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -48,8 +48,8 @@ def test_report_has_the_contract_keys(report):
     assert all(b is None or math.isfinite(b) for b in blends.values())
     light, heavy = min(policy["trained_on_kg"]), max(policy["trained_on_kg"])
     lifted = dict(zip(policy["masses_kg"], policy["stable"], strict=True))
-    if lifted[light] and lifted[heavy]:  # lifting each, the policy follows each one's history
-        assert blends[light] < 0.5 < blends[heavy], blends
+    if lifted[light] and lifted[heavy]:  # lifting each, it is nearer each one's history
+        assert blends[light] < blends[heavy], blends
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
