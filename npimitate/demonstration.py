@@ -102,11 +102,6 @@ class Demonstration:
         """Frames whose legs ``balance_postures`` turned back."""
         return 0 if self.balance_lean is None else int(np.count_nonzero(self.balance_lean))
 
-    def retargeting(self) -> dict:
-        """The ``load_demonstration`` options that reproduce these postures:
-        ``{balance_limit, speed_limit}``."""
-        return {"balance_limit": self.balance_limit, "speed_limit": self.speed_limit}
-
     def pace_record(self) -> dict:
         """``{speed_limit_rad_s, time_scale}`` for result files."""
         return {"speed_limit_rad_s": self.speed_limit, "time_scale": self.time_scale}

@@ -92,14 +92,17 @@ def _describe(field: str, value) -> str:
 
 
 def same_demo(a: str, b: str) -> bool:
+    """Whether two demonstration sources name the same demonstration: equal, the same file by
+    two paths, or, where one of them is not found from here (a path recorded relative to where
+    another command ran), files of the same name."""
     if a == b:
         return True
     if "builtin" in (a, b):
         return False
-    try:
-        return Path(a).resolve() == Path(b).resolve()
-    except OSError:
-        return False
+    first, second = Path(a), Path(b)
+    if first.is_file() and second.is_file():
+        return first.resolve() == second.resolve()
+    return first.name == second.name
 
 
 def common_origin(folders) -> PlanOrigin:

@@ -49,7 +49,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
     folder = prepare_run_folder(out, force=force)
     with servo_gains_in_effect(origin.servo or modelled_servo_gains()):
         result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
-                           retargeting=origin.retargeting_options)  # fmt: skip
+                                retargeting=origin.retargeting_options)  # fmt: skip
     write_json(folder / "evaluation.json", result)
     click.echo(
         f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
@@ -86,7 +86,10 @@ def recorded_or_given(option: str, given, recorded, default):
 
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
-              retargeting=None) -> dict:  # fmt: skip
+                   retargeting=None) -> dict:  # fmt: skip
+    """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
+    (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)``; the robot is the
+    one in effect (``sim.robot.servo_gains_in_effect``). Returns ``evaluation.json``'s dict."""
     import numpy as np
 
     from npimitate.experiment import (

@@ -8,7 +8,13 @@ import json
 import pytest
 
 from npimitate.demonstration import load_demonstration, retargeting_from_records
-from npimitate.provenance import SUMMARY_FILE, common_origin, plan_origin, plan_origin_record
+from npimitate.provenance import (
+    SUMMARY_FILE,
+    common_origin,
+    plan_origin,
+    plan_origin_record,
+    same_demo,
+)
 from npimitate.sim.robot import ServoGains, servo_gains_in_effect
 
 
@@ -89,6 +95,19 @@ def test_the_same_file_given_two_ways_is_one_demonstration(tmp_path, monkeypatch
     a = write_origin(tmp_path / "a", demo="clip.bvh")
     b = write_origin(tmp_path / "b", demo=str(clip))
     assert common_origin([a, b]).demo == "clip.bvh"
+
+
+def test_a_recorded_relative_path_matches_the_file_of_that_name(tmp_path, monkeypatch):
+    clip = tmp_path / "data" / "clip.bvh"
+    clip.parent.mkdir()
+    clip.write_text("")
+    other = tmp_path / "data" / "other.bvh"
+    other.write_text("")
+    monkeypatch.chdir(tmp_path)  # the plans were made elsewhere, from "../mocap/clip.bvh"
+    assert same_demo("../mocap/clip.bvh", str(clip))
+    assert not same_demo("../mocap/clip.bvh", str(other))
+    assert not same_demo(str(clip), str(other))  # two files found: they must be one
+    assert not same_demo("builtin", "builtin.bvh")
 
 
 def test_unreadable_plan_json_names_the_file(tmp_path):
