@@ -53,14 +53,12 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     """
     import dataclasses
 
-    import jax
     import numpy as np
 
-    from npimitate.demonstration import load_demonstration, require_demo_source
-    from npimitate.experiment import lift_test, plan_completes_lift
+    from npimitate.demonstration import require_demo_source
+    from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
-    from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.plan_io import trials_dataset, write_planning_result
     from npimitate.progress import Progress
     from npimitate.provenance import SUMMARY_FILE, plan_origin_record
@@ -79,9 +77,8 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
 
     with servo_gains_in_effect(servo), Progress() as progress:
         progress.callback("teacher: latent posture space", 0, 1)
-        demonstration = load_demonstration(demo, seed=seed, **retargeting)
-        latent = fit_latent_space(demonstration.joint_angles, 2, rng_key=jax.random.PRNGKey(seed))
-        teacher = np.asarray(latent.encode(demonstration.joint_angles))
+        loaded = load_teacher(demo, seed=seed, **retargeting)
+        demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
         progress.callback("teacher: latent posture space", 1, 1)
         result = plan_for_mass(mass, teacher, latent, seed=seed, config=config,
                                progress=progress.callback,
