@@ -39,22 +39,18 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    import jax
     import numpy as np
 
-    from npimitate.demonstration import load_demonstration
-    from npimitate.experiment import lift_test, plan_completes_lift
+    from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
-    from npimitate.inference.posture_fit import fit_latent_space
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import robot_settings, servo_gains_from, use_servo_gains
 
     use_servo_gains(servo_gains_from(args.servo_kp, args.servo_kv))
     start = time.perf_counter()
-    demo = load_demonstration(args.demo, seed=args.seed)
-    latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(args.seed))
-    teacher = np.asarray(latent.encode(demo.joint_angles))
+    loaded = load_teacher(args.demo, seed=args.seed)
+    latent, teacher = loaded.latent, loaded.path
     teacher_s = time.perf_counter() - start
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
     if args.time_limit is not None:

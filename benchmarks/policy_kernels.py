@@ -19,31 +19,12 @@ row (``#`` lifted, ``.`` not).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 
 def _floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",") if x.strip()]
-
-
-def run_origin(run: Path) -> dict:
-    """What the lift run at ``run`` was made from, from its ``report.json``."""
-    from npimitate.demonstration import retargeting_from_records
-    from npimitate.sim.robot import ServoGains
-
-    report = json.loads((run / "report.json").read_text())
-    demo = report["demo"]
-    robot = report.get("robot")
-    return {
-        "demo": demo["source"],
-        "seed": int(report["seed"]),
-        "trained_on_kg": report["policy"]["trained_on_kg"],
-        "retargeting": retargeting_from_records(demo.get("balance"), demo.get("pace")),
-        "servo": ServoGains(robot["servo_kp"], robot["servo_kv"]) if robot else None,
-        "report": report,
-    }
 
 
 def main() -> None:
@@ -59,6 +40,7 @@ def main() -> None:
     from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment import KERNELS, uses_phase
     from npimitate.lift_run import mass_tag
+    from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
@@ -71,7 +53,7 @@ def main() -> None:
     started = time.perf_counter()
     rows = []
     for run in args.run:
-        origin = run_origin(run)
+        origin = lift_run_origin(run)
         plans = [run / "plans" / f"{mass_tag(m)}kg" for m in origin["trained_on_kg"]]
         histories = load_histories(plans, latent_dim=2, phase=uses_phase(args.inputs))
         for kernel in kernels:

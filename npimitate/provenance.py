@@ -132,3 +132,30 @@ def common_origin(folders) -> PlanOrigin:
             )
         shared[field] = values[0] if values else None
     return PlanOrigin(**shared)
+
+
+def lift_run_origin(run: str | os.PathLike) -> dict:
+    """What the ``npimitate lift`` run folder ``run`` was made from, from its ``report.json``:
+    ``demo``, ``seed``, ``trained_on_kg``, ``retargeting`` (``load_teacher`` options), ``servo``
+    (``ServoGains``, or None where the report predates recording them) and the whole ``report``.
+    The studies in ``benchmarks/`` rebuild a finished run's teacher and robot from it."""
+    from npimitate.demonstration import retargeting_from_records
+    from npimitate.sim.robot import ServoGains
+
+    path = Path(run) / "report.json"
+    try:
+        report = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{run}: no report.json; is it a `npimitate lift` run?") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not readable JSON ({err})") from None
+    demo = report["demo"]
+    robot = report.get("robot")
+    return {
+        "demo": demo["source"],
+        "seed": int(report["seed"]),
+        "trained_on_kg": [float(m) for m in report["policy"]["trained_on_kg"]],
+        "retargeting": retargeting_from_records(demo.get("balance"), demo.get("pace")),
+        "servo": ServoGains(robot["servo_kp"], robot["servo_kv"]) if robot else None,
+        "report": report,
+    }

@@ -11,6 +11,7 @@ from npimitate.demonstration import load_demonstration, retargeting_from_records
 from npimitate.provenance import (
     SUMMARY_FILE,
     common_origin,
+    lift_run_origin,
     plan_origin,
     plan_origin_record,
     same_demo,
@@ -116,3 +117,30 @@ def test_unreadable_plan_json_names_the_file(tmp_path):
     (folder / SUMMARY_FILE).write_text("{not json")
     with pytest.raises(ValueError, match="plan.json: not a readable plan summary"):
         plan_origin(folder)
+
+
+def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
+    demonstration = load_demonstration("builtin", balance_limit=None, speed_limit=0.5)
+    report = {
+        "demo": {"source": "builtin", "balance": demonstration.balance_record(),
+                 "pace": demonstration.pace_record()},
+        "seed": 4,
+        "policy": {"trained_on_kg": [0, 0.5]},
+        "robot": {"servo_kp": 150.0, "servo_kv": 5.0},
+    }  # fmt: skip
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    origin = lift_run_origin(tmp_path)
+    assert (origin["demo"], origin["seed"], origin["trained_on_kg"]) == ("builtin", 4, [0.0, 0.5])
+    assert origin["retargeting"] == {"balance_limit": None, "speed_limit": 0.5}
+    assert origin["servo"] == ServoGains(kp=150.0, kv=5.0)
+    del report["robot"]  # reports written before the robot was recorded
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    assert lift_run_origin(tmp_path)["servo"] is None
+
+
+def test_a_folder_that_is_not_a_lift_run_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no report.json"):
+        lift_run_origin(tmp_path)
+    (tmp_path / "report.json").write_text("{truncated")
+    with pytest.raises(ValueError, match="report.json: not readable JSON"):
+        lift_run_origin(tmp_path)

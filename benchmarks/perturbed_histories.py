@@ -1,0 +1,186 @@
+"""Noise-injected histories: does training the GP policy on perturbed executions of its plans,
+labelled with the plans' own actions (DART-style noise injection), make it read the load?
+
+    python benchmarks/perturbed_histories.py --run RUN [--run RUN2 ...] --out FILE.json
+        [--runs-per-plan 0,2] [--scale 0.25] [--thin 2] [--masses 0,0.1,...,1.2]
+
+Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are executed again,
+``K`` times each (every value of ``--runs-per-plan``; 0 is the run's own policy, a check), at the
+plan's own mass, with smooth perturbations of the plan's actions (``explore_around``: ``--scale``
+times the teacher path's std per latent dimension, fading in over ``--ramp-steps``). The states of
+every perturbed run that stood are added to the policy's training data, each labelled with the
+action the plan takes at that step, every ``--thin``-th step (rotating, so the runs together cover
+every step); runs that fell are dropped. The policy's noise is selected on the training masses as
+the run did; then the policy is swept closed loop over ``--masses``.
+
+The question is the one README's "Why the range depends on the seed" leaves: the policy of two
+plan histories tells the masses apart by its own posture, so its closed-loop blend between the
+histories does not follow the mass. Perturbed executions show it postures off its histories at the
+same load, so only the COP (and phase) can tell the masses apart.
+
+Writes ``{"rows": [{run, seed, runs_per_plan, kept, training_steps, noise_variance, stable,
+fail_step, stable_range_kg, history_blend, seconds}], "seconds"}``, and prints one line per row
+(``#`` lifted, ``.`` not). No hold-out MSE is reported: a perturbed run's label at a held-out time
+step is the plan's own action there, so it would leak into the test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def perturbed_histories(history, plan_folder, latent, teacher_path, *, runs, scale, thin,
+                        correlation_steps, ramp_steps, rng, phase):  # fmt: skip
+    """The histories of ``runs`` perturbed executions of one plan that stood, states thinned to
+    every ``thin``-th step, labelled with the plan's actions; and how many stood."""
+    import numpy as np
+
+    from npimitate.experiment import History, history_from_arrays
+    from npimitate.inference.exploration import explore_around, rollout_latent_actions
+    from npimitate.inference.planning import observed_states
+    from npimitate.plan_io import read_plan
+
+    if runs == 0:
+        return [], 0
+    ds = read_plan(plan_folder)
+    plan, initial_state = ds["plan"].values, ds["initial_state"].values
+    std = np.maximum(np.asarray(teacher_path).std(0), 1e-3)
+    perturbed = explore_around(
+        plan, rng, runs, scale * std, correlation_steps=correlation_steps, ramp_steps=ramp_steps
+    )
+    result = rollout_latent_actions(latent, perturbed, history.mass_kg)
+    out = []
+    for row in np.flatnonzero(~np.asarray(result.failed)):
+        states = observed_states(latent, result, int(row))
+        full = history_from_arrays(
+            history.mass_kg, plan, states, initial_state, latent.latent_dim, phase=phase
+        )
+        keep = np.arange(len(plan)) % thin == len(out) % thin
+        out.append(History(full.mass_kg, full.states[keep], full.actions[keep]))
+    return out, len(out)
+
+
+def select_and_sweep(histories, nominal, latent, teacher_path, trained, masses, *, kernel, seed):
+    """Fit the policy on ``histories``, its noise selected on the ``trained`` masses as
+    ``npimitate lift`` does, and sweep it closed loop over ``masses``; returns ``(noise,
+    RolloutResult, states (B, T, d_s))``."""
+    from npimitate.experiment import (
+        POLICY_NOISE_GRID,
+        choose_noise,
+        completed_lifts,
+        fit_policies,
+        policy_controller,
+        policy_sweep,
+    )
+
+    fits = {}
+
+    def lifts(noise):
+        fits[noise] = fit_policies(histories, kernel=kernel, seed=seed, noise=noise)
+        controller = policy_controller(latent, fits[noise][0], histories, nominal)
+        result, *_ = policy_sweep(controller, trained, len(nominal))
+        return completed_lifts(result, latent, teacher_path)
+
+    noise, _ = choose_noise(POLICY_NOISE_GRID, lifts)
+    if noise not in fits:
+        lifts(noise)
+    controller = policy_controller(latent, fits[noise][0], histories, nominal)
+    closed, _, states, _ = policy_sweep(controller, masses, len(nominal))
+    return noise, closed, states
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", action="append", required=True, type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--runs-per-plan", default="0,2", help="comma-separated K values")
+    parser.add_argument("--scale", type=float, default=0.25, help="of the teacher path's std")
+    parser.add_argument("--thin", type=int, default=2, help="keep every n-th perturbed step")
+    parser.add_argument("--correlation-steps", type=float, default=30.0)
+    parser.add_argument("--ramp-steps", type=float, default=20.0)
+    parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
+    parser.add_argument("--draw", type=int, default=0, help="another draw of perturbations")
+    parser.add_argument("--kernel", default="se")
+    parser.add_argument("--inputs", default="posture+cop+phase")
+    args = parser.parse_args()
+    counts = [int(k) for k in args.runs_per_plan.split(",") if k.strip()]
+    if any(k < 0 for k in counts) or args.thin < 1 or args.scale <= 0:
+        parser.error("--runs-per-plan must be >= 0, --thin >= 1 and --scale > 0")
+
+    import numpy as np
+
+    from npimitate.commands.fit_policy import load_histories
+    from npimitate.experiment import completed_lifts, load_teacher, mean_history_blend, uses_phase
+    from npimitate.lift_run import mass_tag
+    from npimitate.provenance import lift_run_origin
+    from npimitate.report import stable_range
+    from npimitate.runfolder import write_json
+    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
+
+    masses = _floats(args.masses)
+    phase = uses_phase(args.inputs)
+    started = time.perf_counter()
+    rows = []
+    for run in args.run:
+        origin = lift_run_origin(run)
+        trained = origin["trained_on_kg"]
+        folders = [run / "plans" / f"{mass_tag(m)}kg" for m in trained]
+        base = load_histories(folders, latent_dim=2, phase=phase)
+        teacher = load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
+        latent, path = teacher.latent, teacher.path
+        lighter, heavier = (sorted(base, key=lambda h: h.mass_kg)[i].states[:, :2] for i in (0, -1))
+        for runs in counts:
+            row_started = time.perf_counter()
+            rng = np.random.default_rng(origin["seed"] + 7919 * args.draw)
+            with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
+                extra, kept = [], []
+                for history, folder in zip(base, folders, strict=True):
+                    more, stood = perturbed_histories(
+                        history, folder, latent, path, runs=runs, scale=args.scale,
+                        thin=args.thin, correlation_steps=args.correlation_steps,
+                        ramp_steps=args.ramp_steps, rng=rng, phase=phase,
+                    )  # fmt: skip
+                    extra += more
+                    kept.append(stood)
+                histories = base + extra
+                noise, closed, states = select_and_sweep(
+                    histories, base[0].actions, latent, path, trained, masses,
+                    kernel=args.kernel, seed=origin["seed"],
+                )  # fmt: skip
+            stable = completed_lifts(closed, latent, path)
+            row = {
+                "run": str(run),
+                "seed": origin["seed"],
+                "runs_per_plan": runs,
+                "draw": args.draw,
+                "kept": kept,
+                "training_steps": int(sum(len(h.states) for h in histories)),
+                "noise_variance": noise,
+                "masses_kg": masses,
+                "stable": stable,
+                "fail_step": [int(s) for s in closed.fail_step],
+                "stable_range_kg": stable_range(masses, stable, trained),
+                "history_blend": [
+                    mean_history_blend(s[:, :2], lighter, heavier) for s in states
+                ],  # fmt: skip
+                "seconds": time.perf_counter() - row_started,
+            }
+            rows.append(row)
+            marks = "".join("#" if ok else "." for ok in stable)
+            blends = " ".join("-" if b is None else f"{b:.2f}" for b in row["history_blend"])
+            print(
+                f"{run.name:>20} seed {origin['seed']} K={runs} (stood {kept}) {marks} "
+                f"{row['stable_range_kg']} noise {noise:g} blend {blends}",
+                flush=True,
+            )
+    write_json(args.out, {"rows": rows, "seconds": time.perf_counter() - started})
+
+
+if __name__ == "__main__":
+    main()
