@@ -430,6 +430,26 @@ class LiftRun:
             "plan_stable": bool(plans[m].stable),
             "cop_rmse_policy": cop_rmse(policy_result.cop[0], target),
             "cop_rmse_open_loop": cop_rmse(open_result.cop[0], target),
+            "history_blend": self.compare_blends(latent, plans, m, policy_result, open_result),
+        }
+
+    def compare_blends(self, latent, plans, mass, policy_result, open_result) -> dict | None:
+        """Where the comparison plan's executed posture, the policy's and the open loop's lie
+        between the lightest (0) and heaviest (1) training histories (``mean_history_blend``):
+        the COP comparison is only as telling as the plan is far from the open-loop plan's 0."""
+        trained = sorted(self.config.train_masses_kg)
+        if len(trained) < 2:
+            return None
+        d = latent.latent_dim
+        lighter, heavier = (plans[trained[i]].history_states[:, :d] for i in (0, -1))
+
+        def blend(path):
+            return mean_history_blend(np.asarray(path, dtype=float)[:, :d], lighter, heavier)
+
+        return {
+            "plan": blend(plans[mass].history_states),
+            "policy": blend(latent.encode(policy_result.joint_angles[0])),
+            "open_loop": blend(latent.encode(open_result.joint_angles[0])),
         }
 
     def probe_limit(self, policy_run, teacher, latent) -> dict | None:

@@ -8,7 +8,8 @@
     policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share,
             history_blend},
     holdout_mse {gp, linear},
-    policy_vs_plan {mass_kg, cop_rmse_policy, cop_rmse_open_loop},
+    policy_vs_plan {mass_kg, plan_stable, cop_rmse_policy, cop_rmse_open_loop,
+                    history_blend {plan, policy, open_loop} or null},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict} or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
@@ -30,6 +31,11 @@ lightest (0) and the heaviest (1) training histories, averaged over the motion
 (``npimitate.experiment.history_blend``; null with one training mass). A policy that
 interpolates by the object's mass blends in proportion to it; one that follows a history
 whatever the mass shows about the same blend at every mass.
+
+``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
+policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest
+history (about 0); where the comparison plan lies near it too, the open loop's COP is close to
+the plan's whatever the policy does (README, "Why the policy's COP is not closer").
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """

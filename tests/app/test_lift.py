@@ -52,7 +52,14 @@ def test_report_has_the_contract_keys(report):
         assert blends[light] < blends[heavy], blends
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
-    assert set(data["policy_vs_plan"]) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop"}
+    compare = data["policy_vs_plan"]
+    assert set(compare) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop", "history_blend"}
+    # the open loop executes the lightest training plan: it lies on that history, nearer it than
+    # to the heaviest one
+    placed = compare["history_blend"]
+    assert set(placed) == {"plan", "policy", "open_loop"}
+    assert all(math.isfinite(v) for v in placed.values()), placed
+    assert abs(placed["open_loop"]) < 0.5, placed
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
