@@ -6,8 +6,9 @@ labelled with the plans' own actions (DART-style noise injection), make it read 
 
 Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are executed again,
 ``K`` times each (every value of ``--runs-per-plan``; 0 is the run's own policy, a check), at the
-plan's own mass, with smooth perturbations of the plan's actions (``explore_around``: ``--scale``
-times the teacher path's std per latent dimension, fading in over ``--ramp-steps``). The states of
+plan's own mass, with smooth perturbations of the plan's actions
+(``npimitate.noise_injection.perturbed_histories``: ``--scale`` times the teacher path's std per
+latent dimension, fading in over ``--ramp-steps``). The states of
 every perturbed run that stood are added to the policy's training data, each labelled with the
 action the plan takes at that step, every ``--thin``-th step (rotating, so the runs together cover
 every step); runs that fell are dropped. The policy's noise is selected on the training masses as
@@ -33,37 +34,6 @@ from pathlib import Path
 
 def _floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",") if x.strip()]
-
-
-def perturbed_histories(history, plan_folder, latent, teacher_path, *, runs, scale, thin,
-                        correlation_steps, ramp_steps, rng, phase):  # fmt: skip
-    """The histories of ``runs`` perturbed executions of one plan that stood, states thinned to
-    every ``thin``-th step, labelled with the plan's actions; and how many stood."""
-    import numpy as np
-
-    from npimitate.experiment import History, history_from_arrays
-    from npimitate.inference.exploration import explore_around, rollout_latent_actions
-    from npimitate.inference.planning import observed_states
-    from npimitate.plan_io import read_plan
-
-    if runs == 0:
-        return [], 0
-    ds = read_plan(plan_folder)
-    plan, initial_state = ds["plan"].values, ds["initial_state"].values
-    std = np.maximum(np.asarray(teacher_path).std(0), 1e-3)
-    perturbed = explore_around(
-        plan, rng, runs, scale * std, correlation_steps=correlation_steps, ramp_steps=ramp_steps
-    )
-    result = rollout_latent_actions(latent, perturbed, history.mass_kg)
-    out = []
-    for row in np.flatnonzero(~np.asarray(result.failed)):
-        states = observed_states(latent, result, int(row))
-        full = history_from_arrays(
-            history.mass_kg, plan, states, initial_state, latent.latent_dim, phase=phase
-        )
-        keep = np.arange(len(plan)) % thin == len(out) % thin
-        out.append(History(full.mass_kg, full.states[keep], full.actions[keep]))
-    return out, len(out)
 
 
 def select_and_sweep(histories, nominal, latent, teacher_path, trained, masses, *, kernel, seed):
@@ -118,6 +88,8 @@ def main() -> None:
     from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment import completed_lifts, load_teacher, mean_history_blend, uses_phase
     from npimitate.lift_run import mass_tag
+    from npimitate.noise_injection import perturbed_histories
+    from npimitate.plan_io import read_plan
     from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
     from npimitate.runfolder import write_json
@@ -141,13 +113,15 @@ def main() -> None:
             with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
                 extra, kept = [], []
                 for history, folder in zip(base, folders, strict=True):
-                    more, stood = perturbed_histories(
-                        history, folder, latent, path, runs=runs, scale=args.scale,
-                        thin=args.thin, correlation_steps=args.correlation_steps,
-                        ramp_steps=args.ramp_steps, rng=rng, phase=phase,
+                    ds = read_plan(folder)
+                    more = perturbed_histories(
+                        latent, history.mass_kg, ds["plan"].values, ds["initial_state"].values,
+                        path, runs=runs, scale=args.scale, rng=rng, thin=args.thin,
+                        correlation_steps=args.correlation_steps, ramp_steps=args.ramp_steps,
+                        phase=phase,
                     )  # fmt: skip
                     extra += more
-                    kept.append(stood)
+                    kept.append(len(more))
                 histories = base + extra
                 noise, closed, states = select_and_sweep(
                     histories, base[0].actions, latent, path, trained, masses,
