@@ -36,35 +36,6 @@ def _floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",") if x.strip()]
 
 
-def select_and_sweep(histories, nominal, latent, teacher_path, trained, masses, *, kernel, seed):
-    """Fit the policy on ``histories``, its noise selected on the ``trained`` masses as
-    ``npimitate lift`` does, and sweep it closed loop over ``masses``; returns ``(noise,
-    RolloutResult, states (B, T, d_s))``."""
-    from npimitate.experiment import (
-        POLICY_NOISE_GRID,
-        choose_noise,
-        completed_lifts,
-        fit_policies,
-        policy_controller,
-        policy_sweep,
-    )
-
-    fits = {}
-
-    def lifts(noise):
-        fits[noise] = fit_policies(histories, kernel=kernel, seed=seed, noise=noise)
-        controller = policy_controller(latent, fits[noise][0], histories, nominal)
-        result, *_ = policy_sweep(controller, trained, len(nominal))
-        return completed_lifts(result, latent, teacher_path)
-
-    noise, _ = choose_noise(POLICY_NOISE_GRID, lifts)
-    if noise not in fits:
-        lifts(noise)
-    controller = policy_controller(latent, fits[noise][0], histories, nominal)
-    closed, _, states, _ = policy_sweep(controller, masses, len(nominal))
-    return noise, closed, states
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", action="append", required=True, type=Path)
@@ -86,7 +57,15 @@ def main() -> None:
     import numpy as np
 
     from npimitate.commands.fit_policy import load_histories
-    from npimitate.experiment import completed_lifts, load_teacher, mean_history_blend, uses_phase
+    from npimitate.experiment import (
+        completed_lifts,
+        load_teacher,
+        mean_history_blend,
+        policy_controller,
+        policy_sweep,
+        select_policy_noise,
+        uses_phase,
+    )
     from npimitate.lift_run import mass_tag
     from npimitate.noise_injection import perturbed_histories
     from npimitate.plan_io import read_plan
@@ -123,10 +102,11 @@ def main() -> None:
                     extra += more
                     kept.append(len(more))
                 histories = base + extra
-                noise, closed, states = select_and_sweep(
-                    histories, base[0].actions, latent, path, trained, masses,
-                    kernel=args.kernel, seed=origin["seed"],
-                )  # fmt: skip
+                noise, _, (gp, _, _) = select_policy_noise(
+                    latent, path, histories, kernel=args.kernel, seed=origin["seed"]
+                )
+                controller = policy_controller(latent, gp, histories, base[0].actions)
+                closed, _, states, _ = policy_sweep(controller, masses, len(base[0].actions))
             stable = completed_lifts(closed, latent, path)
             row = {
                 "run": str(run),

@@ -98,12 +98,14 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
                         grid: Sequence[float] = POLICY_NOISE_GRID):  # fmt: skip
     """``policy_noise="select"``: fit the policy at each noise of ``grid`` (largest first) and run
     it, gated, closed loop at the training masses; keep the first that completes the lift at all
-    of them (``choose_noise``; ``POLICY_NOISE_VARIANCE`` if none does).
+    of them (``choose_noise``; ``POLICY_NOISE_VARIANCE`` if none does). Each mass is run once,
+    however many histories it has (``npimitate.noise_injection`` adds several per mass); the
+    first history's actions are the gate's nominal plan.
 
     Returns ``(noise, tried, fits)`` with ``fits`` the ``fit_policies`` result at ``noise``.
     """
     fits = {}
-    masses = [h.mass_kg for h in histories]
+    masses = list(dict.fromkeys(h.mass_kg for h in histories))
     steps = len(histories[0].actions)
 
     def lifts(noise):

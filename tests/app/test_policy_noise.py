@@ -83,3 +83,32 @@ def test_select_is_a_setting_not_a_prior():
     assert LiftExperimentConfig().policy_noise == "select"  # the experiment's default
     with pytest.raises(ValueError, match="select_policy_noise"):
         noise_prior("select")
+
+
+def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(monkeypatch):
+    """Histories that share a mass (noise-injected ones) add training data, not closed-loop
+    checks; the closed loop itself is stubbed here (the lift tests run it for real)."""
+    from npimitate import experiment
+
+    histories = two_histories()
+    histories = [histories[0], histories[1], histories[1], histories[0]]
+    swept, nominals = [], []
+
+    def fake_controller(latent, gp, hist, nominal, margin):
+        nominals.append(nominal)
+        return object()
+
+    def fake_sweep(controller, masses, steps):
+        swept.append(list(masses))
+        return (masses,)
+
+    monkeypatch.setattr(experiment, "fit_policies", lambda *a, **k: (object(), None, None))
+    monkeypatch.setattr(experiment, "policy_controller", fake_controller)
+    monkeypatch.setattr(experiment, "policy_sweep", fake_sweep)
+    lifts_at_0kg_only = lambda result, *a: [m == 0.0 for m in result]  # noqa: E731
+    monkeypatch.setattr(experiment, "completed_lifts", lifts_at_0kg_only)
+    noise, tried, _ = experiment.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    assert swept == [[0.0, 0.5]] * 3  # both grid values fail at 0.5 kg; the fallback is refitted
+    assert all(n is histories[0].actions for n in nominals)
+    assert [t["lifts"] for t in tried] == [[True, False], [True, False]]
+    assert noise == POLICY_NOISE_VARIANCE
