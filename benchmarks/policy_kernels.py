@@ -12,8 +12,9 @@ masses only). Nothing is re-planned, so every kernel sees the same histories, an
 kernel is normally the run's own: its row reproduces the run's policy sweep (a check).
 
 Writes ``{"rows": [{run, seed, kernel, masses_kg, stable, stable_range_kg, noise_variance,
-holdout_mse_gp}], "contiguous_to_kg": {kernel: [per run]}, "seconds"}``, and prints one line per
-row (``#`` lifted, ``.`` not).
+holdout_mse_gp, log_marginal_likelihood, loo_log_density}], "contiguous_to_kg": {kernel: [per
+run]}, "seconds"}`` (the two evidence figures summed over the action dimensions, standardised
+units: ``GPPolicyFit.evidence``), and prints one line per row (``#`` lifted, ``.`` not).
 """
 
 from __future__ import annotations
@@ -72,11 +73,16 @@ def main() -> None:
                 "stable_range_kg": stable_range(masses, stable, origin["trained_on_kg"]),
                 "noise_variance": result["policy"]["noise_variance"][0],
                 "holdout_mse_gp": result["holdout_mse"]["gp"],
+                **{k: sum(v) for k, v in result["policy"]["evidence"].items()},
             }
             rows.append(row)
             marks = "".join("#" if ok else "." for ok in stable)
             line = f"{run.name:>20} seed {origin['seed']} {kernel:>12} {marks} "
-            print(line + f"{row['stable_range_kg']} noise {row['noise_variance']:g}", flush=True)
+            print(
+                line + f"{row['stable_range_kg']} noise {row['noise_variance']:g} "
+                f"lml {row['log_marginal_likelihood']:.1f} loo {row['loo_log_density']:.1f}",
+                flush=True,
+            )
     write_json(
         args.out,
         {

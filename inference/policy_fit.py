@@ -342,6 +342,24 @@ class GPPolicyFit:
     def kernels(self) -> tuple[Kernel, ...]:
         return tuple(p.kernel for p in self.posteriors)
 
+    def evidence(self) -> dict[str, np.ndarray]:
+        """How well each action dimension's GP explains its own training data, at the fitted
+        hyperparameters, in standardised action units (so the figures of two fits on the same
+        histories compare, whatever their kernels):
+
+        - ``log_marginal_likelihood``: ``log p(y_j | X, theta_j)`` (R&W eq. 2.30), ``(d_a,)``;
+        - ``loo_log_density``: ``sum_i log p(y_ij | y_-i,j, theta_j)``, the exact leave-one-out
+          predictive log density (R&W eq. 5.10-5.12), ``(d_a,)``.
+        """
+        lml, loo = [], []
+        for post in self.posteriors:
+            # The conditioning targets, recovered from the stored factor: y = mean + L L^T alpha.
+            y = post.mean + post.chol @ (post.chol.T @ post.alpha)
+            lml.append(float(post.log_marginal_likelihood(y)))
+            mu, var = post.loo(y)
+            loo.append(float(jnp.sum(-0.5 * (jnp.log(2 * jnp.pi * var) + (y - mu) ** 2 / var))))
+        return {"log_marginal_likelihood": np.asarray(lml), "loo_log_density": np.asarray(loo)}
+
     def predict(self, states, *, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Predictive mean and variance of the actions at ``states: (m, d_s)``, each ``(m, d_a)``,
         in the original units (eq. 6-7)."""

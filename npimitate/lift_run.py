@@ -6,7 +6,7 @@ Artifacts in the run folder (all written atomically; nothing pickled):
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
-- ``policy/policy_map.json`` (MAP hyperparameters, restarts), ``policy/policy_nuts.nc``
+- ``policy/policy_map.json`` (MAP hyperparameters, restarts, evidence), ``policy/policy_nuts.nc``
   (InferenceData of NUTS over the hyperparameters), ``policy/histories.nc``;
 - ``evaluation.nc``: sensor traces of both sweeps;
 - ``holding_map.json``: which swept masses each posture near the lift's deepest and offering
@@ -272,6 +272,7 @@ class LiftRun:
                 "noise_variance": noise_variances(policy),
                 "noise_selection": self._noise_selection,
                 "restarts_agree": bool(policy.restarts_agree),
+                "evidence": {k: v.tolist() for k, v in policy.evidence().items()},
                 "optimisation": [r.to_dict() for r in policy.restarts],
                 "hyperparameters": [
                     {k: np.asarray(v).tolist() for k, v in h.items()}

@@ -136,6 +136,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "noise": policy_noise,
             "noise_variance": noise_variances(gp),
             "noise_selection": selection,
+            "evidence": {k: v.tolist() for k, v in gp.evidence().items()},
             "stable": cl_ok,
             "stable_range_kg": stable_range(sweep, cl_ok, trained),
             "fallback_share": [

@@ -105,6 +105,16 @@ def test_evaluation_holds_the_traces_of_both_sweeps(report):
             assert share == pytest.approx(row[:steps].mean()) and not row[steps:].any()
 
 
+def test_policy_record_holds_the_fits_evidence(report):
+    _, out = report
+    record = json.loads((out / "policy" / "policy_map.json").read_text())
+    evidence = record["evidence"]
+    assert set(evidence) == {"log_marginal_likelihood", "loo_log_density"}
+    for values in evidence.values():
+        assert len(values) == len(record["hyperparameters"]) == 2  # one per latent action
+        assert all(math.isfinite(v) for v in values)
+
+
 def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
     data, _ = report
     heaviest = max(data["policy"]["trained_on_kg"])

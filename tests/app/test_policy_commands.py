@@ -298,6 +298,9 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
         assert len(part["mean_abs_cop"]) == len(sweep)
         assert all(math.isfinite(c) and c >= 0 for c in part["mean_abs_cop"])
     assert len(policy["fallback_share"]) == len(sweep)
+    assert {k: len(v) for k, v in policy["evidence"].items()} == {
+        "log_marginal_likelihood": 2, "loo_log_density": 2
+    }  # fmt: skip
     assert all(0.0 <= share <= 1.0 for share in policy["fallback_share"])
 
     best = open_loop["max_stable_mass_kg"]

@@ -209,3 +209,38 @@ def test_a_posterior_draw_is_a_runnable_policy(rng):
     assert not np.allclose(other, var)
     with pytest.raises(IndexError, match=r"\[0, 10\)"):
         post.policy_from_draw(10)
+
+
+def test_evidence_equals_sklearn_and_leave_one_out_refits(rng):
+    from scipy.stats import norm
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    X, Y = draw_gp(rng, 40)
+    fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=1, noise_prior=0.05)
+    evidence = fit.evidence()
+    Xs, Ys = fit.state_scaler.forward(X), fit.action_scaler.forward(Y)
+    assert evidence["log_marginal_likelihood"].shape == evidence["loo_log_density"].shape == (2,)
+    for j, h in enumerate(fit.hyperparameters):
+        sk = GaussianProcessRegressor(
+            C(float(h["variance"])) * RBF(np.asarray(h["lengthscale"])) + WhiteKernel(0.05),
+            optimizer=None, alpha=1e-10,
+        ).fit(Xs, Ys[:, j])  # fmt: skip
+        assert evidence["log_marginal_likelihood"][j] == pytest.approx(
+            sk.log_marginal_likelihood_value_, abs=1e-6
+        )
+        kernel = fit.kernels[j]
+        total = 0.0
+        for i in range(len(X)):
+            keep = np.arange(len(X)) != i
+            mu, var = condition(kernel, 0.05, Xs[keep], Ys[keep, j]).predict(
+                Xs[i : i + 1], include_noise=True
+            )
+            total += norm.logpdf(Ys[i, j], float(mu[0]), np.sqrt(float(var[0])))
+        assert evidence["loo_log_density"][j] == pytest.approx(total, abs=1e-6)
+    # A fit that explains the data worse says so: the same data with shuffled actions.
+    worse = fit_gp_policy(
+        X, Y[rng.permutation(len(Y))], rng_key=jax.random.PRNGKey(0), restarts=1, noise_prior=0.05
+    ).evidence()
+    assert np.all(worse["loo_log_density"] < evidence["loo_log_density"] - 5.0)
