@@ -71,6 +71,21 @@ def test_loop_terminates_records_every_trial_and_round_trips(teacher, tmp_path):
 
 
 @pytest.mark.slow
+def test_the_same_seed_gives_the_same_plan_bit_for_bit_and_another_seed_does_not(teacher):
+    path, latent = teacher
+    config = dataclasses.replace(TINY, max_trials=1)
+    first, again, other = (
+        plan_for_mass(0.0, path, latent, seed=seed, config=config) for seed in (3, 3, 4)
+    )
+    np.testing.assert_array_equal(first.plan, again.plan)
+    np.testing.assert_array_equal(first.history_states, again.history_states)
+    for a, b in zip(first.trials, again.trials, strict=True):
+        np.testing.assert_array_equal(a.actions, b.actions)
+        np.testing.assert_array_equal(a.states, b.states)
+    assert np.max(np.abs(first.trials[0].actions - other.trials[0].actions)) > 1e-3
+
+
+@pytest.mark.slow
 def test_a_plan_that_stands_but_fails_the_accept_test_does_not_end_the_search(teacher):
     path, latent = teacher
     seen = []
