@@ -251,8 +251,7 @@ def gp_loo_log_likelihood(
     def one(values):
         kernel = fill_kernel(kernel_prior, values, prefix)
         noise = values.get(prefix + "noise_variance", noise_prior)
-        mu, var = condition_traced(kernel, noise, X, y, jitter=jitter).loo(y)
-        return -0.5 * (jnp.log(2 * jnp.pi * var) + (y - mu) ** 2 / var)
+        return condition_traced(kernel, noise, X, y, jitter=jitter).loo_log_density(y)
 
     out = jax.jit(jax.vmap(one))(flat)
     return np.asarray(out).reshape(chains, draws, -1)

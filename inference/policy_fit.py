@@ -356,8 +356,7 @@ class GPPolicyFit:
             # The conditioning targets, recovered from the stored factor: y = mean + L L^T alpha.
             y = post.mean + post.chol @ (post.chol.T @ post.alpha)
             lml.append(float(post.log_marginal_likelihood(y)))
-            mu, var = post.loo(y)
-            loo.append(float(jnp.sum(-0.5 * (jnp.log(2 * jnp.pi * var) + (y - mu) ** 2 / var))))
+            loo.append(float(jnp.sum(post.loo_log_density(y))))
         return {"log_marginal_likelihood": np.asarray(lml), "loo_log_density": np.asarray(loo)}
 
     def predict(self, states, *, include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -248,6 +248,12 @@ class GPPosterior:
         var = 1.0 / K_inv_diag
         return y - self.alpha * var, var
 
+    def loo_log_density(self, y: jax.Array) -> jax.Array:
+        """Exact leave-one-out predictive log density ``log p(y_i | y_-i)`` of each ``y_i``,
+        ``(n,)`` (R&W eq. 5.10); ``y`` must be the conditioning data."""
+        mu, var = self.loo(y)
+        return -0.5 * (jnp.log(2 * jnp.pi * var) + (y - mu) ** 2 / var)
+
 
 def condition(
     kernel: Kernel,
