@@ -571,12 +571,17 @@ def predict_plan(dynamics, initial_state, actions, rng_key, num_paths: int):
 # -- the loop -----------------------------------------------------------------------------------
 
 
-def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """The actions ``(T, d_a)`` of the trial that stayed up longest (ties: nearest the teacher).
+def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray,
+                 task_gap: Callable[[TrialRecord], float] | None = None) -> np.ndarray:  # fmt: skip
+    """The actions ``(T, d_a)`` of the trial that stayed up longest; among those that stood, the
+    one nearest the task (``task_gap``, counted as 1 for every trial that does it), then the one
+    nearest the teacher.
 
     Exploration and the MAP plan start from it: the constrained exploration of the paper's
     lineage searches around the best motion found so far, and a MAP started there refines a
-    motion the robot is known to survive instead of one the model has only imagined.
+    motion the robot is known to survive instead of one the model has only imagined. Without a
+    ``task_gap``, "best" is "nearest the teacher", and a motion that stands by doing too little
+    of the task can be preferred to one that stands and nearly does it.
     """
     if not trials:
         return fallback
@@ -584,7 +589,9 @@ def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarra
 
     def score(trial):
         survived = trial.fail_step if trial.failed and trial.fail_step >= 0 else horizon
-        return (survived, -float(np.mean((trial.actions - teacher) ** 2)))
+        stood = not trial.failed
+        gap = max(float(task_gap(trial)), 1.0) if task_gap is not None and stood else 1.0
+        return (survived, -gap, -float(np.mean((trial.actions - teacher) ** 2)))
 
     return np.asarray(max(trials, key=score).actions, dtype=float)
 
@@ -615,6 +622,7 @@ def plan_for_mass(
     nthread: int | None = None,
     pose: np.ndarray | None = None,
     accept: Callable[[TrialRecord], bool] | None = None,
+    task_gap: Callable[[TrialRecord], float] | None = None,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
@@ -632,6 +640,9 @@ def plan_for_mass(
             "it did the demonstrated lift" (``npimitate.experiment.lift_test``); ``None``:
             standing is enough. When no plan passes it within the budget, the result is the
             last plan that stood (``stable``, reason "stable, not accepted").
+        task_gap: how far a motion that stood is from doing the task (below 1: it does it, as
+            ``npimitate.experiment.lift_gap``); exploration and each MAP then start from the
+            standing motion nearest the task (``best_actions``). ``None``: nearest the teacher.
     """
     config = config or PlannerConfig()
     teacher = np.asarray(teacher, dtype=float)
@@ -694,7 +705,7 @@ def plan_for_mass(
             break
         report(trial_number, "explore", f"({config.explore_rollouts} rollouts)")
         explored = explore_around(
-            best_actions(trials, teacher, plan), rng, config.explore_rollouts,
+            best_actions(trials, teacher, plan, task_gap), rng, config.explore_rollouts,
             config.explore_scale * teacher_std, correlation_steps=config.explore_correlation_steps,
             ramp_steps=config.explore_ramp_steps,
         )  # fmt: skip
@@ -727,7 +738,7 @@ def plan_for_mass(
         report(trial_number, "plan")
         plan = infer_plan(
             teacher, initial_state, dynamics, plan_key, config=config,
-            init_plan=best_actions(trials, teacher, plan),
+            init_plan=best_actions(trials, teacher, plan, task_gap),
             teacher_std=teacher_std,
         )  # fmt: skip
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)

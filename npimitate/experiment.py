@@ -339,11 +339,21 @@ def lift_completed(
     """Whether a run ``joint_angles (T, 25)`` did the lift: it passed near the teacher's deepest
     point and ended near its final (offering) posture, both within ``tolerance`` times the teacher
     path's spread in latent space. Standing still is not a lift, even if nothing fell."""
+    return lift_gap(joint_angles, latent_space, teacher, tolerance=tolerance) < 1.0
+
+
+def lift_gap(
+    joint_angles: np.ndarray, latent_space, teacher: np.ndarray, *,
+    tolerance: float = LIFT_TOLERANCE,
+) -> float:  # fmt: skip
+    """How far a run ``joint_angles (T, 25)`` is from doing the lift, in units of the lift test's
+    radius: the larger of its closest approach to the teacher's deepest posture and its final
+    distance from the offering posture. Below 1 the run did the lift (``lift_completed``)."""
     z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)
     radius = lift_radius(teacher, tolerance)
     poses = lift_key_poses(teacher)
-    near_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1)) < radius
-    return bool(near_bottom and np.linalg.norm(z[-1] - poses["offering"]) < radius)
+    to_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1))
+    return float(max(to_bottom, np.linalg.norm(z[-1] - poses["offering"])) / radius)
 
 
 def lift_key_poses(teacher: np.ndarray) -> dict[str, np.ndarray]:
@@ -363,6 +373,16 @@ def lift_test(latent_space, teacher: np.ndarray):
     """The planner's ``accept`` test (``plan_for_mass``): an executed plan that stood must also
     have done the demonstrated lift (``lift_completed``), or planning goes on."""
     return lambda trial: lift_completed(trial.joint_angles, latent_space, teacher)
+
+
+def lift_search(latent_space, teacher: np.ndarray) -> dict:
+    """``plan_for_mass`` keywords that make the planner search for the demonstrated lift: the
+    ``accept`` test (``lift_test``) and the ``task_gap`` (``lift_gap``) by which it picks, among
+    the motions that stood, the one to explore around and start the next plan from."""
+    return {
+        "accept": lift_test(latent_space, teacher),
+        "task_gap": lambda trial: lift_gap(trial.joint_angles, latent_space, teacher),
+    }
 
 
 def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
@@ -675,7 +695,7 @@ def plan_masses(
             seed=seed + 1000 * (i + 1),
             config=config,
             progress=progress,
-            accept=lift_test(teacher.latent, teacher.path),
+            **lift_search(teacher.latent, teacher.path),
         )  # fmt: skip
         for i, m in enumerate(masses_kg)
     }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.experiment import lift_completed, load_teacher
+from npimitate.experiment import lift_completed, lift_gap, load_teacher
 from npimitate.sim.lift_task import STAND_POSE
 
 
@@ -43,6 +43,24 @@ def test_tolerance_is_relative_to_the_teachers_spread(teacher):
     far = path + 0.8 * spread * direction
     assert lift_completed(decoded(teacher, near), teacher.latent, path, tolerance=0.5)
     assert not lift_completed(decoded(teacher, far), teacher.latent, path, tolerance=0.5)
+
+
+def test_lift_gap_measures_the_distance_to_the_lift_in_radii(teacher):
+    path = teacher.path
+    spread = float(np.linalg.norm(path.std(0)))
+    direction = np.array([1.0, 0.0])
+    # shifted by k times the radius (0.5 spread), the whole path misses both key poses by k radii
+    for k in (0.4, 1.6):
+        shifted = decoded(teacher, path + k * 0.5 * spread * direction)
+        assert lift_gap(shifted, teacher.latent, path, tolerance=0.5) == pytest.approx(k, rel=0.05)
+        assert lift_completed(shifted, teacher.latent, path, tolerance=0.5) == (k < 1)
+    # stopping at the bottom: the deepest pose is met, the end is far from the offering pose
+    bottom = int(np.argmax(np.linalg.norm(path - path[0], axis=1)))
+    stalled = np.concatenate([path[: bottom + 1], np.repeat(path[bottom : bottom + 1], 20, 0)])
+    radius = 0.5 * spread
+    expected = np.linalg.norm(path[bottom] - path[-1]) / radius
+    gap = lift_gap(decoded(teacher, stalled), teacher.latent, path, tolerance=0.5)
+    assert gap == pytest.approx(expected, rel=0.05) and gap > 1
 
 
 def test_history_blend_recovers_the_mixture_of_two_histories():

@@ -13,6 +13,7 @@ from npimitate.inference.planning import (
     COP,
     PlannerConfig,
     TrialRecord,
+    best_actions,
     final_plan_trial,
     plan_basis,
     plan_for_mass,
@@ -214,3 +215,36 @@ def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does():
     plain, _ = log_density(planning_dbn, (teacher, s0, transition), kwargs, {"actions": actions})
     assert float(smooth) == pytest.approx(float(plain), rel=1e-10)
     np.testing.assert_allclose(trace["plan"]["value"], actions)
+
+
+def _trial(actions, *, failed=False, fail_step=-1):
+    T = len(actions)
+    return TrialRecord(
+        index=0, kind="explore", actions=actions, states=np.zeros((T, 4)),
+        joint_angles=np.zeros((T, 25)), failed=failed, fail_step=fail_step,
+        predicted_mean=np.zeros((T, 4)), predicted_var=np.zeros((T, 4)),
+    )  # fmt: skip
+
+
+def test_best_actions_prefers_surviving_then_nearest_the_task_then_nearest_the_teacher():
+    teacher = np.zeros((10, 2))
+    near_teacher = _trial(np.full((10, 2), 0.1))  # stands, does little of the task
+    near_task = _trial(np.full((10, 2), 0.5))  # stands, nearly does it
+    does_task = _trial(np.full((10, 2), 0.7))
+    also_does_task = _trial(np.full((10, 2), 0.6))  # does it, nearer the teacher
+    fell = _trial(np.zeros((10, 2)), failed=True, fail_step=4)
+    gaps = {0.1: 3.0, 0.5: 1.2, 0.7: 0.2, 0.6: 0.9, 0.0: 0.0}
+
+    def gap(trial):
+        return gaps[float(trial.actions[0, 0])]
+
+    def best(trials, task_gap=None):
+        return float(best_actions(trials, teacher, teacher, task_gap)[0, 0])
+
+    assert best([near_teacher, near_task, fell]) == 0.1  # no task: nearest the teacher
+    assert best([near_teacher, near_task, fell], gap) == 0.5  # nearest the task
+    # every motion that does the task counts the same: then the nearest the teacher
+    assert best([near_task, does_task, also_does_task], gap) == 0.6
+    # a fall is worse than standing, whatever the gap says of it
+    assert best([fell, near_teacher], gap) == 0.1
+    assert best([], gap) == 0.0  # nothing tried yet: the fallback
