@@ -2,8 +2,8 @@
 
 For one object mass:
 
-1. constrained exploration: smooth bounded perturbations of the current plan (at first the teacher
-   path) rolled out in the simulator;
+1. constrained exploration: smooth bounded perturbations of the best motion so far (at first the
+   teacher path; ``best_actions``) rolled out in the simulator;
 2. fit the sparse-GP sensor-dynamics model (``npimitate.models.dynamics``) to all transitions
    seen so far (a fixed-size subsample, so jitted functions keep one shape), hyperparameters by MAP;
 3. infer the MAP plan ``a*_{1:T}`` in the planning DBN (eq. 3, ``npimitate.models.dbn``);
