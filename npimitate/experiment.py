@@ -80,16 +80,24 @@ def check_policy_noise(noise: float | str) -> float | str:
 
 def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VARIANCE):
     """The largest variance of ``grid`` for which ``lifts(noise)`` (one bool per training mass)
-    is all true, else ``default``; returns ``(noise, tried)`` with ``tried`` a list of
+    is all true; if none is, the one that lifts the most training masses (ties: the largest);
+    if none lifts any, ``default``. Returns ``(noise, tried)`` with ``tried`` a list of
     ``{noise_variance, lifts}`` records in the order tried (largest first; it stops at the first
-    success)."""
+    that lifts them all).
+
+    A policy that does some of its training tasks is kept over one that may do none: on two
+    runs of the CMU clip whose grid lifted the 1.0 kg mass at no noise, 0.03 lifted 0 kg (and
+    0-0.3 kg) where the fixed 0.01 lifted nothing (README, "The GP policy's noise")."""
     tried = []
     for noise in sorted((float(v) for v in grid), reverse=True):
         ok = [bool(v) for v in lifts(noise)]
         tried.append({"noise_variance": noise, "lifts": ok})
         if all(ok):
             return noise, tried
-    return float(default), tried
+    most = max(tried, key=lambda t: sum(t["lifts"]), default=None)  # first (largest) of ties
+    if most is None or not any(most["lifts"]):
+        return float(default), tried
+    return most["noise_variance"], tried
 
 
 def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
@@ -98,7 +106,8 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
                         grid: Sequence[float] = POLICY_NOISE_GRID):  # fmt: skip
     """``policy_noise="select"``: fit the policy at each noise of ``grid`` (largest first) and run
     it, gated, closed loop at the training masses; keep the first that completes the lift at all
-    of them (``choose_noise``; ``POLICY_NOISE_VARIANCE`` if none does). Each mass is run once,
+    of them (``choose_noise``: else the one that lifts the most of them; ``POLICY_NOISE_VARIANCE``
+    if none lifts any). Each mass is run once,
     however many histories it has (``npimitate.noise_injection`` adds several per mass); the
     first history's actions are the gate's nominal plan.
 

@@ -73,9 +73,18 @@ def test_choose_noise_takes_the_largest_that_lifts_every_training_mass():
                      {"noise_variance": 0.01, "lifts": [True, True]}]  # fmt: skip
 
 
-def test_choose_noise_falls_back_to_the_default_when_none_lifts():
-    noise, tried = choose_noise([0.001, 0.01], lambda noise: [True, False], default=0.5)
+def test_choose_noise_keeps_the_one_that_lifts_the_most_training_masses_when_none_lifts_all():
+    lifted = {0.03: [True, False, False], 0.01: [True, True, False], 0.003: [False, True, True],
+              0.001: [False, False, False]}  # fmt: skip
+    noise, tried = choose_noise(list(lifted), lambda noise: lifted[noise], default=0.5)
+    assert noise == 0.01  # two of three, the larger of the two that do
+    assert [t["noise_variance"] for t in tried] == [0.03, 0.01, 0.003, 0.001]
+
+
+def test_choose_noise_falls_back_to_the_default_when_none_lifts_any():
+    noise, tried = choose_noise([0.001, 0.01], lambda noise: [False, False], default=0.5)
     assert noise == 0.5 and [t["noise_variance"] for t in tried] == [0.01, 0.001]
+    assert choose_noise([], lambda noise: [True], default=0.5) == (0.5, [])
 
 
 def test_select_is_a_setting_not_a_prior():
