@@ -41,7 +41,7 @@ def main() -> None:
 
     import numpy as np
 
-    from npimitate.experiment import lift_search, load_teacher, plan_completes_lift
+    from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.runfolder import write_json
@@ -58,7 +58,7 @@ def main() -> None:
 
         config = dataclasses.replace(config, time_limit_s=args.time_limit or None)
     result = plan_for_mass(
-        args.mass, teacher, latent, seed=args.seed, config=config, **lift_search(latent, teacher)
+        args.mass, teacher, latent, seed=args.seed, config=config, accept=lift_test(latent, teacher)
     )
     open_loop = rollout_latent_actions(latent, teacher[None], args.mass)
     report = {

@@ -642,7 +642,11 @@ def plan_for_mass(
             last plan that stood (``stable``, reason "stable, not accepted").
         task_gap: how far a motion that stood is from doing the task (below 1: it does it, as
             ``npimitate.experiment.lift_gap``); exploration and each MAP then start from the
-            standing motion nearest the task (``best_actions``). ``None``: nearest the teacher.
+            standing motion nearest the task (``best_actions``). ``None`` (what ``npimitate
+            lift`` uses): nearest the teacher. Measured on ten CMU lift runs (README,
+            "Searching for the lift instead of the teacher"), the gap found no more lifting
+            1.0 kg plans, and those it found lay further from the teacher and from the 0 kg
+            plan, so the policies learned from them covered 0-1.0 kg on 3 seeds instead of 6.
     """
     config = config or PlannerConfig()
     teacher = np.asarray(teacher, dtype=float)

@@ -384,16 +384,6 @@ def lift_test(latent_space, teacher: np.ndarray):
     return lambda trial: lift_completed(trial.joint_angles, latent_space, teacher)
 
 
-def lift_search(latent_space, teacher: np.ndarray) -> dict:
-    """``plan_for_mass`` keywords that make the planner search for the demonstrated lift: the
-    ``accept`` test (``lift_test``) and the ``task_gap`` (``lift_gap``) by which it picks, among
-    the motions that stood, the one to explore around and start the next plan from."""
-    return {
-        "accept": lift_test(latent_space, teacher),
-        "task_gap": lambda trial: lift_gap(trial.joint_angles, latent_space, teacher),
-    }
-
-
 def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
     """Per row of a ``RolloutResult``: no failure, final pose reached, and a real lift
     (``lift_completed``)."""
@@ -704,7 +694,7 @@ def plan_masses(
             seed=seed + 1000 * (i + 1),
             config=config,
             progress=progress,
-            **lift_search(teacher.latent, teacher.path),
+            accept=lift_test(teacher.latent, teacher.path),
         )  # fmt: skip
         for i, m in enumerate(masses_kg)
     }

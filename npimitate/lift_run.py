@@ -34,7 +34,7 @@ from npimitate.experiment import (
     fit_policies,
     history_from_plan,
     kernel_prior,
-    lift_search,
+    lift_test,
     load_teacher,
     mean_history_blend,
     noise_variances,
@@ -215,7 +215,7 @@ class LiftRun:
             seed=planning_seed,
             config=self.config.planner,
             progress=self.progress,
-            **lift_search(latent, teacher),
+            accept=lift_test(latent, teacher),
         )
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
         folder.mkdir(exist_ok=True)

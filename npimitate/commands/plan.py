@@ -56,7 +56,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import numpy as np
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import lift_search, load_teacher, plan_completes_lift
+    from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.plan_io import trials_dataset, write_planning_result
@@ -82,7 +82,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         progress.callback("teacher: latent posture space", 1, 1)
         result = plan_for_mass(mass, teacher, latent, seed=seed, config=config,
                                progress=progress.callback,
-                               **lift_search(latent, teacher))  # fmt: skip
+                               accept=lift_test(latent, teacher))  # fmt: skip
         write_planning_result(folder, result)
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
         completes = plan_completes_lift(result, latent, teacher)
