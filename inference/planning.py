@@ -646,7 +646,7 @@ def plan_for_mass(
             lift`` uses): nearest the teacher. Measured on ten CMU lift runs (README,
             "Searching for the lift instead of the teacher"), the gap found no more lifting
             1.0 kg plans, and those it found lay further from the teacher and from the 0 kg
-            plan, so the policies learned from them covered 0-1.0 kg on 3 seeds instead of 6.
+            plan, so the policies learned from them covered 0-1.0 kg on 4 seeds instead of 7.
     """
     config = config or PlannerConfig()
     teacher = np.asarray(teacher, dtype=float)

@@ -117,7 +117,11 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
     lifts_at_0kg_only = lambda result, *a: [m == 0.0 for m in result]  # noqa: E731
     monkeypatch.setattr(experiment, "completed_lifts", lifts_at_0kg_only)
     noise, tried, _ = experiment.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
-    assert swept == [[0.0, 0.5]] * 3  # both grid values fail at 0.5 kg; the fallback is refitted
+    assert swept == [[0.0, 0.5]] * 2  # each training mass once per grid value
     assert all(n is histories[0].actions for n in nominals)
     assert [t["lifts"] for t in tried] == [[True, False], [True, False]]
-    assert noise == POLICY_NOISE_VARIANCE
+    assert noise == 0.03  # both fail at 0.5 kg: the larger of the two that lift 0 kg, not refitted
+    swept.clear()
+    monkeypatch.setattr(experiment, "completed_lifts", lambda result, *a: [False for _ in result])
+    noise, tried, _ = experiment.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    assert noise == POLICY_NOISE_VARIANCE and swept == [[0.0, 0.5]] * 3  # the fallback, refitted
