@@ -357,12 +357,14 @@ def lift_gap(
 ) -> float:  # fmt: skip
     """How far a run ``joint_angles (T, 25)`` is from doing the lift, in units of the lift test's
     radius: the larger of its closest approach to the teacher's deepest posture and its final
-    distance from the offering posture. Below 1 the run did the lift (``lift_completed``)."""
+    distance from the offering posture. Below 1 the run did the lift (``lift_completed``); NaN
+    where the run's postures hold NaN (a simulation that diverged), which is no lift either."""
     z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)
     radius = lift_radius(teacher, tolerance)
     poses = lift_key_poses(teacher)
     to_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1))
-    return float(max(to_bottom, np.linalg.norm(z[-1] - poses["offering"])) / radius)
+    to_end = np.linalg.norm(z[-1] - poses["offering"])
+    return float(np.maximum(to_bottom, to_end) / radius)  # NaN propagates, unlike max()
 
 
 def lift_key_poses(teacher: np.ndarray) -> dict[str, np.ndarray]:

@@ -61,6 +61,10 @@ def test_lift_gap_measures_the_distance_to_the_lift_in_radii(teacher):
     expected = np.linalg.norm(path[bottom] - path[-1]) / radius
     gap = lift_gap(decoded(teacher, stalled), teacher.latent, path, tolerance=0.5)
     assert gap == pytest.approx(expected, rel=0.05) and gap > 1
+    diverged = decoded(teacher, path).copy()
+    diverged[-1] = np.nan  # a run that passed the bottom and then diverged
+    assert np.isnan(lift_gap(diverged, teacher.latent, path))
+    assert not lift_completed(diverged, teacher.latent, path)
 
 
 def test_history_blend_recovers_the_mixture_of_two_histories():
