@@ -33,6 +33,7 @@ from npimitate.experiment import (
     fallback_share,
     fit_policies,
     history_from_plan,
+    history_separation,
     kernel_prior,
     lift_test,
     load_teacher,
@@ -379,6 +380,7 @@ class LiftRun:
             # where the closed-loop posture lies between the lightest (0) and heaviest (1)
             # training histories, averaged over the motion (experiment.history_blend)
             "history_blend": blends,
+            "history_separation": history_separation(ordered, d),
         }
         self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
         self.log(f"policy stable over {policy_run['stable_range_kg']} kg")

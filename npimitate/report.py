@@ -6,7 +6,7 @@
     plans [{mass_kg, stable, completes_lift, trials, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
     policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share,
-            history_blend},
+            history_blend, history_separation},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, plan_stable, cop_rmse_policy, cop_rmse_open_loop,
                     history_blend {plan, policy, open_loop} or null},
@@ -31,6 +31,12 @@ lightest (0) and the heaviest (1) training histories, averaged over the motion
 (``npimitate.experiment.history_blend``; null with one training mass). A policy that
 interpolates by the object's mass blends in proportion to it; one that follows a history
 whatever the mass shows about the same blend at every mass.
+
+``policy.history_separation`` is how far apart the lightest and heaviest training histories lie:
+the RMS latent-posture distance between them over the motion (``npimitate.experiment.
+history_separation``; null with one training mass). Between histories far apart the policy has
+nothing to interpolate from: on the CMU clip it failed on every run with them 0.78 latent units
+apart or more.
 
 ``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
 policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest

@@ -96,6 +96,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         completed_lifts,
         fallback_share,
         fit_policies,
+        history_separation,
         load_teacher,
         noise_variances,
         open_loop_sweep,
@@ -143,6 +144,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
                 fallback_share(g, f) for g, f in zip(gated, closed.fail_step, strict=True)
             ],
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
+            "history_separation": history_separation(histories, teacher.latent.latent_dim),
         },
         "holdout_mse": holdout,
         "teacher": {

@@ -50,6 +50,7 @@ def test_report_has_the_contract_keys(report):
     lifted = dict(zip(policy["masses_kg"], policy["stable"], strict=True))
     if lifted[light] and lifted[heavy]:  # lifting each, it is nearer each one's history
         assert blends[light] < blends[heavy], blends
+    assert math.isfinite(policy["history_separation"]) and policy["history_separation"] > 0
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     compare = data["policy_vs_plan"]

@@ -94,3 +94,24 @@ def test_history_blend_names_mismatched_shapes():
 
     with pytest.raises(ValueError, match=r"history_blend: .*'lighter': \(40, 2\)"):
         history_blend(np.zeros((50, 2)), np.zeros((40, 2)), np.zeros((50, 2)))
+
+
+def test_history_separation_is_the_rms_posture_distance_of_the_extreme_masses():
+    from npimitate.experiment import History, history_separation
+
+    rng = np.random.default_rng(5)
+    states = rng.normal(size=(30, 4))  # z1, z2, cop, phase
+    offset = np.zeros_like(states)
+    offset[:, :2] = [0.3, 0.4]  # 0.5 latent units at every step
+    offset[:, 2] = 9.0  # the COP does not count
+    actions = rng.normal(size=(30, 2))
+    heavy = History(1.0, states + offset, actions)
+    middle = History(0.5, states + 10.0, actions)  # neither extreme: ignored
+    light = History(0.0, states, actions)
+    assert history_separation([heavy, middle, light], 2) == pytest.approx(0.5, abs=1e-12)
+    steps = np.zeros_like(states)
+    steps[::2, :2] = [0.6, 0.8]  # 1.0 apart on half the steps: RMS sqrt(0.5)
+    assert history_separation([light, History(1.0, states + steps, actions)], 2) == pytest.approx(
+        np.sqrt(0.5), abs=1e-12
+    )
+    assert history_separation([light, History(0.0, states + offset, actions)], 2) is None

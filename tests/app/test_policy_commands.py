@@ -284,6 +284,7 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     open_loop, policy = result["open_loop"], result["policy"]
     assert open_loop["plan_mass_kg"] == 0.0
     assert policy["trained_on_kg"] == [0.0]
+    assert policy["history_separation"] is None  # one training mass: nothing to be apart from
     assert policy["kernel"] == "se" and policy["inputs"] == DEFAULT_POLICY_INPUTS  # the defaults
     # the default picks the noise from the grid by a closed-loop check at the training mass
     assert policy["noise"] == "select"
