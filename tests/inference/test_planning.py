@@ -217,7 +217,7 @@ def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does():
     np.testing.assert_allclose(trace["plan"]["value"], actions)
 
 
-def _trial(actions, *, failed=False, fail_step=-1):
+def _rollout(actions, *, failed=False, fail_step=-1):
     T = len(actions)
     return TrialRecord(
         index=0, kind="explore", actions=actions, states=np.zeros((T, 4)),
@@ -228,11 +228,11 @@ def _trial(actions, *, failed=False, fail_step=-1):
 
 def test_best_actions_prefers_surviving_then_nearest_the_task_then_nearest_the_teacher():
     teacher = np.zeros((10, 2))
-    near_teacher = _trial(np.full((10, 2), 0.1))  # stands, does little of the task
-    near_task = _trial(np.full((10, 2), 0.5))  # stands, nearly does it
-    does_task = _trial(np.full((10, 2), 0.7))
-    also_does_task = _trial(np.full((10, 2), 0.6))  # does it, nearer the teacher
-    fell = _trial(np.zeros((10, 2)), failed=True, fail_step=4)
+    near_teacher = _rollout(np.full((10, 2), 0.1))  # stands, does little of the task
+    near_task = _rollout(np.full((10, 2), 0.5))  # stands, nearly does it
+    does_task = _rollout(np.full((10, 2), 0.7))
+    also_does_task = _rollout(np.full((10, 2), 0.6))  # does it, nearer the teacher
+    fell = _rollout(np.zeros((10, 2)), failed=True, fail_step=4)
     gaps = {0.1: 3.0, 0.5: 1.2, 0.7: 0.2, 0.6: 0.9, 0.0: 0.0}
 
     def gap(trial):
