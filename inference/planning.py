@@ -580,8 +580,9 @@ def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray,
     Exploration and the MAP plan start from it: the constrained exploration of the paper's
     lineage searches around the best motion found so far, and a MAP started there refines a
     motion the robot is known to survive instead of one the model has only imagined. Without a
-    ``task_gap``, "best" is "nearest the teacher", and a motion that stands by doing too little
-    of the task can be preferred to one that stands and nearly does it.
+    ``task_gap`` (the default), "best" is "nearest the teacher"; with one, a motion that stands
+    and nearly does the task is preferred to one that stands by doing too little of it, which
+    measured no better (``plan_for_mass``).
     """
     if not trials:
         return fallback
