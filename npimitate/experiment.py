@@ -637,10 +637,10 @@ def history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray, *,
 def history_separation(histories: Sequence[History], latent_dim: int) -> float | None:
     """RMS over the steps of the (Euclidean) latent-posture distance between the lightest and
     the heaviest of ``histories`` (``None`` with one mass); with 2 latent dimensions it is
-    sqrt(2) times a per-coordinate RMSE such as ``plan.json``'s ``latent_rmse_to_teacher``. Of 17 different CMU lift runs (0 and 1.0 kg), the
-    policy covered every mass between the two in 8 of the 12 whose histories lay at most 0.76
-    latent units apart, and in none of the 5 with them 0.78 or more apart (README, "Searching
-    for the lift instead of the teacher")."""
+    sqrt(2) times a per-coordinate RMSE such as ``plan.json``'s ``latent_rmse_to_teacher``.
+    Of 17 different CMU lift runs (0 and 1.0 kg), the policy covered every mass between the two
+    in 8 of the 12 whose histories lay at most 0.76 latent units apart, and in none of the 5 with
+    them 0.78 or more apart (README, "Searching for the lift instead of the teacher")."""
     ordered = sorted(histories, key=lambda h: h.mass_kg)
     if ordered[0].mass_kg == ordered[-1].mass_kg:
         return None
