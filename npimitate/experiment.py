@@ -662,6 +662,56 @@ def mean_history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarra
     return float(np.sum(weight * blend[keep]) / np.sum(weight))
 
 
+def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: np.ndarray,
+                   plan_mass_kg: float, plan_states: np.ndarray,
+                   training_states: Sequence[np.ndarray] = ()):  # fmt: skip
+    """The paper's figure-6 comparison at an untrained mass: run the closed-loop policy and the
+    open-loop nominal plan ``(T, d_a)`` at ``plan_mass_kg`` and measure each one's COP trace
+    against that of a plan made for the mass (its executed ``plan_states (T, d_s)``, COP in
+    column ``d_a``).
+
+    ``training_states``: the lightest and the heaviest training plans' executed states (two
+    ``(T, d_s)`` arrays, lightest first); with them the record also places the comparison plan,
+    the policy and the open loop between the two (``mean_history_blend``), which says how much
+    the comparison can tell: where the plan lies near the open loop's 0, the open loop's COP is
+    near the plan's whatever the policy does (README, "Why the policy's COP is not closer").
+
+    Returns ``(record, (policy_result, open_result, policy_actions))``: ``record`` has
+    ``mass_kg``, ``cop_rmse_policy``, ``cop_rmse_open_loop`` and ``history_blend`` (``{plan,
+    policy, open_loop}``, or None without two training plans).
+    """
+    d = latent_space.latent_dim
+    plan_states = np.asarray(plan_states, dtype=float)
+    if plan_states.ndim != 2 or plan_states.shape[1] <= d:
+        raise ValueError(
+            f"plan_states: expected (T, d_s) with the COP in column {d}, got {plan_states.shape}"
+        )
+    mass = float(plan_mass_kg)
+    controller.reset()
+    policy_result, *_ = policy_sweep(controller, [mass], len(nominal_actions))
+    policy_actions = controller.actions.copy()
+    open_result = open_loop_sweep(latent_space, nominal_actions, [mass])
+    blends = None
+    if len(training_states) == 2:
+        lighter, heavier = (np.asarray(s, dtype=float)[:, :d] for s in training_states)
+        paths = {
+            "plan": plan_states[:, :d],
+            "policy": latent_space.encode(policy_result.joint_angles[0]),
+            "open_loop": latent_space.encode(open_result.joint_angles[0]),
+        }
+        blends = {
+            k: mean_history_blend(np.asarray(p, dtype=float)[:, :d], lighter, heavier)
+            for k, p in paths.items()
+        }
+    record = {
+        "mass_kg": mass,
+        "cop_rmse_policy": cop_rmse(policy_result.cop[0], plan_states[:, d]),
+        "cop_rmse_open_loop": cop_rmse(open_result.cop[0], plan_states[:, d]),
+        "history_blend": blends,
+    }
+    return record, (policy_result, open_result, policy_actions)
+
+
 @dataclasses.dataclass(frozen=True)
 class Teacher:
     """A demonstration, its latent posture space and the teacher path e_{1:T} ``(T, d)``."""

@@ -29,7 +29,6 @@ from npimitate.experiment import (
     History,
     LiftExperimentConfig,
     completed_lifts,
-    cop_rmse,
     fallback_share,
     fit_policies,
     history_from_plan,
@@ -43,6 +42,7 @@ from npimitate.experiment import (
     plan_completes_lift,
     policy_controller,
     policy_sweep,
+    policy_vs_plan,
     select_policy_noise,
     stack_histories,
 )
@@ -423,37 +423,13 @@ class LiftRun:
 
     def compare(self, latent, plans, nominal, policy, controller) -> dict:
         m = self.config.compare_mass_kg
-        target = plans[m].history_states[:, 2]
-        controller.reset()
-        policy_result, *_ = policy_sweep(controller, [m], nominal.plan.shape[0])
-        open_result = open_loop_sweep(latent, nominal.plan, [m])
-        self._compare_runs = (policy_result, open_result, controller.actions.copy())
-        return {
-            "mass_kg": float(m),
-            "plan_stable": bool(plans[m].stable),
-            "cop_rmse_policy": cop_rmse(policy_result.cop[0], target),
-            "cop_rmse_open_loop": cop_rmse(open_result.cop[0], target),
-            "history_blend": self.compare_blends(latent, plans, m, policy_result, open_result),
-        }
-
-    def compare_blends(self, latent, plans, mass, policy_result, open_result) -> dict | None:
-        """Where the comparison plan's executed posture, the policy's and the open loop's lie
-        between the lightest (0) and heaviest (1) training histories (``mean_history_blend``):
-        the COP comparison is only as telling as the plan is far from the open-loop plan's 0."""
         trained = sorted(self.config.train_masses_kg)
-        if len(trained) < 2:
-            return None
-        d = latent.latent_dim
-        lighter, heavier = (plans[trained[i]].history_states[:, :d] for i in (0, -1))
-
-        def blend(path):
-            return mean_history_blend(np.asarray(path, dtype=float)[:, :d], lighter, heavier)
-
-        return {
-            "plan": blend(plans[mass].history_states),
-            "policy": blend(latent.encode(policy_result.joint_angles[0])),
-            "open_loop": blend(latent.encode(open_result.joint_angles[0])),
-        }
+        extremes = [plans[trained[0]].history_states, plans[trained[-1]].history_states]
+        record, self._compare_runs = policy_vs_plan(
+            latent, controller, nominal.plan, m, plans[m].history_states,
+            extremes if len(trained) >= 2 else (),
+        )  # fmt: skip
+        return {"mass_kg": record["mass_kg"], "plan_stable": bool(plans[m].stable), **record}
 
     def probe_limit(self, policy_run, teacher, latent) -> dict | None:
         """Plan at the first swept mass above the policy's stable range: whose limit is it?"""

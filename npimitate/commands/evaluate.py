@@ -25,9 +25,15 @@ from npimitate.experiment import DEFAULT_POLICY_NOISE, KERNELS
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for evaluation.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--compare-plan", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              default=None,
+              help="A plan folder for an untrained mass: the policy and the first --plan, open "
+              "loop, run at its mass and their COP traces are measured against its own "
+              "(evaluation.json policy_vs_plan, as lift's report.json).")  # fmt: skip
 @inputs_option
 @noise_option(DEFAULT_POLICY_NOISE)
-def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise) -> None:
+def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
+             policy_noise) -> None:  # fmt: skip
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
@@ -42,20 +48,59 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, inputs, policy_noise)
 
     sweep = list(sweep)
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
-    origin = origin_of_plans(plans)
+    origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
+    comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
     demo = recorded_or_given("--demo", demo, origin.demo, "builtin")
     seed = recorded_or_given("--seed", seed, origin.seed, 0)
     require_demo_source(demo)
     folder = prepare_run_folder(out, force=force)
     with servo_gains_in_effect(origin.servo or modelled_servo_gains()):
         result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
-                                retargeting=origin.retargeting_options)  # fmt: skip
+                                retargeting=origin.retargeting_options,
+                                comparison=comparison)  # fmt: skip
     write_json(folder / "evaluation.json", result)
     click.echo(
         f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
         f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
         f"{folder / 'evaluation.json'}"
     )
+    if comparison is not None:
+        versus = result["policy_vs_plan"]
+        click.echo(
+            f"COP RMSE to the {versus['mass_kg']:g} kg plan: policy "
+            f"{versus['cop_rmse_policy']:.3f}, open loop {versus['cop_rmse_open_loop']:.3f}"
+        )
+
+
+def comparison_of(plan_folders, compare_folder) -> dict:
+    """What ``evaluate_plans(comparison=...)`` needs from the plan folders: the comparison plan's
+    mass, stability and executed states, and those of the lightest and the heaviest training
+    plans (none if they share one mass)."""
+    from npimitate.plan_io import read_plan
+
+    def executed(folder):
+        ds = read_plan(folder)
+        return (
+            float(ds.attrs["mass_kg"]),
+            bool(int(ds.attrs["stable"])),
+            ds["history_states"].values,
+        )
+
+    mass, stable, states = executed(compare_folder)
+    training = sorted((executed(f) for f in plan_folders), key=lambda item: item[0])
+    if mass in {m for m, _, _ in training}:
+        raise click.BadParameter(
+            f"{compare_folder} is a plan for {mass:g} kg, a training mass; compare at an "
+            "untrained mass",
+            param_hint="--compare-plan",
+        )
+    lightest, heaviest = training[0], training[-1]
+    return {
+        "mass_kg": mass,
+        "plan_stable": stable,
+        "plan_states": states,
+        "training_states": (() if lightest[0] == heaviest[0] else (lightest[2], heaviest[2])),
+    }
 
 
 def origin_of_plans(plan_folders):
@@ -86,10 +131,12 @@ def recorded_or_given(option: str, given, recorded, default):
 
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
-                   retargeting=None) -> dict:  # fmt: skip
+                   retargeting=None, comparison=None) -> dict:  # fmt: skip
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
     (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)``; the robot is the
-    one in effect (``sim.robot.servo_gains_in_effect``). Returns ``evaluation.json``'s dict."""
+    one in effect (``sim.robot.servo_gains_in_effect``). ``comparison`` (``comparison_of``'s
+    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``). Returns
+    ``evaluation.json``'s dict."""
     import numpy as np
 
     from npimitate.experiment import (
@@ -102,6 +149,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         open_loop_sweep,
         policy_controller,
         policy_sweep,
+        policy_vs_plan,
         select_policy_noise,
     )
     from npimitate.report import max_stable_mass, stable_range
@@ -155,4 +203,12 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         },
         "robot": robot_settings(),
     }
+    if comparison is not None:
+        record, _ = policy_vs_plan(
+            teacher.latent, controller, nominal, comparison["mass_kg"],
+            comparison["plan_states"], comparison["training_states"],
+        )  # fmt: skip
+        result["policy_vs_plan"] = {
+            "mass_kg": record["mass_kg"], "plan_stable": comparison["plan_stable"], **record
+        }  # fmt: skip
     return result

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -105,6 +106,18 @@ def test_existing_non_empty_out_folder_is_refused_without_force(command, tmp_pat
     assert "--force" in one_line_error(capsys)
     assert [p.name for p in out.iterdir()] == ["old.txt"]
     assert (out / "old.txt").read_text() == "keep me"
+
+
+def test_evaluate_refuses_to_compare_at_a_training_mass(tmp_path, capsys):
+    light = write_fake_plan(tmp_path / "light", mass_kg=0.0)
+    heavy = write_fake_plan(tmp_path / "heavy", mass_kg=1.0)
+    again = write_fake_plan(tmp_path / "again", mass_kg=1.0)
+    argv = ["evaluate", "--plan", str(light), "--plan", str(heavy), "--compare-plan", str(again),
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert "--compare-plan" in err and "1 kg" in err and "training mass" in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_evaluate_refuses_plans_made_with_different_servo_gains(tmp_path, capsys):
@@ -321,3 +334,68 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
         assert inside and all(inside)
         assert lo <= 0.0 <= hi  # the run holds the trained mass
     check_holdout(result["holdout_mse"], steps)
+
+
+def relabelled_plan(folder, destination, mass_kg: float):
+    """A copy of a plan folder whose plan.nc claims another mass (its states are the original's)."""
+    shutil.copytree(folder, destination)
+    with xr.open_dataset(folder / "plan.nc", engine="h5netcdf") as ds:
+        ds.load().assign_attrs(mass_kg=float(mass_kg)).to_netcdf(
+            destination / "plan.nc", engine="h5netcdf"
+        )
+    return destination
+
+
+@pytest.mark.slow
+def test_evaluate_compares_the_policy_with_a_plan_for_an_untrained_mass(
+    plan_folder, tmp_path, capsys
+):
+    plan, _ = plan_folder
+    other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
+    out = tmp_path / "evaluation"
+    argv = ["evaluate", "--plan", str(plan), "--compare-plan", str(other), "--masses", "0",
+            "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert "COP RMSE to the 0.25 kg plan" in capsys.readouterr().out
+    versus = json.loads((out / "evaluation.json").read_text())["policy_vs_plan"]
+    assert set(versus) == {"mass_kg", "plan_stable", "cop_rmse_policy", "cop_rmse_open_loop",
+                           "history_blend"}  # fmt: skip
+    assert versus["mass_kg"] == 0.25 and versus["plan_stable"] is True
+    assert all(math.isfinite(versus[k]) and versus[k] >= 0 for k in
+               ("cop_rmse_policy", "cop_rmse_open_loop"))  # fmt: skip
+    assert versus["history_blend"] is None  # one training mass: no line to place them on
+
+
+@pytest.mark.slow
+def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open_loop(plan_folder):
+    """Known answer: the simulator is deterministic, so the open-loop plan re-run at the mass
+    it was planned for repeats its executed COP trace exactly; the blends place the plan and
+    the open loop on the lighter history (0)."""
+    from npimitate.commands.fit_policy import load_histories
+    from npimitate.experiment import (
+        fit_policies,
+        load_teacher,
+        policy_controller,
+        policy_vs_plan,
+    )
+    from npimitate.plan_io import read_plan
+
+    plan, steps = plan_folder
+    teacher = load_teacher("builtin", seed=0)
+    histories = load_histories([plan], latent_dim=2, phase=True)
+    gp, _, _ = fit_policies(histories, noise=0.01)
+    controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)
+    states = read_plan(plan)["history_states"].values
+    shifted = states + np.array([1.0, 0.0, 0.0, 0.0])  # a heavier "history" one unit along z1
+    record, (policy_result, open_result, actions) = policy_vs_plan(
+        teacher.latent, controller, histories[0].actions, 0.0, states, (states, shifted)
+    )
+    assert record["mass_kg"] == 0.0
+    assert record["cop_rmse_open_loop"] == pytest.approx(0.0, abs=1e-9)
+    assert math.isfinite(record["cop_rmse_policy"]) and record["cop_rmse_policy"] >= 0
+    assert record["history_blend"]["plan"] == pytest.approx(0.0, abs=1e-12)
+    assert record["history_blend"]["open_loop"] == pytest.approx(0.0, abs=1e-6)
+    assert open_result.cop.shape == policy_result.cop.shape == (1, steps)
+    assert actions.shape[1] == 2
+    with pytest.raises(ValueError, match="plan_states"):
+        policy_vs_plan(teacher.latent, controller, histories[0].actions, 0.0, states[:, :2])
