@@ -154,6 +154,12 @@ class LiftExperimentConfig:
         sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps (the training
             masses are always added).
         planner: ``PlannerConfig`` for every plan.
+        plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the
+            lift within the planner's trial budget is planned again from the teacher with a
+            fresh planning seed, until one does or the attempts are spent (the first stable
+            plan is kept then). 1: one run, as before session 13. On session 11's CMU runs of
+            the paper's masses, the two 1.0 kg plans that stood without lifting in 10 trials
+            lifted when planned again with another seed, in 1 and 4 trials (README).
         kernel: GP policy kernel name, one of ``KERNELS``.
         policy_restarts: type-II MAP restarts of the GP hyperparameters.
         holdout_every: every k-th time step of the histories is held out for the MSE comparison.
@@ -195,6 +201,7 @@ class LiftExperimentConfig:
     compare_mass_kg: float = DEFAULT_COMPARE_KG
     sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    plan_attempts: int = 2
     kernel: str = "se"
     policy_restarts: int = 2
     policy_noise: float | str = DEFAULT_POLICY_NOISE
@@ -225,6 +232,10 @@ class LiftExperimentConfig:
             )
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
+        attempts = self.plan_attempts
+        if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
+            # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
+            raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
         check_policy_noise(self.policy_noise)
@@ -275,6 +286,8 @@ class LiftExperimentConfig:
             parts.append(f"--compare-mass {self.compare_mass_kg:g}")
         if tuple(self.sweep_masses_kg) != (QUICK_SWEEP_KG if quick else FULL_SWEEP_KG):
             parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
+        if self.plan_attempts != LiftExperimentConfig.plan_attempts:
+            parts.append(f"--plan-attempts {self.plan_attempts}")
         if self.servo is not None:
             parts.append(f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
         for key, option in (("balance_limit", "--balance-limit"),

@@ -77,6 +77,7 @@ class LiftRun:
         self.log = log
         self.figures: dict[str, str] = {}
         self._completes: dict[float, bool] = {}  # per planned mass: the plan does the lift
+        self._attempts: dict[float, tuple[int, float]] = {}  # per mass: planning runs, seconds
         self._holding = None  # pose -> npimitate.holding.HoldingMap, when computed
 
     # -- helpers ---------------------------------------------------------------------------
@@ -141,8 +142,9 @@ class LiftRun:
                     "mass_kg": float(m),
                     "stable": bool(r.stable),
                     "completes_lift": self._completes[m],
-                    "trials": int(r.plan_trials),
-                    "seconds": float(r.seconds),
+                    "trials": int(r.plan_trials),  # of the attempt kept
+                    "attempts": self._attempts[m][0],
+                    "seconds": float(self._attempts[m][1]),  # every attempt's
                     # the low-rank SVI posterior's checks (inference.svi.fit_plan_posterior)
                     "posterior_converged": (  # None: no posterior, or not checked
                         None if r.posterior is None else r.posterior.diagnostics["converged"]
@@ -208,16 +210,32 @@ class LiftRun:
         from npimitate.plan_io import write_planning_result
         from npimitate.provenance import SUMMARY_FILE, plan_origin_record
 
-        planning_seed = self.config.seed + 1000 * (index + 1)
-        result = plan_for_mass(
-            mass,
-            teacher,
-            latent,
-            seed=planning_seed,
-            config=self.config.planner,
-            progress=self.progress,
-            accept=lift_test(latent, teacher),
-        )
+        attempts, kept, seconds = 0, None, 0.0
+        for attempt in range(self.config.plan_attempts):
+            planning_seed = self.config.seed + 1000 * (index + 1) + 100 * attempt
+            result = plan_for_mass(
+                mass,
+                teacher,
+                latent,
+                seed=planning_seed,
+                config=self.config.planner,
+                progress=self.progress,
+                accept=lift_test(latent, teacher),
+            )
+            attempts, seconds = attempts + 1, seconds + result.seconds
+            if kept is None or (result.stable and not kept[0].stable):
+                kept = (result, planning_seed)  # the first stable attempt, else the first
+            if plan_completes_lift(result, latent, teacher):
+                kept = (result, planning_seed)
+                break
+            if attempt + 1 < self.config.plan_attempts:
+                self.log(
+                    f"plan {mass:g} kg: no plan that does the lift after {result.plan_trials} "
+                    f"trials; planning again from the teacher (attempt {attempt + 2} of "
+                    f"{self.config.plan_attempts})"
+                )
+        result, planning_seed = kept
+        self._attempts[mass] = (attempts, seconds)
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
         folder.mkdir(exist_ok=True)
         write_planning_result(folder, result)
@@ -228,7 +246,7 @@ class LiftRun:
         write_json(
             folder / SUMMARY_FILE,
             {**result.metrics(), "completes_lift": self._completes[mass], **origin,
-             "planning_seed": planning_seed, "reason": result.reason},
+             "planning_seed": planning_seed, "attempts": attempts, "reason": result.reason},
         )  # fmt: skip
         self.log(
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "

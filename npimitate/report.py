@@ -3,7 +3,7 @@
 ``report.json`` carries the schema ``npimitate.lift/1``; its keys are read by tests and users:
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
-    plans [{mass_kg, stable, completes_lift, trials, seconds, posterior_converged}],
+    plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
     policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share,
             history_blend, history_separation},
@@ -281,9 +281,9 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     ]
     lines += [f"| {q} | {p} | {m} |" for q, p, m in comparison_rows(report)]
     lines += ["", "## Plans", "",
-              "| mass (kg) | stable | completes the lift | trials | seconds "
+              "| mass (kg) | stable | completes the lift | trials | planning runs | seconds "
               "| posterior converged |",
-              "|---|---|---|---|---|---|"]  # fmt: skip
+              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for plan in report["plans"]:
         mass, seconds = plan["mass_kg"], plan["seconds"]
         converged = plan.get("posterior_converged")
@@ -293,7 +293,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
             converged = "not checked"
         lines.append(
             f"| {mass:.2f} | {plan['stable']} | {plan.get('completes_lift', '—')} | "
-            f"{plan['trials']} | {seconds:.1f} | {converged} |"
+            f"{plan['trials']} | {plan.get('attempts', 1)} | {seconds:.1f} | {converged} |"
         )
     lines += ["", "## Mass sweeps", ""]
     if "noise_variance" in report["policy"]:

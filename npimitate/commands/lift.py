@@ -171,6 +171,14 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
     "in 0.05 steps; --quick: 0-0.75 in 0.125 steps); the training masses are always added.",
 )
 @click.option(
+    "--plan-attempts",
+    type=click.IntRange(1, 10),
+    default=2,
+    show_default=True,
+    help="Planning runs per mass: a mass whose plan does not do the lift within the planner's "
+    "trial budget is planned again from the teacher with a fresh seed (1: plan once).",
+)
+@click.option(
     "--kernel",
     default="se",
     show_default=True,
@@ -197,6 +205,7 @@ def lift(
     train_masses: tuple[float, ...],
     compare_mass: float,
     sweep_masses: tuple[float, ...] | None,
+    plan_attempts: int,
     kernel: str,
     policy_inputs: str,
     policy_noise: float | str,
@@ -225,6 +234,7 @@ def lift(
         seed=seed,
         train_masses_kg=train_masses,
         compare_mass_kg=compare_mass,
+        plan_attempts=plan_attempts,
         kernel=kernel,
         policy_inputs=policy_inputs,
         policy_noise=policy_noise,

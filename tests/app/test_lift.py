@@ -37,6 +37,8 @@ def test_report_has_the_contract_keys(report):
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
         assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]
+        # planned again only when a run did not lift: one run if the plan kept lifts, else all
+        assert 1 <= plan["attempts"] <= 2 and (plan["completes_lift"] or plan["attempts"] == 2)
         # every stable plan's posterior is fitted from two starting widths and checked
         if plan["stable"]:
             assert isinstance(plan["posterior_converged"], bool)
@@ -86,6 +88,7 @@ def test_report_has_the_contract_keys(report):
         assert summary["robot"] == data["robot"]
         assert summary["balance"] == data["demo"]["balance"]
         assert summary["pace"] == data["demo"]["pace"]
+        assert summary["attempts"] in (1, 2)
 
 
 def test_evaluation_holds_the_traces_of_both_sweeps(report):

@@ -1,0 +1,102 @@
+"""``lift``'s planning attempts: a mass whose plan does not do the lift within the planner's budget
+is planned again from the teacher with a fresh seed; which plan is kept, and what is recorded.
+
+The planner is replaced by a stand-in that returns prescribed outcomes, so these tests check the
+run's bookkeeping (seeds tried, plan kept, ``plan.json``), not planning itself."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from npimitate import lift_run
+from npimitate.experiment import LiftExperimentConfig
+
+
+@dataclasses.dataclass
+class Outcome:
+    """What the stand-in planner returns: only the fields ``LiftRun.plan`` reads."""
+
+    mass_kg: float
+    stable: bool
+    lifts: bool
+    seed: int
+    plan_trials: int = 10
+    seconds: float = 2.0
+    reason: str = "stable, not accepted"
+
+    def metrics(self) -> dict:
+        return {"mass_kg": self.mass_kg, "stable": self.stable, "trials": self.plan_trials}
+
+
+class Demonstration:
+    def balance_record(self):
+        return None
+
+    def pace_record(self):
+        return None
+
+
+def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
+    """Plan 1.0 kg (mass index 1) in a fresh run whose planner yields ``outcomes`` in turn, as
+    ``(stable, lifts)`` pairs; returns the kept result, the planning seeds and ``plan.json``."""
+    seeds = []
+
+    def planner(mass, teacher, latent, *, seed, config, progress, accept):
+        stable, lifts = outcomes[len(seeds)]
+        seeds.append(seed)
+        return Outcome(mass, stable, lifts, seed)
+
+    monkeypatch.setattr("npimitate.inference.planning.plan_for_mass", planner)
+    monkeypatch.setattr("npimitate.plan_io.write_planning_result", lambda folder, result: {})
+    monkeypatch.setattr(lift_run, "plan_completes_lift", lambda r, latent, t: r.stable and r.lifts)
+    monkeypatch.setattr(lift_run, "lift_test", lambda latent, teacher: None)
+    config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
+    run = lift_run.LiftRun(config, tmp_path / "run", log=lambda message: None)
+    run._demonstration = Demonstration()
+    result = run.plan(1.0, np.zeros((5, 2)), None, index=1)
+    summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
+    return result, seeds, summary, run
+
+
+def test_a_plan_that_does_not_lift_is_planned_again_with_a_fresh_seed(monkeypatch, tmp_path):
+    result, seeds, summary, run = plan_with(
+        monkeypatch, tmp_path, [(True, False), (True, True)], attempts=2
+    )
+    assert seeds == [3 + 2000, 3 + 2100]  # the run's seed + 1000 (index + 1) + 100 attempt
+    assert result.seed == 3 + 2100 and result.lifts  # the lifting plan is kept
+    assert summary["planning_seed"] == 3 + 2100 and summary["attempts"] == 2
+    assert run._completes[1.0] is True
+    assert run._attempts[1.0] == (2, 4.0)  # both attempts' seconds
+
+
+def test_a_plan_that_lifts_at_once_is_planned_once(monkeypatch, tmp_path):
+    _, seeds, summary, _ = plan_with(monkeypatch, tmp_path, [(True, True)], attempts=3)
+    assert seeds == [3 + 2000] and summary["attempts"] == 1
+
+
+def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
+    outcomes = [(False, False), (True, False), (True, False)]
+    result, seeds, summary, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=3)
+    assert len(seeds) == 3 and summary["attempts"] == 3
+    assert result.seed == seeds[1] and result.stable and not result.lifts
+    assert run._completes[1.0] is False
+
+
+def test_one_attempt_plans_once_even_without_a_lift(monkeypatch, tmp_path):
+    result, seeds, _, _ = plan_with(monkeypatch, tmp_path, [(True, False)], attempts=1)
+    assert seeds == [3 + 2000] and not result.lifts
+
+
+@pytest.mark.parametrize("attempts", [0, 11, True, 1.5])
+def test_plan_attempts_out_of_range_is_refused(attempts):
+    with pytest.raises(ValueError, match="plan_attempts"):
+        LiftExperimentConfig(plan_attempts=attempts)
+
+
+def test_the_command_line_states_attempts_other_than_the_default():
+    assert "--plan-attempts" not in LiftExperimentConfig().command_line()
+    assert "--plan-attempts 1" in LiftExperimentConfig(plan_attempts=1).command_line()
