@@ -6,6 +6,8 @@ Artifacts in the run folder (all written atomically; nothing pickled):
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
+  where a mass was planned more than once (``plan_attempts``), the planning runs not kept are
+  plan folders of their own, ``plans/<mass>kg/attempt-<n>/``;
 - ``policy/policy_map.json`` (MAP hyperparameters, restarts, evidence), ``policy/policy_nuts.nc``
   (InferenceData of NUTS over the hyperparameters), ``policy/histories.nc``;
 - ``evaluation.nc``: sensor traces of both sweeps;
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import time
 from pathlib import Path
 
@@ -207,10 +210,8 @@ class LiftRun:
 
     def plan(self, mass: float, teacher, latent, index: int):
         from npimitate.inference.planning import plan_for_mass
-        from npimitate.plan_io import write_planning_result
-        from npimitate.provenance import SUMMARY_FILE, plan_origin_record
 
-        attempts, kept, seconds = 0, None, 0.0
+        runs, kept = [], None  # every attempt's (result, planning seed); the one kept
         for attempt in range(self.config.plan_attempts):
             planning_seed = self.config.seed + 1000 * (index + 1) + 100 * attempt
             result = plan_for_mass(
@@ -222,11 +223,11 @@ class LiftRun:
                 progress=self.progress,
                 accept=lift_test(latent, teacher),
             )
-            attempts, seconds = attempts + 1, seconds + result.seconds
+            runs.append((result, planning_seed))
             if kept is None or (result.stable and not kept[0].stable):
-                kept = (result, planning_seed)  # the first stable attempt, else the first
+                kept = runs[-1]  # the first stable attempt, else the first
             if plan_completes_lift(result, latent, teacher):
-                kept = (result, planning_seed)
+                kept = runs[-1]
                 break
             if attempt + 1 < self.config.plan_attempts:
                 self.log(
@@ -235,22 +236,17 @@ class LiftRun:
                     f"{self.config.plan_attempts})"
                 )
         result, planning_seed = kept
-        self._attempts[mass] = (attempts, seconds)
+        self._attempts[mass] = (len(runs), sum(r.seconds for r, _ in runs))
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
-        folder.mkdir(exist_ok=True)
-        write_planning_result(folder, result)
-        self._completes[mass] = plan_completes_lift(result, latent, teacher)
-        origin = plan_origin_record(
-            self._demonstration, demo=self.config.demo, seed=self.config.seed
-        )
-        write_json(
-            folder / SUMMARY_FILE,
-            {**result.metrics(), "completes_lift": self._completes[mass], **origin,
-             "planning_seed": planning_seed, "attempts": attempts, "reason": result.reason},
-        )  # fmt: skip
+        write = functools.partial(self._write_plan, latent=latent, teacher=teacher)
+        self._completes[mass] = write(folder, result, planning_seed, len(runs))
+        for number, (other, other_seed) in enumerate(runs, start=1):
+            if other is not result:  # an attempt not kept is a plan folder of its own
+                write(folder / f"attempt-{number}", other, other_seed, len(runs))
         self.log(
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
+            + (f" (planning run {runs.index(kept) + 1} of {len(runs)})" if len(runs) > 1 else "")
         )
         if result.stable and not self._completes[mass]:
             self.log(
@@ -258,6 +254,26 @@ class LiftRun:
                 "(it never nears the teacher's deepest or final posture); see report.json plans"
             )
         return result
+
+    def _write_plan(self, folder: Path, result, planning_seed: int, attempts: int, *,
+                    latent, teacher) -> bool:  # fmt: skip
+        """Write a plan folder (``plan.nc``, ``trials.nc``, ``plan.json`` with its origin, so that
+        ``npimitate evaluate`` can read it); returns whether the plan does the lift."""
+        from npimitate.plan_io import write_planning_result
+        from npimitate.provenance import SUMMARY_FILE, plan_origin_record
+
+        folder.mkdir(parents=True, exist_ok=True)
+        write_planning_result(folder, result)
+        completes = plan_completes_lift(result, latent, teacher)
+        origin = plan_origin_record(
+            self._demonstration, demo=self.config.demo, seed=self.config.seed
+        )
+        write_json(
+            folder / SUMMARY_FILE,
+            {**result.metrics(), "completes_lift": completes, **origin,
+             "planning_seed": planning_seed, "attempts": attempts, "reason": result.reason},
+        )  # fmt: skip
+        return completes
 
     def fit_policy(self, histories: list[History], key, latent, teacher):
         config = self.config

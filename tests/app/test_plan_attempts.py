@@ -51,7 +51,13 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
         return Outcome(mass, stable, lifts, seed)
 
     monkeypatch.setattr("npimitate.inference.planning.plan_for_mass", planner)
-    monkeypatch.setattr("npimitate.plan_io.write_planning_result", lambda folder, result: {})
+    written = {}  # plan folder -> the planning seed of the result written there
+
+    def write(folder, result):
+        written[folder.relative_to(tmp_path / "run" / "plans")] = result.seed
+        return {}
+
+    monkeypatch.setattr("npimitate.plan_io.write_planning_result", write)
     monkeypatch.setattr(lift_run, "plan_completes_lift", lambda r, latent, t: r.stable and r.lifts)
     monkeypatch.setattr(lift_run, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
@@ -59,6 +65,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
     run._demonstration = Demonstration()
     result = run.plan(1.0, np.zeros((5, 2)), None, index=1)
     summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
+    run.written = {str(folder): seed for folder, seed in written.items()}
     return result, seeds, summary, run
 
 
@@ -71,11 +78,17 @@ def test_a_plan_that_does_not_lift_is_planned_again_with_a_fresh_seed(monkeypatc
     assert summary["planning_seed"] == 3 + 2100 and summary["attempts"] == 2
     assert run._completes[1.0] is True
     assert run._attempts[1.0] == (2, 4.0)  # both attempts' seconds
+    # the attempt not kept is a plan folder of its own, with its seed and the attempt count
+    assert run.written == {"1p00kg": 3 + 2100, "1p00kg/attempt-1": 3 + 2000}
+    first = json.loads((tmp_path / "run/plans/1p00kg/attempt-1/plan.json").read_text())
+    assert first["planning_seed"] == 3 + 2000 and first["completes_lift"] is False
+    assert first["attempts"] == 2
 
 
 def test_a_plan_that_lifts_at_once_is_planned_once(monkeypatch, tmp_path):
-    _, seeds, summary, _ = plan_with(monkeypatch, tmp_path, [(True, True)], attempts=3)
+    _, seeds, summary, run = plan_with(monkeypatch, tmp_path, [(True, True)], attempts=3)
     assert seeds == [3 + 2000] and summary["attempts"] == 1
+    assert run.written == {"1p00kg": 3 + 2000}
 
 
 def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
@@ -84,6 +97,7 @@ def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
     assert len(seeds) == 3 and summary["attempts"] == 3
     assert result.seed == seeds[1] and result.stable and not result.lifts
     assert run._completes[1.0] is False
+    assert sorted(run.written) == ["1p00kg", "1p00kg/attempt-1", "1p00kg/attempt-3"]
 
 
 def test_one_attempt_plans_once_even_without_a_lift(monkeypatch, tmp_path):
