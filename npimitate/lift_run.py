@@ -211,7 +211,7 @@ class LiftRun:
     def plan(self, mass: float, teacher, latent, index: int):
         from npimitate.inference.planning import plan_for_mass
 
-        runs, kept = [], None  # every attempt's (result, planning seed); the one kept
+        runs, kept = [], None  # every attempt's (result, planning seed); the index kept
         for attempt in range(self.config.plan_attempts):
             planning_seed = self.config.seed + 1000 * (index + 1) + 100 * attempt
             result = plan_for_mass(
@@ -224,10 +224,10 @@ class LiftRun:
                 accept=lift_test(latent, teacher),
             )
             runs.append((result, planning_seed))
-            if kept is None or (result.stable and not kept[0].stable):
-                kept = runs[-1]  # the first stable attempt, else the first
+            if kept is None or (result.stable and not runs[kept][0].stable):
+                kept = attempt  # the first stable attempt, else the first
             if plan_completes_lift(result, latent, teacher):
-                kept = runs[-1]
+                kept = attempt
                 break
             if attempt + 1 < self.config.plan_attempts:
                 self.log(
@@ -235,18 +235,18 @@ class LiftRun:
                     f"trials; planning again from the teacher (attempt {attempt + 2} of "
                     f"{self.config.plan_attempts})"
                 )
-        result, planning_seed = kept
+        result, planning_seed = runs[kept]
         self._attempts[mass] = (len(runs), sum(r.seconds for r, _ in runs))
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
         write = functools.partial(self._write_plan, latent=latent, teacher=teacher)
         self._completes[mass] = write(folder, result, planning_seed, len(runs))
         for number, (other, other_seed) in enumerate(runs, start=1):
-            if other is not result:  # an attempt not kept is a plan folder of its own
+            if number != kept + 1:  # an attempt not kept is a plan folder of its own
                 write(folder / f"attempt-{number}", other, other_seed, len(runs))
         self.log(
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
-            + (f" (planning run {runs.index(kept) + 1} of {len(runs)})" if len(runs) > 1 else "")
+            + (f" (planning run {kept + 1} of {len(runs)})" if len(runs) > 1 else "")
         )
         if result.stable and not self._completes[mass]:
             self.log(
