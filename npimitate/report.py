@@ -17,6 +17,10 @@
     robot {servo_kp, servo_kv}, seed, seconds_total,
     versions {npimitate, jax, numpyro, mujoco, arviz}
 
+``plans[].attempts`` counts the planning runs of the mass (``LiftExperimentConfig.plan_attempts``:
+a plan that does not lift is planned again); ``trials`` are the kept run's, ``seconds`` every
+run's.
+
 ``robot_limit`` holds the holding maps of ``npimitate.holding``: of the postures on a grid over
 each of the lift test's discs (around the teacher's deepest and offering poses), the share that
 holds each swept mass still, and the heaviest mass any of them holds. A lift must end in the
