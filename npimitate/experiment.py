@@ -757,6 +757,47 @@ def load_teacher(
     return Teacher(demonstration, latent, path)
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanningRun:
+    """One planning run of a mass (``plan_until_lift``): its result, its planning seed, and
+    whether its plan does the demonstrated lift (``plan_completes_lift``)."""
+
+    result: PlanningResult
+    planning_seed: int
+    completes_lift: bool
+
+
+def plan_until_lift(
+    mass: float, teacher_path: np.ndarray, latent_space, *, seed: int, attempts: int = 1,
+    config: PlannerConfig | None = None, progress: ProgressCallback = silent, log=None,
+) -> tuple[list[PlanningRun], int]:  # fmt: skip
+    """Plan ``mass`` (``plan_for_mass`` with the lift test as ``accept``) until a plan does the
+    lift or ``attempts`` runs are spent, each from the teacher, run k with planning seed
+    ``seed + 100 k`` (``LiftExperimentConfig.plan_attempts``). Returns the runs and the index of
+    the one kept: the first that lifts, else the first that stood, else the first. ``log``
+    (a ``str -> None``) hears of each run planned again."""
+    from npimitate.inference.planning import plan_for_mass
+
+    runs, kept = [], None
+    for attempt in range(attempts):
+        result = plan_for_mass(
+            float(mass), teacher_path, latent_space, seed=seed + 100 * attempt, config=config,
+            progress=progress, accept=lift_test(latent_space, teacher_path),
+        )  # fmt: skip
+        lifts = plan_completes_lift(result, latent_space, teacher_path)
+        runs.append(PlanningRun(result, seed + 100 * attempt, lifts))
+        if kept is None or (result.stable and not runs[kept].result.stable):
+            kept = attempt
+        if lifts:
+            return runs, attempt
+        if attempt + 1 < attempts and log is not None:
+            log(
+                f"plan {mass:g} kg: no plan that does the lift after {result.plan_trials} "
+                f"trials; planning again from the teacher (attempt {attempt + 2} of {attempts})"
+            )
+    return runs, kept
+
+
 def plan_masses(
     teacher: Teacher,
     masses_kg: Sequence[float],
@@ -764,22 +805,19 @@ def plan_masses(
     config: PlannerConfig | None = None,
     seed: int = 0,
     progress: ProgressCallback = silent,
+    attempts: int = 1,
 ) -> dict[float, PlanningResult]:
-    """Plan for each mass (section II-C); returns mass -> ``PlanningResult``."""
-    from npimitate.inference.planning import plan_for_mass
-
-    return {
-        float(m): plan_for_mass(
-            float(m),
-            teacher.path,
-            teacher.latent,
-            seed=seed + 1000 * (i + 1),
-            config=config,
-            progress=progress,
-            accept=lift_test(teacher.latent, teacher.path),
+    """Plan for each mass (section II-C) as ``npimitate lift`` does (``plan_until_lift``, mass i
+    from planning seed ``seed + 1000 (i + 1)``; ``lift`` uses 2 ``attempts``); returns mass ->
+    the ``PlanningResult`` kept."""
+    plans = {}
+    for i, m in enumerate(masses_kg):
+        runs, kept = plan_until_lift(
+            m, teacher.path, teacher.latent, seed=seed + 1000 * (i + 1), attempts=attempts,
+            config=config, progress=progress,
         )  # fmt: skip
-        for i, m in enumerate(masses_kg)
-    }
+        plans[float(m)] = runs[kept].result
+    return plans
 
 
 def cop_rmse(a: np.ndarray, b: np.ndarray) -> float:

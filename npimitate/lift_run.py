@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import functools
 import time
 from pathlib import Path
 
@@ -37,12 +36,11 @@ from npimitate.experiment import (
     history_from_plan,
     history_separation,
     kernel_prior,
-    lift_test,
     load_teacher,
     mean_history_blend,
     noise_variances,
     open_loop_sweep,
-    plan_completes_lift,
+    plan_until_lift,
     policy_controller,
     policy_sweep,
     policy_vs_plan,
@@ -209,40 +207,19 @@ class LiftRun:
         return demo, latent, teacher
 
     def plan(self, mass: float, teacher, latent, index: int):
-        from npimitate.inference.planning import plan_for_mass
-
-        runs, kept = [], None  # every attempt's (result, planning seed); the index kept
-        for attempt in range(self.config.plan_attempts):
-            planning_seed = self.config.seed + 1000 * (index + 1) + 100 * attempt
-            result = plan_for_mass(
-                mass,
-                teacher,
-                latent,
-                seed=planning_seed,
-                config=self.config.planner,
-                progress=self.progress,
-                accept=lift_test(latent, teacher),
-            )
-            runs.append((result, planning_seed))
-            if kept is None or (result.stable and not runs[kept][0].stable):
-                kept = attempt  # the first stable attempt, else the first
-            if plan_completes_lift(result, latent, teacher):
-                kept = attempt
-                break
-            if attempt + 1 < self.config.plan_attempts:
-                self.log(
-                    f"plan {mass:g} kg: no plan that does the lift after {result.plan_trials} "
-                    f"trials; planning again from the teacher (attempt {attempt + 2} of "
-                    f"{self.config.plan_attempts})"
-                )
-        result, planning_seed = runs[kept]
-        self._attempts[mass] = (len(runs), sum(r.seconds for r, _ in runs))
+        runs, kept = plan_until_lift(
+            mass, teacher, latent, seed=self.config.seed + 1000 * (index + 1),
+            attempts=self.config.plan_attempts, config=self.config.planner,
+            progress=self.progress, log=self.log,
+        )  # fmt: skip
+        result = runs[kept].result
+        self._attempts[mass] = (len(runs), sum(run.result.seconds for run in runs))
+        self._completes[mass] = runs[kept].completes_lift
         folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
-        write = functools.partial(self._write_plan, latent=latent, teacher=teacher)
-        self._completes[mass] = write(folder, result, planning_seed, len(runs))
-        for number, (other, other_seed) in enumerate(runs, start=1):
+        self._write_plan(folder, runs[kept], len(runs))
+        for number, run in enumerate(runs, start=1):
             if number != kept + 1:  # an attempt not kept is a plan folder of its own
-                write(folder / f"attempt-{number}", other, other_seed, len(runs))
+                self._write_plan(folder / f"attempt-{number}", run, len(runs))
         self.log(
             f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
             f"{result.plan_trials} trials, {result.seconds:.1f} s"
@@ -255,25 +232,23 @@ class LiftRun:
             )
         return result
 
-    def _write_plan(self, folder: Path, result, planning_seed: int, attempts: int, *,
-                    latent, teacher) -> bool:  # fmt: skip
-        """Write a plan folder (``plan.nc``, ``trials.nc``, ``plan.json`` with its origin, so that
-        ``npimitate evaluate`` can read it); returns whether the plan does the lift."""
+    def _write_plan(self, folder: Path, run, attempts: int) -> None:
+        """Write a plan folder for a ``PlanningRun`` (``plan.nc``, ``trials.nc``, ``plan.json``
+        with its origin, so that ``npimitate evaluate`` can read it)."""
         from npimitate.plan_io import write_planning_result
         from npimitate.provenance import SUMMARY_FILE, plan_origin_record
 
         folder.mkdir(parents=True, exist_ok=True)
-        write_planning_result(folder, result)
-        completes = plan_completes_lift(result, latent, teacher)
+        write_planning_result(folder, run.result)
         origin = plan_origin_record(
             self._demonstration, demo=self.config.demo, seed=self.config.seed
         )
         write_json(
             folder / SUMMARY_FILE,
-            {**result.metrics(), "completes_lift": completes, **origin,
-             "planning_seed": planning_seed, "attempts": attempts, "reason": result.reason},
+            {**run.result.metrics(), "completes_lift": run.completes_lift, **origin,
+             "planning_seed": run.planning_seed, "attempts": attempts,
+             "reason": run.result.reason},
         )  # fmt: skip
-        return completes
 
     def fit_policy(self, histories: list[History], key, latent, teacher):
         config = self.config

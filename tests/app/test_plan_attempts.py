@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from npimitate import lift_run
+from npimitate import experiment, lift_run
 from npimitate.experiment import LiftExperimentConfig
 
 
@@ -58,8 +58,8 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
         return {}
 
     monkeypatch.setattr("npimitate.plan_io.write_planning_result", write)
-    monkeypatch.setattr(lift_run, "plan_completes_lift", lambda r, latent, t: r.stable and r.lifts)
-    monkeypatch.setattr(lift_run, "lift_test", lambda latent, teacher: None)
+    monkeypatch.setattr(experiment, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
+    monkeypatch.setattr(experiment, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = lift_run.LiftRun(config, tmp_path / "run", log=lambda message: None)
     run._demonstration = Demonstration()
