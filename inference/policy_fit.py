@@ -5,7 +5,9 @@ dimension maximises ``log p(y | X, theta) + log p(theta)`` over the kernel and n
 hyperparameters (type-II MAP; with flat priors, the paper's maximum marginal likelihood) from
 several starts, with L-BFGS on a jitted objective whose gradient is the closed form of
 ``npimitate.models.gp.gaussian_logpdf_cov``. It reports whether the restarts agree (the paper
-found that they did) and returns a ``GPPolicyFit`` that predicts in the original units.
+found that they did) and returns a ``GPPolicyFit`` that predicts in the original units. With
+``prior_mean="posture"`` the GP is fitted to the residuals ``a - m(s)`` of its prior mean
+function (``npimitate.models.gp_policy.POLICY_PRIOR_MEANS``), and predictions add ``m`` back.
 
 ``sample_gp_policy(...)`` runs NUTS over the same hyperparameters (several chains) and returns a
 ``GPPolicyPosterior`` whose predictions integrate over the posterior draws.
@@ -37,7 +39,7 @@ from npimitate.models.gp import (
     log_marginal_likelihood,
     prior_leaves,
 )
-from npimitate.models.gp_policy import action_prefix, gp_policy
+from npimitate.models.gp_policy import action_prefix, gp_policy, policy_prior_mean
 from npimitate.models.kernels import Kernel
 from npimitate.models.sparse_gp import condition_sparse, sparse_log_likelihood
 
@@ -83,6 +85,12 @@ def holdout_mse(predict, states_test, actions_test) -> float:
 
 
 # --------------------------------------------------------------------------- objective
+def residual_actions(states: np.ndarray, actions: np.ndarray, prior_mean: str) -> np.ndarray:
+    """``actions - m(states)``: the targets a GP with prior mean function ``prior_mean`` is
+    conditioned on (``policy_prior_mean``), ``(n, d_a)``."""
+    return actions - policy_prior_mean(states, prior_mean, actions.shape[1])
+
+
 def _priors(kernel_prior, noise_prior) -> dict[str, dist.Distribution]:
     """Site -> prior of one action dimension's hyperparameters (the model's latent sites)."""
     priors = prior_leaves(kernel_prior)
@@ -323,6 +331,8 @@ class GPPolicyFit:
         hyperparameters: one dict per action dimension, site -> constrained value.
         posteriors: one ``GPPosterior`` per action dimension, in standardised units.
         restarts: one ``RestartReport`` per action dimension.
+        prior_mean: the prior mean function (``POLICY_PRIOR_MEANS``); ``action_scaler`` and
+            ``posteriors`` are those of the residuals ``a - m(s)``.
     """
 
     state_scaler: Standardizer
@@ -332,6 +342,7 @@ class GPPolicyFit:
     hyperparameters: tuple[dict, ...]
     posteriors: tuple[GPPosterior, ...]
     restarts: tuple[RestartReport, ...]
+    prior_mean: str = "zero"
 
     @property
     def restarts_agree(self) -> bool:
@@ -345,7 +356,8 @@ class GPPolicyFit:
     def evidence(self) -> dict[str, np.ndarray]:
         """How well each action dimension's GP explains its own training data, at the fitted
         hyperparameters, in standardised action units (so the figures of two fits on the same
-        histories compare, whatever their kernels):
+        histories and prior mean compare, whatever their kernels; with a prior mean function the
+        data are the residuals ``a - m(s)``):
 
         - ``log_marginal_likelihood``: ``log p(y_j | X, theta_j)`` (R&W eq. 2.30), ``(d_a,)``;
         - ``loo_log_density``: ``sum_i log p(y_ij | y_-i,j, theta_j)``, the exact leave-one-out
@@ -375,7 +387,8 @@ class GPPolicyFit:
             variances.append(var)
         mean = np.stack([np.asarray(m) for m in means], axis=1)
         var = np.stack([np.asarray(v) for v in variances], axis=1)
-        return self.action_scaler.inverse(mean), var * self.action_scaler.scale**2
+        prior = policy_prior_mean(s, self.prior_mean, mean.shape[1])
+        return self.action_scaler.inverse(mean) + prior, var * self.action_scaler.scale**2
 
 
 def fit_gp_policy(
@@ -392,6 +405,7 @@ def fit_gp_policy(
     param_tol: float = 0.1,
     hop_rounds: int = 2,
     hop_lengthscale: float = 0.3,
+    prior_mean: str = "zero",
 ) -> GPPolicyFit:
     """Type-II MAP fit of the GP policy ``states: (n, d_s) -> actions: (n, d_a)`` (eq. 4-8).
 
@@ -414,6 +428,8 @@ def fit_gp_policy(
             result is kept if it improves the loss by more than ``loss_tol``; a round that
             improves nothing ends the search. 0 turns hops off.
         hop_lengthscale: the short length scale a hop tries, in standardised input units.
+        prior_mean: the GP's prior mean function, ``"zero"`` (the paper's) or ``"posture"``
+            (``npimitate.models.gp_policy.POLICY_PRIOR_MEANS``).
 
     Returns:
         ``GPPolicyFit``; ``fit.restarts_agree`` says whether all restarts reached one optimum
@@ -429,8 +445,9 @@ def fit_gp_policy(
         )
     kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
     noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
-    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    R = residual_actions(S, A, prior_mean)
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
+    X, Y = s_scaler.forward(S), a_scaler.forward(R)
     hypers, posts, reports = [], [], []
     for j in range(A.shape[1]):
         params, report = _optimise(
@@ -454,8 +471,9 @@ def fit_gp_policy(
         hypers.append(params)
         reports.append(report)
     return GPPolicyFit(
-        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports)
-    )
+        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports),
+        prior_mean,
+    )  # fmt: skip
 
 
 def inducing_subset(X, num_inducing: int, *, rng_key: jax.Array) -> np.ndarray:
@@ -480,6 +498,7 @@ def fit_sparse_gp_policy(
     restarts: int = 1,
     max_iter: int = 60,
     jitter: float = 1e-8,
+    prior_mean: str = "zero",
 ) -> GPPolicyFit:
     """Type-II MAP fit of the sparse (VFE or FITC) GP policy, O(n m^2) per evaluation.
 
@@ -494,8 +513,9 @@ def fit_sparse_gp_policy(
     S, A = check_policy_data(states, actions)
     kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
     noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
-    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    R = residual_actions(S, A, prior_mean)
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
+    X, Y = s_scaler.forward(S), a_scaler.forward(R)
     k_z, k_fit = jax.random.split(rng_key)
     Z = inducing_subset(S, num_inducing, rng_key=k_z) if inducing is None else inducing
     Z = jnp.asarray(s_scaler.forward(np.asarray(Z, dtype=float)))
@@ -524,8 +544,9 @@ def fit_sparse_gp_policy(
         hypers.append(params)
         reports.append(report)
     return GPPolicyFit(
-        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports)
-    )
+        s_scaler, a_scaler, kernel_prior, noise_prior, tuple(hypers), tuple(posts), tuple(reports),
+        prior_mean,
+    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------- linear baseline
@@ -587,10 +608,12 @@ class GPPolicyPosterior:
 
     Attributes:
         state_scaler, action_scaler: the standardisation applied before sampling.
-        states, actions: the standardised training data ``(n, d_s)``, ``(n, d_a)``.
+        states, actions: the standardised training data ``(n, d_s)``, ``(n, d_a)`` (the actions
+            as residuals of the prior mean, ``a - m(s)``).
         samples: site -> draws ``(draws, ...)`` (chains flattened).
         kernel_prior, noise_prior, jitter: as passed to the model.
         idata: ArviZ ``InferenceData`` (posterior, sample_stats, observed_data, log_likelihood).
+        prior_mean: the prior mean function (``POLICY_PRIOR_MEANS``).
     """
 
     state_scaler: Standardizer
@@ -602,6 +625,7 @@ class GPPolicyPosterior:
     noise_prior: object
     jitter: float
     idata: object
+    prior_mean: str = "zero"
 
     @property
     def num_draws(self) -> int:
@@ -630,7 +654,7 @@ class GPPolicyPosterior:
             hypers.append(params)
         return GPPolicyFit(
             self.state_scaler, self.action_scaler, self.kernel_prior, self.noise_prior,
-            tuple(hypers), tuple(posts), (),
+            tuple(hypers), tuple(posts), (), self.prior_mean,
         )  # fmt: skip
 
     def predict(self, states, *, max_draws: int = 200, include_noise: bool = False):
@@ -639,7 +663,8 @@ class GPPolicyPosterior:
         Each of up to ``max_draws`` (evenly thinned) draws gives a Gaussian (eq. 6-7); the mixture
         has mean ``E[mu]`` and variance ``E[var] + Var[mu]`` (law of total variance).
         """
-        Xs = jnp.asarray(self.state_scaler.forward(np.asarray(states, dtype=float)))
+        states = np.asarray(states, dtype=float)
+        Xs = jnp.asarray(self.state_scaler.forward(states))
         idx = np.linspace(0, self.num_draws - 1, min(max_draws, self.num_draws)).astype(int)
         means, variances = [], []
         for j in range(self.actions.shape[1]):
@@ -649,7 +674,8 @@ class GPPolicyPosterior:
             variances.append(var.mean(0) + mu.var(0))
         mean = np.stack(means, axis=1)
         var = np.stack(variances, axis=1)
-        return self.action_scaler.inverse(mean), var * self.action_scaler.scale**2
+        prior = policy_prior_mean(states, self.prior_mean, mean.shape[1])
+        return self.action_scaler.inverse(mean) + prior, var * self.action_scaler.scale**2
 
     @functools.cached_property
     def _predictors(self) -> dict:
@@ -694,6 +720,7 @@ def sample_gp_policy(
     num_samples: int = 500,
     jitter: float = 1e-10,
     target_accept_prob: float = 0.9,
+    prior_mean: str = "zero",
 ) -> GPPolicyPosterior:
     """NUTS over the GP policy's hyperparameters (all action dimensions jointly), ``num_chains``
     chains; returns a ``GPPolicyPosterior`` with its ``InferenceData``.
@@ -701,6 +728,7 @@ def sample_gp_policy(
     The ``log_likelihood`` group holds, per action dimension, the exact leave-one-out predictive
     log density of every training step given each draw (``npimitate.inference.diagnostics``),
     so ``az.loo`` works although the GP likelihood does not factorise over steps.
+    ``prior_mean`` as ``fit_gp_policy``'s: the model then sees the residuals ``a - m(s)``.
     """
     from npimitate.inference.diagnostics import gp_loo_log_likelihood, idata_from_mcmc
     from npimitate.inference.mcmc import run_nuts
@@ -708,8 +736,9 @@ def sample_gp_policy(
     S, A = check_policy_data(states, actions)
     kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
     noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(A)
-    X, Y = s_scaler.forward(S), a_scaler.forward(A)
+    R = residual_actions(S, A, prior_mean)
+    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
+    X, Y = s_scaler.forward(S), a_scaler.forward(R)
     mcmc = run_nuts(
         gp_policy,
         rng_key,
@@ -725,7 +754,7 @@ def sample_gp_policy(
     )
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
     post = GPPolicyPosterior(
-        s_scaler, a_scaler, X, Y, samples, kernel_prior, noise_prior, jitter, None
+        s_scaler, a_scaler, X, Y, samples, kernel_prior, noise_prior, jitter, None, prior_mean
     )
     grouped = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     log_lik = {}

@@ -54,6 +54,9 @@ class RuntimePolicy:
         self.state_dim = int(fit.state_scaler.mean.shape[0])
         self.action_dim = len(fit.posteriors)
         self.include_noise = include_noise
+        # With the "posture" prior mean the GP predicts the step a - z, and z (the state's
+        # first action_dim entries) is added back; "zero" adds nothing.
+        self._adds_posture = fit.prior_mean == "posture"
         sx, mx = np.asarray(fit.state_scaler.scale), np.asarray(fit.state_scaler.mean)
         sy, my = np.asarray(fit.action_scaler.scale), np.asarray(fit.action_scaler.mean)
         self._mean_offset = my + np.array([float(p.mean) for p in fit.posteriors]) * sy
@@ -138,6 +141,7 @@ class RuntimePolicy:
     def _build_jax(self, fit, sx, mx, sy, my):
         posts = fit.posteriors
         include_noise = self.include_noise
+        adds_posture = self._adds_posture
 
         def batch(states):
             X = (states - mx) / sx
@@ -146,7 +150,10 @@ class RuntimePolicy:
                 m, v = p.predict(X, include_noise=include_noise)
                 out_m.append(m * sy[j] + my[j])
                 out_v.append(v * sy[j] ** 2)
-            return jnp.stack(out_m, axis=-1), jnp.stack(out_v, axis=-1)
+            mean = jnp.stack(out_m, axis=-1)
+            if adds_posture:
+                mean = mean + states[:, : len(posts)]
+            return mean, jnp.stack(out_v, axis=-1)
 
         self._batch = jax.jit(batch)
         self._single = jax.jit(lambda s: tuple(a[0] for a in batch(s[None, :])))
@@ -167,7 +174,10 @@ class RuntimePolicy:
         """Mean and variance of the action at one ``state: (d_s,)``, each ``(d_a,)`` (eq. 6-7)."""
         s = self._check_state(state)
         if self._fast:
-            return self._numpy_call(s)
+            m, v = self._numpy_call(s)
+            if self._adds_posture:
+                m += s[: self.action_dim]  # a new array on every call
+            return m, v
         m, v = self._single(jnp.asarray(s))
         return np.asarray(m), np.asarray(v)
 

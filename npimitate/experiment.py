@@ -58,6 +58,35 @@ much noise makes a policy that stands still instead of lifting at its heavier tr
 
 DEFAULT_POLICY_NOISE = "select"
 
+POLICY_MEANS: tuple[str, ...] = ("select", "zero", "posture")
+"""Choices of the GP policy's prior mean (``npimitate.models.gp_policy.POLICY_PRIOR_MEANS``):
+``"zero"`` is the paper's, ``"posture"`` makes the GP learn the step a_t - z_t from the current
+posture, and ``"select"`` (default) takes the paper's unless no noise of the selection lifts
+every training mass with it, and then the posture mean (``SELECTED_PRIOR_MEANS``)."""
+
+SELECTED_PRIOR_MEANS: tuple[str, ...] = ("zero", "posture")
+"""The prior means ``policy_mean="select"`` tries, in order. The paper's comes first; the posture
+mean is its fallback, measured on the CMU clip's runs (README, "The policy's prior mean"): on a
+run whose paper policy lifted nothing closed loop, not even its 1.0 kg training mass, the posture
+mean's lifted 0-1.1 kg, and on the runs where both lift their training masses the paper's covered
+the wider range more often."""
+
+DEFAULT_POLICY_MEAN = "select"
+
+
+def check_policy_mean(mean: str) -> str:
+    """``mean`` if it is one of ``POLICY_MEANS``, else a ``ValueError`` naming it."""
+    if mean not in POLICY_MEANS:
+        raise ValueError(f"policy_mean: expected one of {list(POLICY_MEANS)}, got {mean!r}")
+    return mean
+
+
+def prior_means_of(policy_mean: str) -> tuple[str, ...]:
+    """The prior means a ``policy_mean`` choice tries, in order."""
+    check_policy_mean(policy_mean)
+    return SELECTED_PRIOR_MEANS if policy_mean == "select" else (policy_mean,)
+
+
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
 """The GP policy's state. The paper's is the latent posture and the COP. From that state alone
 the policy cannot tell the start of the lift from a moment of standing still (the plans barely
@@ -89,7 +118,8 @@ def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VAR
     runs of the CMU clip whose grid lifted the 1.0 kg mass at no noise, 0.03 lifted 0 kg (and
     0-0.3 kg) where the fixed 0.01 lifted nothing (README, "The GP policy's noise")."""
     tried = []
-    for noise in sorted((float(v) for v in grid), reverse=True):
+    numbers = all(not isinstance(v, str) for v in grid)  # a grid of one "map" is tried as it is
+    for noise in sorted((float(v) for v in grid), reverse=True) if numbers else grid:
         ok = [bool(v) for v in lifts(noise)]
         tried.append({"noise_variance": noise, "lifts": ok})
         if all(ok):
@@ -100,38 +130,65 @@ def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VAR
     return most["noise_variance"], tried
 
 
+def choose_policy(prior_means: Sequence[str], grid: Sequence[float], lifts,
+                  default: float = POLICY_NOISE_VARIANCE):  # fmt: skip
+    """``choose_noise`` over the prior means in order: the first prior mean for which a noise of
+    ``grid`` lifts every training mass (``lifts(prior_mean, noise)``, one bool per mass), with
+    that noise; if none does, the pair that lifts the most training masses (ties: the earlier
+    prior mean, then the larger noise); if none lifts any, the first prior mean and ``default``.
+    Returns ``(prior_mean, noise, tried)`` with ``tried`` the ``{prior_mean, noise_variance,
+    lifts}`` records in the order tried."""
+    if not prior_means:
+        raise ValueError("prior_means: expected at least one prior mean")
+    tried = []
+    for mean in prior_means:
+        noise, records = choose_noise(grid, lambda noise, mean=mean: lifts(mean, noise), default)
+        tried += [{"prior_mean": mean, **r} for r in records]
+        if records and all(records[-1]["lifts"]):
+            return mean, noise, tried
+    most = max(tried, key=lambda t: sum(t["lifts"]), default=None)  # first of ties
+    if most is None or not any(most["lifts"]):
+        return prior_means[0], float(default), tried
+    return most["prior_mean"], most["noise_variance"], tried
+
+
 def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
                         kernel: str = "se", seed: int = 0, restarts: int = 2,
                         holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
-                        grid: Sequence[float] = POLICY_NOISE_GRID):  # fmt: skip
+                        grid: Sequence[float] = POLICY_NOISE_GRID,
+                        prior_means: Sequence[str] = ("zero",)):  # fmt: skip
     """``policy_noise="select"``: fit the policy at each noise of ``grid`` (largest first) and run
     it, gated, closed loop at the training masses; keep the first that completes the lift at all
     of them (``choose_noise``: else the one that lifts the most of them; ``POLICY_NOISE_VARIANCE``
-    if none lifts any). Each mass is run once,
+    if none lifts any). With several ``prior_means`` (``policy_mean="select"``) the grid is
+    tried for each in order, until one lifts every training mass (``choose_policy``); a grid of
+    one noise (a fixed ``policy_noise``) selects the prior mean alone. Each mass is run once,
     however many histories it has (``npimitate.noise_injection`` adds several per mass); the
     first history's actions are the gate's nominal plan.
 
-    Returns ``(noise, tried, fits)`` with ``fits`` the ``fit_policies`` result at ``noise``.
+    Returns ``(noise, tried, fits)`` with ``fits`` the ``fit_policies`` result at ``noise``; its
+    GP's ``prior_mean`` is the prior mean chosen.
     """
     fits = {}
     masses = list(dict.fromkeys(h.mass_kg for h in histories))
     steps = len(histories[0].actions)
 
-    def lifts(noise):
-        fits[noise] = fit_policies(
+    def lifts(prior_mean, noise):
+        fits[prior_mean, noise] = fit_policies(
             histories, kernel=kernel, seed=seed, restarts=restarts,
-            holdout_every=holdout_every, noise=noise,
+            holdout_every=holdout_every, noise=noise, prior_mean=prior_mean,
         )  # fmt: skip
         controller = policy_controller(
-            latent_space, fits[noise][0], histories, histories[0].actions, margin=margin
-        )
+            latent_space, fits[prior_mean, noise][0], histories, histories[0].actions,
+            margin=margin,
+        )  # fmt: skip
         result, *_ = policy_sweep(controller, masses, steps)
         return completed_lifts(result, latent_space, teacher)
 
-    noise, tried = choose_noise(grid, lifts)
-    if noise not in fits:
-        lifts(noise)
-    return noise, tried, fits[noise]
+    prior_mean, noise, tried = choose_policy(prior_means, grid, lifts)
+    if (prior_mean, noise) not in fits:
+        lifts(prior_mean, noise)
+    return noise, tried, fits[prior_mean, noise]
 
 
 def uses_phase(policy_inputs: str) -> bool:
@@ -174,6 +231,10 @@ class LiftExperimentConfig:
             at the training masses (``select_policy_noise``); a number holds it fixed; ``"map"``
             fits it by type-II MAP under ``npimitate.models.gp.default_noise_prior`` (the
             paper's rule).
+        policy_mean: the GP policy's prior mean, one of ``POLICY_MEANS``: ``"select"``
+            (default) tries the paper's constant and then the current posture
+            (``SELECTED_PRIOR_MEANS``) in the closed-loop check at the training masses;
+            ``"zero"`` or ``"posture"`` holds one.
         entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
             ``None``: derived from the training data (the largest entropy seen on the histories
             plus ``entropy_margin``).
@@ -207,6 +268,7 @@ class LiftExperimentConfig:
     kernel: str = "se"
     policy_restarts: int = 2
     policy_noise: float | str = DEFAULT_POLICY_NOISE
+    policy_mean: str = DEFAULT_POLICY_MEAN
     holdout_every: int = 5
     nuts_chains: int = 2
     nuts_warmup: int = 200
@@ -241,6 +303,7 @@ class LiftExperimentConfig:
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
         check_policy_noise(self.policy_noise)
+        check_policy_mean(self.policy_mean)
         grid = self.holding_grid
         if not isinstance(grid, int) or isinstance(grid, bool) or grid == 1 or grid < 0:
             raise ValueError(
@@ -290,6 +353,8 @@ class LiftExperimentConfig:
             parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
         if self.plan_attempts != LiftExperimentConfig.plan_attempts:
             parts.append(f"--plan-attempts {self.plan_attempts}")
+        if self.policy_mean != DEFAULT_POLICY_MEAN:
+            parts.append(f"--policy-mean {self.policy_mean}")
         if self.servo is not None:
             parts.append(f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
         for key, option in (("balance_limit", "--balance-limit"),
@@ -446,6 +511,29 @@ def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = 
     )  # fmt: skip
 
 
+def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
+                             noise: float | str = DEFAULT_POLICY_NOISE,
+                             policy_mean: str = DEFAULT_POLICY_MEAN,
+                             **settings):  # fmt: skip
+    """The GP policy of a ``policy_noise`` and ``policy_mean`` choice: selected closed loop at
+    the training masses (``select_policy_noise``) where either is ``"select"``, else fitted
+    (``fit_policies``). ``settings``: ``kernel``, ``seed``, ``restarts``, ``holdout_every`` and,
+    for a selection, ``margin``.
+
+    Returns ``((gp_fit, linear_fit, holdout), tried)`` with ``tried`` the selection's records, or
+    None where nothing was selected.
+    """
+    prior_means = prior_means_of(policy_mean)
+    if check_policy_noise(noise) != "select" and len(prior_means) == 1:
+        settings.pop("margin", None)
+        return fit_policies(histories, noise=noise, prior_mean=prior_means[0], **settings), None
+    grid = POLICY_NOISE_GRID if noise == "select" else (noise,)
+    _, tried, fits = select_policy_noise(
+        latent_space, teacher, histories, grid=grid, prior_means=prior_means, **settings
+    )
+    return fits, tried
+
+
 def fit_policies(
     histories: Sequence[History],
     *,
@@ -454,10 +542,13 @@ def fit_policies(
     restarts: int = 2,
     holdout_every: int = 5,
     noise: float | str = POLICY_NOISE_VARIANCE,
+    prior_mean: str = "zero",
 ):
     """Fit the GP policy (type-II MAP of its kernel hyperparameters) and the linear baseline on
-    the histories' training steps; ``noise`` is the GP's noise variance on standardised actions,
-    or ``"map"`` to fit it too (see ``POLICY_NOISE_VARIANCE``).
+    the histories' training steps; ``noise`` is the GP's noise variance on standardised actions
+    (of the residuals of ``prior_mean``, ``npimitate.models.gp_policy.POLICY_PRIOR_MEANS``), or
+    ``"map"`` to fit it too (see ``POLICY_NOISE_VARIANCE``). The linear baseline is the paper's,
+    whatever the GP's prior mean (a linear map of the state already contains the posture).
 
     Returns ``(gp_fit, linear_fit, holdout)`` with ``holdout = {gp, linear, n_train, n_test}``,
     the hold-out MSE of each on every ``holdout_every``-th step.
@@ -470,7 +561,7 @@ def fit_policies(
     gp = fit_gp_policy(
         train_s, train_a, rng_key=jax.random.PRNGKey(seed),
         kernel_prior=kernel_prior(kernel, train_s.shape[1]), restarts=restarts,
-        noise_prior=noise_prior(noise),
+        noise_prior=noise_prior(noise), prior_mean=prior_mean,
     )  # fmt: skip
     linear = fit_linear_policy(train_s, train_a)
     holdout = {

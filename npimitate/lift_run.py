@@ -32,7 +32,7 @@ from npimitate.experiment import (
     LiftExperimentConfig,
     completed_lifts,
     fallback_share,
-    fit_policies,
+    fit_policy_as_configured,
     history_from_plan,
     history_separation,
     kernel_prior,
@@ -44,7 +44,6 @@ from npimitate.experiment import (
     policy_controller,
     policy_sweep,
     policy_vs_plan,
-    select_policy_noise,
     stack_histories,
 )
 from npimitate.progress import ProgressCallback, silent
@@ -257,27 +256,27 @@ class LiftRun:
             kernel=config.kernel, seed=config.seed, restarts=config.policy_restarts,
             holdout_every=config.holdout_every,
         )  # fmt: skip
-        self._noise_selection = None
-        if config.policy_noise == "select":
-            noise, tried, fits = select_policy_noise(
-                latent, teacher, histories, margin=config.entropy_margin, **settings
-            )
-            policy, linear, holdout = fits
-            self._noise_selection = tried
+        (policy, linear, holdout), tried = fit_policy_as_configured(
+            latent, teacher, histories, noise=config.policy_noise,
+            policy_mean=config.policy_mean, margin=config.entropy_margin, **settings,
+        )  # fmt: skip
+        self._noise_selection = tried
+        if tried is not None:
             self.log(
-                "policy noise: "
+                "policy: "
                 + ", ".join(
-                    f"{t['noise_variance']:g} {'lifts' if all(t['lifts']) else 'fails'}"
+                    f"{t['prior_mean']} mean, noise {t['noise_variance']} "
+                    f"{'lifts' if all(t['lifts']) else 'fails'}"
                     for t in tried
                 )
-                + f" at the training masses -> {noise:g}"
+                + " at the training masses -> "
+                + f"{policy.prior_mean} mean, noise {noise_variances(policy)[0]:g}"
             )
-        else:
-            policy, linear, holdout = fit_policies(histories, noise=config.policy_noise, **settings)
         write_json(
             self.folder / "policy" / "policy_map.json",
             {
                 "kernel": config.kernel,
+                "prior_mean": policy.prior_mean,
                 "noise": config.policy_noise,
                 "noise_variance": noise_variances(policy),
                 "noise_selection": self._noise_selection,
@@ -314,6 +313,7 @@ class LiftRun:
             rng_key=key,
             kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
             noise_prior=policy.noise_prior,  # the MAP fit's: a fixed variance or the prior
+            prior_mean=policy.prior_mean,
             num_chains=config.nuts_chains,
             num_warmup=config.nuts_warmup,
             num_samples=config.nuts_samples,
@@ -375,6 +375,8 @@ class LiftRun:
             "trained_on_kg": [float(m) for m in config.train_masses_kg],
             "kernel": config.kernel,
             "inputs": config.policy_inputs,
+            "mean": config.policy_mean,
+            "prior_mean": policy.prior_mean,
             "noise": config.policy_noise,
             "noise_variance": noise_variances(policy),
             "noise_selection": self._noise_selection,

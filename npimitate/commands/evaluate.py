@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
-from npimitate.commands.lift import mass_list, noise_option
-from npimitate.experiment import DEFAULT_POLICY_NOISE, KERNELS
+from npimitate.commands.lift import mass_list, mean_option, noise_option
+from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERNELS
 
 
 @click.command("evaluate")
@@ -32,8 +32,9 @@ from npimitate.experiment import DEFAULT_POLICY_NOISE, KERNELS
               "(evaluation.json policy_vs_plan, as lift's report.json).")  # fmt: skip
 @inputs_option
 @noise_option(DEFAULT_POLICY_NOISE)
+@mean_option()
 def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
-             policy_noise) -> None:  # fmt: skip
+             policy_noise, policy_mean) -> None:  # fmt: skip
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
@@ -57,7 +58,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
     with servo_gains_in_effect(origin.servo or modelled_servo_gains()):
         result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
                                 retargeting=origin.retargeting_options,
-                                comparison=comparison)  # fmt: skip
+                                comparison=comparison, policy_mean=policy_mean)  # fmt: skip
     write_json(folder / "evaluation.json", result)
     click.echo(
         f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
@@ -131,18 +132,20 @@ def recorded_or_given(option: str, given, recorded, default):
 
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
-                   retargeting=None, comparison=None) -> dict:  # fmt: skip
+                   retargeting=None, comparison=None,
+                   policy_mean=DEFAULT_POLICY_MEAN) -> dict:  # fmt: skip
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
     (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)``; the robot is the
     one in effect (``sim.robot.servo_gains_in_effect``). ``comparison`` (``comparison_of``'s
-    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``). Returns
+    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``); ``policy_noise`` and
+    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``). Returns
     ``evaluation.json``'s dict."""
     import numpy as np
 
     from npimitate.experiment import (
         completed_lifts,
         fallback_share,
-        fit_policies,
+        fit_policy_as_configured,
         history_separation,
         load_teacher,
         noise_variances,
@@ -150,19 +153,15 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         policy_controller,
         policy_sweep,
         policy_vs_plan,
-        select_policy_noise,
     )
     from npimitate.report import max_stable_mass, stable_range
     from npimitate.sim.robot import robot_settings
 
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
-    selection = None
-    if policy_noise == "select":
-        _, selection, (gp, _, holdout) = select_policy_noise(
-            teacher.latent, teacher.path, histories, kernel=kernel, seed=seed
-        )
-    else:
-        gp, _, holdout = fit_policies(histories, kernel=kernel, seed=seed, noise=policy_noise)
+    (gp, _, holdout), selection = fit_policy_as_configured(
+        teacher.latent, teacher.path, histories, noise=policy_noise, policy_mean=policy_mean,
+        kernel=kernel, seed=seed,
+    )  # fmt: skip
     nominal = histories[0].actions
     open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
@@ -182,6 +181,8 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "trained_on_kg": trained,
             "kernel": kernel,
             "inputs": inputs,
+            "mean": policy_mean,
+            "prior_mean": gp.prior_mean,
             "noise": policy_noise,
             "noise_variance": noise_variances(gp),
             "noise_selection": selection,

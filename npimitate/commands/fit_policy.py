@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import noise_option
+from npimitate.commands.lift import mean_option, noise_option
 from npimitate.experiment import (
     DEFAULT_POLICY_INPUTS,
     KERNELS,
@@ -14,6 +14,7 @@ from npimitate.experiment import (
     POLICY_NOISE_VARIANCE,
     uses_phase,
 )
+from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
 
 
 def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
@@ -66,7 +67,9 @@ inputs_option = click.option(
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @inputs_option
 @noise_option(str(POLICY_NOISE_VARIANCE))
-def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise) -> None:
+@mean_option(POLICY_PRIOR_MEANS, "zero")
+def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
+               policy_mean) -> None:  # fmt: skip
     """Fit the GP policy s = (z1, z2, cop[, phase]) -> a = (z1', z2') on the plans' histories
     (eq. 4-8).
 
@@ -84,12 +87,14 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise) 
     histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
     folder = prepare_run_folder(out, force=force)
     gp, _, holdout = fit_policies(
-        histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise
-    )
+        histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise,
+        prior_mean=policy_mean,
+    )  # fmt: skip
     summary = {
         "trained_on_kg": [h.mass_kg for h in histories],
         "kernel": kernel,
         "inputs": inputs,
+        "prior_mean": policy_mean,
         "noise": policy_noise,
         "noise_variance": noise_variances(gp),
         "restarts_agree": bool(gp.restarts_agree),

@@ -6,7 +6,13 @@ from pathlib import Path
 
 import click
 
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, DEFAULT_POLICY_NOISE, POLICY_INPUTS
+from npimitate.experiment import (
+    DEFAULT_POLICY_INPUTS,
+    DEFAULT_POLICY_MEAN,
+    DEFAULT_POLICY_NOISE,
+    POLICY_INPUTS,
+    POLICY_MEANS,
+)
 
 
 def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
@@ -49,6 +55,25 @@ def noise_option(default: str):
         "largest of npimitate.experiment.POLICY_NOISE_GRID whose policy still lifts every "
         "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
         "the paper did (on noiseless histories MAP drives it to ~0; see README).",
+    )  # fmt: skip
+
+
+def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
+    """The ``--policy-mean`` option: the GP policy's prior mean (``"select"`` only where the
+    command can run the robot)."""
+    text = (
+        "The GP policy's prior mean: 'zero' is the paper's (away from its histories the policy "
+        "reverts to the motion's average posture); 'posture' makes the GP learn the step from "
+        "the current posture"
+    )
+    if "select" in choices:
+        text += (
+            "; 'select' takes the paper's unless no noise lifts every training mass with it, "
+            "then 'posture'"
+        )
+    return click.option(
+        "--policy-mean", type=click.Choice(choices), default=default, show_default=True,
+        help=text + " (README, \"The policy's prior mean\").",
     )  # fmt: skip
 
 
@@ -193,6 +218,7 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
     "(see npimitate.experiment.POLICY_INPUTS).",
 )
 @noise_option(DEFAULT_POLICY_NOISE)
+@mean_option()
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 @servo_options
 @retargeting_options
@@ -209,6 +235,7 @@ def lift(
     kernel: str,
     policy_inputs: str,
     policy_noise: float | str,
+    policy_mean: str,
     no_filmstrip: bool,
     servo_kp: float | None,
     servo_kv: float | None,
@@ -238,6 +265,7 @@ def lift(
         kernel=kernel,
         policy_inputs=policy_inputs,
         policy_noise=policy_noise,
+        policy_mean=policy_mean,
         filmstrip=not no_filmstrip,
         servo=servo_from_options(servo_kp, servo_kv),
         retargeting=retargeting_from_options(balance_limit, max_joint_speed),
