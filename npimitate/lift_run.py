@@ -122,7 +122,7 @@ class LiftRun:
         nominal = plans[config.train_masses_kg[0]]
         open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
         comparison = self.compare(latent, plans, nominal, policy, controller)
-        probe = self.probe_limit(policy_run, teacher, latent) if config.probe_limit else None
+        probe = self.probe_limit(policy_run, teacher, latent, plans) if config.probe_limit else None
 
         report = {
             "schema": SCHEMA,
@@ -442,8 +442,13 @@ class LiftRun:
         )  # fmt: skip
         return {"mass_kg": record["mass_kg"], "plan_stable": bool(plans[m].stable), **record}
 
-    def probe_limit(self, policy_run, teacher, latent) -> dict | None:
-        """Plan at the first swept mass above the policy's stable range: whose limit is it?"""
+    def probe_limit(self, policy_run, teacher, latent, plans: dict) -> dict | None:
+        """Plan at the first swept mass above the policy's stable range: whose limit is it?
+
+        Where the run has planned that mass already (a training mass the policy fails at, or
+        the comparison mass), its plan answers, and its folder is left as it is: planning it
+        again would overwrite the plan the run trained on or compared with. ``planned`` says
+        which it was."""
         rng = policy_run["stable_range_kg"]
         if rng is None:
             return None
@@ -451,8 +456,13 @@ class LiftRun:
         if not above:
             return None
         mass = above[0]
-        result = self.plan(mass, teacher, latent, index=99)
-        lifts = bool(self._completes[mass])
+        known = [m for m in plans if abs(m - mass) < 1e-9]
+        if known:
+            result, planned = plans[known[0]], False
+            lifts = bool(self._completes[known[0]])
+        else:
+            result, planned = self.plan(mass, teacher, latent, index=99), True
+            lifts = bool(self._completes[mass])
         # a plan that stands without doing the lift is no lift the policy failed to find
         if lifts:
             verdict = "policy's limit"
@@ -461,7 +471,7 @@ class LiftRun:
         else:
             verdict = "robot's limit (no stable plan found)"
         return {"mass_kg": float(mass), "stable_plan_exists": bool(result.stable),
-                "plan_completes_lift": lifts, "verdict": verdict}  # fmt: skip
+                "plan_completes_lift": lifts, "verdict": verdict, "planned": planned}  # fmt: skip
 
     def robot_limit(self, latent, teacher, masses) -> dict | None:
         """The holding maps near the lift test's key poses (``npimitate.holding``): which swept

@@ -5,12 +5,13 @@
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
-    policy {trained_on_kg, kernel, masses_kg, stable, stable_range_kg, fallback_share,
-            history_blend, history_separation},
+    policy {trained_on_kg, kernel, mean, prior_mean, noise, noise_variance, noise_selection,
+            masses_kg, stable, stable_range_kg, fallback_share, history_blend,
+            history_separation},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, plan_stable, cop_rmse_policy, cop_rmse_open_loop,
                     history_blend {plan, policy, open_loop} or null},
-    limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict} or null,
+    limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
@@ -25,6 +26,15 @@ run's.
 each of the lift test's discs (around the teacher's deepest and offering poses), the share that
 holds each swept mass still, and the heaviest mass any of them holds. A lift must end in the
 offering disc, so above ``max_held_kg`` (the offering disc's) no plan and no policy completes it.
+
+``policy.mean`` is the prior-mean choice (``LiftExperimentConfig.policy_mean``) and
+``policy.prior_mean`` the GP's prior mean that was fitted (``"zero"``, the paper's, or
+``"posture"``); ``policy.noise_selection`` lists every ``{prior_mean, noise_variance, lifts}``
+the closed-loop check at the training masses tried, in order (null where nothing was selected).
+
+``limit_probe.planned`` is false where the first mass above the policy's range is one the run
+had planned already (a training mass the policy fails at, or the comparison mass): that plan
+answers, unchanged.
 
 ``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
 entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was
@@ -304,8 +314,11 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         policy_run = report["policy"]
         noise = ", ".join(f"{v:.3g}" for v in policy_run["noise_variance"])
         rule = "fitted by type-II MAP" if policy_run.get("noise") == "map" else "held fixed"
+        mean = policy_run.get("prior_mean", "zero")
+        mean = "the paper's constant" if mean == "zero" else f"`{mean}`"
         lines += [
-            f"GP policy: kernel `{policy_run['kernel']}`, state `{policy_run.get('inputs', '?')}`, "
+            f"GP policy: kernel `{policy_run['kernel']}`, prior mean {mean}, "
+            f"state `{policy_run.get('inputs', '?')}`, "
             f"noise variance {noise} (standardised actions, {rule}).",
             "",
         ]

@@ -31,9 +31,11 @@ def test_report_has_the_contract_keys(report):
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
-        "trained_on_kg", "kernel", "noise", "noise_variance", "masses_kg", "stable",
-        "stable_range_kg", "fallback_share",
+        "trained_on_kg", "kernel", "mean", "prior_mean", "noise", "noise_variance", "masses_kg",
+        "stable", "stable_range_kg", "fallback_share",
     }  # fmt: skip
+    assert data["policy"]["mean"] == "select"  # the default: the paper's, unless it lifts none
+    assert data["policy"]["prior_mean"] in ("zero", "posture")
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
     for plan in data["plans"]:
         assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]

@@ -114,3 +114,25 @@ def test_plan_attempts_out_of_range_is_refused(attempts):
 def test_the_command_line_states_attempts_other_than_the_default():
     assert "--plan-attempts" not in LiftExperimentConfig().command_line()
     assert "--plan-attempts 1" in LiftExperimentConfig(plan_attempts=1).command_line()
+
+
+def test_the_limit_probe_reuses_a_plan_the_run_made_and_leaves_its_folder(monkeypatch, tmp_path):
+    """Where the policy fails at its own training mass, the probe's mass is that mass: the
+    training plan answers, and nothing is planned or written over its folder."""
+    outcomes = [(True, True), (True, False)]  # the training plan's, then a probe's
+    _, seeds, before, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=1)
+    trained = Outcome(1.0, True, True, seeds[0])
+    policy_run = {"stable_range_kg": [0.0, 0.9], "masses_kg": [0.0, 0.5, 0.9, 1.0, 1.1]}
+    probe = run.probe_limit(policy_run, np.zeros((5, 2)), None, {0.0: None, 1.0: trained})
+    assert probe == {"mass_kg": 1.0, "stable_plan_exists": True, "plan_completes_lift": True,
+                     "verdict": "policy's limit", "planned": False}  # fmt: skip
+    assert seeds == [3 + 2000]  # no planning run beyond the training plan's
+    after = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
+    assert after == before and run.written == {"1p00kg": 3 + 2000}
+    # a mass the run has not planned is planned for the probe, in a folder of its own
+    probe = run.probe_limit({**policy_run, "stable_range_kg": [0.0, 1.0]}, np.zeros((5, 2)),
+                            None, {0.0: None, 1.0: trained})  # fmt: skip
+    assert probe["mass_kg"] == 1.1 and probe["planned"] is True
+    assert probe["verdict"].startswith("robot's limit")  # it stood without lifting
+    assert seeds == [3 + 2000, 3 + 100 * 1000]  # the probe's planning seed: the run's + 100 000
+    assert (tmp_path / "run" / "plans" / "1p10kg" / "plan.json").exists()

@@ -15,8 +15,8 @@ from npimitate.cli import main
 from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_NOISE_GRID, POLICY_NOISE_VARIANCE
 
 COMMANDS = ("fit-policy", "evaluate")
-POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "noise", "noise_variance", "restarts_agree",
-               "optimisation", "hyperparameters", "holdout_mse"}  # fmt: skip
+POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "prior_mean", "noise", "noise_variance",
+               "restarts_agree", "optimisation", "hyperparameters", "holdout_mse"}  # fmt: skip
 HOLDOUT_KEYS = {"gp", "linear", "n_train", "n_test"}
 
 
@@ -251,7 +251,8 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
     argv = ["fit-policy", "--plan", str(plan), "--kernel", "matern52", "--inputs", "posture+cop",
-            "--restarts", "2", "--policy-noise", "map", "--out", str(out), "--force"]  # fmt: skip
+            "--restarts", "2", "--policy-noise", "map", "--policy-mean", "posture",
+            "--out", str(out), "--force"]  # fmt: skip
     assert main(argv) == 0
     assert str(out / "policy.json") in capsys.readouterr().out
     assert (out / "notes.txt").read_text() == "keep me"  # --force writes beside, not over
@@ -261,6 +262,7 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     assert summary["kernel"] == "matern52"
     assert summary["inputs"] == "posture+cop"
     assert summary["noise"] == "map"
+    assert summary["prior_mean"] == "posture"
     assert isinstance(summary["restarts_agree"], bool)
     assert len(summary["optimisation"]) == 2  # one record per action dimension
     for record in summary["optimisation"]:
@@ -304,8 +306,18 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     last = policy["noise_selection"][-1]
     expected = last["noise_variance"] if all(last["lifts"]) else POLICY_NOISE_VARIANCE
     assert policy["noise_variance"] == [expected] * 2  # held, not fitted
-    tried = [t["noise_variance"] for t in policy["noise_selection"]]
-    assert tried == sorted(POLICY_NOISE_GRID, reverse=True)[: len(tried)]
+    # the paper's prior mean first over the grid, largest noise first; the posture mean only
+    # where no noise lifts the training mass with the paper's (npimitate.experiment.choose_policy)
+    assert policy["mean"] == "select" and policy["prior_mean"] in ("zero", "posture")
+    by_mean = {}
+    for t in policy["noise_selection"]:
+        by_mean.setdefault(t["prior_mean"], []).append(t)
+    assert list(by_mean) == ["zero", "posture"][: len(by_mean)]
+    for records in by_mean.values():
+        tried = [t["noise_variance"] for t in records]
+        assert tried == sorted(POLICY_NOISE_GRID, reverse=True)[: len(tried)]
+    if "posture" in by_mean:
+        assert not any(all(t["lifts"]) for t in by_mean["zero"])
     for part in (open_loop, policy):
         assert len(part["stable"]) == len(sweep)
         assert all(isinstance(ok, bool) for ok in part["stable"])

@@ -64,6 +64,9 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["policy"].update(noise="map", noise_variance=[2e-9, 3e-9])
     fitted = render_markdown(report, {}, "npimitate lift", "today")
     assert "noise variance 2e-09, 3e-09 (standardised actions, fitted by type-II MAP)" in fitted
+    assert "prior mean the paper's constant" in fitted  # a report from before the choice
+    report["policy"]["prior_mean"] = "posture"
+    assert "prior mean `posture`" in render_markdown(report, {}, "npimitate lift", "today")
     # the servo gains simulated are stated beside the command (report.json "robot")
     assert "Servos:" not in fitted  # an older report without them
     report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}

@@ -244,3 +244,60 @@ def test_evidence_equals_sklearn_and_leave_one_out_refits(rng):
         X, Y[rng.permutation(len(Y))], rng_key=jax.random.PRNGKey(0), restarts=1, noise_prior=0.05
     ).evidence()
     assert np.all(worse["loo_log_density"] < evidence["loo_log_density"] - 5.0)
+
+
+def stepping_data(rng, n=60):
+    """States (z1, z2, c) and actions that step from the posture: a = z + f(c)."""
+    S = rng.normal(size=(n, 3))
+    step = np.column_stack([0.3 * np.sin(2 * S[:, 2]), 0.2 * np.cos(S[:, 2])])
+    return S, S[:, :2] + step + 0.01 * rng.normal(size=(n, 2))
+
+
+def test_posture_prior_mean_is_the_zero_mean_gp_of_the_step(rng):
+    """A GP with prior mean m(s) = z is the zero-mean GP of the residual a - z, plus z: the same
+    hyperparameters and the same predictive distribution, everywhere."""
+    S, A = stepping_data(rng)
+    posture = fit_gp_policy(S, A, rng_key=jax.random.PRNGKey(0), noise_prior=1e-3,
+                            prior_mean="posture")  # fmt: skip
+    step = fit_gp_policy(S, A - S[:, :2], rng_key=jax.random.PRNGKey(0), noise_prior=1e-3)
+    assert posture.prior_mean == "posture" and step.prior_mean == "zero"
+    for hp, hs in zip(posture.hyperparameters, step.hyperparameters, strict=True):
+        np.testing.assert_allclose(hp["lengthscale"], hs["lengthscale"], rtol=1e-6)
+    query = np.vstack([rng.normal(size=(4, 3)), [[80.0, -70.0, 0.0]]])  # the last far from data
+    (mp, vp), (ms, vs) = posture.predict(query), step.predict(query)
+    np.testing.assert_allclose(mp, ms + query[:, :2], atol=1e-9)
+    np.testing.assert_allclose(vp, vs, atol=1e-12)
+    # Far from its data each GP reverts to its prior mean: the posture there, against the
+    # zero-mean policy's average action.
+    zero = fit_gp_policy(S, A, rng_key=jax.random.PRNGKey(0), noise_prior=1e-3)
+    step_mean = (A - S[:, :2]).mean(0)
+    np.testing.assert_allclose(mp[-1], query[-1, :2] + step_mean, atol=0.05)
+    np.testing.assert_allclose(zero.predict(query[-1:])[0][0], A.mean(0), atol=0.05)
+
+
+def test_runtime_paths_add_the_posture_prior_mean(rng):
+    S, A = stepping_data(rng)
+    fit = fit_gp_policy(S, A, rng_key=jax.random.PRNGKey(0), restarts=1, prior_mean="posture")
+    policy = RuntimePolicy(fit)
+    states = np.array([[0.1, -0.3, 0.4], [5.0, 5.0, 0.0]])
+    ref_mean, ref_var = fit.predict(states)
+    for i, s in enumerate(states):
+        for mean, var in (policy(s), policy.jax_call(s)):
+            np.testing.assert_allclose(mean, ref_mean[i], atol=1e-10)
+            np.testing.assert_allclose(var, ref_var[i], atol=1e-10)
+    np.testing.assert_allclose(policy.batch(states)[0], ref_mean, atol=1e-10)
+    assert np.allclose(policy(states[1])[0], states[1, :2], atol=0.5)  # holds the far posture
+
+
+def test_a_posterior_of_the_posture_prior_mean_adds_it_back(rng):
+    S, A = stepping_data(rng, 40)
+    post = sample_gp_policy(S, A, rng_key=jax.random.PRNGKey(2), num_chains=1, num_warmup=30,
+                            num_samples=10, prior_mean="posture")  # fmt: skip
+    # the model saw the standardised residuals a - z
+    np.testing.assert_allclose(post.action_scaler.inverse(post.actions), A - S[:, :2], atol=1e-9)
+    states = np.array([[0.2, 0.4, -0.1], [7.0, -6.0, 0.0]])
+    mean, var = post.predict(states, max_draws=1)
+    draw = post.policy_from_draw(0)
+    assert draw.prior_mean == "posture"
+    np.testing.assert_allclose(draw.predict(states)[0], mean, atol=1e-9)
+    np.testing.assert_allclose(mean[1], states[1, :2], atol=0.5)

@@ -88,3 +88,17 @@ def test_model_has_one_gp_per_action_dimension(rng):
     assert tr["a0.lengthscale"]["value"].shape == (3,)
     with pytest.raises(ValueError, match="needs actions"):
         gp_policy(S)
+
+
+def test_posture_prior_mean_is_the_states_posture_and_bad_choices_are_named():
+    from npimitate.models.gp_policy import policy_prior_mean
+
+    states = np.array([[0.5, -1.0, 0.2, 0.0], [1.5, 2.0, -0.3, 1.0]])
+    np.testing.assert_array_equal(policy_prior_mean(states, "posture", 2), states[:, :2])
+    np.testing.assert_array_equal(policy_prior_mean(states, "zero", 2), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"prior_mean: expected one of \('zero', 'posture'\)"):
+        policy_prior_mean(states, "linear", 2)
+    with pytest.raises(ValueError, match=r"fewer columns than the 5 action dimensions"):
+        policy_prior_mean(states, "posture", 5)
+    with pytest.raises(ValueError, match=r"states: expected shape \(n, d_s\), got \(4,\)"):
+        policy_prior_mean(states[0], "posture", 2)
