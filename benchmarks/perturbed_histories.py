@@ -3,26 +3,27 @@ labelled with the plans' own actions (DART-style noise injection), make it read 
 
     python benchmarks/perturbed_histories.py --run RUN [--run RUN2 ...] --out FILE.json
         [--runs-per-plan 0,2] [--scale 0.25] [--thin 2] [--masses 0,0.1,...,1.2]
+        [--policy-mean select|zero|posture]
 
 Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are executed again,
 ``K`` times each (every value of ``--runs-per-plan``; 0 is the run's own policy, a check), at the
 plan's own mass, with smooth perturbations of the plan's actions
 (``npimitate.noise_injection.perturbed_histories``: ``--scale`` times the teacher path's std per
-latent dimension, fading in over ``--ramp-steps``). The states of
-every perturbed run that stood are added to the policy's training data, each labelled with the
-action the plan takes at that step, every ``--thin``-th step (rotating, so the runs together cover
-every step); runs that fell are dropped. The policy's noise is selected on the training masses as
-the run did; then the policy is swept closed loop over ``--masses``.
+latent dimension, fading in over ``--ramp-steps``). The states of every perturbed run that stood
+are added to the policy's training data, each labelled with the action the plan takes at that step,
+every ``--thin``-th step (rotating, so the runs together cover every step); runs that fell are
+dropped. The policy's noise and prior mean are selected on the training masses as ``lift`` does
+(``--policy-mean``, default ``select``); then the policy is swept closed loop over ``--masses``.
 
-The question is the one README's "Why the range depends on the seed" leaves: the policy of two
-plan histories tells the masses apart by its own posture, so its closed-loop blend between the
-histories does not follow the mass. Perturbed executions show it postures off its histories at the
-same load, so only the COP (and phase) can tell the masses apart.
+The question is the one README's "Why the range depends on the seed" leaves: the policy of two plan
+histories tells the masses apart by its own posture, so its closed-loop blend between the histories
+does not follow the mass. Perturbed executions show it postures off its histories at the same load,
+so only the COP (and phase) can tell the masses apart.
 
-Writes ``{"rows": [{run, seed, runs_per_plan, kept, training_steps, noise_variance, stable,
-fail_step, stable_range_kg, history_blend, seconds}], "seconds"}``, and prints one line per row
-(``#`` lifted, ``.`` not). No hold-out MSE is reported: a perturbed run's label at a held-out time
-step is the plan's own action there, so it would leak into the test.
+Writes ``{"rows": [{run, seed, runs_per_plan, kept, training_steps, prior_mean, noise_variance,
+stable, fail_step, stable_range_kg, history_blend, seconds}], "seconds"}``, and prints one line per
+row (``#`` lifted, ``.`` not). No hold-out MSE is reported: a perturbed run's label at a held-out
+time step is the plan's own action there, so it would leak into the test.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def main() -> None:
     parser.add_argument("--draw", type=int, default=0, help="another draw of perturbations")
     parser.add_argument("--kernel", default="se")
     parser.add_argument("--inputs", default="posture+cop+phase")
+    parser.add_argument("--policy-mean", default="select", help="select, zero or posture")
     args = parser.parse_args()
     counts = [int(k) for k in args.runs_per_plan.split(",") if k.strip()]
     if any(k < 0 for k in counts) or args.thin < 1 or args.scale <= 0:
@@ -58,11 +60,13 @@ def main() -> None:
 
     from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment import (
+        check_policy_mean,
         completed_lifts,
         load_teacher,
         mean_history_blend,
         policy_controller,
         policy_sweep,
+        prior_means_of,
         select_policy_noise,
         uses_phase,
     )
@@ -74,6 +78,10 @@ def main() -> None:
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
 
+    try:
+        prior_means = prior_means_of(check_policy_mean(args.policy_mean))
+    except ValueError as error:
+        parser.error(str(error))
     masses = _floats(args.masses)
     phase = uses_phase(args.inputs)
     started = time.perf_counter()
@@ -103,8 +111,9 @@ def main() -> None:
                     kept.append(len(more))
                 histories = base + extra
                 noise, _, (gp, _, _) = select_policy_noise(
-                    latent, path, histories, kernel=args.kernel, seed=origin["seed"]
-                )
+                    latent, path, histories, kernel=args.kernel, seed=origin["seed"],
+                    prior_means=prior_means,
+                )  # fmt: skip
                 controller = policy_controller(latent, gp, histories, base[0].actions)
                 closed, _, states, _ = policy_sweep(controller, masses, len(base[0].actions))
             stable = completed_lifts(closed, latent, path)
@@ -115,6 +124,7 @@ def main() -> None:
                 "draw": args.draw,
                 "kept": kept,
                 "training_steps": int(sum(len(h.states) for h in histories)),
+                "prior_mean": gp.prior_mean,
                 "noise_variance": noise,
                 "masses_kg": masses,
                 "stable": stable,
@@ -130,7 +140,7 @@ def main() -> None:
             blends = " ".join("-" if b is None else f"{b:.2f}" for b in row["history_blend"])
             print(
                 f"{run.name:>20} seed {origin['seed']} K={runs} (stood {kept}) {marks} "
-                f"{row['stable_range_kg']} noise {noise:g} blend {blends}",
+                f"{row['stable_range_kg']} {gp.prior_mean} mean, noise {noise:g} blend {blends}",
                 flush=True,
             )
     write_json(args.out, {"rows": rows, "seconds": time.perf_counter() - started})

@@ -1,20 +1,23 @@
-"""How the GP policy's mass range depends on its kernel: refit the policy of finished lift runs
-with each kernel and sweep it closed loop.
+"""How the GP policy's mass range depends on its kernel: refit the policy of finished lift runs with
+each kernel and sweep it closed loop.
 
     python benchmarks/policy_kernels.py --run RUN [--run RUN2 ...] --out FILE.json
         [--kernels se,matern52] [--masses 0,0.1,...,1.2] [--inputs posture+cop+phase]
+        [--policy-mean select|zero|posture]
 
-Each ``RUN`` is a folder written by ``npimitate lift``. Its training plans (``plans/<mass>kg``,
-the masses of ``report.json``'s ``policy.trained_on_kg``) are the histories; the teacher is
-rebuilt as the run built it (``report.json``: demonstration, seed, retargeting records, servo
-gains); the policy's noise is selected as the run did (``policy_noise="select"``, on the training
-masses only). Nothing is re-planned, so every kernel sees the same histories, and the first
-kernel is normally the run's own: its row reproduces the run's policy sweep (a check).
+Each ``RUN`` is a folder written by ``npimitate lift``. Its training plans (``plans/<mass>kg``, the
+masses of ``report.json``'s ``policy.trained_on_kg``) are the histories; the teacher is rebuilt as
+the run built it (``report.json``: demonstration, seed, retargeting records, servo gains); the
+policy's noise and prior mean are selected as ``lift`` does (``policy_noise="select"``,
+``--policy-mean``, default ``select``; on the training masses only). Nothing is re-planned, so
+every kernel sees the same histories, and the first kernel is normally the run's own: its row
+reproduces the run's policy sweep (a check).
 
-Writes ``{"rows": [{run, seed, kernel, masses_kg, stable, stable_range_kg, noise_variance,
-holdout_mse_gp, log_marginal_likelihood, loo_log_density}], "contiguous_to_kg": {kernel: [per
-run]}, "seconds"}`` (the two evidence figures summed over the action dimensions, standardised
-units: ``GPPolicyFit.evidence``), and prints one line per row (``#`` lifted, ``.`` not).
+Writes ``{"rows": [{run, seed, kernel, prior_mean, masses_kg, stable, stable_range_kg,
+noise_variance, holdout_mse_gp, log_marginal_likelihood, loo_log_density}], "contiguous_to_kg":
+{kernel: [per run]}, "seconds"}`` (the two evidence figures summed over the action dimensions,
+standardised units: ``GPPolicyFit.evidence``), and prints one line per row (``#`` lifted, ``.``
+not).
 """
 
 from __future__ import annotations
@@ -35,11 +38,12 @@ def main() -> None:
     parser.add_argument("--kernels", default="se,matern52")
     parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
     parser.add_argument("--inputs", default="posture+cop+phase")
+    parser.add_argument("--policy-mean", default="select", help="select, zero or posture")
     args = parser.parse_args()
 
     from npimitate.commands.evaluate import evaluate_plans
     from npimitate.commands.fit_policy import load_histories
-    from npimitate.experiment import KERNELS, uses_phase
+    from npimitate.experiment import KERNELS, check_policy_mean, uses_phase
     from npimitate.lift_run import mass_tag
     from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
@@ -50,6 +54,10 @@ def main() -> None:
     unknown = sorted(set(kernels) - set(KERNELS))
     if unknown:
         parser.error(f"--kernels: unknown {unknown}; expected names of {list(KERNELS)}")
+    try:
+        check_policy_mean(args.policy_mean)
+    except ValueError as error:
+        parser.error(str(error))
     masses = _floats(args.masses)
     started = time.perf_counter()
     rows = []
@@ -61,13 +69,14 @@ def main() -> None:
             with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
                 result = evaluate_plans(
                     histories, origin["demo"], masses, kernel, origin["seed"], args.inputs,
-                    "select", retargeting=origin["retargeting"],
+                    "select", retargeting=origin["retargeting"], policy_mean=args.policy_mean,
                 )  # fmt: skip
             stable = result["policy"]["stable"]
             row = {
                 "run": str(run),
                 "seed": origin["seed"],
                 "kernel": kernel,
+                "prior_mean": result["policy"]["prior_mean"],
                 "masses_kg": masses,
                 "stable": stable,
                 "stable_range_kg": stable_range(masses, stable, origin["trained_on_kg"]),
@@ -77,7 +86,8 @@ def main() -> None:
             }
             rows.append(row)
             marks = "".join("#" if ok else "." for ok in stable)
-            line = f"{run.name:>20} seed {origin['seed']} {kernel:>12} {marks} "
+            line = f"{run.name:>20} seed {origin['seed']} {kernel:>12} {row['prior_mean']:>7} "
+            line += f"{marks} "
             print(
                 line + f"{row['stable_range_kg']} noise {row['noise_variance']:g} "
                 f"lml {row['log_marginal_likelihood']:.1f} loo {row['loo_log_density']:.1f}",

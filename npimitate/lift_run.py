@@ -232,22 +232,15 @@ class LiftRun:
         return result
 
     def _write_plan(self, folder: Path, run, attempts: int) -> None:
-        """Write a plan folder for a ``PlanningRun`` (``plan.nc``, ``trials.nc``, ``plan.json``
-        with its origin, so that ``npimitate evaluate`` can read it)."""
-        from npimitate.plan_io import write_planning_result
-        from npimitate.provenance import SUMMARY_FILE, plan_origin_record
+        """Write a plan folder for a ``PlanningRun`` (``npimitate.plan_io.write_plan_folder``),
+        so that ``npimitate evaluate`` can read it."""
+        from npimitate.plan_io import write_plan_folder
+        from npimitate.provenance import plan_origin_record
 
-        folder.mkdir(parents=True, exist_ok=True)
-        write_planning_result(folder, run.result)
         origin = plan_origin_record(
             self._demonstration, demo=self.config.demo, seed=self.config.seed
         )
-        write_json(
-            folder / SUMMARY_FILE,
-            {**run.result.metrics(), "completes_lift": run.completes_lift, **origin,
-             "planning_seed": run.planning_seed, "attempts": attempts,
-             "reason": run.result.reason},
-        )  # fmt: skip
+        write_plan_folder(folder, run, attempts=attempts, origin=origin)
 
     def fit_policy(self, histories: list[History], key, latent, teacher):
         config = self.config
@@ -261,6 +254,10 @@ class LiftRun:
             policy_mean=config.policy_mean, margin=config.entropy_margin, **settings,
         )  # fmt: skip
         self._noise_selection = tried
+        variances = noise_variances(policy)
+        noise = " / ".join(f"{v:g}" for v in variances)
+        if len(set(variances)) == 1:
+            noise = f"{variances[0]:g}"
         if tried is not None:
             self.log(
                 "policy: "
@@ -269,9 +266,11 @@ class LiftRun:
                     f"{'lifts' if all(t['lifts']) else 'fails'}"
                     for t in tried
                 )
-                + " at the training masses -> "
-                + f"{policy.prior_mean} mean, noise {noise_variances(policy)[0]:g}"
+                + f" at the training masses -> {policy.prior_mean} mean, noise {noise}"
             )
+        else:
+            how = "fitted (type-II MAP)" if config.policy_noise == "map" else "held"
+            self.log(f"policy: {policy.prior_mean} mean, noise {how}: {noise}")
         write_json(
             self.folder / "policy" / "policy_map.json",
             {

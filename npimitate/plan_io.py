@@ -125,6 +125,31 @@ def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
     return written
 
 
+def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: dict) -> None:
+    """Write one plan folder, as ``npimitate plan`` and each of ``lift``'s ``plans/`` hold it:
+    the planning result's files (``write_planning_result``) and ``plan.json``, its metrics with
+    whether it did the lift, its planning seed, the planning runs made for its mass
+    (``attempts``) and ``origin`` (``npimitate.provenance.plan_origin_record``: what the plan was
+    made from, so that ``npimitate evaluate`` can rebuild it).
+
+    Args:
+        folder: created if missing.
+        run: ``npimitate.experiment.PlanningRun``.
+    """
+    from npimitate.provenance import SUMMARY_FILE
+    from npimitate.runfolder import write_json
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_planning_result(folder, run.result)
+    write_json(
+        folder / SUMMARY_FILE,
+        {**run.result.metrics(), "completes_lift": run.completes_lift, **origin,
+         "planning_seed": run.planning_seed, "attempts": attempts,
+         "reason": run.result.reason},
+    )  # fmt: skip
+
+
 PLAN_VARIABLES = ("plan", "history_states", "initial_state")
 PLAN_ATTRS = ("mass_kg", "stable")
 

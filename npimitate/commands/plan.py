@@ -10,6 +10,10 @@ in band standard deviations, ``npimitate.inference.planning.predictive_bias``; `
 servo gains simulated, ``--servo-kp/--servo-kv``). A mass with no stable plan ends
 after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
 the demonstrated lift (``npimitate.experiment.lift_completed``) rather than, say, stand still.
+With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again from the
+teacher with a fresh seed, as ``lift`` does (``npimitate.experiment.plan_until_lift``); the plan
+kept is in ``--out``, each other planning run in ``--out/attempt-K`` (K counts from 1), and
+``plan.json`` records ``planning_seed`` and ``attempts``.
 """
 
 from __future__ import annotations
@@ -40,11 +44,16 @@ from npimitate.commands.lift import (
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @click.option("--quick", is_flag=True, help="Small planner settings (PlannerConfig.quick()).")
 @click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
+@click.option(
+    "--plan-attempts", type=click.IntRange(1, 10), default=1, show_default=True,
+    help="Planning runs: a plan that does not do the lift within the trial budget is planned "
+    "again from the teacher with a fresh seed (seed + 100 k), as lift's --plan-attempts.",
+)  # fmt: skip
 @servo_options
 @retargeting_options
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
-         max_trials: int | None, servo_kp: float | None, servo_kv: float | None,
-         balance_limit, max_joint_speed) -> None:  # fmt: skip
+         max_trials: int | None, plan_attempts: int, servo_kp: float | None,
+         servo_kv: float | None, balance_limit, max_joint_speed) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
@@ -56,13 +65,13 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import numpy as np
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
+    from npimitate.experiment import load_teacher, plan_until_lift
     from npimitate.figures.planning import save_planning_figure
-    from npimitate.inference.planning import PlannerConfig, plan_for_mass
-    from npimitate.plan_io import trials_dataset, write_planning_result
+    from npimitate.inference.planning import PlannerConfig
+    from npimitate.plan_io import trials_dataset, write_plan_folder
     from npimitate.progress import Progress
-    from npimitate.provenance import SUMMARY_FILE, plan_origin_record
-    from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.provenance import plan_origin_record
+    from npimitate.runfolder import prepare_run_folder
     from npimitate.sim.robot import servo_gains_in_effect
 
     if not np.isfinite(mass) or mass < 0:
@@ -80,18 +89,22 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         loaded = load_teacher(demo, seed=seed, **retargeting)
         demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
         progress.callback("teacher: latent posture space", 1, 1)
-        result = plan_for_mass(mass, teacher, latent, seed=seed, config=config,
-                               progress=progress.callback,
-                               accept=lift_test(latent, teacher))  # fmt: skip
-        write_planning_result(folder, result)
+        runs, kept = plan_until_lift(
+            mass, teacher, latent, seed=seed, attempts=plan_attempts, config=config,
+            progress=progress.callback, log=progress.log,
+        )  # fmt: skip
+        origin = plan_origin_record(demonstration, demo=demo, seed=seed)
+        for number, run in enumerate(runs, start=1):
+            if number != kept + 1:  # a planning run not kept is a plan folder of its own
+                write_plan_folder(folder / f"attempt-{number}", run, attempts=len(runs),
+                                  origin=origin)  # fmt: skip
+        write_plan_folder(folder, runs[kept], attempts=len(runs), origin=origin)
+        result = runs[kept].result
         save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
-        completes = plan_completes_lift(result, latent, teacher)
-        summary = {**result.metrics(), "completes_lift": completes,
-                   **plan_origin_record(demonstration, demo=demo, seed=seed),
-                   "planning_seed": seed, "reason": result.reason}  # fmt: skip
-        write_json(folder / SUMMARY_FILE, summary)
         verdict = "stable plan" if result.stable else "no stable plan"
         progress.log(
             f"{verdict} for {mass:g} kg after {result.plan_trials} trials "
-            f"in {result.seconds:.1f} s -> {folder}"
+            f"in {result.seconds:.1f} s"
+            + (f" (planning run {kept + 1} of {len(runs)})" if len(runs) > 1 else "")
+            + f" -> {folder}"
         )

@@ -136,3 +136,37 @@ def test_the_limit_probe_reuses_a_plan_the_run_made_and_leaves_its_folder(monkey
     assert probe["verdict"].startswith("robot's limit")  # it stood without lifting
     assert seeds == [3 + 2000, 3 + 100 * 1000]  # the probe's planning seed: the run's + 100 000
     assert (tmp_path / "run" / "plans" / "1p10kg" / "plan.json").exists()
+
+
+def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp_path):
+    """``npimitate plan --plan-attempts 3``: the same attempt rule as ``lift``'s, from the
+    command's own seed; the kept plan in ``--out``, the other runs in ``attempt-K``."""
+    import types
+
+    from npimitate.cli import main
+
+    seeds, outcomes = [], [(True, False), (True, True)]
+
+    def planner(mass, teacher, latent, *, seed, config, progress, accept):
+        stable, lifts = outcomes[len(seeds)]
+        seeds.append(seed)
+        return Outcome(mass, stable, lifts, seed)
+
+    teacher = types.SimpleNamespace(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
+    monkeypatch.setattr("npimitate.inference.planning.plan_for_mass", planner)
+    monkeypatch.setattr(experiment, "load_teacher", lambda demo, seed, **rules: teacher)
+    monkeypatch.setattr(experiment, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
+    monkeypatch.setattr(experiment, "lift_test", lambda latent, teacher: None)
+    monkeypatch.setattr("npimitate.plan_io.write_planning_result", lambda folder, result: {})
+    monkeypatch.setattr("npimitate.plan_io.trials_dataset", lambda result: None)
+    monkeypatch.setattr("npimitate.figures.planning.save_planning_figure", lambda ds, path: None)
+    out = tmp_path / "plan"
+    args = ["plan", "--mass", "1.0", "--seed", "7", "--plan-attempts", "3", "--out", str(out)]
+    assert main(args) == 0
+    assert seeds == [7, 107]  # stops at the first run that lifts
+    kept = json.loads((out / "plan.json").read_text())
+    assert kept["planning_seed"] == 107 and kept["completes_lift"] is True
+    assert kept["attempts"] == 2 and kept["demo"] == "builtin"
+    first = json.loads((out / "attempt-1" / "plan.json").read_text())
+    assert first["planning_seed"] == 7 and first["completes_lift"] is False
+    assert not (out / "attempt-2").exists()
