@@ -214,7 +214,9 @@ class LiftExperimentConfig:
         plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the
             lift within the planner's trial budget is planned again from the teacher with a
             fresh planning seed, until one does or the attempts are spent (the first stable
-            plan is kept then). 1: one run, as before session 13. Of session 11's CMU runs of
+            plan is kept then). 1: one run, as before session 13. A mass that no posture near
+            the offering pose holds still (the run's holding map) is planned once: no plan of
+            it can end the lift. Of session 11's CMU runs of
             the paper's masses, two had a 1.0 kg plan that stood without lifting in 10 trials;
             re-run with 2 attempts, seed 8's second run lifted (its policy then covered
             0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not (README,

@@ -64,6 +64,11 @@ class HoldingMap:
                 heaviest[n] = self.masses_kg[row].max()
         return heaviest
 
+    def holds(self, mass_kg: float) -> bool | None:
+        """Whether some posture holds ``mass_kg`` still; None where that mass was not tried."""
+        tried = np.isclose(self.masses_kg, float(mass_kg), rtol=0.0, atol=1e-9)
+        return bool(self.held[:, tried].any()) if tried.any() else None
+
     def max_held_kg(self) -> float | None:
         """The heaviest tried mass that some posture holds (None: none holds any)."""
         held = self.held.any(axis=0)

@@ -206,10 +206,17 @@ class LiftRun:
         return demo, latent, teacher
 
     def plan(self, mass: float, teacher, latent, index: int):
+        attempts = self.config.plan_attempts
+        held = None if self._holding is None else self._holding["offering"].holds(mass)
+        if attempts > 1 and held is False:
+            attempts = 1  # no plan of it can end the lift: a second planning run is time lost
+            self.log(
+                f"plan {mass:g} kg: planned once, not {self.config.plan_attempts} times: no posture"
+                " near the offering pose holds it still (holding map)"
+            )
         runs, kept = plan_until_lift(
             mass, teacher, latent, seed=self.config.seed + 1000 * (index + 1),
-            attempts=self.config.plan_attempts, config=self.config.planner,
-            progress=self.progress, log=self.log,
+            attempts=attempts, config=self.config.planner, progress=self.progress, log=self.log,
         )  # fmt: skip
         result = runs[kept].result
         self._attempts[mass] = (len(runs), sum(run.result.seconds for run in runs))

@@ -14,6 +14,7 @@ import pytest
 
 from npimitate import experiment, lift_run
 from npimitate.experiment import LiftExperimentConfig
+from npimitate.holding import HoldingMap
 
 
 @dataclasses.dataclass
@@ -40,7 +41,7 @@ class Demonstration:
         return None
 
 
-def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
+def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     """Plan 1.0 kg (mass index 1) in a fresh run whose planner yields ``outcomes`` in turn, as
     ``(stable, lifts)`` pairs; returns the kept result, the planning seeds and ``plan.json``."""
     seeds = []
@@ -63,6 +64,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3):
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = lift_run.LiftRun(config, tmp_path / "run", log=lambda message: None)
     run._demonstration = Demonstration()
+    run._holding = holding
     result = run.plan(1.0, np.zeros((5, 2)), None, index=1)
     summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
     run.written = {str(folder): seed for folder, seed in written.items()}
@@ -103,6 +105,32 @@ def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
 def test_one_attempt_plans_once_even_without_a_lift(monkeypatch, tmp_path):
     result, seeds, _, _ = plan_with(monkeypatch, tmp_path, [(True, False)], attempts=1)
     assert seeds == [3 + 2000] and not result.lifts
+
+
+def holding_at_offer(held_kg):
+    """A holding map near the offering pose in which the one posture holds ``held_kg`` of the
+    masses 0, 0.5 and 1.0 kg."""
+    masses = np.array([0.0, 0.5, 1.0])
+    held = np.isin(masses, held_kg)[None]
+    return {"offering": HoldingMap(np.zeros((1, 2)), masses, held, np.zeros(2), 0.5, 90)}
+
+
+def test_a_mass_no_posture_holds_at_the_offer_is_planned_once(monkeypatch, tmp_path):
+    outcomes = [(True, False), (True, True)]
+    _, seeds, summary, _ = plan_with(
+        monkeypatch, tmp_path, outcomes, attempts=2, holding=holding_at_offer([0.0, 0.5])
+    )
+    assert seeds == [3 + 2000] and summary["attempts"] == 1
+    # held there: planned again as usual
+    _, seeds, summary, _ = plan_with(
+        monkeypatch, tmp_path / "held", outcomes, attempts=2, holding=holding_at_offer([1.0])
+    )
+    assert seeds == [3 + 2000, 3 + 2100] and summary["attempts"] == 2
+
+
+def test_holding_map_holds_answers_only_for_masses_tried():
+    offer = holding_at_offer([0.5])["offering"]
+    assert offer.holds(0.5) is True and offer.holds(1.0) is False and offer.holds(0.7) is None
 
 
 @pytest.mark.parametrize("attempts", [0, 11, True, 1.5])
