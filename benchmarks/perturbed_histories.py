@@ -15,10 +15,10 @@ every ``--thin``-th step (rotating, so the runs together cover every step); runs
 dropped. The policy's noise and prior mean are selected on the training masses as ``lift`` does
 (``--policy-mean``, default ``select``); then the policy is swept closed loop over ``--masses``.
 
-The question is the one README's "Why the range depends on the seed" leaves: the policy of two plan
-histories tells the masses apart by its own posture, so its closed-loop blend between the histories
-does not follow the mass. Perturbed executions show it postures off its histories at the same load,
-so only the COP (and phase) can tell the masses apart.
+The question is the one docs/results.md's "Why the range depends on the seed" leaves: the policy of
+two plan histories tells the masses apart by its own posture, so its closed-loop blend between the
+histories does not follow the mass. Perturbed executions show it postures off its histories at the
+same load, so only the COP (and phase) can tell the masses apart.
 
 Writes ``{"rows": [{run, seed, runs_per_plan, kept, training_steps, prior_mean, noise_variance,
 stable, fail_step, stable_range_kg, history_blend, seconds}], "seconds"}``, and prints one line per

@@ -66,7 +66,7 @@ class PlannerConfig:
             start, so no exploration rollout (and no plan started from one) jumps off the start
             posture; 0 (the default): no ramp. 16 removes the jump of 0.13-0.30 latent units that
             the plans of seed 0 make at their first step, but that run's policy then lifted
-            0-0.25 and 0.4-0.5 kg instead of 0-0.5 kg (README), so it is not the default.
+            0-0.25 and 0.4-0.5 kg instead of 0-0.5 kg (docs/results.md), so it is not the default.
         train_size: fixed number of transitions the GP is conditioned on (subsampled / repeated).
         inducing_size: fixed number of inducing inputs of the sparse GP.
         hyper_size: the first ``hyper_size`` of the training set fit the hyperparameters (MAP
@@ -644,7 +644,7 @@ def plan_for_mass(
         task_gap: how far a motion that stood is from doing the task (below 1: it does it, as
             ``npimitate.experiment.lift_gap``); exploration and each MAP then start from the
             standing motion nearest the task (``best_actions``). ``None`` (what ``npimitate
-            lift`` uses): nearest the teacher. Measured on ten CMU lift runs (README,
+            lift`` uses): nearest the teacher. Measured on ten CMU lift runs (docs/results.md,
             "Searching for the lift instead of the teacher"), the gap found no more lifting
             1.0 kg plans, and those it found lay further from the teacher and from the 0 kg
             plan, so the policies learned from them covered 0-1.0 kg on 4 seeds instead of 7.

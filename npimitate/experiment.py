@@ -33,10 +33,10 @@ FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.
 QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
 
 # The entropy gate's threshold is the largest predictive entropy on the histories' own states plus
-# this margin. Measured (README, "The entropy gate's margin"; 2026-12-14) on four sets of planner
-# histories at margins 0-10 nats: 2 was never worse than the earlier 1 and widened the lifted range
-# on two of them (0-0.3 to 0-0.35 kg; 0-0.3 and 0.4 to 0-0.4 kg); at 4 nats or more the gate
-# hardly acts and the policy falls at masses its fallback would lift.
+# this margin. Measured (docs/results.md, "The entropy gate's margin"; 2026-12-14) on four sets of
+# planner histories at margins 0-10 nats: 2 was never worse than the earlier 1 and widened the
+# lifted range on two of them (0-0.3 to 0-0.35 kg; 0-0.3 and 0.4 to 0-0.4 kg); at 4 nats or more the
+# gate hardly acts and the policy falls at masses its fallback would lift.
 ENTROPY_MARGIN_NATS: float = 2.0
 
 
@@ -46,7 +46,7 @@ fixed and no selection is made (``policy_noise=0.01``; the fallback of ``"select
 histories come from a deterministic simulator, so type-II MAP (the paper's rule,
 ``policy_noise="map"``) drives the noise to 1e-8 or less: the GP then interpolates its
 histories exactly, and the entropy gate, whose threshold is derived from the GP's own variance on
-the histories, hands every step between them to the nominal plan. README, "The GP policy's
+the histories, hands every step between them to the nominal plan. docs/results.md, "The GP policy's
 noise", has the measurements."""
 
 POLICY_NOISE_GRID: tuple[float, ...] = (1e-3, 3e-3, 1e-2, 3e-2)
@@ -66,10 +66,10 @@ every training mass with it, and then the posture mean (``SELECTED_PRIOR_MEANS``
 
 SELECTED_PRIOR_MEANS: tuple[str, ...] = ("zero", "posture")
 """The prior means ``policy_mean="select"`` tries, in order. The paper's comes first; the posture
-mean is its fallback, measured on the CMU clip's runs (README, "The policy's prior mean"): on a
-run whose paper policy lifted nothing closed loop, not even its 1.0 kg training mass, the posture
-mean's lifted 0-1.1 kg, and on the runs where both lift their training masses the paper's covered
-the wider range more often."""
+mean is its fallback, measured on the CMU clip's runs (docs/results.md, "The policy's prior mean"):
+on a run whose paper policy lifted nothing closed loop, not even its 1.0 kg training mass, the
+posture mean's lifted 0-1.1 kg, and on the runs where both lift their training masses the paper's
+covered the wider range more often."""
 
 DEFAULT_POLICY_MEAN = "select"
 
@@ -116,7 +116,7 @@ def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VAR
 
     A policy that does some of its training tasks is kept over one that may do none: on two
     runs of the CMU clip whose grid lifted the 1.0 kg mass at no noise, 0.03 lifted 0 kg (and
-    0-0.3 kg) where the fixed 0.01 lifted nothing (README, "The GP policy's noise")."""
+    0-0.3 kg) where the fixed 0.01 lifted nothing (docs/results.md, "The GP policy's noise")."""
     tried = []
     numbers = all(not isinstance(v, str) for v in grid)  # a grid of one "map" is tried as it is
     for noise in sorted((float(v) for v in grid), reverse=True) if numbers else grid:
@@ -219,7 +219,7 @@ class LiftExperimentConfig:
             it can end the lift. Of session 11's CMU runs of
             the paper's masses, two had a 1.0 kg plan that stood without lifting in 10 trials;
             re-run with 2 attempts, seed 8's second run lifted (its policy then covered
-            0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not (README,
+            0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not (docs/results.md,
             "Planning a mass again when its plan does not lift").
         kernel: GP policy kernel name, one of ``KERNELS``.
         policy_restarts: type-II MAP restarts of the GP hyperparameters.
@@ -728,7 +728,8 @@ def history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray, *,
 
     A policy that interpolates between its histories by the object's mass blends in proportion
     to it (0.5 halfway between the training masses); one that follows a history whatever the mass
-    does not (README, "The GP policy's kernel, seed by seed"). ``path, lighter, heavier: (T, d)``.
+    does not (docs/results.md, "The GP policy's kernel, seed by seed").
+    ``path, lighter, heavier: (T, d)``.
     """
     arrays = {"path": path, "lighter": lighter, "heavier": heavier}
     arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
@@ -748,7 +749,7 @@ def history_separation(histories: Sequence[History], latent_dim: int) -> float |
     sqrt(2) times a per-coordinate RMSE such as ``plan.json``'s ``latent_rmse_to_teacher``.
     Of 17 different CMU lift runs (0 and 1.0 kg), the policy covered every mass between the two
     in 8 of the 12 whose histories lay at most 0.76 latent units apart, and in none of the 5 with
-    them 0.78 or more apart (README, "Searching for the lift instead of the teacher")."""
+    them 0.78 or more apart (docs/results.md, "Searching for the lift instead of the teacher")."""
     ordered = sorted(histories, key=lambda h: h.mass_kg)
     if ordered[0].mass_kg == ordered[-1].mass_kg:
         return None
@@ -782,7 +783,8 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     ``(T, d_s)`` arrays, lightest first); with them the record also places the comparison plan,
     the policy and the open loop between the two (``mean_history_blend``), which says how much
     the comparison can tell: where the plan lies near the open loop's 0, the open loop's COP is
-    near the plan's whatever the policy does (README, "Why the policy's COP is not closer").
+    near the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not
+    closer").
 
     Returns ``(record, (policy_result, open_result, policy_actions))``: ``record`` has
     ``mass_kg``, ``cop_rmse_policy``, ``cop_rmse_open_loop`` and ``history_blend`` (``{plan,

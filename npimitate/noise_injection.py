@@ -7,7 +7,7 @@ at that step teaches it to steer back to the plan from there: noise injection, a
 (Laskey et al., 2017), with the open-loop plan as the expert. Runs that fell are dropped.
 
 ``benchmarks/perturbed_histories.py`` measures what this does to the lift experiment's policy
-(README, "Noise-injected histories").
+(docs/results.md, "Noise-injected histories").
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ apart or more.
 ``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
 policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest
 history (about 0); where the comparison plan lies near it too, the open loop's COP is close to
-the plan's whatever the policy does (README, "Why the policy's COP is not closer").
+the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not closer").
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """

@@ -54,7 +54,7 @@ def noise_option(default: str):
         help="The GP policy's noise variance on standardised actions: 'select' picks the "
         "largest of npimitate.experiment.POLICY_NOISE_GRID whose policy still lifts every "
         "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
-        "the paper did (on noiseless histories MAP drives it to ~0; see README).",
+        "the paper did (on noiseless histories MAP drives it to ~0; see docs/results.md).",
     )  # fmt: skip
 
 
@@ -73,7 +73,7 @@ def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
         )
     return click.option(
         "--policy-mean", type=click.Choice(choices), default=default, show_default=True,
-        help=text + " (README, \"The policy's prior mean\").",
+        help=text + " (docs/results.md, \"The policy's prior mean\").",
     )  # fmt: skip
 
 
