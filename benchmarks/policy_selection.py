@@ -1,0 +1,196 @@
+"""How good is ``lift``'s choice of GP policy, and how robust are the policies it chooses from?
+
+    python benchmarks/policy_selection.py --run RUN [--run RUN2 ...] --out FILE.json
+        [--masses 0,0.1,...,1.2] [--perturbed-runs 4] [--scales 0.1,0.2]
+
+Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are the histories and
+nothing is re-planned. Every candidate of ``policy_noise="select"`` with ``policy_mean="select"``
+(each prior mean of ``SELECTED_PRIOR_MEANS`` at each noise of ``POLICY_NOISE_GRID``) is fitted
+once and:
+
+- swept closed loop over ``--masses``, so that the candidate ``lift`` selects (``choose_policy``
+  on the training masses' lifts) can be set beside the best candidate in hindsight (the oracle);
+- run closed loop at each training mass ``--perturbed-runs`` times with smooth perturbations of
+  its latent actions (``explore_around`` of zero: ``--scales`` times the teacher path's std per
+  latent dimension, correlation 30 steps, fading in over 20), counting the runs that still do the
+  lift. The training plans themselves are executed open loop with the same perturbations, for
+  comparison: does the closed loop correct what the open loop cannot?
+
+Writes ``{"runs": [{run, seed, masses_kg, trained_on_kg, candidates: [{prior_mean, noise_variance,
+lifts, range_to_kg, perturbed_lifts: {scale: [per training mass]}, holdout_mse_gp,
+log_marginal_likelihood}], selected, oracle_range_to_kg, plans_perturbed_lifts: {scale: [per
+training mass]}}], "perturbed_runs", "seconds"}``, and prints one line per candidate (``#``
+lifted, ``.`` not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def range_from_zero(masses, lifts) -> float | None:
+    """The heaviest mass of the run of lifted masses that starts at the first swept mass."""
+    top = None
+    for mass, ok in zip(masses, lifts, strict=True):
+        if not ok:
+            break
+        top = mass
+    return top
+
+
+class PerturbedController:
+    """A policy controller whose latent actions are offset by ``offsets (T, d_a)`` before they
+    are decoded; the controller still records (and sees the consequences of) its own action."""
+
+    def __init__(self, controller, offsets):
+        self.controller, self.offsets = controller, offsets
+
+    def __call__(self, obs):
+        import numpy as np
+
+        self.controller(obs)
+        t = min(len(self.controller.actions) - 1, len(self.offsets) - 1)
+        action = self.controller.actions[-1] + self.offsets[t]
+        return np.asarray(self.controller.latent_space.decode(action), dtype=float)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", action="append", required=True, type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
+    parser.add_argument("--perturbed-runs", type=int, default=4)
+    parser.add_argument("--scales", default="0.1,0.2", help="of the teacher path's std")
+    args = parser.parse_args()
+    scales = _floats(args.scales)
+    if args.perturbed_runs < 1 or not scales or min(scales) <= 0:
+        parser.error("--perturbed-runs must be >= 1 and every --scales value > 0")
+
+    import numpy as np
+
+    from npimitate import experiment as ex
+    from npimitate.commands.fit_policy import load_histories
+    from npimitate.inference.exploration import explore_around
+    from npimitate.lift_run import mass_tag
+    from npimitate.provenance import lift_run_origin
+    from npimitate.runfolder import write_json
+    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
+    from npimitate.sim.rollout import closed_loop, rollout
+
+    masses = _floats(args.masses)
+    started = time.perf_counter()
+    records = []
+    for run in args.run:
+        origin = lift_run_origin(run)
+        trained = origin["trained_on_kg"]
+        missing = sorted(set(trained) - set(masses))
+        if missing:
+            parser.error(f"--masses must hold the training masses of {run}; missing {missing}")
+        teacher = ex.load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
+        latent, path = teacher.latent, teacher.path
+        folders = [run / "plans" / f"{mass_tag(m)}kg" for m in trained]
+        histories = load_histories(folders, latent_dim=2, phase=True)
+        steps = len(histories[0].actions)
+        offsets = {  # the same perturbations for every candidate and for the plans
+            s: explore_around(
+                np.zeros((steps, 2)),
+                np.random.default_rng(12345),
+                args.perturbed_runs,
+                s * path.std(0),
+                correlation_steps=30.0,
+                ramp_steps=20.0,
+            )  # fmt: skip
+            for s in scales
+        }
+        lift_index = [masses.index(m) for m in trained]
+        candidates = []
+        with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
+            plans_perturbed = {}
+            for s in scales:
+                counts = []
+                for history in histories:
+                    actions = history.actions[None] + offsets[s]  # (K, T, d_a)
+                    targets = np.asarray(latent.decode(actions.reshape(-1, actions.shape[-1])))
+                    result = rollout(
+                        targets.reshape(args.perturbed_runs, steps, -1),
+                        np.full(args.perturbed_runs, history.mass_kg),
+                    )
+                    counts.append(int(sum(ex.completed_lifts(result, latent, path))))
+                plans_perturbed[str(s)] = counts
+            for prior_mean in ex.SELECTED_PRIOR_MEANS:
+                for noise in sorted(ex.POLICY_NOISE_GRID, reverse=True):
+                    gp, _, holdout = ex.fit_policies(
+                        histories, kernel="se", seed=origin["seed"], noise=noise,
+                        prior_mean=prior_mean,
+                    )  # fmt: skip
+                    controller = ex.policy_controller(latent, gp, histories, histories[0].actions)
+                    swept, *_ = ex.policy_sweep(controller, masses, steps)
+                    lifts = ex.completed_lifts(swept, latent, path)
+                    perturbed = {}
+                    for s in scales:
+                        counts = []
+                        for history in histories:
+                            ok = 0
+                            for k in range(args.perturbed_runs):
+                                controller.reset()
+                                result = closed_loop(
+                                    PerturbedController(controller, offsets[s][k]),
+                                    np.array([history.mass_kg]), steps,
+                                )  # fmt: skip
+                                ok += bool(ex.completed_lifts(result, latent, path)[0])
+                            counts.append(ok)
+                        perturbed[str(s)] = counts
+                    candidate = {
+                        "prior_mean": prior_mean,
+                        "noise_variance": noise,
+                        "lifts": lifts,
+                        "range_to_kg": range_from_zero(masses, lifts),
+                        "perturbed_lifts": perturbed,
+                        "holdout_mse_gp": holdout["gp"],
+                        "log_marginal_likelihood": float(
+                            np.sum(gp.evidence()["log_marginal_likelihood"])
+                        ),
+                    }
+                    candidates.append(candidate)
+                    marks = "".join("#" if ok else "." for ok in lifts)
+                    print(f"{run.name:>20} seed {origin['seed']} {prior_mean:>7} {noise:<6g} "
+                          f"{marks} perturbed {perturbed}", flush=True)  # fmt: skip
+
+        by_key = {(c["prior_mean"], c["noise_variance"]): c for c in candidates}
+        mean, noise, _ = ex.choose_policy(
+            ex.SELECTED_PRIOR_MEANS, ex.POLICY_NOISE_GRID,
+            lambda m, n, by_key=by_key, index=lift_index: [by_key[m, n]["lifts"][i] for i in index],
+        )  # fmt: skip
+        reached = [c["range_to_kg"] for c in candidates if c["range_to_kg"] is not None]
+        records.append({
+            "run": str(run),
+            "seed": origin["seed"],
+            "masses_kg": masses,
+            "trained_on_kg": trained,
+            "candidates": candidates,
+            "selected": {"prior_mean": mean, "noise_variance": noise,
+                         "range_to_kg": by_key[mean, noise]["range_to_kg"]},
+            "oracle_range_to_kg": max(reached) if reached else None,
+            "plans_perturbed_lifts": plans_perturbed,
+        })  # fmt: skip
+        chosen = records[-1]
+        print(
+            f"{run.name:>20} selected {mean} {noise:g}: to {chosen['selected']['range_to_kg']} kg;"
+            f" oracle to {chosen['oracle_range_to_kg']} kg; plans perturbed {plans_perturbed}",
+            flush=True,
+        )
+    write_json(
+        args.out,
+        {"runs": records, "perturbed_runs": args.perturbed_runs,
+         "seconds": time.perf_counter() - started},
+    )  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
