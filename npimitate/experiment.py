@@ -211,16 +211,15 @@ class LiftExperimentConfig:
         sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps (the training
             masses are always added).
         planner: ``PlannerConfig`` for every plan.
-        plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the
-            lift within the planner's trial budget is planned again from the teacher with a
-            fresh planning seed, until one does or the attempts are spent (the first stable
-            plan is kept then). 1: one run, as before session 13. A mass that no posture near
-            the offering pose holds still (the run's holding map) is planned once: no plan of
-            it can end the lift. Of session 11's CMU runs of
-            the paper's masses, two had a 1.0 kg plan that stood without lifting in 10 trials;
-            re-run with 2 attempts, seed 8's second run lifted (its policy then covered
-            0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not (docs/results.md,
-            "Planning a mass again when its plan does not lift").
+        plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the lift
+            within the planner's trial budget is planned again from the teacher with a fresh
+            planning seed, until one does or the attempts are spent (the first stable plan is kept
+            then). 1: one run, as before session 13. A mass that no posture near the offering pose
+            holds still (the run's holding map) is planned once: no plan of it can end the lift. Of
+            session 11's CMU runs of the paper's masses, two had a 1.0 kg plan that stood without
+            lifting in 10 trials; re-run with 2 attempts, seed 8's second run lifted (its policy
+            then covered 0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not
+            (docs/results.md, "Planning a mass again when its plan does not lift").
         kernel: GP policy kernel name, one of ``KERNELS``.
         policy_restarts: type-II MAP restarts of the GP hyperparameters.
         holdout_every: every k-th time step of the histories is held out for the MSE comparison.
