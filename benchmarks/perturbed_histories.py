@@ -70,7 +70,6 @@ def main() -> None:
         select_policy_noise,
         uses_phase,
     )
-    from npimitate.lift_run import mass_tag
     from npimitate.noise_injection import perturbed_histories
     from npimitate.plan_io import read_plan
     from npimitate.provenance import lift_run_origin
@@ -89,7 +88,7 @@ def main() -> None:
     for run in args.run:
         origin = lift_run_origin(run)
         trained = origin["trained_on_kg"]
-        folders = [run / "plans" / f"{mass_tag(m)}kg" for m in trained]
+        folders = origin["plan_folders"]
         base = load_histories(folders, latent_dim=2, phase=phase)
         teacher = load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
         latent, path = teacher.latent, teacher.path

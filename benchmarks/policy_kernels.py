@@ -44,7 +44,6 @@ def main() -> None:
     from npimitate.commands.evaluate import evaluate_plans
     from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment import KERNELS, check_policy_mean, uses_phase
-    from npimitate.lift_run import mass_tag
     from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
     from npimitate.runfolder import write_json
@@ -63,8 +62,9 @@ def main() -> None:
     rows = []
     for run in args.run:
         origin = lift_run_origin(run)
-        plans = [run / "plans" / f"{mass_tag(m)}kg" for m in origin["trained_on_kg"]]
-        histories = load_histories(plans, latent_dim=2, phase=uses_phase(args.inputs))
+        histories = load_histories(
+            origin["plan_folders"], latent_dim=2, phase=uses_phase(args.inputs)
+        )
         for kernel in kernels:
             with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
                 result = evaluate_plans(

@@ -77,7 +77,6 @@ def main() -> None:
     from npimitate import experiment as ex
     from npimitate.commands.fit_policy import load_histories
     from npimitate.inference.exploration import explore_around
-    from npimitate.lift_run import mass_tag
     from npimitate.provenance import lift_run_origin
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
@@ -94,8 +93,7 @@ def main() -> None:
             parser.error(f"--masses must hold the training masses of {run}; missing {missing}")
         teacher = ex.load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
         latent, path = teacher.latent, teacher.path
-        folders = [run / "plans" / f"{mass_tag(m)}kg" for m in trained]
-        histories = load_histories(folders, latent_dim=2, phase=True)
+        histories = load_histories(origin["plan_folders"], latent_dim=2, phase=True)
         steps = len(histories[0].actions)
         offsets = {  # the same perturbations for every candidate and for the plans
             s: explore_around(

@@ -46,14 +46,11 @@ from npimitate.experiment import (
     policy_vs_plan,
     stack_histories,
 )
+from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_plan_folder
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
 from npimitate.sim.robot import robot_settings
-
-
-def mass_tag(mass: float) -> str:
-    return f"{mass:.2f}".replace(".", "p")
 
 
 class LiftRun:
@@ -109,7 +106,7 @@ class LiftRun:
                 raise NoStablePlanError(
                     f"no stable plan for the training mass {m} kg within the planner's budget "
                     f"({plans[m].reason}); the policy cannot be trained. The trials are in "
-                    f"{self.folder / 'plans' / f'{mass_tag(m)}kg'}"
+                    f"{lift_plan_folder(self.folder, m)}"
                 )
         histories = [
             history_from_plan(plans[m], config.latent_dim, phase=config.policy_phase)
@@ -221,7 +218,7 @@ class LiftRun:
         result = runs[kept].result
         self._attempts[mass] = (len(runs), sum(run.result.seconds for run in runs))
         self._completes[mass] = runs[kept].completes_lift
-        folder = self.folder / "plans" / f"{mass_tag(mass)}kg"
+        folder = lift_plan_folder(self.folder, mass)
         self._write_plan(folder, runs[kept], len(runs))
         for number, run in enumerate(runs, start=1):
             if number != kept + 1:  # an attempt not kept is a plan folder of its own
@@ -241,7 +238,6 @@ class LiftRun:
     def _write_plan(self, folder: Path, run, attempts: int) -> None:
         """Write a plan folder for a ``PlanningRun`` (``npimitate.plan_io.write_plan_folder``),
         so that ``npimitate evaluate`` can read it."""
-        from npimitate.plan_io import write_plan_folder
         from npimitate.provenance import plan_origin_record
 
         origin = plan_origin_record(
@@ -525,7 +521,6 @@ class LiftRun:
         from npimitate.figures.policy import plot_policy_field, plot_state_sequences
         from npimitate.figures.traces import plot_policy_vs_plan
         from npimitate.inference.runtime_policy import RuntimePolicy
-        from npimitate.plan_io import trials_dataset
 
         config = self.config
         self._step("figures", 0, 6)

@@ -23,6 +23,17 @@ import xarray as xr
 
 from npimitate.runfolder import atomic_path
 
+
+def mass_tag(mass: float) -> str:
+    """A mass as it appears in folder and file names: 0.5 -> ``0p50``."""
+    return f"{mass:.2f}".replace(".", "p")
+
+
+def lift_plan_folder(run: str | os.PathLike, mass: float) -> Path:
+    """The folder of the plan for ``mass`` kg in the ``npimitate lift`` run folder ``run``."""
+    return Path(run) / "plans" / f"{mass_tag(mass)}kg"
+
+
 PLAN_FILE = "plan.nc"
 TRIALS_FILE = "trials.nc"
 POSTERIOR_FILE = "plan_posterior.nc"

@@ -136,10 +136,12 @@ def common_origin(folders) -> PlanOrigin:
 
 def lift_run_origin(run: str | os.PathLike) -> dict:
     """What the ``npimitate lift`` run folder ``run`` was made from, from its ``report.json``:
-    ``demo``, ``seed``, ``trained_on_kg``, ``retargeting`` (``load_teacher`` options), ``servo``
+    ``demo``, ``seed``, ``trained_on_kg``, ``plan_folders`` (the training plans' folders, in the
+    order of ``trained_on_kg``), ``retargeting`` (``load_teacher`` options), ``servo``
     (``ServoGains``, or None where the report predates recording them) and the whole ``report``.
-    The studies in ``benchmarks/`` rebuild a finished run's teacher and robot from it."""
+    The studies in ``benchmarks/`` rebuild a finished run's teacher, robot and histories from it."""
     from npimitate.demonstration import retargeting_from_records
+    from npimitate.plan_io import lift_plan_folder
     from npimitate.sim.robot import ServoGains
 
     path = Path(run) / "report.json"
@@ -151,10 +153,12 @@ def lift_run_origin(run: str | os.PathLike) -> dict:
         raise ValueError(f"{path}: not readable JSON ({err})") from None
     demo = report["demo"]
     robot = report.get("robot")
+    trained = [float(m) for m in report["policy"]["trained_on_kg"]]
     return {
         "demo": demo["source"],
         "seed": int(report["seed"]),
-        "trained_on_kg": [float(m) for m in report["policy"]["trained_on_kg"]],
+        "trained_on_kg": trained,
+        "plan_folders": [lift_plan_folder(run, m) for m in trained],
         "retargeting": retargeting_from_records(demo.get("balance"), demo.get("pace")),
         "servo": ServoGains(robot["servo_kp"], robot["servo_kv"]) if robot else None,
         "report": report,

@@ -131,6 +131,7 @@ def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
     (tmp_path / "report.json").write_text(json.dumps(report))
     origin = lift_run_origin(tmp_path)
     assert (origin["demo"], origin["seed"], origin["trained_on_kg"]) == ("builtin", 4, [0.0, 0.5])
+    assert origin["plan_folders"] == [tmp_path / "plans" / "0p00kg", tmp_path / "plans" / "0p50kg"]
     assert origin["retargeting"] == {"balance_limit": None, "speed_limit": 0.5}
     assert origin["servo"] == ServoGains(kp=150.0, kv=5.0)
     del report["robot"]  # reports written before the robot was recorded
