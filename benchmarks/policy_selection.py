@@ -1,12 +1,12 @@
 """How good is ``lift``'s choice of GP policy, and how robust are the policies it chooses from?
 
     python benchmarks/policy_selection.py --run RUN [--run RUN2 ...] --out FILE.json
-        [--masses 0,0.1,...,1.2] [--perturbed-runs 4] [--scales 0.1,0.2]
+        [--masses 0,0.1,...,1.2] [--perturbed-runs 4] [--scales 0.1,0.2] [--kernels se]
 
 Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are the histories and
 nothing is re-planned. Every candidate of ``policy_noise="select"`` with ``policy_mean="select"``
-(each prior mean of ``SELECTED_PRIOR_MEANS`` at each noise of ``POLICY_NOISE_GRID``) is fitted
-once and:
+(each prior mean of ``SELECTED_PRIOR_MEANS`` at each noise of ``POLICY_NOISE_GRID``), for each
+kernel of ``--kernels`` (default the paper's ``se``), is fitted once and:
 
 - swept closed loop over ``--masses``, so that the candidate ``lift`` selects (``choose_policy``
   on the training masses' lifts) can be set beside the best candidate in hindsight (the oracle);
@@ -14,18 +14,21 @@ once and:
   its latent actions (``explore_around`` of zero: ``--scales`` times the teacher path's std per
   latent dimension, correlation 30 steps, fading in over 20), counting the runs that still do the
   lift. The training plans themselves are executed open loop with the same perturbations, for
-  comparison: does the closed loop correct what the open loop cannot?
+  comparison: does the closed loop correct what the open loop cannot? ``--perturbed-runs 0``
+  leaves the perturbed runs out (the sweeps alone, about 15 s per candidate).
 
-Writes ``{"runs": [{run, seed, masses_kg, trained_on_kg, candidates: [{prior_mean, noise_variance,
-lifts, range_to_kg, perturbed_lifts: {scale: [per training mass]}, holdout_mse_gp,
-log_marginal_likelihood}], selected, oracle_range_to_kg, plans_perturbed_lifts: {scale: [per
-training mass]}}], "perturbed_runs", "seconds"}``, and prints one line per candidate (``#``
-lifted, ``.`` not).
+Writes ``{"runs": [{run, seed, masses_kg, trained_on_kg, candidates: [{kernel, prior_mean,
+noise_variance, lifts, range_to_kg, perturbed_lifts: {scale: [per training mass]}, holdout_mse_gp,
+log_marginal_likelihood}], selected: {kernel: {prior_mean, noise_variance, range_to_kg}},
+oracle_range_to_kg: {kernel: ..., "any": ...}, plans_perturbed_lifts: {scale: [per training
+mass]}}], "kernels", "perturbed_runs", "seconds"}``, and prints one line per candidate (``#``
+lifted, ``.`` not). ``selected[k]`` is ``lift --kernel k``'s choice.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 from pathlib import Path
 
@@ -42,6 +45,12 @@ def range_from_zero(masses, lifts) -> float | None:
             break
         top = mass
     return top
+
+
+def _best_range(candidates) -> float | None:
+    """The widest range from 0 kg among ``candidates``: the best choice in hindsight."""
+    reached = [c["range_to_kg"] for c in candidates if c["range_to_kg"] is not None]
+    return max(reached) if reached else None
 
 
 class PerturbedController:
@@ -67,21 +76,27 @@ def main() -> None:
     parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
     parser.add_argument("--perturbed-runs", type=int, default=4)
     parser.add_argument("--scales", default="0.1,0.2", help="of the teacher path's std")
+    parser.add_argument("--kernels", default="se", help="comma-separated names of --kernel")
     args = parser.parse_args()
-    scales = _floats(args.scales)
-    if args.perturbed_runs < 1 or not scales or min(scales) <= 0:
-        parser.error("--perturbed-runs must be >= 1 and every --scales value > 0")
+    scales = _floats(args.scales) if args.perturbed_runs else []
+    if args.perturbed_runs < 0 or (args.perturbed_runs and (not scales or min(scales) <= 0)):
+        parser.error("--perturbed-runs must be >= 0 and every --scales value > 0")
+    kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
 
     import numpy as np
 
     from npimitate import experiment as ex
     from npimitate.commands.fit_policy import load_histories
+    from npimitate.experiment import KERNELS
     from npimitate.inference.exploration import explore_around
     from npimitate.provenance import lift_run_origin
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
     from npimitate.sim.rollout import closed_loop, rollout
 
+    unknown = sorted(set(kernels) - set(KERNELS)) if kernels else ["(none given)"]
+    if unknown:
+        parser.error(f"--kernels: unknown {unknown}; expected names of {list(KERNELS)}")
     masses = _floats(args.masses)
     started = time.perf_counter()
     records = []
@@ -121,71 +136,83 @@ def main() -> None:
                     )
                     counts.append(int(sum(ex.completed_lifts(result, latent, path))))
                 plans_perturbed[str(s)] = counts
-            for prior_mean in ex.SELECTED_PRIOR_MEANS:
-                for noise in sorted(ex.POLICY_NOISE_GRID, reverse=True):
-                    gp, _, holdout = ex.fit_policies(
-                        histories, kernel="se", seed=origin["seed"], noise=noise,
-                        prior_mean=prior_mean,
-                    )  # fmt: skip
-                    controller = ex.policy_controller(latent, gp, histories, histories[0].actions)
-                    swept, *_ = ex.policy_sweep(controller, masses, steps)
-                    lifts = ex.completed_lifts(swept, latent, path)
-                    perturbed = {}
-                    for s in scales:
-                        counts = []
-                        for history in histories:
-                            ok = 0
-                            for k in range(args.perturbed_runs):
-                                controller.reset()
-                                result = closed_loop(
-                                    PerturbedController(controller, offsets[s][k]),
-                                    np.array([history.mass_kg]), steps,
-                                )  # fmt: skip
-                                ok += bool(ex.completed_lifts(result, latent, path)[0])
-                            counts.append(ok)
-                        perturbed[str(s)] = counts
-                    candidate = {
-                        "prior_mean": prior_mean,
-                        "noise_variance": noise,
-                        "lifts": lifts,
-                        "range_to_kg": range_from_zero(masses, lifts),
-                        "perturbed_lifts": perturbed,
-                        "holdout_mse_gp": holdout["gp"],
-                        "log_marginal_likelihood": float(
-                            np.sum(gp.evidence()["log_marginal_likelihood"])
-                        ),
-                    }
-                    candidates.append(candidate)
-                    marks = "".join("#" if ok else "." for ok in lifts)
-                    print(f"{run.name:>20} seed {origin['seed']} {prior_mean:>7} {noise:<6g} "
-                          f"{marks} perturbed {perturbed}", flush=True)  # fmt: skip
+            grid = sorted(ex.POLICY_NOISE_GRID, reverse=True)
+            for kernel, prior_mean, noise in itertools.product(
+                kernels, ex.SELECTED_PRIOR_MEANS, grid
+            ):
+                gp, _, holdout = ex.fit_policies(
+                    histories, kernel=kernel, seed=origin["seed"], noise=noise,
+                    prior_mean=prior_mean,
+                )  # fmt: skip
+                controller = ex.policy_controller(latent, gp, histories, histories[0].actions)
+                swept, *_ = ex.policy_sweep(controller, masses, steps)
+                lifts = ex.completed_lifts(swept, latent, path)
+                perturbed = {}
+                for s in scales:
+                    counts = []
+                    for history in histories:
+                        ok = 0
+                        for k in range(args.perturbed_runs):
+                            controller.reset()
+                            result = closed_loop(
+                                PerturbedController(controller, offsets[s][k]),
+                                np.array([history.mass_kg]), steps,
+                            )  # fmt: skip
+                            ok += bool(ex.completed_lifts(result, latent, path)[0])
+                        counts.append(ok)
+                    perturbed[str(s)] = counts
+                candidate = {
+                    "kernel": kernel,
+                    "prior_mean": prior_mean,
+                    "noise_variance": noise,
+                    "lifts": lifts,
+                    "range_to_kg": range_from_zero(masses, lifts),
+                    "perturbed_lifts": perturbed,
+                    "holdout_mse_gp": holdout["gp"],
+                    "log_marginal_likelihood": float(
+                        np.sum(gp.evidence()["log_marginal_likelihood"])
+                    ),
+                }
+                candidates.append(candidate)
+                marks = "".join("#" if ok else "." for ok in lifts)
+                print(f"{run.name:>20} seed {origin['seed']} {kernel:>8} {prior_mean:>7} "
+                      f"{noise:<6g} {marks} perturbed {perturbed}", flush=True)  # fmt: skip
 
-        by_key = {(c["prior_mean"], c["noise_variance"]): c for c in candidates}
-        mean, noise, _ = ex.choose_policy(
-            ex.SELECTED_PRIOR_MEANS, ex.POLICY_NOISE_GRID,
-            lambda m, n, by_key=by_key, index=lift_index: [by_key[m, n]["lifts"][i] for i in index],
-        )  # fmt: skip
-        reached = [c["range_to_kg"] for c in candidates if c["range_to_kg"] is not None]
+        by_key = {(c["kernel"], c["prior_mean"], c["noise_variance"]): c for c in candidates}
+        selected, oracle = {}, {}
+        for kernel in kernels:
+            mean, noise, _ = ex.choose_policy(
+                ex.SELECTED_PRIOR_MEANS, ex.POLICY_NOISE_GRID,
+                lambda m, n, k=kernel, by_key=by_key, index=lift_index: [
+                    by_key[k, m, n]["lifts"][i] for i in index
+                ],
+            )  # fmt: skip
+            chosen = by_key[kernel, mean, noise]
+            selected[kernel] = {"prior_mean": mean, "noise_variance": noise,
+                                "range_to_kg": chosen["range_to_kg"]}  # fmt: skip
+            oracle[kernel] = _best_range(c for c in candidates if c["kernel"] == kernel)
+        oracle["any"] = _best_range(candidates)
         records.append({
             "run": str(run),
             "seed": origin["seed"],
             "masses_kg": masses,
             "trained_on_kg": trained,
             "candidates": candidates,
-            "selected": {"prior_mean": mean, "noise_variance": noise,
-                         "range_to_kg": by_key[mean, noise]["range_to_kg"]},
-            "oracle_range_to_kg": max(reached) if reached else None,
+            "selected": selected,
+            "oracle_range_to_kg": oracle,
             "plans_perturbed_lifts": plans_perturbed,
         })  # fmt: skip
-        chosen = records[-1]
-        print(
-            f"{run.name:>20} selected {mean} {noise:g}: to {chosen['selected']['range_to_kg']} kg;"
-            f" oracle to {chosen['oracle_range_to_kg']} kg; plans perturbed {plans_perturbed}",
-            flush=True,
-        )
+        for kernel, chosen in selected.items():
+            print(
+                f"{run.name:>20} {kernel} selected {chosen['prior_mean']} "
+                f"{chosen['noise_variance']:g}: to {chosen['range_to_kg']} kg; oracle to "
+                f"{oracle[kernel]} kg (any kernel: {oracle['any']}); plans perturbed "
+                f"{plans_perturbed}",
+                flush=True,
+            )
     write_json(
         args.out,
-        {"runs": records, "perturbed_runs": args.perturbed_runs,
+        {"runs": records, "kernels": kernels, "perturbed_runs": args.perturbed_runs,
          "seconds": time.perf_counter() - started},
     )  # fmt: skip
 
