@@ -38,6 +38,7 @@ import numpyro
 import numpyro.distributions as dist
 
 from npimitate.models.kernels import Matern32, Matern52, SquaredExponential
+from npimitate.models.pytree import pytree_dataclass
 
 STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")
 
@@ -137,7 +138,7 @@ def sensor_dynamics_model(
     )
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class SensorDynamics:
     """A conditioned DTC GP forward model, called as ``transition(state, action)``.

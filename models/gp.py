@@ -28,6 +28,7 @@ from jax.scipy.linalg import cho_solve, solve_triangular
 from numpyro.distributions import constraints
 
 from npimitate.models.kernels import Kernel, SquaredExponential
+from npimitate.models.pytree import pytree_dataclass
 
 
 class JitterWarning(UserWarning):
@@ -188,7 +189,7 @@ class GaussianFromCovariance(dist.Distribution):
 
 
 # --------------------------------------------------------------------------- conditioning
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class GPPosterior:
     """A GP conditioned on data (immutable; build with ``condition``).

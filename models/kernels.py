@@ -21,6 +21,8 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from npimitate.models.pytree import pytree_dataclass
+
 
 class Kernel:
     """Base class: subclasses implement ``__call__(X1, X2) -> (n1, n2)``."""
@@ -62,7 +64,7 @@ def _constant_diag(X: jax.Array, variance) -> jax.Array:
     return jnp.full(X.shape[:1], variance, dtype=jnp.result_type(X, variance))
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class SquaredExponential(Kernel):
     """ARD squared exponential, ``variance * exp(-0.5 * sum_i ((x_i - x'_i) / l_i)^2)`` (eq. 5).
@@ -82,7 +84,7 @@ class SquaredExponential(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Matern32(Kernel):
     """Matern nu = 3/2, ``variance * (1 + sqrt(3) r) * exp(-sqrt(3) r)``, r the scaled distance.
@@ -103,7 +105,7 @@ class Matern32(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Matern52(Kernel):
     """Matern nu = 5/2, ``variance * (1 + sqrt(5) r + 5 r^2 / 3) * exp(-sqrt(5) r)``.
@@ -125,7 +127,7 @@ class Matern52(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class RationalQuadratic(Kernel):
     """Rational quadratic, ``variance * (1 + r^2 / (2 alpha))^(-alpha)``: a scale mixture of SEs.
@@ -148,7 +150,7 @@ class RationalQuadratic(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Constant(Kernel):
     """Constant covariance ``variance`` between every pair of points (an unknown offset)."""
@@ -164,7 +166,7 @@ class Constant(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class White(Kernel):
     """White noise ``variance * delta(x, x')``: the ``sigma_n^2 delta_pq`` term of eq. 5.
@@ -182,7 +184,7 @@ class White(Kernel):
         return _constant_diag(X, self.variance)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Sum(Kernel):
     """``k1 + k2`` (built by ``k1 + k2``)."""
@@ -197,7 +199,7 @@ class Sum(Kernel):
         return self.k1.diag(X) + self.k2.diag(X)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Product(Kernel):
     """``k1 * k2`` (built by ``k1 * k2``), e.g. a per-dimension structure."""

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+
+from npimitate.models.pytree import pytree_dataclass
 
 # Jitter added to the model covariance: joint-angle data of a smooth motion can be close to rank d,
 # where the likelihood is unbounded as sigma -> 0.
@@ -66,7 +67,7 @@ def ppca(
         numpyro.sample("q", dist.LowRankMultivariateNormal(mu, w, noise), obs=q)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclass(frozen=True)
 class LatentSpace:
     """A fitted latent posture space (frozen; a JAX pytree).

@@ -23,6 +23,7 @@ from jax.scipy.linalg import solve_triangular
 
 from npimitate.models.gp import default_kernel_prior, default_noise_prior, sample_kernel
 from npimitate.models.kernels import Kernel
+from npimitate.models.pytree import pytree_dataclass
 
 METHODS = ("vfe", "fitc")
 
@@ -86,7 +87,7 @@ def sparse_log_likelihood(
     return value
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class SparsePosterior:
     """A sparse GP conditioned on data (build with ``condition_sparse``).

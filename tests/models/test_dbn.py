@@ -13,13 +13,14 @@ import pytest
 from npimitate.inference.map import map_estimate
 from npimitate.inference.svi import elbo_trend, fit_plan_posterior, plan_inference_data
 from npimitate.models.dbn import planning_dbn, rollout_gain, rollout_mean, sample_paths
+from npimitate.models.pytree import pytree_dataclass
 
 T, D_S, D_A = 6, 4, 2
 # a decaying step so Adam settles on the optimum instead of hovering around it
 OPTIMIZER = optax.adam(optax.exponential_decay(0.05, 1000, 0.1))
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class LinearTransition:
     """delta = A s + B a with a constant predictive variance."""
@@ -266,7 +267,7 @@ def test_rollout_gain_of_a_linear_transition_is_the_spectral_radius_of_its_step(
     np.testing.assert_allclose(gain, np.full(T, np.abs(np.linalg.eigvals(step)).max()), rtol=1e-9)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Cliff:
     """A transition that returns NaN where the first action coordinate exceeds ``edge``."""
