@@ -43,16 +43,16 @@ def main() -> None:
 
     from npimitate.commands.evaluate import evaluate_plans
     from npimitate.commands.fit_policy import load_histories
-    from npimitate.experiment import KERNELS, check_policy_mean, uses_phase
+    from npimitate.experiment import check_policy_mean, parse_kernel_names, uses_phase
     from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
 
-    kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
-    unknown = sorted(set(kernels) - set(KERNELS))
-    if unknown:
-        parser.error(f"--kernels: unknown {unknown}; expected names of {list(KERNELS)}")
+    try:
+        kernels = parse_kernel_names(args.kernels)
+    except ValueError as error:
+        parser.error(f"--kernels: {error}")
     try:
         check_policy_mean(args.policy_mean)
     except ValueError as error:

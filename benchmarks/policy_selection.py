@@ -81,22 +81,21 @@ def main() -> None:
     scales = _floats(args.scales) if args.perturbed_runs else []
     if args.perturbed_runs < 0 or (args.perturbed_runs and (not scales or min(scales) <= 0)):
         parser.error("--perturbed-runs must be >= 0 and every --scales value > 0")
-    kernels = [k.strip() for k in args.kernels.split(",") if k.strip()]
 
     import numpy as np
 
     from npimitate import experiment as ex
     from npimitate.commands.fit_policy import load_histories
-    from npimitate.experiment import KERNELS
     from npimitate.inference.exploration import explore_around
     from npimitate.provenance import lift_run_origin
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
     from npimitate.sim.rollout import closed_loop, rollout
 
-    unknown = sorted(set(kernels) - set(KERNELS)) if kernels else ["(none given)"]
-    if unknown:
-        parser.error(f"--kernels: unknown {unknown}; expected names of {list(KERNELS)}")
+    try:
+        kernels = ex.parse_kernel_names(args.kernels)
+    except ValueError as error:
+        parser.error(f"--kernels: {error}")
     masses = _floats(args.masses)
     started = time.perf_counter()
     records = []

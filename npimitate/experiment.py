@@ -667,6 +667,18 @@ and 5/2, rational quadratic, and the sum of SE and Matern 3/2; all with LogNorma
 standardised data (``npimitate.models.gp.default_kernel_prior``)."""
 
 
+def parse_kernel_names(text: str) -> list[str]:
+    """The kernel names of a comma-separated list such as ``"se,matern52"``, in its order.
+
+    Raises ValueError naming the unknown ones (or an empty list) and the names of ``KERNELS``.
+    """
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = sorted(set(names) - set(KERNELS)) if names else ["(none given)"]
+    if unknown:
+        raise ValueError(f"unknown kernels {unknown}; expected names of {list(KERNELS)}")
+    return names
+
+
 def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float]):
     """Execute one latent plan ``(T, d_a)`` open loop at each mass; returns a ``RolloutResult``."""
     from npimitate.sim.rollout import rollout

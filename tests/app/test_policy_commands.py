@@ -12,7 +12,12 @@ import pytest
 import xarray as xr
 
 from npimitate.cli import main
-from npimitate.experiment import DEFAULT_POLICY_INPUTS, POLICY_NOISE_GRID, POLICY_NOISE_VARIANCE
+from npimitate.experiment import (
+    DEFAULT_POLICY_INPUTS,
+    POLICY_NOISE_GRID,
+    POLICY_NOISE_VARIANCE,
+    parse_kernel_names,
+)
 
 COMMANDS = ("fit-policy", "evaluate")
 POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "prior_mean", "noise", "noise_variance",
@@ -207,6 +212,15 @@ def test_bad_servo_gains_and_sweep_are_one_line_errors(command, option, value, t
     err = one_line_error(capsys)
     assert option.split("-")[-1] in err and ("servo" in err or "masses" in err)
     assert not out.exists()
+
+
+def test_kernel_lists_parse_in_order_and_unknown_names_are_named():
+    # the benchmarks' --kernels option
+    assert parse_kernel_names(" se, matern52 ,") == ["se", "matern52"]
+    with pytest.raises(ValueError, match=r"unknown kernels \['foo'\]; expected names of \['se'"):
+        parse_kernel_names("se,foo")
+    with pytest.raises(ValueError, match="none given"):
+        parse_kernel_names(" , ")
 
 
 def test_select_noise_needs_the_robot(tmp_path, capsys):
