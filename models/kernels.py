@@ -12,6 +12,10 @@ adds ``variance`` where two inputs are identical, so ``k(X, X)`` carries the noi
 
 Because the fields are plain pytree leaves, a kernel whose fields hold NumPyro distributions
 instead of numbers is a *prior over kernels*; ``npimitate.models.gp`` samples such leaves.
+
+A kernel of your own is a frozen dataclass subclassing ``Kernel`` and decorated with
+``npimitate.models.pytree.pytree_dataclass``, not ``jax.tree_util.register_dataclass``: with the
+latter, jit may run another kernel's compiled program on it (``npimitate.models.pytree``).
 """
 
 from __future__ import annotations

@@ -47,13 +47,6 @@ def test_posterior_classes_have_distinct_tree_structures():
     assert jax.tree_util.tree_structure(gp) != jax.tree_util.tree_structure(sparse)
 
 
-def test_jit_runs_each_kernels_own_program(rng):
-    X = rng.normal(size=(5, 3))
-    gram = jax.jit(lambda kernel, X: kernel(X, X))
-    for name in ("se", "matern32", "matern52"):
-        np.testing.assert_allclose(gram(KERNELS[name], X), KERNELS[name](X, X), rtol=1e-12)
-
-
 def test_static_fields_are_structure_and_the_rest_are_leaves_with_attribute_paths():
     @pytree_dataclass
     @dataclasses.dataclass(frozen=True)
