@@ -31,7 +31,7 @@ def pytree_dataclass(cls: type) -> type:
     """
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"pytree_dataclass needs a dataclass; got {cls.__name__}")
-    fields = [f for f in dataclasses.fields(cls) if f.init]
+    fields = dataclasses.fields(cls)  # all, ``init=False`` ones too: unflatten sets each
     data = tuple(f.name for f in fields if not f.metadata.get("static", False))
     meta = tuple(f.name for f in fields if f.metadata.get("static", False))
     keys = tuple(jax.tree_util.GetAttrKey(name) for name in data)

@@ -67,6 +67,23 @@ def test_static_fields_are_structure_and_the_rest_are_leaves_with_attribute_path
     )
 
 
+def test_fields_outside_init_survive_a_round_trip():
+    @pytree_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Scaled:
+        x: object
+        double: object = dataclasses.field(init=False)
+        tag: str = dataclasses.field(init=False, default="s", metadata={"static": True})
+
+        def __post_init__(self):
+            object.__setattr__(self, "double", 2 * self.x)
+
+    leaves, treedef = jax.tree_util.tree_flatten(Scaled(1.5))
+    assert leaves == [1.5, 3.0]
+    again = jax.tree_util.tree_unflatten(treedef, [4.0, 5.0])
+    assert (again.x, again.double, again.tag) == (4.0, 5.0, "s")
+
+
 def test_sensor_dynamics_kernel_name_is_part_of_the_structure():
     leaves = [jnp.zeros(1)] * 11
     se, m32 = SensorDynamics(*leaves, kernel="se"), SensorDynamics(*leaves, kernel="matern32")
