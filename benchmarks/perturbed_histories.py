@@ -32,9 +32,7 @@ import argparse
 import time
 from pathlib import Path
 
-
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.split(",") if x.strip()]
+from _studies import floats
 
 
 def main() -> None:
@@ -81,7 +79,7 @@ def main() -> None:
         prior_means = prior_means_of(check_policy_mean(args.policy_mean))
     except ValueError as error:
         parser.error(str(error))
-    masses = _floats(args.masses)
+    masses = floats(args.masses)
     phase = uses_phase(args.inputs)
     started = time.perf_counter()
     rows = []

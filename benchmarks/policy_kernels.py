@@ -26,9 +26,7 @@ import argparse
 import time
 from pathlib import Path
 
-
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.split(",") if x.strip()]
+from _studies import floats
 
 
 def main() -> None:
@@ -57,7 +55,7 @@ def main() -> None:
         check_policy_mean(args.policy_mean)
     except ValueError as error:
         parser.error(str(error))
-    masses = _floats(args.masses)
+    masses = floats(args.masses)
     started = time.perf_counter()
     rows = []
     for run in args.run:

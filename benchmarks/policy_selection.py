@@ -32,19 +32,7 @@ import itertools
 import time
 from pathlib import Path
 
-
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.split(",") if x.strip()]
-
-
-def range_from_zero(masses, lifts) -> float | None:
-    """The heaviest mass of the run of lifted masses that starts at the first swept mass."""
-    top = None
-    for mass, ok in zip(masses, lifts, strict=True):
-        if not ok:
-            break
-        top = mass
-    return top
+from _studies import floats, range_from_first
 
 
 def _best_range(candidates) -> float | None:
@@ -78,7 +66,7 @@ def main() -> None:
     parser.add_argument("--scales", default="0.1,0.2", help="of the teacher path's std")
     parser.add_argument("--kernels", default="se", help="comma-separated names of --kernel")
     args = parser.parse_args()
-    scales = _floats(args.scales) if args.perturbed_runs else []
+    scales = floats(args.scales) if args.perturbed_runs else []
     if args.perturbed_runs < 0 or (args.perturbed_runs and (not scales or min(scales) <= 0)):
         parser.error("--perturbed-runs must be >= 0 and every --scales value > 0")
 
@@ -96,7 +84,7 @@ def main() -> None:
         kernels = ex.parse_kernel_names(args.kernels)
     except ValueError as error:
         parser.error(f"--kernels: {error}")
-    masses = _floats(args.masses)
+    masses = floats(args.masses)
     started = time.perf_counter()
     records = []
     for run in args.run:
@@ -165,7 +153,7 @@ def main() -> None:
                     "prior_mean": prior_mean,
                     "noise_variance": noise,
                     "lifts": lifts,
-                    "range_to_kg": range_from_zero(masses, lifts),
+                    "range_to_kg": range_from_first(masses, lifts),
                     "perturbed_lifts": perturbed,
                     "holdout_mse_gp": holdout["gp"],
                     "log_marginal_likelihood": float(

@@ -23,9 +23,7 @@ import os
 import platform
 import time
 
-
-def _floats(text: str) -> list[float]:
-    return [float(x) for x in text.split(",") if x.strip()]
+from _studies import floats
 
 
 def main() -> None:
@@ -51,8 +49,8 @@ def main() -> None:
     teacher = load_teacher("builtin")
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
     trials = []
-    for seed in (int(s) for s in _floats(args.seeds)):
-        for mass in _floats(args.masses):
+    for seed in (int(s) for s in floats(args.seeds)):
+        for mass in floats(args.masses):
             result = plan_for_mass(mass, teacher.path, teacher.latent, seed=seed, config=config)
             plans = [t for t in result.trials if t.kind == "plan"]
             for place, trial in enumerate(plans, start=1):
@@ -84,8 +82,8 @@ def main() -> None:
         "benchmark": "predictive_check",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "config": "quick" if args.quick else "default",
-        "masses_kg": _floats(args.masses),
-        "seeds": [int(s) for s in _floats(args.seeds)],
+        "masses_kg": floats(args.masses),
+        "seeds": [int(s) for s in floats(args.seeds)],
         "first_plan": summary([r for r in trials if r["plan_trial"] == 1]),
         "later_plans": summary([r for r in trials if r["plan_trial"] > 1]),
         "all_plans": summary(trials),

@@ -53,6 +53,18 @@ from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, wri
 from npimitate.sim.robot import robot_settings
 
 
+def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
+    """report.json's record of one plan's open-loop sweep (``open_loop``, ``open_loop_heavier``):
+    ``stable`` is the completed lift, ``upright`` that it did not fall, from a ``RolloutResult``."""
+    return {
+        "plan_mass_kg": float(plan_mass_kg),
+        "masses_kg": masses,
+        "stable": lifted,
+        "upright": [not bool(f) for f in result.failed],
+        "max_stable_mass_kg": max_stable_mass(masses, lifted),
+    }
+
+
 class LiftRun:
     """The lift experiment writing into one run folder (see the module docstring)."""
 
@@ -117,7 +129,10 @@ class LiftRun:
         self.nuts(histories, nuts_key, policy)
 
         nominal = plans[config.train_masses_kg[0]]
-        open_loop, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
+        heaviest = plans[max(config.train_masses_kg)]
+        open_loop, heavier, policy_run, controller = self.sweeps(
+            latent, nominal, heaviest, policy, histories
+        )
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent, plans) if config.probe_limit else None
 
@@ -150,6 +165,7 @@ class LiftRun:
                 for m, r in plans.items()
             ],
             "open_loop": open_loop,
+            "open_loop_heavier": heavier,
             "policy": policy_run,
             "holdout_mse": holdout_mse,
             "policy_vs_plan": comparison,
@@ -331,7 +347,9 @@ class LiftRun:
         config = self.config
         return sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
 
-    def sweeps(self, latent, nominal, policy, histories):
+    def sweeps(self, latent, nominal, heaviest, policy, histories):
+        """The evaluation sweeps: the 0 kg plan and the heaviest training plan open loop, and the
+        policy closed loop; writes ``evaluation.nc``."""
         config = self.config
         masses = self.swept_masses()
         steps = nominal.plan.shape[0]
@@ -364,15 +382,11 @@ class LiftRun:
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_ok = completed_lifts(ol, latent, nominal.teacher)
-        self.write_evaluation(masses, ol, results, open_ok, stable, np.stack(gated))
-        open_loop = {
-            "plan_mass_kg": float(nominal.mass_kg),
-            "masses_kg": masses,
-            "stable": open_ok,
-            # upright: did not fall (stable additionally requires the lift to be completed)
-            "upright": [not bool(f) for f in ol.failed],
-            "max_stable_mass_kg": max_stable_mass(masses, open_ok),
-        }
+        heavier, heavier_result = self.heavier_open_loop(latent, heaviest)
+        self.write_evaluation(
+            masses, ol, results, open_ok, stable, np.stack(gated), heavier, heavier_result
+        )
+        open_loop = open_loop_record(nominal.mass_kg, masses, open_ok, ol)
         policy_run = {
             "trained_on_kg": [float(m) for m in config.train_masses_kg],
             "kernel": config.kernel,
@@ -397,11 +411,28 @@ class LiftRun:
         }
         self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
         self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
-        return open_loop, policy_run, controller
+        return open_loop, heavier, policy_run, controller
+
+    def heavier_open_loop(self, latent, heaviest):
+        """The heaviest training plan, open loop, over the sweep: the baseline that senses nothing.
+        Where it lifts every mass the policy is trained over, a policy can cover that range by
+        following its heavier history alone; what sets the policy apart is then whether it
+        follows the plan for the mass (``policy_vs_plan``). Returns ``(record, RolloutResult)``."""
+        masses = self.swept_masses()
+        name = f"open-loop sweep of the {heaviest.mass_kg:g} kg plan"
+        self._step(name, 0, 1)
+        result = open_loop_sweep(latent, heaviest.plan, masses)
+        self._step(name, 1, 1)
+        ok = completed_lifts(result, latent, heaviest.teacher)
+        record = open_loop_record(heaviest.mass_kg, masses, ok, result)
+        top = record["max_stable_mass_kg"]
+        self.log(f"open loop ({heaviest.mass_kg:g} kg plan) stable up to {top} kg")
+        return record, result
 
     def write_evaluation(
-        self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated
-    ) -> None:
+        self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
+        heavier_result,
+    ) -> None:  # fmt: skip
         """``evaluation.nc``: joint angles and sensor traces of both sweeps, per mass, and the
         steps at which the policy's entropy gate fell back to the nominal plan."""
         import xarray as xr
@@ -420,14 +451,17 @@ class LiftRun:
             data[f"open_loop_{field}"] = (dims, np.asarray(getattr(open_loop, field)))
             rows = [getattr(r, field) for r in policy_results]  # one row per mass
             data[f"policy_{field}"] = (dims, np.concatenate(rows))
+            data[f"heavier_plan_{field}"] = (dims, np.asarray(getattr(heavier_result, field)))
         data["open_loop_completed_lift"] = ("mass", np.asarray(open_ok, dtype=bool))
         data["policy_completed_lift"] = ("mass", np.asarray(policy_ok, dtype=bool))
         data["policy_gated"] = (("mass", "time"), np.asarray(policy_gated, dtype=bool))
+        data["heavier_plan_completed_lift"] = ("mass", np.asarray(heavier["stable"], dtype=bool))
         ds = xr.Dataset(
             data,
             coords={"mass": np.asarray(masses, dtype=float), "joint": list(JOINT_NAMES)},
-            attrs={"description": "open-loop 0 kg plan and closed-loop GP policy, per mass (kg); "
-                   "cop in [-1, 1] (heel to toe), pitch_rate in rad/s, joint angles in rad; "
+            attrs={"description": "open-loop 0 kg plan, open-loop heaviest training plan "
+                   "(heavier_plan_*) and closed-loop GP policy, per mass (kg); cop in [-1, 1] "
+                   "(heel to toe), pitch_rate in rad/s, joint angles in rad; "
                    "fail_step -1: no fall; policy_gated: the entropy gate handed that step to "
                    "the nominal 0 kg plan"},
         )  # fmt: skip

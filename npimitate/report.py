@@ -5,6 +5,7 @@
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
+    open_loop_heavier {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
     policy {trained_on_kg, kernel, mean, prior_mean, noise, noise_variance, noise_selection,
             masses_kg, stable, stable_range_kg, fallback_share, history_blend,
             history_separation},
@@ -48,14 +49,20 @@ whatever the mass shows about the same blend at every mass.
 
 ``policy.history_separation`` is how far apart the lightest and heaviest training histories lie:
 the RMS latent-posture distance between them over the motion (``npimitate.experiment.
-history_separation``; null with one training mass). Between histories far apart the policy has
-nothing to interpolate from: on the CMU clip it failed on every run with them 0.78 latent units
-apart or more.
+history_separation``; null with one training mass). Histories far apart make a working policy
+rarer: of the 22 CMU runs of the README's table that record it, the policy covered 0-1.0 kg on 13
+of the 17 with them less than 0.78 latent units apart, and on 1 of the 5 (seed 0, 0.80) with them
+further apart.
 
 ``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
 policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest
 history (about 0); where the comparison plan lies near it too, the open loop's COP is close to
 the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not closer").
+
+``open_loop_heavier`` sweeps the heaviest training plan open loop, as ``open_loop`` does the
+0 kg plan: the baseline that senses nothing. On the CMU clip it lifts every mass from 0 to its
+own on 24 runs of 25 (docs/results.md, "Blends of the two training plans"), so there a policy's
+range from 0 kg is no test of generalisation on its own; following the plan for the mass is.
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """
@@ -146,7 +153,7 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
     """(quantity, paper, measured) rows for the summary table and report.md."""
     trained = " & ".join(f"{m:g}" for m in report["policy"]["trained_on_kg"])
     compare = report["policy_vs_plan"]["mass_kg"]
-    return [
+    rows = [
         (
             "variance explained by 2 latent dims",
             _fmt(PAPER["latent_explained_variance"]),
@@ -179,7 +186,23 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
             f"{_fmt(report['policy_vs_plan']['cop_rmse_policy'])} / "
             f"{_fmt(report['policy_vs_plan']['cop_rmse_open_loop'])}",
         ),
-    ] + _robot_limit_rows(report)
+    ]
+    rows[2:2] = _heavier_plan_rows(report)  # beside the 0 kg plan's
+    return rows + _robot_limit_rows(report)
+
+
+def _heavier_plan_rows(report: dict) -> list[tuple[str, str, str]]:
+    heavier = report.get("open_loop_heavier")  # absent from reports of before session 18
+    if not heavier:
+        return []
+    return [
+        (
+            f"open-loop {heavier['plan_mass_kg']:g} kg plan (the heavier history): "
+            "max stable mass (kg)",
+            "not reported",
+            _fmt(heavier["max_stable_mass_kg"], ".3g"),
+        )
+    ]
 
 
 def _robot_limit_rows(report: dict) -> list[tuple[str, str, str]]:
@@ -322,17 +345,22 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
             f"noise variance {noise} (standardised actions, {rule}).",
             "",
         ]
-    lines += [
-        "| mass (kg) | open-loop 0 kg plan | GP policy | steps on the 0 kg plan (entropy gate) |",
-        "|---|---|---|---|",
-    ]
+    heavier = report.get("open_loop_heavier")
+    columns = ["mass (kg)", "open-loop 0 kg plan"]
+    columns += [f"open-loop {heavier['plan_mass_kg']:g} kg plan"] if heavier else []
+    columns += ["GP policy", "steps on the 0 kg plan (entropy gate)"]
+    lines += ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     open_loop, policy = sweep_outcomes(report["open_loop"]), sweep_outcomes(report["policy"])
+    heavy = sweep_outcomes(heavier) if heavier else {}
     shares = dict(
         zip(report["policy"]["masses_kg"], report["policy"].get("fallback_share", []), strict=False)
     )
     for m in sorted(set(open_loop) | set(policy)):
         share = f"{100 * shares[m]:.0f} %" if m in shares else "—"
-        lines.append(f"| {m:.2f} | {open_loop.get(m, '—')} | {policy.get(m, '—')} | {share} |")
+        cells = [f"{m:.2f}", open_loop.get(m, "—")]
+        cells += [heavy.get(m, "—")] if heavier else []
+        cells += [policy.get(m, "—"), share]
+        lines.append("| " + " | ".join(cells) + " |")
     lines += limit_lines(report)
     if figures:
         lines += ["", "## Figures", ""]

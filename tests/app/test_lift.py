@@ -12,7 +12,7 @@ from npimitate.cli import main
 pytestmark = pytest.mark.slow
 
 REPORT_KEYS = {
-    "schema", "demo", "latent", "plans", "open_loop", "policy", "holdout_mse",
+    "schema", "demo", "latent", "plans", "open_loop", "open_loop_heavier", "policy", "holdout_mse",
     "policy_vs_plan", "limit_probe", "robot_limit", "seed", "seconds_total", "versions",
 }  # fmt: skip
 
@@ -93,16 +93,22 @@ def test_report_has_the_contract_keys(report):
         assert summary["attempts"] in (1, 2)
 
 
-def test_evaluation_holds_the_traces_of_both_sweeps(report):
+def test_evaluation_holds_the_traces_of_every_sweep(report):
     import xarray as xr
 
     data, out = report
     with xr.open_dataset(out / "evaluation.nc", engine="h5netcdf") as ds:
         assert list(ds["mass"].values) == data["policy"]["masses_kg"]
-        for run in ("open_loop", "policy"):
+        for run, key in (
+            ("open_loop",) * 2,
+            ("policy",) * 2,
+            ("heavier_plan", "open_loop_heavier"),
+        ):
             assert ds[f"{run}_cop"].dims == ("mass", "time")
             assert ds[f"{run}_joint_angles"].shape[-1] == 25
-            assert list(ds[f"{run}_completed_lift"].values.astype(bool)) == data[run]["stable"]
+            assert list(ds[f"{run}_completed_lift"].values.astype(bool)) == data[key]["stable"]
+            fell = ds[f"{run}_fail_step"].values >= 0
+            assert list(~fell) == data[key]["upright"]
         # the gate's fallback share is the gated share of the steps each run executed
         gated, fail_step = ds["policy_gated"].values, ds["policy_fail_step"].values
         for share, row, fell in zip(data["policy"]["fallback_share"], gated, fail_step,
@@ -126,6 +132,19 @@ def test_open_loop_plan_fails_below_the_heaviest_training_mass(report):
     heaviest = max(data["policy"]["trained_on_kg"])
     limit = data["open_loop"]["max_stable_mass_kg"]
     assert limit is not None and limit < heaviest
+
+
+def test_heavier_plan_open_loop_replays_its_own_lift(report):
+    data, _ = report
+    heavier, heaviest = data["open_loop_heavier"], max(data["policy"]["trained_on_kg"])
+    assert heavier["plan_mass_kg"] == heaviest
+    assert heavier["masses_kg"] == data["open_loop"]["masses_kg"]
+    lifted = dict(zip(heavier["masses_kg"], heavier["stable"], strict=True))
+    # the sweep executes the plan as planning did: at its own mass it does what its plan did
+    completes = {p["mass_kg"]: p["completes_lift"] for p in data["plans"]}
+    assert lifted[heaviest] == completes[heaviest]
+    top = heavier["max_stable_mass_kg"]
+    assert top is None or all(lifted[m] for m in heavier["masses_kg"] if m <= top)
 
 
 def test_policy_completes_the_lift_from_the_lighter_training_mass(report):

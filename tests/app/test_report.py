@@ -67,6 +67,17 @@ def test_report_md_says_how_the_policy_noise_was_set():
     assert "prior mean the paper's constant" in fitted  # a report from before the choice
     report["policy"]["prior_mean"] = "posture"
     assert "prior mean `posture`" in render_markdown(report, {}, "npimitate lift", "today")
+    assert "heavier history" not in fitted  # a report from before the heavier plan's sweep
+    assert "| mass (kg) | open-loop 0 kg plan | GP policy |" in fitted
+    report["open_loop_heavier"] = {
+        "plan_mass_kg": 0.5, "masses_kg": [0.0], "stable": [False], "upright": [True],
+        "max_stable_mass_kg": None,
+    }  # fmt: skip
+    swept = render_markdown(report, {}, "npimitate lift", "today")
+    assert "| open-loop 0.5 kg plan (the heavier history): max stable mass (kg) |" in swept
+    assert "| not reported | — |" in swept
+    assert "| mass (kg) | open-loop 0 kg plan | open-loop 0.5 kg plan | GP policy |" in swept
+    assert "| 0.00 | lift completed | upright, no lift | lift completed |" in swept
     # the servo gains simulated are stated beside the command (report.json "robot")
     assert "Servos:" not in fitted  # an older report without them
     report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}
