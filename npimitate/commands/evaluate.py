@@ -60,8 +60,11 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
                                 retargeting=origin.retargeting_options,
                                 comparison=comparison, policy_mean=policy_mean)  # fmt: skip
     write_json(folder / "evaluation.json", result)
+    heavier, also = result.get("open_loop_heavier"), ""
+    if heavier:
+        also = f"the {heavier['plan_mass_kg']:g} kg plan up to {heavier['max_stable_mass_kg']} kg; "
     click.echo(
-        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; "
+        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; {also}"
         f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
         f"{folder / 'evaluation.json'}"
     )
@@ -137,7 +140,9 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
     (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)``; the robot is the
     one in effect (``sim.robot.servo_gains_in_effect``). ``comparison`` (``comparison_of``'s
-    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``); ``policy_noise`` and
+    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``), and a history heavier
+    than the first adds ``open_loop_heavier``, the heaviest one's plan swept open loop (as in
+    ``lift``'s report.json: the baseline that senses nothing); ``policy_noise`` and
     ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``). Returns
     ``evaluation.json``'s dict."""
     import numpy as np
@@ -204,6 +209,16 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         },
         "robot": robot_settings(),
     }
+    heaviest = max(histories, key=lambda h: h.mass_kg)
+    if heaviest.mass_kg > histories[0].mass_kg:  # the baseline that senses nothing
+        heavy = open_loop_sweep(teacher.latent, heaviest.actions, sweep)
+        heavy_ok = completed_lifts(heavy, teacher.latent, teacher.path)
+        result["open_loop_heavier"] = {
+            "plan_mass_kg": heaviest.mass_kg,
+            "stable": heavy_ok,
+            "max_stable_mass_kg": max_stable_mass(sweep, heavy_ok),
+            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in heavy.cop],
+        }
     if comparison is not None:
         record, _ = policy_vs_plan(
             teacher.latent, controller, nominal, comparison["mass_kg"],

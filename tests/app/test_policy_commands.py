@@ -393,6 +393,25 @@ def test_evaluate_compares_the_policy_with_a_plan_for_an_untrained_mass(
 
 
 @pytest.mark.slow
+def test_evaluate_sweeps_the_heavier_plan_open_loop(plan_folder, tmp_path, capsys):
+    """Known answer: the "heavier" plan is the same plan relabelled, so its open-loop sweep
+    lifts exactly where the nominal plan's does."""
+    plan, _ = plan_folder
+    other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
+    out = tmp_path / "evaluation"
+    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--masses", "0,0.25",
+            "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "evaluation.json").read_text())
+    heavier, open_loop = result["open_loop_heavier"], result["open_loop"]
+    assert heavier["plan_mass_kg"] == 0.25 and open_loop["plan_mass_kg"] == 0.0
+    assert heavier["stable"] == open_loop["stable"] and len(heavier["stable"]) == 2
+    assert heavier["max_stable_mass_kg"] == open_loop["max_stable_mass_kg"]
+    assert heavier["mean_abs_cop"] == pytest.approx(open_loop["mean_abs_cop"], abs=1e-12)
+    assert f"the 0.25 kg plan up to {heavier['max_stable_mass_kg']} kg" in capsys.readouterr().out
+
+
+@pytest.mark.slow
 def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open_loop(plan_folder):
     """Known answer: the simulator is deterministic, so the open-loop plan re-run at the mass
     it was planned for repeats its executed COP trace exactly; the blends place the plan and
