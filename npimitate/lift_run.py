@@ -348,8 +348,8 @@ class LiftRun:
         return sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
 
     def sweeps(self, latent, nominal, heaviest, policy, histories):
-        """The evaluation sweeps: the 0 kg plan and the heaviest training plan open loop, and the
-        policy closed loop; writes ``evaluation.nc``."""
+        """The evaluation sweeps: the 0 kg plan and the heaviest training plan (if heavier) open
+        loop, and the policy closed loop; writes ``evaluation.nc``."""
         config = self.config
         masses = self.swept_masses()
         steps = nominal.plan.shape[0]
@@ -382,7 +382,9 @@ class LiftRun:
         self._step("closed-loop policy sweep", len(masses), len(masses))
         self._ol_result, self._policy_results = ol, dict(zip(masses, results, strict=True))
         open_ok = completed_lifts(ol, latent, nominal.teacher)
-        heavier, heavier_result = self.heavier_open_loop(latent, heaviest)
+        heavier, heavier_result = None, None  # one training mass: no heavier plan
+        if heaviest.mass_kg > nominal.mass_kg:
+            heavier, heavier_result = self.heavier_open_loop(latent, heaviest)
         self.write_evaluation(
             masses, ol, results, open_ok, stable, np.stack(gated), heavier, heavier_result
         )
@@ -433,8 +435,9 @@ class LiftRun:
         self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
         heavier_result,
     ) -> None:  # fmt: skip
-        """``evaluation.nc``: joint angles and sensor traces of both sweeps, per mass, and the
-        steps at which the policy's entropy gate fell back to the nominal plan."""
+        """``evaluation.nc``: joint angles and sensor traces of every sweep, per mass, and the
+        steps at which the policy's entropy gate fell back to the nominal plan; ``heavier`` and
+        ``heavier_result`` are None where there is no heavier training plan."""
         import xarray as xr
 
         from npimitate.sim.joints import JOINT_NAMES
@@ -451,11 +454,13 @@ class LiftRun:
             data[f"open_loop_{field}"] = (dims, np.asarray(getattr(open_loop, field)))
             rows = [getattr(r, field) for r in policy_results]  # one row per mass
             data[f"policy_{field}"] = (dims, np.concatenate(rows))
-            data[f"heavier_plan_{field}"] = (dims, np.asarray(getattr(heavier_result, field)))
+            if heavier_result is not None:
+                data[f"heavier_plan_{field}"] = (dims, np.asarray(getattr(heavier_result, field)))
         data["open_loop_completed_lift"] = ("mass", np.asarray(open_ok, dtype=bool))
         data["policy_completed_lift"] = ("mass", np.asarray(policy_ok, dtype=bool))
         data["policy_gated"] = (("mass", "time"), np.asarray(policy_gated, dtype=bool))
-        data["heavier_plan_completed_lift"] = ("mass", np.asarray(heavier["stable"], dtype=bool))
+        if heavier is not None:
+            data["heavier_plan_completed_lift"] = ("mass", np.asarray(heavier["stable"], bool))
         ds = xr.Dataset(
             data,
             coords={"mass": np.asarray(masses, dtype=float), "joint": list(JOINT_NAMES)},

@@ -5,7 +5,7 @@
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
-    open_loop_heavier {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
+    open_loop_heavier {plan_mass_kg, masses_kg, stable, max_stable_mass_kg} or null,
     policy {trained_on_kg, kernel, mean, prior_mean, noise, noise_variance, noise_selection,
             masses_kg, stable, stable_range_kg, fallback_share, history_blend,
             history_separation},
@@ -60,9 +60,10 @@ history (about 0); where the comparison plan lies near it too, the open loop's C
 the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not closer").
 
 ``open_loop_heavier`` sweeps the heaviest training plan open loop, as ``open_loop`` does the
-0 kg plan: the baseline that senses nothing. On the CMU clip it lifts every mass from 0 to its
-own on 24 runs of 25 (docs/results.md, "Blends of the two training plans"), so there a policy's
-range from 0 kg is no test of generalisation on its own; following the plan for the mass is.
+0 kg plan (null with one training mass): the baseline that senses nothing. On the CMU clip it
+lifts every mass from 0 to its own on 24 runs of 25 (docs/results.md, "Blends of the two
+training plans"), so there a policy's range from 0 kg is no test of generalisation on its own;
+following the plan for the mass is.
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """

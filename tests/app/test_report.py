@@ -170,3 +170,43 @@ def test_bad_retargeting_in_the_config_names_it(retargeting, words):
         LiftExperimentConfig(retargeting=retargeting)
     for word in words:
         assert word in str(err.value), (word, str(err.value))
+
+
+@pytest.mark.parametrize("heavier", [True, False])
+def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier, tmp_path):
+    import numpy as np
+    import xarray as xr
+
+    from npimitate.experiment import LiftExperimentConfig
+    from npimitate.lift_run import LiftRun, open_loop_record
+    from npimitate.sim.rollout import RolloutResult
+
+    masses, steps = [0.0, 0.5], 4
+
+    def result(fail_step):  # a two-mass sweep, the second run falling at ``fail_step``
+        return RolloutResult(
+            joint_angles=np.zeros((2, steps, 25)), gyro=np.zeros((2, steps, 3)),
+            pitch_rate=np.zeros((2, steps)), pressures=np.zeros((2, steps, 8)),
+            cop=np.full((2, steps), 0.1), failed=np.array([False, True]),
+            fail_step=np.array([-1, fail_step]), success=np.array([True, False]), states=None,
+        )  # fmt: skip
+
+    run = LiftRun(LiftExperimentConfig.quick(), tmp_path / "run", log=lambda *_: None)
+    nominal, policy = result(2), result(3)
+    rows = [RolloutResult(*[None if f is None else f[i : i + 1] for f in policy]) for i in range(2)]
+    heavy = result(1)
+    record = open_loop_record(0.5, masses, [True, False], heavy)
+    assert record == {"plan_mass_kg": 0.5, "masses_kg": masses, "stable": [True, False],
+                      "upright": [True, False], "max_stable_mass_kg": 0.0}  # fmt: skip
+    run.write_evaluation(
+        masses, nominal, rows, [True, False], [True, False], np.zeros((2, steps), bool),
+        record if heavier else None, heavy if heavier else None,
+    )  # fmt: skip
+    with xr.open_dataset(run.folder / "evaluation.nc", engine="h5netcdf") as ds:
+        assert list(ds["open_loop_fail_step"].values) == [-1, 2]
+        assert list(ds["policy_fail_step"].values) == [-1, 3]
+        if heavier:
+            assert list(ds["heavier_plan_fail_step"].values) == [-1, 1]
+            assert list(ds["heavier_plan_completed_lift"].values) == [True, False]
+        else:
+            assert not [name for name in ds.data_vars if name.startswith("heavier_plan")]
