@@ -93,7 +93,7 @@ def blend_record(run: Path, masses: list[float], weights: list[float]) -> dict:
 
 def draw(records: list[dict], path: Path) -> None:
     """One panel per run: blend weight (rows) against mass (columns), lifted cells filled, the
-    proportional blend's cells outlined."""
+    blend in proportion to the mass marked (a dot where it lifts, a cross where it does not)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,13 +116,16 @@ def draw(records: list[dict], path: Path) -> None:
         w = np.array(record["proportional_weights"])
         ax.plot(masses[ok], w[ok], "k.", ms=4)
         ax.plot(masses[~ok], w[~ok], "rx", ms=4)
-        ax.set_title(f"seed {record['seed']}", fontsize=9)
+        ax.set_title(f"{Path(record['run']).name} (seed {record['seed']})", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("mass (kg)")
     for ax in axes[:, 0]:
         ax.set_ylabel("blend weight w")
-    fig.suptitle("Blends (1-w) p_light + w p_heavy, open loop: green lifts; "
-                 "dots: w in proportion to the mass (x: falls)", fontsize=10)  # fmt: skip
+    fig.suptitle(
+        "Blends (1-w) p_light + w p_heavy, open loop: dark lifts\n"
+        "dots: w in proportion to the mass (x: no lift)",
+        fontsize=9,
+    )
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
