@@ -784,7 +784,8 @@ def mean_history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarra
 
 def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: np.ndarray,
                    plan_mass_kg: float, plan_states: np.ndarray,
-                   training_states: Sequence[np.ndarray] = ()):  # fmt: skip
+                   training_states: Sequence[np.ndarray] = (),
+                   heavier_actions: np.ndarray | None = None):  # fmt: skip
     """The paper's figure-6 comparison at an untrained mass: run the closed-loop policy and the
     open-loop nominal plan ``(T, d_a)`` at ``plan_mass_kg`` and measure each one's COP trace
     against that of a plan made for the mass (its executed ``plan_states (T, d_s)``, COP in
@@ -796,6 +797,11 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     the comparison can tell: where the plan lies near the open loop's 0, the open loop's COP is
     near the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not
     closer").
+
+    ``heavier_actions``: the heaviest training plan ``(T, d_a)``; with it that plan is run open
+    loop at the mass as well, and the record holds its COP RMSE (``cop_rmse_open_loop_heavier``)
+    and, with ``training_states``, its blend (``history_blend["open_loop_heavier"]``): the second
+    baseline that senses nothing, which on the CMU clip lifts the lighter masses too.
 
     Returns ``(record, (policy_result, open_result, policy_actions))``: ``record`` has
     ``mass_kg``, ``cop_rmse_policy``, ``cop_rmse_open_loop`` and ``history_blend`` (``{plan,
@@ -812,6 +818,9 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     policy_result, *_ = policy_sweep(controller, [mass], len(nominal_actions))
     policy_actions = controller.actions.copy()
     open_result = open_loop_sweep(latent_space, nominal_actions, [mass])
+    heavier_result = None
+    if heavier_actions is not None:
+        heavier_result = open_loop_sweep(latent_space, np.asarray(heavier_actions), [mass])
     blends = None
     if len(training_states) == 2:
         lighter, heavier = (np.asarray(s, dtype=float)[:, :d] for s in training_states)
@@ -820,6 +829,8 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
             "policy": latent_space.encode(policy_result.joint_angles[0]),
             "open_loop": latent_space.encode(open_result.joint_angles[0]),
         }
+        if heavier_result is not None:
+            paths["open_loop_heavier"] = latent_space.encode(heavier_result.joint_angles[0])
         blends = {
             k: mean_history_blend(np.asarray(p, dtype=float)[:, :d], lighter, heavier)
             for k, p in paths.items()
@@ -830,6 +841,8 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
         "cop_rmse_open_loop": cop_rmse(open_result.cop[0], plan_states[:, d]),
         "history_blend": blends,
     }
+    if heavier_result is not None:
+        record["cop_rmse_open_loop_heavier"] = cop_rmse(heavier_result.cop[0], plan_states[:, d])
     return record, (policy_result, open_result, policy_actions)
 
 

@@ -477,9 +477,10 @@ class LiftRun:
         m = self.config.compare_mass_kg
         trained = sorted(self.config.train_masses_kg)
         extremes = [plans[trained[0]].history_states, plans[trained[-1]].history_states]
+        heavier = plans[trained[-1]].plan if trained[-1] > nominal.mass_kg else None
         record, self._compare_runs = policy_vs_plan(
             latent, controller, nominal.plan, m, plans[m].history_states,
-            extremes if len(trained) >= 2 else (),
+            extremes if len(trained) >= 2 else (), heavier_actions=heavier,
         )  # fmt: skip
         return {"mass_kg": record["mass_kg"], "plan_stable": bool(plans[m].stable), **record}
 

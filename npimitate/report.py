@@ -11,7 +11,8 @@
             history_separation},
     holdout_mse {gp, linear},
     policy_vs_plan {mass_kg, plan_stable, cop_rmse_policy, cop_rmse_open_loop,
-                    history_blend {plan, policy, open_loop} or null},
+                    cop_rmse_open_loop_heavier (with a heavier training plan),
+                    history_blend {plan, policy, open_loop[, open_loop_heavier]} or null},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
@@ -153,7 +154,6 @@ def _fmt(value: Any, spec: str = ".3f") -> str:
 def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
     """(quantity, paper, measured) rows for the summary table and report.md."""
     trained = " & ".join(f"{m:g}" for m in report["policy"]["trained_on_kg"])
-    compare = report["policy_vs_plan"]["mass_kg"]
     rows = [
         (
             "variance explained by 2 latent dims",
@@ -180,16 +180,22 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
             _fmt(PAPER["holdout_mse"]["linear"]),
             _fmt(report["holdout_mse"]["linear"], ".2g"),
         ),
-        (
-            f"COP RMSE to the plan for the untrained mass (paper 0.5, here {compare:g} kg): "
-            "policy / open loop",
-            "policy ≈ plan (fig. 6)",
-            f"{_fmt(report['policy_vs_plan']['cop_rmse_policy'])} / "
-            f"{_fmt(report['policy_vs_plan']['cop_rmse_open_loop'])}",
-        ),
+        _cop_row(report["policy_vs_plan"]),
     ]
     rows[2:2] = _heavier_plan_rows(report)  # beside the 0 kg plan's
     return rows + _robot_limit_rows(report)
+
+
+def _cop_row(versus: dict) -> tuple[str, str, str]:
+    quantity = (
+        f"COP RMSE to the plan for the untrained mass (paper 0.5, here {versus['mass_kg']:g} kg): "
+        "policy / open loop"
+    )
+    measured = f"{_fmt(versus['cop_rmse_policy'])} / {_fmt(versus['cop_rmse_open_loop'])}"
+    if "cop_rmse_open_loop_heavier" in versus:  # reports of session 18 on
+        quantity += " (0 kg plan / heavier plan)"
+        measured += f" / {_fmt(versus['cop_rmse_open_loop_heavier'])}"
+    return quantity, "policy ≈ plan (fig. 6)", measured
 
 
 def _heavier_plan_rows(report: dict) -> list[tuple[str, str, str]]:

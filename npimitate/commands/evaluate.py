@@ -210,7 +210,8 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         "robot": robot_settings(),
     }
     heaviest = max(histories, key=lambda h: h.mass_kg)
-    if heaviest.mass_kg > histories[0].mass_kg:  # the baseline that senses nothing
+    heavier = heaviest.actions if heaviest.mass_kg > histories[0].mass_kg else None
+    if heavier is not None:  # the baseline that senses nothing
         heavy = open_loop_sweep(teacher.latent, heaviest.actions, sweep)
         heavy_ok = completed_lifts(heavy, teacher.latent, teacher.path)
         result["open_loop_heavier"] = {
@@ -222,7 +223,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
     if comparison is not None:
         record, _ = policy_vs_plan(
             teacher.latent, controller, nominal, comparison["mass_kg"],
-            comparison["plan_states"], comparison["training_states"],
+            comparison["plan_states"], comparison["training_states"], heavier_actions=heavier,
         )  # fmt: skip
         result["policy_vs_plan"] = {
             "mass_kg": record["mass_kg"], "plan_stable": comparison["plan_stable"], **record

@@ -58,13 +58,15 @@ def test_report_has_the_contract_keys(report):
     # the sweeps always include the training masses, so holding them is measured
     assert set(data["policy"]["trained_on_kg"]) <= set(data["policy"]["masses_kg"])
     compare = data["policy_vs_plan"]
-    assert set(compare) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop", "history_blend"}
+    assert set(compare) >= {"mass_kg", "cop_rmse_policy", "cop_rmse_open_loop", "history_blend",
+                            "cop_rmse_open_loop_heavier"}  # fmt: skip
+    assert math.isfinite(compare["cop_rmse_open_loop_heavier"])
     # the open loop executes the lightest training plan: it lies on that history, nearer it than
-    # to the heaviest one
+    # to the heaviest one; the heavier open loop lies on the heaviest
     placed = compare["history_blend"]
-    assert set(placed) == {"plan", "policy", "open_loop"}
+    assert set(placed) == {"plan", "policy", "open_loop", "open_loop_heavier"}
     assert all(math.isfinite(v) for v in placed.values()), placed
-    assert abs(placed["open_loop"]) < 0.5, placed
+    assert abs(placed["open_loop"]) < 0.5 and abs(placed["open_loop_heavier"] - 1) < 0.5, placed
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}

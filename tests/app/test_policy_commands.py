@@ -433,10 +433,18 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     states = read_plan(plan)["history_states"].values
     shifted = states + np.array([1.0, 0.0, 0.0, 0.0])  # a heavier "history" one unit along z1
     record, (policy_result, open_result, actions) = policy_vs_plan(
-        teacher.latent, controller, histories[0].actions, 0.0, states, (states, shifted)
+        teacher.latent,
+        controller,
+        histories[0].actions,
+        0.0,
+        states,
+        (states, shifted),
+        heavier_actions=histories[0].actions,  # the same plan again, as the "heavier" one
     )
     assert record["mass_kg"] == 0.0
     assert record["cop_rmse_open_loop"] == pytest.approx(0.0, abs=1e-9)
+    assert record["cop_rmse_open_loop_heavier"] == pytest.approx(0.0, abs=1e-9)
+    assert record["history_blend"]["open_loop_heavier"] == pytest.approx(0.0, abs=1e-6)
     assert math.isfinite(record["cop_rmse_policy"]) and record["cop_rmse_policy"] >= 0
     assert record["history_blend"]["plan"] == pytest.approx(0.0, abs=1e-12)
     assert record["history_blend"]["open_loop"] == pytest.approx(0.0, abs=1e-6)

@@ -78,6 +78,11 @@ def test_report_md_says_how_the_policy_noise_was_set():
     assert "| not reported | — |" in swept
     assert "| mass (kg) | open-loop 0 kg plan | open-loop 0.5 kg plan | GP policy |" in swept
     assert "| 0.00 | lift completed | upright, no lift | lift completed |" in swept
+    assert "policy / open loop | policy ≈ plan (fig. 6) | 0.100 / 0.100 |" in swept
+    report["policy_vs_plan"]["cop_rmse_open_loop_heavier"] = 0.05
+    three = render_markdown(report, {}, "npimitate lift", "today")
+    assert "policy / open loop (0 kg plan / heavier plan) | policy ≈ plan (fig. 6) | " in three
+    assert "| 0.100 / 0.100 / 0.050 |" in three
     # the servo gains simulated are stated beside the command (report.json "robot")
     assert "Servos:" not in fitted  # an older report without them
     report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}
