@@ -14,6 +14,7 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -803,9 +804,9 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     and, with ``training_states``, its blend (``history_blend["open_loop_heavier"]``): the second
     baseline that senses nothing, which on the CMU clip lifts the lighter masses too.
 
-    Returns ``(record, (policy_result, open_result, policy_actions))``: ``record`` has
-    ``mass_kg``, ``cop_rmse_policy``, ``cop_rmse_open_loop`` and ``history_blend`` (``{plan,
-    policy, open_loop}``, or None without two training plans).
+    Returns ``(record, runs)``: ``record`` has ``mass_kg``, ``cop_rmse_policy``,
+    ``cop_rmse_open_loop`` and ``history_blend`` (``{plan, policy, open_loop}``, or None without
+    two training plans); ``runs`` is a :class:`ComparisonRuns` of the rollouts behind it.
     """
     d = latent_space.latent_dim
     plan_states = np.asarray(plan_states, dtype=float)
@@ -843,7 +844,18 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     }
     if heavier_result is not None:
         record["cop_rmse_open_loop_heavier"] = cop_rmse(heavier_result.cop[0], plan_states[:, d])
-    return record, (policy_result, open_result, policy_actions)
+    return record, ComparisonRuns(policy_result, open_result, policy_actions, heavier_result)
+
+
+class ComparisonRuns(NamedTuple):
+    """The rollouts of one ``policy_vs_plan`` comparison (each a one-mass sweep result)."""
+
+    policy: object
+    open_loop: object
+    policy_actions: np.ndarray
+    """``(T, d_a)`` the latent actions the closed loop took."""
+    open_loop_heavier: object | None
+    """The heaviest training plan open loop, or None where it was not given."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -559,7 +559,7 @@ class LiftRun:
         from npimitate.figures.latent import plot_latent_path
         from npimitate.figures.planning import plot_planning_trials
         from npimitate.figures.policy import plot_policy_field, plot_state_sequences
-        from npimitate.figures.traces import plot_policy_vs_plan
+        from npimitate.figures.traces import HEAVIER_TRACE, plot_policy_vs_plan
         from npimitate.inference.runtime_policy import RuntimePolicy
 
         config = self.config
@@ -582,9 +582,9 @@ class LiftRun:
         fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
         self._save_figure("Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig)
         m = config.compare_mass_kg
-        policy_result, open_result, policy_actions = self._compare_runs
+        runs_at_m = self._compare_runs
         policy_states = np.column_stack(
-            [np.asarray(latent.encode(policy_result.joint_angles[0])), policy_result.cop[0]]
+            [np.asarray(latent.encode(runs_at_m.policy.joint_angles[0])), runs_at_m.policy.cop[0]]
         )
         fig = plot_state_sequences(labelled, {f"policy at {m:g} kg": policy_states})
         self._save_figure("Fig. 5: state sequences", "fig5_state_sequences.png", fig)
@@ -607,10 +607,13 @@ class LiftRun:
             "cop": plan_m.history_states[:, 2],
         }
         runs = {
-            "open loop": trace(open_result, nominal.plan),
+            "open loop": trace(runs_at_m.open_loop, nominal.plan),
             "plan": plan_trace,
-            "policy": trace(policy_result, policy_actions),
+            "policy": trace(runs_at_m.policy, runs_at_m.policy_actions),
         }
+        if runs_at_m.open_loop_heavier is not None:
+            heaviest = plans[max(config.train_masses_kg)]
+            runs[HEAVIER_TRACE] = trace(runs_at_m.open_loop_heavier, heaviest.plan)
         fig = plot_policy_vs_plan(runs, mass_kg=m)
         self._save_figure("Fig. 6: policy vs plan", "fig6_policy_vs_plan.png", fig)
         if config.filmstrip:

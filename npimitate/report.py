@@ -151,6 +151,12 @@ def _fmt(value: Any, spec: str = ".3f") -> str:
     return str(value)
 
 
+def _kg(value: float | None) -> str:
+    """A mass to three significant digits, always with a decimal point (1.0, 0.375, 0.55)."""
+    text = _fmt(value, ".3g")
+    return text if value is None or "." in text or "e" in text else text + ".0"
+
+
 def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
     """(quantity, paper, measured) rows for the summary table and report.md."""
     trained = " & ".join(f"{m:g}" for m in report["policy"]["trained_on_kg"])
@@ -163,7 +169,7 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
         (
             "open-loop 0 kg plan: max stable mass (kg)",
             _fmt(PAPER["open_loop_max_stable_mass_kg"], ".1f"),
-            _fmt(report["open_loop"]["max_stable_mass_kg"], ".3g"),
+            _kg(report["open_loop"]["max_stable_mass_kg"]),
         ),
         (
             f"GP policy (paper: trained 0 & 1 kg; here {trained} kg): stable range (kg)",
@@ -207,7 +213,7 @@ def _heavier_plan_rows(report: dict) -> list[tuple[str, str, str]]:
             f"open-loop {heavier['plan_mass_kg']:g} kg plan (the heavier history): "
             "max stable mass (kg)",
             "not reported",
-            _fmt(heavier["max_stable_mass_kg"], ".3g"),
+            _kg(heavier["max_stable_mass_kg"]),
         )
     ]
 
@@ -220,7 +226,7 @@ def _robot_limit_rows(report: dict) -> list[tuple[str, str, str]]:
         (
             "heaviest mass a posture near the offering pose holds still (kg)",
             f"{PAPER['feasible_max_kg']:.1f} (feasible range)",
-            _fmt(limit["max_held_kg"], ".3g"),
+            _kg(limit["max_held_kg"]),
         )
     ]
 

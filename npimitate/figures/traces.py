@@ -8,8 +8,15 @@ import numpy as np
 
 from npimitate.sim.lift_task import CONTROL_DT
 
-# Colours of the paper's figure 6: 0 kg plan red, offline plan for the test mass blue, policy green.
-TRACE_COLOURS = {"open loop": "tab:red", "plan": "tab:blue", "policy": "tab:green"}
+HEAVIER_TRACE = "heavier plan, open loop"
+"""Label of the heaviest training plan run open loop at the mass (not in the paper's figure)."""
+
+# Colours of the paper's figure 6: 0 kg plan red, offline plan for the test mass blue, policy
+# green; the heavier training plan, which the paper does not draw, grey and dashed.
+TRACE_COLOURS = {
+    "open loop": "tab:red", "plan": "tab:blue", "policy": "tab:green", HEAVIER_TRACE: "tab:gray",
+}  # fmt: skip
+TRACE_STYLES = {HEAVIER_TRACE: "--"}
 
 
 def plot_policy_vs_plan(runs: Mapping[str, Mapping[str, np.ndarray]], *, mass_kg: float):
@@ -34,7 +41,8 @@ def plot_policy_vs_plan(runs: Mapping[str, Mapping[str, np.ndarray]], *, mass_kg
         for label, run in runs.items():
             values = np.asarray(run[key], dtype=float)
             t = np.arange(len(values)) * CONTROL_DT
-            ax.plot(t, values, color=TRACE_COLOURS.get(label), label=label, lw=1.4)
+            ax.plot(t, values, TRACE_STYLES.get(label, "-"), color=TRACE_COLOURS.get(label),
+                    label=label, lw=1.4)  # fmt: skip
         ax.set_ylabel(title, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)

@@ -432,7 +432,7 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)
     states = read_plan(plan)["history_states"].values
     shifted = states + np.array([1.0, 0.0, 0.0, 0.0])  # a heavier "history" one unit along z1
-    record, (policy_result, open_result, actions) = policy_vs_plan(
+    record, runs = policy_vs_plan(
         teacher.latent,
         controller,
         histories[0].actions,
@@ -448,7 +448,8 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     assert math.isfinite(record["cop_rmse_policy"]) and record["cop_rmse_policy"] >= 0
     assert record["history_blend"]["plan"] == pytest.approx(0.0, abs=1e-12)
     assert record["history_blend"]["open_loop"] == pytest.approx(0.0, abs=1e-6)
-    assert open_result.cop.shape == policy_result.cop.shape == (1, steps)
-    assert actions.shape[1] == 2
+    assert runs.open_loop.cop.shape == runs.policy.cop.shape == (1, steps)
+    np.testing.assert_array_equal(runs.open_loop_heavier.cop, runs.open_loop.cop)
+    assert runs.policy_actions.shape[1] == 2
     with pytest.raises(ValueError, match="plan_states"):
         policy_vs_plan(teacher.latent, controller, histories[0].actions, 0.0, states[:, :2])

@@ -53,3 +53,25 @@ def _ranges(hist, margin=0.3):
     s = np.vstack(list(hist.values()))
     lo, hi = s[:, :2].min(0) - margin, s[:, :2].max(0) + margin
     return (lo[0], hi[0]), (lo[1], hi[1])
+
+
+def test_policy_vs_plan_draws_each_run_in_its_colour_and_the_heavier_plan_dashed(tmp_path):
+    from npimitate.figures.traces import HEAVIER_TRACE, TRACE_COLOURS, plot_policy_vs_plan
+
+    t = np.linspace(0, 1, 40)
+    labels = ("open loop", "plan", "policy", HEAVIER_TRACE)
+    runs = {
+        label: {key: np.sin(t + i) for key in ("z1", "action_z1", "pitch_rate", "cop")}
+        for i, label in enumerate(labels)
+    }
+    fig = plot_policy_vs_plan(runs, mass_kg=0.5)
+    assert len(fig.axes) == 4
+    for ax in fig.axes:
+        lines = {line.get_label(): line for line in ax.lines}
+        assert set(lines) == set(labels)
+        for label in labels:
+            assert matplotlib.colors.same_color(lines[label].get_color(), TRACE_COLOURS[label])
+        assert lines[HEAVIER_TRACE].get_linestyle() == "--"
+        assert lines["policy"].get_linestyle() == "-"
+    fig.savefig(tmp_path / "fig6.png")
+    plt.close(fig)

@@ -141,6 +141,14 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
     assert len(comparison_rows({**base, "robot_limit": None})) + 1 == len(
         comparison_rows({**base, "robot_limit": {"max_held_kg": 0.5}})
     )
+    masses = {
+        **base,
+        "open_loop": {"max_stable_mass_kg": 0.375},
+        "robot_limit": {"max_held_kg": 1.0},
+    }
+    measured = {quantity: value for quantity, _, value in comparison_rows(masses)}
+    assert measured["open-loop 0 kg plan: max stable mass (kg)"] == "0.375"
+    assert measured["heaviest mass a posture near the offering pose holds still (kg)"] == "1.0"
 
 
 def test_report_md_command_states_the_options_that_set_the_run():
