@@ -79,6 +79,10 @@ def main() -> None:
         prior_means = prior_means_of(check_policy_mean(args.policy_mean))
     except ValueError as error:
         parser.error(str(error))
+    if args.inputs not in ("posture+cop", "posture+cop+phase"):
+        parser.error(
+            f"--inputs: the perturbed histories take posture+cop[+phase], not {args.inputs!r}"
+        )
     masses = floats(args.masses)
     phase = uses_phase(args.inputs)
     started = time.perf_counter()

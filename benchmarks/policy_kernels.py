@@ -1,9 +1,9 @@
-"""How the GP policy's mass range depends on its kernel: refit the policy of finished lift runs with
-each kernel and sweep it closed loop.
+"""How the GP policy's mass range depends on its kernel and its inputs: refit the policy of
+finished lift runs with each kernel (and the ``--inputs`` given) and sweep it closed loop.
 
     python benchmarks/policy_kernels.py --run RUN [--run RUN2 ...] --out FILE.json
         [--kernels se,matern52] [--masses 0,0.1,...,1.2] [--inputs posture+cop+phase]
-        [--policy-mean select|zero|posture]
+        [--policy-mean select|zero|posture] [--compare]
 
 Each ``RUN`` is a folder written by ``npimitate lift``. Its training plans (``plans/<mass>kg``, the
 masses of ``report.json``'s ``policy.trained_on_kg``) are the histories; the teacher is rebuilt as
@@ -11,7 +11,9 @@ the run built it (``report.json``: demonstration, seed, retargeting records, ser
 policy's noise and prior mean are selected as ``lift`` does (``policy_noise="select"``,
 ``--policy-mean``, default ``select``; on the training masses only). Nothing is re-planned, so
 every kernel sees the same histories, and the first kernel is normally the run's own: its row
-reproduces the run's policy sweep (a check).
+reproduces the run's policy sweep (a check). ``--compare`` adds, where the run planned its
+comparison mass (``report.json``'s ``policy_vs_plan``), the COP comparison ``lift`` makes there:
+each row gains ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``'s record).
 
 Writes ``{"rows": [{run, seed, kernel, prior_mean, masses_kg, stable, stable_range_kg,
 noise_variance, holdout_mse_gp, log_marginal_likelihood, loo_log_density}], "contiguous_to_kg":
@@ -37,11 +39,14 @@ def main() -> None:
     parser.add_argument("--masses", default=",".join(f"{0.1 * i:.1f}" for i in range(13)))
     parser.add_argument("--inputs", default="posture+cop+phase")
     parser.add_argument("--policy-mean", default="select", help="select, zero or posture")
+    parser.add_argument("--compare", action="store_true",
+                        help="the COP comparison at the run's comparison mass too")  # fmt: skip
     args = parser.parse_args()
 
-    from npimitate.commands.evaluate import evaluate_plans
+    from npimitate.commands.evaluate import comparison_of, evaluate_plans
     from npimitate.commands.fit_policy import load_histories
-    from npimitate.experiment import check_policy_mean, parse_kernel_names, uses_phase
+    from npimitate.experiment import POLICY_INPUTS, check_policy_mean, parse_kernel_names
+    from npimitate.plan_io import lift_plan_folder
     from npimitate.provenance import lift_run_origin
     from npimitate.report import stable_range
     from npimitate.runfolder import write_json
@@ -55,19 +60,25 @@ def main() -> None:
         check_policy_mean(args.policy_mean)
     except ValueError as error:
         parser.error(str(error))
+    if args.inputs not in POLICY_INPUTS:
+        parser.error(f"--inputs: expected one of {list(POLICY_INPUTS)}, got {args.inputs!r}")
     masses = floats(args.masses)
     started = time.perf_counter()
     rows = []
     for run in args.run:
         origin = lift_run_origin(run)
-        histories = load_histories(
-            origin["plan_folders"], latent_dim=2, phase=uses_phase(args.inputs)
-        )
+        histories = load_histories(origin["plan_folders"], latent_dim=2, inputs=args.inputs)
+        versus = origin["report"].get("policy_vs_plan") if args.compare else None
+        comparison = None
+        if versus is not None:
+            compare_folder = lift_plan_folder(run, versus["mass_kg"])
+            comparison = comparison_of(origin["plan_folders"], compare_folder)
         for kernel in kernels:
             with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
                 result = evaluate_plans(
                     histories, origin["demo"], masses, kernel, origin["seed"], args.inputs,
                     "select", retargeting=origin["retargeting"], policy_mean=args.policy_mean,
+                    comparison=comparison,
                 )  # fmt: skip
             stable = result["policy"]["stable"]
             row = {
@@ -82,6 +93,8 @@ def main() -> None:
                 "holdout_mse_gp": result["holdout_mse"]["gp"],
                 **{k: sum(v) for k, v in result["policy"]["evidence"].items()},
             }
+            if comparison is not None:
+                row["policy_vs_plan"] = result["policy_vs_plan"]
             rows.append(row)
             marks = "".join("#" if ok else "." for ok in stable)
             line = f"{run.name:>20} seed {origin['seed']} {kernel:>12} {row['prior_mean']:>7} "

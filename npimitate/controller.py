@@ -11,7 +11,9 @@ controller falls back to the nominal plan's action for that time step: the robot
 the plan it was bootstrapped from would do, rather than trust an extrapolation.
 
 With ``phase_steps`` the state gains a fourth input, the motion's phase t / (T - 1) from the
-controller's own step counter (``npimitate.experiment.POLICY_INPUTS`` says why).
+controller's own step counter (``npimitate.experiment.POLICY_INPUTS`` says why). ``features``
+chooses the state's inputs and their order among the posture, the COP, the phase and the load on
+the feet read at the episode's first observation (``npimitate.sim.sensors.foot_load``).
 """
 
 from __future__ import annotations
@@ -22,6 +24,11 @@ import numpy as np
 
 from npimitate.inference.runtime_policy import EntropyGate
 from npimitate.sim.lift_task import Observation
+from npimitate.sim.robot import robot_weight_n
+from npimitate.sim.sensors import foot_load
+
+FEATURES = ("posture", "cop", "load", "phase")
+"""What a policy state can be made of (``PolicyController``'s ``features``)."""
 
 
 def motion_phase(t, steps: int):
@@ -43,8 +50,11 @@ class PolicyController:
         entropy_threshold: nats; above it the nominal action is used. ``None`` disables the gate.
         cop_filter: weight of the newest COP reading in a causal exponential filter (the
             histories' COP must be filtered the same way); ``None``: raw COP.
-        phase_steps: ``T`` of the histories when the policy's state ends with the phase
-            t / (T - 1); ``None``: the paper's state (z1, z2, cop).
+        phase_steps: ``T`` of the histories when the policy's state has the phase
+            t / (T - 1); ``None``: no phase.
+        features: the state's inputs in order, from ``FEATURES``; ``None``: the posture and the
+            COP, then the phase with ``phase_steps`` (the paper's state, and with the phase).
+            ``"load"`` is the load on the feet at the episode's first observation, held.
 
     The controller is stateful (it counts time steps for the fallback): call ``reset()`` before
     each episode. After an episode, ``actions (t, d_a)``, ``states (t, d_s)`` and ``gated (t,)``
@@ -60,6 +70,7 @@ class PolicyController:
         *,
         cop_filter: float | None = None,
         phase_steps: int | None = None,
+        features: tuple[str, ...] | None = None,
     ):
         nominal_actions = np.asarray(nominal_actions, dtype=float)
         if nominal_actions.ndim != 2:
@@ -75,31 +86,63 @@ class PolicyController:
         if phase_steps is not None and phase_steps < 2:
             raise ValueError(f"phase_steps: expected an integer >= 2 or None, got {phase_steps!r}")
         self.phase_steps = phase_steps
+        if features is None:
+            features = ("posture", "cop") + (("phase",) if phase_steps is not None else ())
+        features = tuple(features)
+        unknown = [f for f in features if f not in FEATURES]
+        if unknown or not features or len(set(features)) != len(features):
+            raise ValueError(
+                f"features: expected distinct names from {list(FEATURES)}, got {list(features)}"
+            )
+        if ("phase" in features) != (phase_steps is not None):
+            raise ValueError(
+                f"phase_steps: the phase feature needs phase_steps and only it uses them; got "
+                f"features {list(features)} with phase_steps {phase_steps!r}"
+            )
+        self.features = features
+        self._robot_weight_n = robot_weight_n() if "load" in features else None
         self.reset()
 
     @property
     def state_dim(self) -> int:
-        """Size of the policy state: latent posture, COP and (with ``phase_steps``) the phase."""
-        return self.nominal_actions.shape[1] + 1 + (self.phase_steps is not None)
+        """Size of the policy state: the latent posture counts ``d_a``, every other feature 1."""
+        d_a = self.nominal_actions.shape[1]
+        return sum(d_a if f == "posture" else 1 for f in self.features)
 
     def reset(self) -> None:
         self._cop: float | None = None
+        self._load: float | None = None
+        self._postures: list[np.ndarray] = []
         self._actions: list[np.ndarray] = []
         self._states: list[np.ndarray] = []
         self._gated: list[bool] = []
 
     def state_of(self, obs: Observation) -> np.ndarray:
-        """Policy state ``(state_dim,)`` = (latent posture, filtered cop[, phase]); advances the
-        COP filter. The phase is that of the next action, ``len(actions) / (phase_steps - 1)``."""
-        z = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
+        """Policy state ``(state_dim,)``, ``features`` in order (default: latent posture,
+        filtered cop[, phase]); advances the COP filter, and reads the load at the episode's
+        first observation. The phase is that of the next action, ``len(actions) /
+        (phase_steps - 1)``."""
         cop = float(obs.cop)
         if self.cop_filter is not None:
             previous = cop if self._cop is None else self._cop
             cop = self.cop_filter * cop + (1.0 - self.cop_filter) * previous
         self._cop = cop
-        if self.phase_steps is None:
-            return np.concatenate([z, [cop]])
-        return np.concatenate([z, [cop, motion_phase(len(self._actions), self.phase_steps)]])
+        if self._load is None and self._robot_weight_n is not None:
+            self._load = float(foot_load(obs.pressures, self._robot_weight_n))
+        self._posture = np.asarray(
+            self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float
+        )
+        parts = []
+        for feature in self.features:
+            if feature == "posture":
+                parts.append(self._posture)
+            elif feature == "cop":
+                parts.append([cop])
+            elif feature == "load":
+                parts.append([self._load])
+            else:
+                parts.append([motion_phase(len(self._actions), self.phase_steps)])
+        return np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
 
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)
@@ -112,6 +155,7 @@ class PolicyController:
         if not np.all(np.isfinite(action)):
             action, unsure = self.nominal_actions[t], True
         self._states.append(state)
+        self._postures.append(self._posture)
         self._actions.append(action)
         self._gated.append(bool(unsure))
         return np.asarray(self.latent_space.decode(action), dtype=float)
@@ -126,6 +170,12 @@ class PolicyController:
     def states(self) -> np.ndarray:
         """``(t, state_dim)`` the policy states seen so far in this episode."""
         return np.array(self._states, dtype=float).reshape(len(self._states), self.state_dim)
+
+    @property
+    def postures(self) -> np.ndarray:
+        """``(t, d_a)`` the latent posture at each state, whether or not the state holds it."""
+        d_a = self.nominal_actions.shape[1]
+        return np.array(self._postures, dtype=float).reshape(len(self._postures), d_a)
 
     @property
     def gated(self) -> np.ndarray:

@@ -11,6 +11,7 @@ and the separable CLI commands (``plan``, ``fit-policy``, ``evaluate``) reuse th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -88,13 +89,25 @@ def prior_means_of(policy_mean: str) -> tuple[str, ...]:
     return SELECTED_PRIOR_MEANS if policy_mean == "select" else (policy_mean,)
 
 
-POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase")
-"""The GP policy's state. The paper's is the latent posture and the COP. From that state alone
-the policy cannot tell the start of the lift from a moment of standing still (the plans barely
-move in their first steps, so the learned field has a fixed point at the start pose), nor the
-way down from the way up where the two pass close in latent space. The phase t / (T - 1) of the
-motion separates both; the COP still carries the object's mass."""
+POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase", "cop+load+phase")
+"""The GP policy's state, its features joined by ``+`` (``policy_features``). The paper's is the
+latent posture and the COP. From that state alone the policy cannot tell the start of the lift
+from a moment of standing still (the plans barely move in their first steps, so the learned
+field has a fixed point at the start pose), nor the way down from the way up where the two pass
+close in latent space. The phase t / (T - 1) of the motion separates both; the COP still carries
+the object's mass.
+
+``"cop+load+phase"`` drops the posture and adds the load the feet felt at the start
+(``sim.sensors.foot_load`` of the reset observation, held for the episode): the held mass over
+the robot's, sensed once, at rest. Without the posture the policy cannot follow its own path to
+one history (which the posture states do on the CMU clip, docs/results.md), and the load tells
+it the mass; on the CMU clip its fitted COP length scales are long, so it acts as the two plans
+blended by the sensed load, much as a feed-forward movement primitive conditioned on the load
+would (docs/results.md, "The load felt at the start")."""
 DEFAULT_POLICY_INPUTS = "posture+cop+phase"
+POLICY_FEATURES: tuple[str, ...] = ("posture", "cop", "load", "phase")
+"""The features a policy state is made of: the latent posture (``latent_dim`` columns), the
+filtered COP, the load at the start, the motion's phase."""
 
 
 def check_policy_noise(noise: float | str) -> float | str:
@@ -192,9 +205,35 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
     return noise, tried, fits[prior_mean, noise]
 
 
+def policy_features(policy_inputs: str) -> tuple[str, ...]:
+    """The features of a ``POLICY_INPUTS`` choice, in state order; a ``ValueError`` names an
+    unknown choice."""
+    if policy_inputs not in POLICY_INPUTS:
+        raise ValueError(
+            f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {policy_inputs!r}"
+        )
+    return tuple(policy_inputs.split("+"))
+
+
 def uses_phase(policy_inputs: str) -> bool:
     """Whether a ``POLICY_INPUTS`` choice puts the motion's phase in the policy's state."""
-    return policy_inputs.endswith("+phase")
+    return "phase" in policy_features(policy_inputs)
+
+
+def start_load(mass_kg: float) -> float:
+    """The load the feet feel at the reset observation holding ``mass_kg`` (``foot_load``): what
+    the ``load`` feature of a policy state holds through an episode at that mass."""
+    return _start_load(float(mass_kg))
+
+
+@functools.lru_cache(maxsize=256)
+def _start_load(mass_kg: float) -> float:
+    from npimitate.sim.lift_task import LiftTask
+    from npimitate.sim.robot import robot_weight_n
+    from npimitate.sim.sensors import foot_load
+
+    task = LiftTask()
+    return float(foot_load(task.reset(mass_kg).pressures, robot_weight_n(task.model)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -323,15 +362,7 @@ class LiftExperimentConfig:
                 f"{sorted(unknown)}"
             )
         check_retargeting(**self.retargeting)
-        if self.policy_inputs not in POLICY_INPUTS:
-            raise ValueError(
-                f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {self.policy_inputs!r}"
-            )
-
-    @property
-    def policy_phase(self) -> bool:
-        """Whether the policy's state includes the motion's phase."""
-        return uses_phase(self.policy_inputs)
+        policy_features(self.policy_inputs)
 
     def command_line(self) -> str:
         """The ``npimitate lift`` command with the options that set this configuration's
@@ -392,13 +423,43 @@ class History:
         mass_kg: the plan's mass.
         states: ``(T, 3)`` policy states (z1, z2, cop) in which each action was taken
             (s_1 is the reset observation; cop through ``filter_cop``), or ``(T, 4)`` with the
-            phase t / (T - 1) as the last column.
+            phase t / (T - 1) as the last column; other ``POLICY_INPUTS`` in their order.
         actions: ``(T, 2)`` latent actions a_t.
+        inputs: the ``POLICY_INPUTS`` choice of the states' columns; None: the posture and the
+            COP, with the phase where ``states`` has a column more (``policy_inputs``).
+        postures: ``(T, d_a)`` the latent posture in each state, where the states do not begin
+            with it (``latent_postures``).
     """
 
     mass_kg: float
     states: np.ndarray
     actions: np.ndarray
+    inputs: str | None = None
+    postures: np.ndarray | None = None
+
+    @property
+    def latent_postures(self) -> np.ndarray:
+        """``(T, d_a)`` the latent posture in which each action was taken."""
+        if self.postures is not None:
+            return np.asarray(self.postures, dtype=float)
+        if policy_features(self.policy_inputs)[0] != "posture":
+            raise ValueError(
+                f"postures: a history of inputs {self.policy_inputs!r} needs its postures given"
+            )
+        return np.asarray(self.states, dtype=float)[:, : np.shape(self.actions)[1]]
+
+    def posture_and_cop(self) -> np.ndarray:
+        """``(T, d_a + 1)`` the latent posture and the filtered COP of each state (figure 5)."""
+        cop = self.states[:, policy_features(self.policy_inputs).index("cop")]
+        return np.column_stack([self.latent_postures, cop])
+
+    @property
+    def policy_inputs(self) -> str:
+        """The ``POLICY_INPUTS`` choice of ``states``' columns."""
+        if self.inputs is not None:
+            return self.inputs
+        d_a = np.shape(self.actions)[1]
+        return "posture+cop+phase" if np.shape(self.states)[1] == d_a + 2 else "posture+cop"
 
 
 COP_FILTER = 0.3
@@ -487,29 +548,41 @@ def plan_completes_lift(result: PlanningResult, latent_space, teacher: np.ndarra
 
 def history_from_arrays(
     mass_kg: float, plan: np.ndarray, history_states: np.ndarray, initial_state: np.ndarray,
-    latent_dim: int, *, phase: bool = False,
+    latent_dim: int, *, phase: bool = False, inputs: str | None = None,
 ) -> History:  # fmt: skip
     """A ``History`` from a plan ``(T, d_a)``, its observed states ``(T, d_s)`` (row t after
-    action t) and the state before the first action ``(d_s,)``; ``phase`` appends the motion's
-    phase as the last state column."""
+    action t: latent posture, COP, ...) and the state before the first action ``(d_s,)``.
+
+    ``inputs``: the ``POLICY_INPUTS`` choice of the policy state's columns; None: the posture and
+    the COP, with the motion's phase last where ``phase``. The COP is filtered as the controller
+    filters it; the load is ``start_load(mass_kg)``, as the controller reads it at the reset."""
+    if inputs is None:
+        inputs = "posture+cop+phase" if phase else "posture+cop"
     observed = np.vstack([np.asarray(initial_state)[None], np.asarray(history_states)[:-1]])
-    states = observed[:, : latent_dim + 1].copy()
-    states[:, latent_dim] = filter_cop(states[:, latent_dim])  # the controller filters the same way
-    if phase:
-        states = np.column_stack([states, motion_phase(np.arange(len(states)), len(states))])
-    return History(float(mass_kg), states, np.asarray(plan, dtype=float))
+    steps = len(observed)
+    columns = {
+        "posture": lambda: observed[:, :latent_dim],
+        "cop": lambda: filter_cop(observed[:, latent_dim])[:, None],
+        "load": lambda: np.full((steps, 1), start_load(mass_kg)),
+        "phase": lambda: motion_phase(np.arange(steps), steps)[:, None],
+    }
+    states = np.column_stack([columns[f]() for f in policy_features(inputs)])
+    postures = None if policy_features(inputs)[0] == "posture" else observed[:, :latent_dim]
+    return History(float(mass_kg), states, np.asarray(plan, dtype=float), inputs, postures)
 
 
-def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = False) -> History:
+def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = False,
+                      inputs: str | None = None) -> History:  # fmt: skip
     """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
 
     The planner's ``history_states[t]`` is the observation after action t, so the state in which
     a_t was taken is the previous row (the reset observation for t = 0). The policy state keeps
-    the latent posture and the COP (the paper's 3-D state), not the gyro.
+    the latent posture and the COP (the paper's 3-D state), not the gyro; ``phase`` and
+    ``inputs`` as ``history_from_arrays``.
     """
     return history_from_arrays(
         result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim,
-        phase=phase,
+        phase=phase, inputs=inputs,
     )  # fmt: skip
 
 
@@ -520,12 +593,15 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
     """The GP policy of a ``policy_noise`` and ``policy_mean`` choice: selected closed loop at
     the training masses (``select_policy_noise``) where either is ``"select"``, else fitted
     (``fit_policies``). ``settings``: ``kernel``, ``seed``, ``restarts``, ``holdout_every`` and,
-    for a selection, ``margin``.
+    for a selection, ``margin``. A ``"select"`` of the prior mean leaves out ``"posture"`` where
+    the histories' states hold no posture (``starts_with_posture``).
 
     Returns ``((gp_fit, linear_fit, holdout), tried)`` with ``tried`` the selection's records, or
     None where nothing was selected.
     """
     prior_means = prior_means_of(policy_mean)
+    if policy_mean == "select" and not starts_with_posture(histories):
+        prior_means = tuple(m for m in prior_means if m != "posture")
     if check_policy_noise(noise) != "select" and len(prior_means) == 1:
         settings.pop("margin", None)
         return fit_policies(histories, noise=noise, prior_mean=prior_means[0], **settings), None
@@ -534,6 +610,12 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
         latent_space, teacher, histories, grid=grid, prior_means=prior_means, **settings
     )
     return fits, tried
+
+
+def starts_with_posture(histories: Sequence[History]) -> bool:
+    """Whether the histories' states begin with the latent posture (what the ``"posture"``
+    prior mean reads)."""
+    return policy_features(histories[0].policy_inputs)[0] == "posture"
 
 
 def fit_policies(
@@ -559,6 +641,11 @@ def fit_policies(
 
     from npimitate.inference.policy_fit import fit_gp_policy, fit_linear_policy, holdout_mse
 
+    if prior_mean == "posture" and not starts_with_posture(histories):
+        raise ValueError(
+            f"prior_mean: 'posture' reads the state's latent posture, which the policy inputs "
+            f"{histories[0].policy_inputs!r} do not have; use 'zero'"
+        )
     train_s, train_a, test_s, test_a = stack_histories(histories, holdout_every)
     gp = fit_gp_policy(
         train_s, train_a, rng_key=jax.random.PRNGKey(seed),
@@ -614,11 +701,10 @@ def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
     if threshold is None:
         _, variance = runtime.batch(np.vstack([h.states for h in histories]))
         threshold = gate_threshold(variance, margin)
-    d_s = histories[0].states.shape[1]
-    phase_steps = len(nominal_actions) if d_s == latent_space.latent_dim + 2 else None
+    features = policy_features(histories[0].policy_inputs)
     return PolicyController(
         latent_space, runtime, nominal_actions, threshold, cop_filter=COP_FILTER,
-        phase_steps=phase_steps,
+        phase_steps=len(nominal_actions) if "phase" in features else None, features=features,
     )  # fmt: skip
 
 
@@ -765,8 +851,8 @@ def history_separation(histories: Sequence[History], latent_dim: int) -> float |
     ordered = sorted(histories, key=lambda h: h.mass_kg)
     if ordered[0].mass_kg == ordered[-1].mass_kg:
         return None
-    lighter = np.asarray(ordered[0].states, dtype=float)[:, :latent_dim]
-    heavier = np.asarray(ordered[-1].states, dtype=float)[:, :latent_dim]
+    lighter = ordered[0].latent_postures[:, :latent_dim]
+    heavier = ordered[-1].latent_postures[:, :latent_dim]
     return float(np.sqrt(np.mean(np.sum((heavier - lighter) ** 2, axis=1))))
 
 

@@ -121,7 +121,7 @@ class LiftRun:
                     f"{lift_plan_folder(self.folder, m)}"
                 )
         histories = [
-            history_from_plan(plans[m], config.latent_dim, phase=config.policy_phase)
+            history_from_plan(plans[m], config.latent_dim, inputs=config.policy_inputs)
             for m in config.train_masses_kg
         ]
 
@@ -370,13 +370,15 @@ class LiftRun:
         d = latent.latent_dim
         for i, m in enumerate(masses):
             self._step("closed-loop policy sweep", i, len(masses))
-            result, _, states, gated_steps = policy_sweep(controller, [m], steps)
+            result, _, _, gated_steps = policy_sweep(controller, [m], steps)
             results.append(result)
             gated.append(gated_steps[0])
             stable.extend(completed_lifts(result, latent, nominal.teacher))
+            postures = np.full((steps, d), np.nan)  # NaN after a fall, as policy_sweep's states
+            postures[: len(controller.postures)] = controller.postures
             blends.append(
                 None if len(ordered) < 2 else mean_history_blend(
-                    states[0, :, :d], ordered[0].states[:, :d], ordered[-1].states[:, :d]
+                    postures, ordered[0].latent_postures, ordered[-1].latent_postures
                 )
             )  # fmt: skip
         self._step("closed-loop policy sweep", len(masses), len(masses))
@@ -579,8 +581,15 @@ class LiftRun:
         self._step("figures", 2, 6)
         runtime = RuntimePolicy(policy)
         labelled = {f"{h.mass_kg:g} kg plan": h.states for h in histories}
-        fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
-        self._save_figure("Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig)
+        if controller.features[:2] == ("posture", "cop"):
+            fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
+            self._save_figure(
+                "Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig
+            )
+        else:
+            self.log(f"figures: no fig. 4: the policy's state ({config.policy_inputs}) holds no "
+                     "latent posture to draw its field over")  # fmt: skip
+        labelled = {f"{h.mass_kg:g} kg plan": h.posture_and_cop() for h in histories}
         m = config.compare_mass_kg
         runs_at_m = self._compare_runs
         policy_states = np.column_stack(

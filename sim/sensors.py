@@ -96,3 +96,23 @@ def center_of_pressure(pressures: np.ndarray) -> np.ndarray:
     diff = front_sum - back_sum
     safe = np.where(total > MIN_TOTAL_FORCE, total, 1.0)
     return np.where(total > MIN_TOTAL_FORCE, diff / safe, 0.0)
+
+
+def foot_load(pressures: np.ndarray, robot_weight_n: float) -> np.ndarray:
+    """The load on the feet: total sole force over the robot's own weight, minus one,
+    ``(..., 8) -> (...)``.
+
+    Standing still it is the held mass over the robot's mass (0 empty-handed); the motion's own
+    accelerations move it too (by 0.1-0.14 during the CMU lift), which is why a policy reads it
+    once, at rest (``npimitate.experiment.POLICY_INPUTS``).
+    """
+    pressures = np.asarray(pressures, dtype=np.float64)
+    if pressures.shape[-1] != len(PRESSURE_SENSORS):
+        raise ValueError(f"pressures: expected shape (..., 8), got {pressures.shape}")
+    if not robot_weight_n > 0:
+        raise ValueError(f"robot_weight_n: expected a weight > 0 N, got {robot_weight_n!r}")
+    total = ((pressures[..., 0] + pressures[..., 1]) + pressures[..., 2]) + pressures[..., 3]
+    total = total + (
+        ((pressures[..., 4] + pressures[..., 5]) + pressures[..., 6]) + pressures[..., 7]
+    )
+    return total / robot_weight_n - 1.0

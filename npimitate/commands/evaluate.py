@@ -43,12 +43,11 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
     servo gains), and plans made differently are refused. Writes evaluation.json.
     """
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import uses_phase
     from npimitate.runfolder import prepare_run_folder, write_json
     from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
 
     sweep = list(sweep)
-    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
+    histories = load_histories(plans, latent_dim=2, inputs=inputs)
     origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
     comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
     demo = recorded_or_given("--demo", demo, origin.demo, "builtin")

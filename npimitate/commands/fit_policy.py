@@ -12,14 +12,15 @@ from npimitate.experiment import (
     KERNELS,
     POLICY_INPUTS,
     POLICY_NOISE_VARIANCE,
-    uses_phase,
 )
 from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
 
 
-def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
+def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
+                   inputs: str | None = None):  # fmt: skip
     """``History`` objects from folders written by ``npimitate plan`` (their ``plan.nc``);
-    ``phase`` appends the motion's phase to the states."""
+    ``phase`` appends the motion's phase to the states, ``inputs`` (a ``POLICY_INPUTS`` choice)
+    sets their columns (``history_from_arrays``)."""
     from npimitate.experiment import history_from_arrays
     from npimitate.plan_io import read_plan
 
@@ -36,6 +37,7 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False):
                 ds["initial_state"].values,
                 latent_dim,
                 phase=phase,
+                inputs=inputs,
             )  # fmt: skip
         )
     return histories
@@ -51,7 +53,8 @@ plan_option = click.option(
 )
 inputs_option = click.option(
     "--inputs", type=click.Choice(POLICY_INPUTS), default=DEFAULT_POLICY_INPUTS, show_default=True,
-    help="The policy's state: the paper's (z1, z2, cop), or with the motion's phase added.",
+    help="The policy's state: the paper's (z1, z2, cop), with the motion's phase added, or the "
+    "COP, the load the feet felt at the start and the phase (npimitate.experiment.POLICY_INPUTS).",
 )  # fmt: skip
 
 
@@ -71,7 +74,7 @@ inputs_option = click.option(
 def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
                policy_mean) -> None:  # fmt: skip
     """Fit the GP policy s = (z1, z2, cop[, phase]) -> a = (z1', z2') on the plans' histories
-    (eq. 4-8).
+    (eq. 4-8), or with the state of another --inputs choice.
 
     Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
@@ -84,7 +87,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
             "'select' runs the policy on the robot; use `npimitate evaluate` or `lift`",
             param_hint="--policy-noise",
         )
-    histories = load_histories(plans, latent_dim=2, phase=uses_phase(inputs))
+    histories = load_histories(plans, latent_dim=2, inputs=inputs)
     folder = prepare_run_folder(out, force=force)
     gp, _, holdout = fit_policies(
         histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise,

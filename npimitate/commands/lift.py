@@ -214,8 +214,9 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
     type=click.Choice(POLICY_INPUTS),
     default=DEFAULT_POLICY_INPUTS,
     show_default=True,
-    help="The GP policy's state: the paper's (z1, z2, cop), or with the motion's phase added "
-    "(see npimitate.experiment.POLICY_INPUTS).",
+    help="The GP policy's state: the paper's (z1, z2, cop), with the motion's phase added, or "
+    "the COP, the load the feet felt at the start and the phase, without the posture (see "
+    "npimitate.experiment.POLICY_INPUTS).",
 )
 @noise_option(DEFAULT_POLICY_NOISE)
 @mean_option()

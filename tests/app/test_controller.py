@@ -91,3 +91,59 @@ def test_gate_threshold_is_the_largest_joint_entropy_plus_the_margin():
     expected = 0.5 * np.log(2 * np.pi * np.e * 9.0) + 0.5 * np.log(2 * np.pi * np.e * 1.0)
     assert gate_threshold(variance, margin=0.5) == pytest.approx(expected + 0.5)
     assert gate_threshold(np.zeros((2, 2)), margin=0.0) < -600  # floored, finite
+
+
+def test_load_feature_is_read_at_the_first_observation_and_held(latent):
+    from npimitate.sim.robot import robot_weight_n
+
+    nominal = np.zeros((4, 2))
+    weight = robot_weight_n()
+    controller = PolicyController(
+        latent, lambda s: (np.zeros(2), np.full(2, 1e-4)), nominal, phase_steps=4,
+        features=("cop", "load", "phase"),
+    )  # fmt: skip
+    assert controller.state_dim == 3
+    q = np.asarray(STAND_POSE)
+    pressures = [1.5 * weight / 8, weight / 8, 0.5 * weight / 8]  # the feet carry 1.5, 1, 0.5 W
+    for p in pressures:
+        controller(Observation(q, np.zeros(3), np.full(8, p), cop=0.2, pitch_rate=0.0))
+    np.testing.assert_allclose(controller.states[:, 1], 0.5)  # the first reading, held
+    np.testing.assert_allclose(controller.states[:, 0], 0.2)
+    np.testing.assert_allclose(controller.states[:, 2], [0, 1 / 3, 2 / 3])
+    controller.reset()
+    controller(Observation(q, np.zeros(3), np.full(8, weight / 8), cop=0.0, pitch_rate=0.0))
+    assert controller.states[0, 1] == pytest.approx(0.0)  # read again after a reset
+
+
+def test_features_must_be_known_distinct_and_match_the_phase_steps(latent):
+    nominal = np.zeros((4, 2))
+    policy = lambda s: (np.zeros(2), np.ones(2))  # noqa: E731
+    with pytest.raises(ValueError, match="features"):
+        PolicyController(latent, policy, nominal, features=("cop", "speed"))
+    with pytest.raises(ValueError, match="features"):
+        PolicyController(latent, policy, nominal, features=("cop", "cop"))
+    with pytest.raises(ValueError, match="phase_steps"):
+        PolicyController(latent, policy, nominal, features=("cop", "phase"))
+    with pytest.raises(ValueError, match="phase_steps"):
+        PolicyController(latent, policy, nominal, phase_steps=4, features=("posture", "cop"))
+
+
+def test_history_load_column_is_what_the_controller_reads_at_the_reset():
+    from npimitate.experiment import History, history_from_arrays, start_load
+    from npimitate.sim.lift_task import LiftTask
+    from npimitate.sim.robot import robot_mass
+
+    plan = np.zeros((5, 2))
+    observed = np.arange(20.0).reshape(5, 4)
+    h = history_from_arrays(0.5, plan, observed, np.full(4, -1.0), 2, inputs="cop+load+phase")
+    assert h.states.shape == (5, 3) and h.policy_inputs == "cop+load+phase"
+    task = LiftTask()
+    # standing still at the reset, the feet carry the robot and the object: load = m / M
+    assert start_load(0.5) == pytest.approx(0.5 / robot_mass(task.model), rel=2e-3)
+    assert start_load(0.0) == pytest.approx(0.0, abs=1e-3)
+    np.testing.assert_allclose(h.states[:, 1], start_load(0.5))
+    np.testing.assert_allclose(h.states[:, 2], [0, 0.25, 0.5, 0.75, 1.0])
+    assert History(0.0, np.zeros((5, 4)), plan).policy_inputs == "posture+cop+phase"
+    assert History(0.0, np.zeros((5, 3)), plan).policy_inputs == "posture+cop"
+    with pytest.raises(ValueError, match="policy_inputs"):
+        history_from_arrays(0.0, plan, observed, np.zeros(4), 2, inputs="posture+speed")

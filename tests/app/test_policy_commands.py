@@ -412,6 +412,33 @@ def test_evaluate_sweeps_the_heavier_plan_open_loop(plan_folder, tmp_path, capsy
 
 
 @pytest.mark.slow
+def test_evaluate_with_the_load_input_replays_a_plan_given_at_two_loads(plan_folder, tmp_path,
+                                                                        capsys):  # fmt: skip
+    """Known answer: with the state (cop, load, phase) and the same plan as the 0 and the 0.5 kg
+    history, the policy's action at any load and phase is that plan's, so closed loop it does
+    what the plan does open loop."""
+    plan, steps = plan_folder
+    other = relabelled_plan(plan, tmp_path / "plan-0.5kg", 0.5)
+    out = tmp_path / "evaluation"
+    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--masses", "0,0.25",
+            "--inputs", "cop+load+phase", "--policy-noise", "0.001", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads((out / "evaluation.json").read_text())
+    policy, open_loop = result["policy"], result["open_loop"]
+    assert policy["inputs"] == "cop+load+phase"
+    assert policy["prior_mean"] == "zero"  # 'select' leaves out the posture mean: no posture
+    assert policy["history_separation"] == pytest.approx(0.0, abs=1e-12)  # the same postures
+    assert policy["stable"] == open_loop["stable"]
+    assert policy["mean_abs_cop"] == pytest.approx(open_loop["mean_abs_cop"], abs=0.02)
+    check_holdout(result["holdout_mse"], 2 * steps)
+    assert result["holdout_mse"]["gp"] < 1e-3  # one action per (load, phase): an exact fit
+    capsys.readouterr()
+    argv[-1] = str(tmp_path / "again")
+    assert main([*argv, "--policy-mean", "posture"]) != 0
+    assert "'posture' reads the state's latent posture" in capsys.readouterr().err
+
+
+@pytest.mark.slow
 def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open_loop(plan_folder):
     """Known answer: the simulator is deterministic, so the open-loop plan re-run at the mass
     it was planned for repeats its executed COP trace exactly; the blends place the plan and
