@@ -366,8 +366,8 @@ class LiftExperimentConfig:
 
     def command_line(self) -> str:
         """The ``npimitate lift`` command with the options that set this configuration's
-        choices of demonstration, seed, masses and servos (``--quick`` when the planner is
-        quick's); other settings have no command-line option and are not shown."""
+        choices of demonstration, seed, masses, policy and servos (``--quick`` when the planner
+        is quick's); other settings have no command-line option and are not shown."""
         quick = self.planner == PlannerConfig.quick()
         parts = ["npimitate lift"] + (["--quick"] if quick else [])
 
@@ -386,6 +386,15 @@ class LiftExperimentConfig:
             parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
         if self.plan_attempts != LiftExperimentConfig.plan_attempts:
             parts.append(f"--plan-attempts {self.plan_attempts}")
+        if self.kernel != LiftExperimentConfig.kernel:
+            parts.append(f"--kernel {self.kernel}")
+        if self.policy_inputs != DEFAULT_POLICY_INPUTS:
+            parts.append(f"--policy-inputs {self.policy_inputs}")
+        if self.policy_noise != DEFAULT_POLICY_NOISE:
+            noise = self.policy_noise
+            parts.append(
+                f"--policy-noise {noise if isinstance(noise, str) else format(noise, 'g')}"
+            )
         if self.policy_mean != DEFAULT_POLICY_MEAN:
             parts.append(f"--policy-mean {self.policy_mean}")
         if self.servo is not None:

@@ -157,6 +157,15 @@ def test_report_md_command_states_the_options_that_set_the_run():
 
     assert LiftExperimentConfig().command_line() == "npimitate lift"
     assert LiftExperimentConfig.quick().command_line() == "npimitate lift --quick"
+    policy = LiftExperimentConfig(kernel="matern52", policy_inputs="cop+load+phase",
+                                  policy_noise=0.01, policy_mean="zero")  # fmt: skip
+    assert policy.command_line() == (
+        "npimitate lift --kernel matern52 --policy-inputs cop+load+phase --policy-noise 0.01 "
+        "--policy-mean zero"
+    )
+    assert LiftExperimentConfig(policy_noise="map").command_line() == (
+        "npimitate lift --policy-noise map"
+    )
     stiff = LiftExperimentConfig.quick(
         seed=2, train_masses_kg=(0.0, 1.0), compare_mass_kg=0.5, servo=ServoGains(150.0, 5.0)
     )
