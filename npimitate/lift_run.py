@@ -640,14 +640,14 @@ class LiftRun:
         from npimitate.sim.render import render_frames, save_filmstrip
 
         m, m0 = self.config.compare_mass_kg, nominal.mass_kg
-        policy_result, open_result, _ = self._compare_runs
+        runs_at_m = self._compare_runs
         at_zero = open_loop_sweep(latent, nominal.plan, [nominal.mass_kg])
         planned = open_loop_sweep(latent, plans[m].plan, [m])
         times = np.linspace(0.0, 6.9, 6)
         rows = [
             (f"plan {m0:g} kg, actual {m0:g} kg", at_zero, m0),
-            (f"plan {m0:g} kg, actual {m:g} kg", open_result, m),
-            (f"GP policy, actual {m:g} kg", policy_result, m),
+            (f"plan {m0:g} kg, actual {m:g} kg", runs_at_m.open_loop, m),
+            (f"GP policy, actual {m:g} kg", runs_at_m.policy, m),
             (f"plan {m:g} kg, actual {m:g} kg", planned, m),
         ]
         strip = [
