@@ -377,6 +377,10 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     lines += limit_lines(report)
     if figures:
         lines += ["", "## Figures", ""]
+        inputs = report["policy"].get("inputs", "posture+cop")
+        if not inputs.startswith("posture"):
+            lines += [f"Fig. 4 (the policy field over latent postures) is not drawn: the policy's "
+                      f"state, `{inputs}`, holds no latent posture.", ""]  # fmt: skip
         for caption, rel in figures.items():
             lines += [f"**{caption}**", "", f"![{caption}]({rel})", ""]
     return "\n".join(lines) + "\n"

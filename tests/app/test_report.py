@@ -68,6 +68,13 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["policy"]["prior_mean"] = "posture"
     assert "prior mean `posture`" in render_markdown(report, {}, "npimitate lift", "today")
     assert "heavier history" not in fitted  # a report from before the heavier plan's sweep
+    figures = {"Fig. 2: latent posture space": "figures/fig2_latent_path.png"}
+    assert "Fig. 4 (the policy field" not in render_markdown(report, figures, "lift", "today")
+    report["policy"]["inputs"] = "cop+load+phase"
+    drawn = render_markdown(report, figures, "lift", "today")
+    assert "Fig. 4 (the policy field over latent postures) is not drawn" in drawn
+    assert "![Fig. 2: latent posture space](figures/fig2_latent_path.png)" in drawn
+    report["policy"]["inputs"] = "posture+cop+phase"
     assert "| mass (kg) | open-loop 0 kg plan | GP policy |" in fitted
     report["open_loop_heavier"] = {
         "plan_mass_kg": 0.5, "masses_kg": [0.0], "stable": [False], "upright": [True],
