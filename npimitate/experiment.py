@@ -99,15 +99,13 @@ the object's mass.
 
 ``"cop+load+phase"`` drops the posture and adds the load the feet felt at the start
 (``sim.sensors.foot_load`` of the reset observation, held for the episode): the held mass over
-the robot's, sensed once, at rest. Without the posture the policy cannot follow its own path to
-one history (which the posture states do on the CMU clip, docs/results.md), and the load tells
-it the mass; on the CMU clip its fitted COP length scales are long, so it acts as the two plans
-blended by the sensed load, much as a feed-forward movement primitive conditioned on the load
-would (docs/results.md, "The load felt at the start")."""
+the robot's, sensed once, at rest. Without the posture the policy cannot drift along its own
+path onto one of its histories, as the policies of the posture states do on the CMU clip, and
+the load tells it the mass. On the CMU clip its fitted COP length scales are long, so it acts as
+the two plans blended by the sensed load, much as a movement primitive conditioned on the load
+would (docs/results.md, "The load felt at the start"). The features are those of
+``npimitate.controller.FEATURES``."""
 DEFAULT_POLICY_INPUTS = "posture+cop+phase"
-POLICY_FEATURES: tuple[str, ...] = ("posture", "cop", "load", "phase")
-"""The features a policy state is made of: the latent posture (``latent_dim`` columns), the
-filtered COP, the load at the start, the motion's phase."""
 
 
 def check_policy_noise(noise: float | str) -> float | str:
@@ -213,6 +211,16 @@ def policy_features(policy_inputs: str) -> tuple[str, ...]:
             f"policy_inputs: expected one of {list(POLICY_INPUTS)}, got {policy_inputs!r}"
         )
     return tuple(policy_inputs.split("+"))
+
+
+def state_names(policy_inputs: str, latent_dim: int = 2) -> list[str]:
+    """The names of a ``POLICY_INPUTS`` state's columns, in order: ``z1 .. z<latent_dim>`` for
+    the posture, then ``cop``, ``load``, ``phase`` as chosen (the order of the GP's ARD length
+    scales)."""
+    names = []
+    for feature in policy_features(policy_inputs):
+        names += [f"z{i + 1}" for i in range(latent_dim)] if feature == "posture" else [feature]
+    return names
 
 
 def uses_phase(policy_inputs: str) -> bool:

@@ -45,6 +45,7 @@ from npimitate.experiment import (
     policy_sweep,
     policy_vs_plan,
     stack_histories,
+    state_names,
 )
 from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_plan_folder
 from npimitate.progress import ProgressCallback, silent
@@ -294,6 +295,8 @@ class LiftRun:
             self.folder / "policy" / "policy_map.json",
             {
                 "kernel": config.kernel,
+                "inputs": config.policy_inputs,
+                "state": state_names(config.policy_inputs, config.latent_dim),
                 "prior_mean": policy.prior_mean,
                 "noise": config.policy_noise,
                 "noise_variance": noise_variances(policy),
@@ -336,6 +339,9 @@ class LiftRun:
             num_warmup=config.nuts_warmup,
             num_samples=config.nuts_samples,
         )
+        posterior.idata.posterior.attrs["policy_state"] = ", ".join(
+            state_names(config.policy_inputs, config.latent_dim)
+        )  # the order of the length scales' last dimension
         with atomic_path(self.folder / "policy" / "policy_nuts.nc") as tmp:
             posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
         self._step("GP policy (NUTS over hyperparameters)", 1, 1)

@@ -147,3 +147,13 @@ def test_history_load_column_is_what_the_controller_reads_at_the_reset():
     assert History(0.0, np.zeros((5, 3)), plan).policy_inputs == "posture+cop"
     with pytest.raises(ValueError, match="policy_inputs"):
         history_from_arrays(0.0, plan, observed, np.zeros(4), 2, inputs="posture+speed")
+
+
+def test_state_names_follow_the_inputs():
+    from npimitate.experiment import state_names
+
+    assert state_names("posture+cop") == ["z1", "z2", "cop"]
+    assert state_names("posture+cop+phase", latent_dim=3) == ["z1", "z2", "z3", "cop", "phase"]
+    assert state_names("cop+load+phase") == ["cop", "load", "phase"]
+    with pytest.raises(ValueError, match="policy_inputs"):
+        state_names("cop+speed")

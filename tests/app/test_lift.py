@@ -84,6 +84,11 @@ def test_report_has_the_contract_keys(report):
                  "evaluation.nc", "holding_map.json", "figures/holding_map.png"):  # fmt: skip
         assert (out / name).is_file(), name
     assert len(list((out / "figures").glob("*.png"))) >= 5
+    import xarray as xr
+
+    nuts = out / "policy" / "policy_nuts.nc"
+    with xr.open_dataset(nuts, group="posterior", engine="h5netcdf") as posterior:
+        assert posterior.attrs["policy_state"] == "z1, z2, cop, phase"
     # every plan folder says what it was made from, so that `npimitate evaluate` rebuilds it
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("plans/*/plan.json"))]
     assert len(summaries) == len(list(out.glob("plans/*/plan.nc"))) >= 2
@@ -122,6 +127,9 @@ def test_evaluation_holds_the_traces_of_every_sweep(report):
 def test_policy_record_holds_the_fits_evidence(report):
     _, out = report
     record = json.loads((out / "policy" / "policy_map.json").read_text())
+    assert record["inputs"] == "posture+cop+phase"
+    assert record["state"] == ["z1", "z2", "cop", "phase"]  # the length scales' order
+    assert all(len(h["lengthscale"]) == 4 for h in record["hyperparameters"])
     evidence = record["evidence"]
     assert set(evidence) == {"log_marginal_likelihood", "loo_log_density"}
     for values in evidence.values():
