@@ -45,6 +45,7 @@ from npimitate.experiment import (
     policy_sweep,
     policy_vs_plan,
     stack_histories,
+    starts_with_posture,
     state_names,
 )
 from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_plan_folder
@@ -587,7 +588,7 @@ class LiftRun:
         self._step("figures", 2, 6)
         runtime = RuntimePolicy(policy)
         labelled = {f"{h.mass_kg:g} kg plan": h.states for h in histories}
-        if controller.features[:2] == ("posture", "cop"):
+        if starts_with_posture(histories):
             fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
             self._save_figure(
                 "Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig
