@@ -2,11 +2,14 @@
 
     python benchmarks/policy_selection.py --run RUN [--run RUN2 ...] --out FILE.json
         [--masses 0,0.1,...,1.2] [--perturbed-runs 4] [--scales 0.1,0.2] [--kernels se]
+        [--inputs posture+cop+phase]
 
 Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are the histories and
-nothing is re-planned. Every candidate of ``policy_noise="select"`` with ``policy_mean="select"``
-(each prior mean of ``SELECTED_PRIOR_MEANS`` at each noise of ``POLICY_NOISE_GRID``), for each
-kernel of ``--kernels`` (default the paper's ``se``), is fitted once and:
+nothing is re-planned. The policy's state is ``--inputs`` (``lift --policy-inputs``; default
+``lift``'s). Every candidate of ``policy_noise="select"`` with ``policy_mean="select"`` (each
+prior mean that ``lift`` tries on that state, ``prior_means_for``, at each noise of
+``POLICY_NOISE_GRID``), for each kernel of ``--kernels`` (default the paper's ``se``), is fitted
+once and:
 
 - swept closed loop over ``--masses``, so that the candidate ``lift`` selects (``choose_policy``
   on the training masses' lifts) can be set beside the best candidate in hindsight (the oracle);
@@ -17,12 +20,12 @@ kernel of ``--kernels`` (default the paper's ``se``), is fitted once and:
   comparison: does the closed loop correct what the open loop cannot? ``--perturbed-runs 0``
   leaves the perturbed runs out (the sweeps alone, about 15 s per candidate).
 
-Writes ``{"runs": [{run, seed, masses_kg, trained_on_kg, candidates: [{kernel, prior_mean,
-noise_variance, lifts, range_to_kg, perturbed_lifts: {scale: [per training mass]}, holdout_mse_gp,
-log_marginal_likelihood}], selected: {kernel: {prior_mean, noise_variance, range_to_kg}},
-oracle_range_to_kg: {kernel: ..., "any": ...}, plans_perturbed_lifts: {scale: [per training
-mass]}}], "kernels", "perturbed_runs", "seconds"}``, and prints one line per candidate (``#``
-lifted, ``.`` not). ``selected[k]`` is ``lift --kernel k``'s choice.
+Writes ``{"runs": [{run, seed, inputs, masses_kg, trained_on_kg, candidates: [{kernel,
+prior_mean, noise_variance, lifts, range_to_kg, perturbed_lifts: {scale: [per training mass]},
+holdout_mse_gp, log_marginal_likelihood}], selected: {kernel: {prior_mean, noise_variance,
+range_to_kg}}, oracle_range_to_kg: {kernel: ..., "any": ...}, plans_perturbed_lifts: {scale:
+[per training mass]}}], "kernels", "inputs", "perturbed_runs", "seconds"}``, and prints one line
+per candidate (``#`` lifted, ``.`` not). ``selected[k]`` is ``lift --kernel k``'s choice.
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ def main() -> None:
     parser.add_argument("--perturbed-runs", type=int, default=4)
     parser.add_argument("--scales", default="0.1,0.2", help="of the teacher path's std")
     parser.add_argument("--kernels", default="se", help="comma-separated names of --kernel")
+    parser.add_argument(
+        "--inputs", default=None, help="the policy's state (lift --policy-inputs; default lift's)"
+    )
     args = parser.parse_args()
     scales = floats(args.scales) if args.perturbed_runs else []
     if args.perturbed_runs < 0 or (args.perturbed_runs and (not scales or min(scales) <= 0)):
@@ -84,6 +90,11 @@ def main() -> None:
         kernels = ex.parse_kernel_names(args.kernels)
     except ValueError as error:
         parser.error(f"--kernels: {error}")
+    inputs = args.inputs or ex.DEFAULT_POLICY_INPUTS
+    try:
+        ex.policy_features(inputs)
+    except ValueError as error:
+        parser.error(f"--inputs: {error}")
     masses = floats(args.masses)
     started = time.perf_counter()
     records = []
@@ -95,7 +106,8 @@ def main() -> None:
             parser.error(f"--masses must hold the training masses of {run}; missing {missing}")
         teacher = ex.load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
         latent, path = teacher.latent, teacher.path
-        histories = load_histories(origin["plan_folders"], latent_dim=2, phase=True)
+        histories = load_histories(origin["plan_folders"], latent_dim=2, inputs=inputs)
+        prior_means = ex.prior_means_for("select", histories)
         steps = len(histories[0].actions)
         offsets = {  # the same perturbations for every candidate and for the plans
             s: explore_around(
@@ -124,9 +136,7 @@ def main() -> None:
                     counts.append(int(sum(ex.completed_lifts(result, latent, path))))
                 plans_perturbed[str(s)] = counts
             grid = sorted(ex.POLICY_NOISE_GRID, reverse=True)
-            for kernel, prior_mean, noise in itertools.product(
-                kernels, ex.SELECTED_PRIOR_MEANS, grid
-            ):
+            for kernel, prior_mean, noise in itertools.product(kernels, prior_means, grid):
                 gp, _, holdout = ex.fit_policies(
                     histories, kernel=kernel, seed=origin["seed"], noise=noise,
                     prior_mean=prior_mean,
@@ -169,7 +179,7 @@ def main() -> None:
         selected, oracle = {}, {}
         for kernel in kernels:
             mean, noise, _ = ex.choose_policy(
-                ex.SELECTED_PRIOR_MEANS, ex.POLICY_NOISE_GRID,
+                prior_means, ex.POLICY_NOISE_GRID,
                 lambda m, n, k=kernel, by_key=by_key, index=lift_index: [
                     by_key[k, m, n]["lifts"][i] for i in index
                 ],
@@ -182,6 +192,7 @@ def main() -> None:
         records.append({
             "run": str(run),
             "seed": origin["seed"],
+            "inputs": inputs,
             "masses_kg": masses,
             "trained_on_kg": trained,
             "candidates": candidates,
@@ -199,7 +210,8 @@ def main() -> None:
             )
     write_json(
         args.out,
-        {"runs": records, "kernels": kernels, "perturbed_runs": args.perturbed_runs,
+        {"runs": records, "kernels": kernels, "inputs": inputs,
+         "perturbed_runs": args.perturbed_runs,
          "seconds": time.perf_counter() - started},
     )  # fmt: skip
 

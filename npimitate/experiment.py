@@ -616,9 +616,7 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
     Returns ``((gp_fit, linear_fit, holdout), tried)`` with ``tried`` the selection's records, or
     None where nothing was selected.
     """
-    prior_means = prior_means_of(policy_mean)
-    if policy_mean == "select" and not starts_with_posture(histories):
-        prior_means = tuple(m for m in prior_means if m != "posture")
+    prior_means = prior_means_for(policy_mean, histories)
     if check_policy_noise(noise) != "select" and len(prior_means) == 1:
         settings.pop("margin", None)
         return fit_policies(histories, noise=noise, prior_mean=prior_means[0], **settings), None
@@ -627,6 +625,17 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
         latent_space, teacher, histories, grid=grid, prior_means=prior_means, **settings
     )
     return fits, tried
+
+
+def prior_means_for(policy_mean: str, histories: Sequence[History]) -> tuple[str, ...]:
+    """The prior means a ``policy_mean`` choice tries on these histories (``prior_means_of``),
+    without ``"posture"`` in a ``"select"`` where their states hold no posture
+    (``starts_with_posture``). An explicit ``"posture"`` is kept: ``fit_policies`` names the
+    mismatch."""
+    prior_means = prior_means_of(policy_mean)
+    if policy_mean == "select" and not starts_with_posture(histories):
+        prior_means = tuple(m for m in prior_means if m != "posture")
+    return prior_means
 
 
 def starts_with_posture(histories: Sequence[History]) -> bool:

@@ -157,3 +157,20 @@ def test_state_names_follow_the_inputs():
     assert state_names("cop+load+phase") == ["cop", "load", "phase"]
     with pytest.raises(ValueError, match="policy_inputs"):
         state_names("cop+speed")
+
+
+def test_prior_means_tried_follow_the_state():
+    from npimitate.experiment import SELECTED_PRIOR_MEANS, History, prior_means_for
+
+    plan = np.zeros((5, 2))
+    with_posture = [History(0.0, np.zeros((5, 4)), plan)]
+    without = [History(0.0, np.zeros((5, 3)), plan, inputs="cop+load+phase")]
+    assert prior_means_for("select", with_posture) == SELECTED_PRIOR_MEANS
+    assert "posture" in SELECTED_PRIOR_MEANS
+    assert prior_means_for("select", without) == tuple(
+        m for m in SELECTED_PRIOR_MEANS if m != "posture"
+    )
+    # an explicit choice is kept, so that fitting can name the mismatch
+    assert prior_means_for("posture", without) == ("posture",)
+    with pytest.raises(ValueError, match="policy_mean"):
+        prior_means_for("linear", with_posture)
