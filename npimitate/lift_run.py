@@ -42,6 +42,7 @@ from npimitate.experiment import (
     open_loop_sweep,
     plan_until_lift,
     policy_controller,
+    policy_features,
     policy_sweep,
     policy_vs_plan,
     stack_histories,
@@ -567,7 +568,11 @@ class LiftRun:
         """The paper's figures 2-7 redrawn from this run."""
         from npimitate.figures.latent import plot_latent_path
         from npimitate.figures.planning import plot_planning_trials
-        from npimitate.figures.policy import plot_policy_field, plot_state_sequences
+        from npimitate.figures.policy import (
+            plot_load_policy_field,
+            plot_policy_field,
+            plot_state_sequences,
+        )
         from npimitate.figures.traces import HEAVIER_TRACE, plot_policy_vs_plan
         from npimitate.inference.runtime_policy import RuntimePolicy
 
@@ -593,6 +598,16 @@ class LiftRun:
             self._save_figure(
                 "Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig
             )
+        elif policy_features(config.policy_inputs) == ("cop", "load", "phase"):
+            fig = plot_load_policy_field(
+                runtime.batch, labelled,
+                {f"{h.mass_kg:g} kg plan": h.latent_postures for h in histories},
+                threshold=controller.entropy_threshold,
+            )  # fmt: skip
+            self._save_figure(
+                "Fig. 4: policy over phase and load, with entropy gate", "fig4_policy_field.png",
+                fig,
+            )  # fmt: skip
         else:
             self.log(f"figures: no fig. 4: the policy's state ({config.policy_inputs}) holds no "
                      "latent posture to draw its field over")  # fmt: skip

@@ -379,8 +379,13 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         lines += ["", "## Figures", ""]
         inputs = report["policy"].get("inputs", "posture+cop")
         if not inputs.startswith("posture"):
-            lines += [f"Fig. 4 (the policy field over latent postures) is not drawn: the policy's "
-                      f"state, `{inputs}`, holds no latent posture.", ""]  # fmt: skip
+            if any(caption.startswith("Fig. 4") for caption in figures):
+                lines += [f"Fig. 4 is drawn over the motion's phase and the load at the start, "
+                          f"not over latent postures: the policy's state, `{inputs}`, holds no "
+                          f"latent posture.", ""]  # fmt: skip
+            else:
+                lines += [f"Fig. 4 (the policy field over latent postures) is not drawn: the "
+                          f"policy's state, `{inputs}`, holds no latent posture.", ""]  # fmt: skip
         for caption, rel in figures.items():
             lines += [f"**{caption}**", "", f"![{caption}]({rel})", ""]
     return "\n".join(lines) + "\n"

@@ -73,6 +73,10 @@ def test_report_md_says_how_the_policy_noise_was_set():
     report["policy"]["inputs"] = "cop+load+phase"
     drawn = render_markdown(report, figures, "lift", "today")
     assert "Fig. 4 (the policy field over latent postures) is not drawn" in drawn
+    figures["Fig. 4: policy over phase and load, with entropy gate"] = "figures/fig4.png"
+    over_load = render_markdown(report, figures, "lift", "today")
+    assert "Fig. 4 is drawn over the motion's phase and the load at the start" in over_load
+    assert "is not drawn" not in over_load
     assert "![Fig. 2: latent posture space](figures/fig2_latent_path.png)" in drawn
     report["policy"]["inputs"] = "posture+cop+phase"
     assert "| mass (kg) | open-loop 0 kg plan | GP policy |" in fitted
