@@ -45,7 +45,7 @@ class PolicyController:
 
     Args:
         latent_space: ``LatentSpace`` (encodes joint angles, decodes actions).
-        policy: ``state (3,) -> (mean (2,), variance (2,))``.
+        policy: ``state (state_dim,) -> (mean (d_a,), variance (d_a,))``.
         nominal_actions: ``(T, d_a)`` the fallback action per time step (a plan's actions).
         entropy_threshold: nats; above it the nominal action is used. ``None`` disables the gate.
         cop_filter: weight of the newest COP reading in a causal exponential filter (the
@@ -122,6 +122,11 @@ class PolicyController:
         filtered cop[, phase]); advances the COP filter, and reads the load at the episode's
         first observation. The phase is that of the next action, ``len(actions) /
         (phase_steps - 1)``."""
+        return self._observe(obs)[0]
+
+    def _observe(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """(policy state ``(state_dim,)``, latent posture ``(d_a,)``) of ``obs``; see
+        ``state_of``."""
         cop = float(obs.cop)
         if self.cop_filter is not None:
             previous = cop if self._cop is None else self._cop
@@ -129,24 +134,23 @@ class PolicyController:
         self._cop = cop
         if self._load is None and self._robot_weight_n is not None:
             self._load = float(foot_load(obs.pressures, self._robot_weight_n))
-        self._posture = np.asarray(
-            self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float
-        )
+        posture = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
         parts = []
         for feature in self.features:
             if feature == "posture":
-                parts.append(self._posture)
+                parts.append(posture)
             elif feature == "cop":
                 parts.append([cop])
             elif feature == "load":
                 parts.append([self._load])
             else:
                 parts.append([motion_phase(len(self._actions), self.phase_steps)])
-        return np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
+        state = np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
+        return state, posture
 
     def __call__(self, obs: Observation) -> np.ndarray:
         t = min(len(self._actions), len(self.nominal_actions) - 1)
-        state = self.state_of(obs)
+        state, posture = self._observe(obs)
         if self.gate is None:
             action, unsure = np.asarray(self.policy(state)[0], dtype=float), False
         else:
@@ -155,7 +159,7 @@ class PolicyController:
         if not np.all(np.isfinite(action)):
             action, unsure = self.nominal_actions[t], True
         self._states.append(state)
-        self._postures.append(self._posture)
+        self._postures.append(posture)
         self._actions.append(action)
         self._gated.append(bool(unsure))
         return np.asarray(self.latent_space.decode(action), dtype=float)

@@ -378,7 +378,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     if figures:
         lines += ["", "## Figures", ""]
         inputs = report["policy"].get("inputs", "posture+cop")
-        if not inputs.startswith("posture"):
+        if "posture" not in inputs.split("+"):  # the features, as experiment.policy_features
             if any(caption.startswith("Fig. 4") for caption in figures):
                 lines += [f"Fig. 4 is drawn over the motion's phase and the load at the start, "
                           f"not over latent postures: the policy's state, `{inputs}`, holds no "
