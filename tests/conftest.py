@@ -27,3 +27,14 @@ def mocap_dir() -> Path:
     if not MOCAP_DIR.is_dir():
         pytest.skip(f"shared mocap folder not found at ../shared/mocap (looked in {MOCAP_DIR})")
     return MOCAP_DIR
+
+
+@pytest.fixture
+def render():
+    """``npimitate.sim.render`` with an offscreen OpenGL context made; skips where none can be."""
+    module = pytest.importorskip("npimitate.sim.render")
+    try:
+        module.offscreen_gl()
+    except RuntimeError as err:
+        pytest.skip(str(err))
+    return module

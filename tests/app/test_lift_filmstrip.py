@@ -6,7 +6,6 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 
 from npimitate.experiment import ComparisonRuns, LiftExperimentConfig, open_loop_sweep
 from npimitate.lift_run import LiftRun
@@ -20,12 +19,7 @@ class StandingLatent:
         return np.tile(STAND_POSE, (len(np.asarray(actions)), 1))
 
 
-def test_filmstrip_draws_four_rows_from_the_comparison_runs(tmp_path):
-    render = pytest.importorskip("npimitate.sim.render")
-    try:
-        render.offscreen_gl()
-    except RuntimeError as err:
-        pytest.skip(str(err))
+def test_filmstrip_draws_four_rows_from_the_comparison_runs(render, tmp_path):
     latent, plan = StandingLatent(), np.zeros((220, 2))  # 7 s of control steps
     run = LiftRun(LiftExperimentConfig(compare_mass_kg=0.25), tmp_path / "run", log=lambda *a: None)
     held = open_loop_sweep(latent, plan, [0.25])

@@ -8,12 +8,7 @@ import pytest
 from npimitate.sim.lift_task import STAND_POSE
 
 
-def test_frames_and_filmstrip(tmp_path):
-    render = pytest.importorskip("npimitate.sim.render")
-    try:
-        render.offscreen_gl()
-    except RuntimeError as err:
-        pytest.skip(str(err))
+def test_frames_and_filmstrip(render, tmp_path):
     poses = np.repeat(STAND_POSE[None], 5, axis=0)
     frames = render.render_frames(poses, [0.032, 0.16], width=64, height=48)
     assert len(frames) == 2 and frames[0].shape == (48, 64, 3) and frames[0].dtype == np.uint8
