@@ -41,7 +41,7 @@ from npimitate.sim.balance import balance_postures
 from npimitate.sim.bvh import read_bvh
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.retarget import CONTROL_DT, Retargeted, joint_speed, lead_in, pace, retarget
-from npimitate.sim.synthetic_teacher import synthetic_lift
+from npimitate.sim.synthetic_teacher import DESIGN, LiftDesign, synthetic_lift
 
 BUILTIN = "builtin"
 LEAD_IN_S = 0.5
@@ -199,6 +199,7 @@ def load_demonstration(
     seed: int = 0,
     balance_limit=_DEFAULT,
     speed_limit: float | None = MAX_JOINT_SPEED,
+    design: LiftDesign | None = None,
 ) -> Demonstration:
     """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
     219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by
@@ -207,18 +208,23 @@ def load_demonstration(
     ``balance_limit``: balance the retargeted postures to this bound (a float in (-1, 1)), or
     None for none; by default recordings are balanced to ``RECORDING_BALANCE_LIMIT`` and the
     built-in lift is not. ``speed_limit``: slow the motion down until no joint moves faster
-    (rad/s; None: as demonstrated).
+    (rad/s; None: as demonstrated). ``design``: the built-in lift's key postures and timing
+    (``npimitate.sim.synthetic_teacher.LiftDesign``; None: ``DESIGN``, the shipped one), for
+    probes of the demonstration; only with ``"builtin"``.
 
     Raises:
         FileNotFoundError: the file does not exist.
         npimitate.sim.bvh.BVHError: the file is malformed (the message names the file and line).
         ValueError: the skeleton lacks joints the correspondence needs (all listed).
         ValueError: ``balance_limit`` is not strictly between -1 and 1, or ``speed_limit`` is
-            not a positive speed.
+            not a positive speed, or ``design`` comes with a BVH file.
     """
     check_retargeting(None if balance_limit is _DEFAULT else balance_limit, speed_limit)
-    if isinstance(source, str) and source == BUILTIN:
-        motion = synthetic_lift(seed)
+    builtin = isinstance(source, str) and source == BUILTIN
+    if design is not None and not builtin:
+        raise ValueError(f"design: only the built-in demonstration has one, got source {source!r}")
+    if builtin:
+        motion = synthetic_lift(seed, DESIGN if design is None else design)
         limit = None if balance_limit is _DEFAULT else balance_limit
         return _from_retargeted(
             BUILTIN, True, retarget(motion), motion.parents, 0, limit, speed_limit

@@ -986,7 +986,8 @@ def load_teacher(
 
     ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
     (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
-    pacing; the commands use the defaults."""
+    pacing, or (``design``) the built-in lift with other key postures; the commands use the
+    defaults."""
     import jax
 
     from npimitate.demonstration import load_demonstration

@@ -19,6 +19,8 @@ retargeting's smoothing removes; the same seed gives the same motion.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from npimitate.sim.bvh import BVHMotion, forward_kinematics
@@ -58,29 +60,90 @@ _ROTATION = ("Zrotation", "Xrotation", "Yrotation")
 # ankle: shank tilt forward over the flat foot; knee: flexion; shoulder: flexion (arm forward);
 # abduct: arm out to the side; elbow: flexion; inward: internal rotation of the upper arm (turns
 # the bent forearms towards each other).
-_CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee", "shoulder", "abduct", "elbow", "inward")
-_STAND = (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)
-# The bottom of the pick is a squat with the hips back (knees 72 deg), as people lift from the
-# floor: a stiff-legged waist bend (knees 55 deg, pelvis 30 deg) put the robot's centre of mass at
-# its toes (it fell forward at 1.4 s with no load). The shanks tilt 22 deg over the feet and the
-# pelvis 12 deg, which keeps the robot's pressure near mid-foot at the bottom, as a person's is
-# (front-back COP 0.10-0.35 at 0 kg over seeds 0-7, played open loop). An earlier design (shanks
-# 28 deg, pelvis 18 deg) reached 0.66-1.00, the toe edge, so the seed's 4 % amplitude jitter
-# decided whether the robot could do the lift at all (docs/robot.md, "A better-balanced
-# demonstration").
-_BOTTOM = (12.0, 30.0, -12.0, 22.0, 72.0, 60.0, 4.0, 20.0, 15.0)
-_CHEST = (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)
-_OFFER = (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)
+CHANNELS = ("pelvis", "lumbar", "neck", "ankle", "knee", "shoulder", "abduct", "elbow", "inward")
+"""The channels of a key posture, in order (degrees)."""
 _BODY = slice(0, 5)
 _ARMS = slice(5, 9)
 
-# (start s, end s, target) of each minimum-jerk transition; body and arms have separate tracks so
-# the offer can begin before the body is fully upright, as people do. The motion starts at once
-# and the arms start drawing the object in while the body is still at the bottom of the bend, so
-# the latent path never stands still until the final hold: a policy whose state is the posture
-# (and COP) alone cannot tell how long to wait in a pause, and would stall there (section III).
-_BODY_TRACK = ((0.1, 2.3, _BOTTOM), (2.5, 4.5, _OFFER))
-_ARM_TRACK = ((0.1, 2.0, _BOTTOM), (1.9, 3.6, _CHEST), (3.4, 5.2, _OFFER))
+
+@dataclasses.dataclass(frozen=True)
+class LiftDesign:
+    """The key postures and the timing of the synthetic lift; ``DESIGN`` is the built-in one.
+
+    Attributes:
+        poses: key postures by name, each nine angles in degrees, in the order of ``CHANNELS``;
+            ``"stand"`` is where the motion starts.
+        body_track, arm_track: ``(start s, end s, pose name)`` of each minimum-jerk transition
+            of the body's channels (pelvis to knee) and of the arms' (shoulder to inward).
+
+    ``with_channels`` changes some channels of one key posture, for probes of the demonstration
+    (docs/robot.md measures several).
+    """
+
+    poses: tuple[tuple[str, tuple[float, ...]], ...]
+    body_track: tuple[tuple[float, float, str], ...]
+    arm_track: tuple[tuple[float, float, str], ...]
+
+    def __post_init__(self):
+        names = [name for name, _ in self.poses]
+        for name, pose in self.poses:
+            if len(pose) != len(CHANNELS):
+                raise ValueError(
+                    f"poses: {name!r} has {len(pose)} angles, expected {len(CHANNELS)} "
+                    f"({', '.join(CHANNELS)})"
+                )
+        needed = {"stand"} | {name for *_, name in self.body_track + self.arm_track}
+        missing = sorted(needed - set(names))
+        if missing:
+            raise ValueError(f"poses: no key posture named {missing}; the design has {names}")
+
+    def pose(self, name: str) -> np.ndarray:
+        """The key posture ``name`` ``(9,)`` in degrees."""
+        return np.asarray(dict(self.poses)[name], dtype=np.float64)
+
+    def with_channels(self, name: str, **degrees: float) -> LiftDesign:
+        """A copy with the channels given (names of ``CHANNELS``) of key posture ``name``
+        replaced, e.g. ``DESIGN.with_channels("offer", ankle=0.0)``."""
+        if name not in dict(self.poses):
+            raise ValueError(
+                f"name: no key posture {name!r}; the design has {list(dict(self.poses))}"
+            )
+        unknown = sorted(set(degrees) - set(CHANNELS))
+        if unknown:
+            raise ValueError(f"channels: unknown {unknown}; expected names of {list(CHANNELS)}")
+        poses = tuple(
+            (n, tuple(float(degrees.get(c, v)) for c, v in zip(CHANNELS, pose, strict=True)))
+            if n == name
+            else (n, pose)
+            for n, pose in self.poses
+        )
+        return dataclasses.replace(self, poses=poses)
+
+
+DESIGN = LiftDesign(
+    poses=(
+        ("stand", (0.0, 2.0, 5.0, 11.5, 23.0, 17.0, 4.0, 40.0, 20.0)),
+        # The bottom of the pick is a squat with the hips back (knees 72 deg), as people lift
+        # from the floor: a stiff-legged waist bend (knees 55 deg, pelvis 30 deg) put the robot's
+        # centre of mass at its toes (it fell forward at 1.4 s with no load). The shanks tilt
+        # 22 deg over the feet and the pelvis 12 deg, which keeps the robot's pressure near
+        # mid-foot at the bottom, as a person's is (front-back COP 0.10-0.35 at 0 kg over seeds
+        # 0-7, played open loop). An earlier design (shanks 28 deg, pelvis 18 deg) reached
+        # 0.66-1.00, the toe edge, so the seed's 4 % amplitude jitter decided whether the robot
+        # could do the lift at all (docs/robot.md, "A better-balanced demonstration").
+        ("bottom", (12.0, 30.0, -12.0, 22.0, 72.0, 60.0, 4.0, 20.0, 15.0)),
+        ("chest", (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)),
+        ("offer", (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)),
+    ),
+    # Body and arms have separate tracks so the offer can begin before the body is fully
+    # upright, as people do. The motion starts at once and the arms start drawing the object in
+    # while the body is still at the bottom of the bend, so the latent path never stands still
+    # until the final hold: a policy whose state is the posture (and COP) alone cannot tell how
+    # long to wait in a pause, and would stall there (section III).
+    body_track=((0.1, 2.3, "bottom"), (2.5, 4.5, "offer")),
+    arm_track=((0.1, 2.0, "bottom"), (1.9, 3.6, "chest"), (3.4, 5.2, "offer")),
+)
+"""The built-in lift and offer."""
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:
@@ -102,22 +165,26 @@ def _track(t: np.ndarray, start: np.ndarray, knots, rng: np.random.Generator) ->
     return value
 
 
-def lift_postures(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Times ``(F,)`` in s and posture channels ``(F, 9)`` in degrees (order ``_CHANNELS``)."""
+def lift_postures(seed: int = 0, design: LiftDesign = DESIGN) -> tuple[np.ndarray, np.ndarray]:
+    """Times ``(F,)`` in s and posture channels ``(F, 9)`` in degrees (order ``CHANNELS``)."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(round(DURATION_S * FRAME_RATE_HZ)) + 1) / FRAME_RATE_HZ
-    body = _track(t, np.asarray(_STAND)[_BODY], [(a, b, c[_BODY]) for a, b, c in _BODY_TRACK], rng)
-    arms = _track(t, np.asarray(_STAND)[_ARMS], [(a, b, c[_ARMS]) for a, b, c in _ARM_TRACK], rng)
+    stand = design.pose("stand")
+    knots = [(a, b, design.pose(name)[_BODY]) for a, b, name in design.body_track]
+    body = _track(t, stand[_BODY], knots, rng)
+    knots = [(a, b, design.pose(name)[_ARMS]) for a, b, name in design.arm_track]
+    arms = _track(t, stand[_ARMS], knots, rng)
     postures = np.concatenate([body, arms], axis=1)
     postures += rng.normal(0.0, 0.3, size=postures.shape)
     return t, postures
 
 
-def synthetic_lift(seed: int = 0) -> BVHMotion:
+def synthetic_lift(seed: int = 0, design: LiftDesign = DESIGN) -> BVHMotion:
     """The built-in demonstration as a BVH motion (120 Hz, 841 frames, 7.0 s), deterministic in
-    ``seed``. Root position channels keep the left foot planted."""
-    _, p = lift_postures(seed)
-    c = dict(zip(_CHANNELS, p.T, strict=True))
+    ``seed``; ``design`` its key postures and timing. Root position channels keep the left foot
+    planted."""
+    _, p = lift_postures(seed, design)
+    c = dict(zip(CHANNELS, p.T, strict=True))
     n = len(_SKELETON)
     rot = {name: np.zeros((len(p), 3)) for name, _, _ in _SKELETON}  # (Z, X, Y) per joint
     # Sagittal angles about +X (left): positive tips an upward segment forward and swings a
