@@ -9,7 +9,8 @@ The motion, at 120 Hz: stand with the knees slightly bent (as the robot's ``STAN
 the object in front of the thighs (upper arms down, elbows bent, forearms turned in); bend forward
 from the hips and the lower back and bend the knees, arms reaching down towards the floor; without
 a pause, come back up bringing the object in towards the body; extend the arms forward to offer it
-(the offer starts before the rise ends); hold. The key postures are a design, not a measurement:
+(the offer starts before the rise ends); hold. The key postures are a design (``DESIGN``, a
+:class:`LiftDesign`, which ``with_channels`` varies for probes), not a measurement:
 with them two principal components hold about 98 % of the joint-angle variance, the figure the
 paper reports for its recorded teacher. Each transition follows a minimum-jerk profile (Flash &
 Hogan 1985), the usual model of unhurried human point-to-point movement. The seed jitters the
