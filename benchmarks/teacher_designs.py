@@ -55,9 +55,13 @@ def design_of(spec: str):
             continue
         name, _, value = part.partition("=")
         pose, _, channel = name.partition(".")
-        if not value or not channel:
+        try:
+            degrees = float(value)
+        except ValueError:
+            degrees = None
+        if degrees is None or not channel:
             raise ValueError(f"--variant: expected POSE.CHANNEL=DEGREES or arms-back, got {part!r}")
-        design = design.with_channels(pose, **{channel: float(value)})
+        design = design.with_channels(pose, **{channel: degrees})
     return design
 
 
