@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--mass", type=float, default=1.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--demo", default="builtin", help="'builtin' or a BVH file")
+    parser.add_argument("--demo", default="synthetic", help="'synthetic' or a BVH file")
     parser.add_argument(
         "--sweep", action="store_true",
         help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",

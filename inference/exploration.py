@@ -90,14 +90,16 @@ def explore_around(
 
 
 def rollout_latent_actions(
-    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None
+    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None, servo=None
 ):
     """Decode latent actions ``(B, T, d_a)`` to joint targets and roll them out at one mass.
 
-    ``pose``: start pose ``(25,)`` (default the simulator's standing pose).
+    ``pose``: start pose ``(25,)`` (default the simulator's standing pose); ``servo``: the
+    robot's ``ServoProfile`` (default ``COMPLIANT``).
 
     Returns the simulator's ``RolloutResult`` (arrays with leading batch ``B``).
     """
+    from npimitate.sim.robot import COMPLIANT
     from npimitate.sim.rollout import rollout
 
     actions = np.asarray(actions, dtype=float)
@@ -105,4 +107,4 @@ def rollout_latent_actions(
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")
     targets = np.asarray(latent_space.decode(actions), dtype=float)
     masses = np.full(actions.shape[0], float(mass))
-    return rollout(targets, masses, nthread=nthread, pose=pose)
+    return rollout(targets, masses, nthread=nthread, pose=pose, servo=servo or COMPLIANT)

@@ -603,11 +603,13 @@ def final_plan_trial(trials, stable: bool) -> TrialRecord | None:
     return plans[-1] if plans else None
 
 
-def initial_state_for(latent_space, mass: float, *, pose=None) -> np.ndarray:
-    """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``."""
+def initial_state_for(latent_space, mass: float, *, pose=None, servo=None) -> np.ndarray:
+    """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``
+    (``servo``: the robot's ``ServoProfile``, default ``COMPLIANT``)."""
     from npimitate.sim.lift_task import LiftTask
+    from npimitate.sim.robot import COMPLIANT
 
-    obs = LiftTask().reset(float(mass), pose)
+    obs = LiftTask(servo=servo or COMPLIANT).reset(float(mass), pose)
     z = np.asarray(latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
     return np.concatenate([z, [float(obs.cop), float(obs.pitch_rate)]])
 
@@ -624,6 +626,7 @@ def plan_for_mass(
     pose: np.ndarray | None = None,
     accept: Callable[[TrialRecord], bool] | None = None,
     task_gap: Callable[[TrialRecord], float] | None = None,
+    servo=None,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
@@ -637,6 +640,7 @@ def plan_for_mass(
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
         nthread: simulator threads for batched rollouts.
         pose: start pose ``(25,)`` of every episode (default the simulator's ``STAND_POSE``).
+        servo: the robot's ``npimitate.sim.robot.ServoProfile`` (default ``COMPLIANT``).
         accept: a further test an executed plan that stood must pass to end the search, such as
             "it did the demonstrated lift" (``npimitate.experiment.lift_test``); ``None``:
             standing is enough. When no plan passes it within the budget, the result is the
@@ -667,7 +671,7 @@ def plan_for_mass(
     rng = np.random.default_rng(seed)
     key = jax.random.PRNGKey(seed)
     teacher_std = np.maximum(teacher.std(0), 1e-3)
-    initial_state = initial_state_for(latent_space, mass, pose=pose)
+    initial_state = initial_state_for(latent_space, mass, pose=pose, servo=servo)
 
     pool = _Pool()
     trials: list[TrialRecord] = []
@@ -714,7 +718,9 @@ def plan_for_mass(
             config.explore_scale * teacher_std, correlation_steps=config.explore_correlation_steps,
             ramp_steps=config.explore_ramp_steps,
         )  # fmt: skip
-        result = rollout_latent_actions(latent_space, explored, mass, nthread=nthread, pose=pose)
+        result = rollout_latent_actions(
+            latent_space, explored, mass, nthread=nthread, pose=pose, servo=servo
+        )
         for row in range(len(explored)):
             record("explore", explored[row], result, row)
 
@@ -723,7 +729,7 @@ def plan_for_mass(
             # plan as a failed trial and explore again
             report(trial_number, "execute", "(too little data to fit the dynamics)")
             executed = rollout_latent_actions(
-                latent_space, plan[None], mass, nthread=nthread, pose=pose
+                latent_space, plan[None], mass, nthread=nthread, pose=pose, servo=servo
             )
             trial = record("plan", plan, executed, 0)
             if settle(trial):
@@ -750,7 +756,7 @@ def plan_for_mass(
 
         report(trial_number, "execute")
         executed = rollout_latent_actions(
-            latent_space, plan[None], mass, nthread=nthread, pose=pose
+            latent_space, plan[None], mass, nthread=nthread, pose=pose, servo=servo
         )
         trial = record("plan", plan, executed, 0, predicted)
         if settle(trial):

@@ -1,9 +1,11 @@
-"""The teacher's demonstration on the robot: load a BVH file, or the built-in synthetic lift.
+"""The teacher's demonstration on the robot: the shipped recording, a BVH file, or a synthetic lift.
 
-``load_demonstration("builtin")`` generates the synthetic human "lift and offer"
-(:mod:`npimitate.sim.synthetic_teacher`, SYNTHETIC: no person was recorded) and maps it onto the
-robot through the same kinematic correspondence as a recorded file
-(:mod:`npimitate.sim.retarget`). ``load_demonstration("path/to/file.bvh")`` reads a recording.
+``load_demonstration("pick-up")`` (``PICK_UP``, the default) reads the recording that ships with
+the package: CMU subject 115, trial 1, a person picking a box up from the floor, bending from the
+waist (``npimitate/data/``, with its attribution). ``load_demonstration("path/to/file.bvh")``
+reads any other recording. ``load_demonstration("synthetic")`` generates a synthetic human "lift
+and offer" (:mod:`npimitate.sim.synthetic_teacher`: no person was recorded). All three are mapped
+onto the robot through the same kinematic correspondence (:mod:`npimitate.sim.retarget`).
 Either way the result is the robot's joint-angle path q_{1:T} at the 32 ms control period, which
 the latent posture space turns into the teacher path e_{1:T} (paper, section II-B).
 
@@ -18,7 +20,7 @@ pick-up clip: 91 % of the way to the toe pads at 0 kg, placed rigidly on the flo
 therefore balanced (:func:`npimitate.sim.balance.balance_postures`): where a retargeted posture's
 static centre of mass at 0 kg lies more than ``RECORDING_BALANCE_LIMIT`` over the feet (-1 heel
 pads .. +1 toe pads), its legs are turned back about the ankles just enough, the chest keeping
-its orientation, as a person shifts the hips back. The built-in lift is generated for this robot
+its orientation, as a person shifts the hips back. The synthetic lift is generated for this robot
 (its postures stay within 0.17) and is used as generated; ``balance_limit`` sets either.
 
 A person also moves faster than this robot's servos can follow with torque to spare: the servos
@@ -26,13 +28,14 @@ are rated 5 rad/s, and at speed their velocity gain uses up torque (2 N m s/rad 
 rating), so that at 2.5 rad/s about half is left. A demonstration whose fastest joint moves faster
 than ``MAX_JOINT_SPEED`` is slowed down uniformly until it does not
 (:func:`npimitate.sim.retarget.pace`; the CMU pick-up clip's shoulders reach 6.3 rad/s, so it is
-played 2.5 times slower; the built-in lift's fastest joint moves at 0.92 rad/s and is unchanged).
+played 2.5 times slower; the synthetic lift's fastest joint moves at 0.92 rad/s and is unchanged).
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +44,14 @@ from npimitate.sim.balance import balance_postures
 from npimitate.sim.bvh import read_bvh
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.retarget import CONTROL_DT, Retargeted, joint_speed, lead_in, pace, retarget
-from npimitate.sim.synthetic_teacher import DESIGN, LiftDesign, synthetic_lift
+from npimitate.sim.synthetic_teacher import synthetic_lift
 
-BUILTIN = "builtin"
+SYNTHETIC = "synthetic"
+"""``--demo`` of the synthetic lift and offer."""
+PICK_UP = "pick-up"
+"""``--demo`` of the shipped recording (CMU subject 115, trial 1), the default demonstration."""
+PICK_UP_FILE = "cmu-115-01-pick-up-box-bend-waist.bvh"
+DEFAULT_DEMO = PICK_UP
 LEAD_IN_S = 0.5
 """Seconds of the move from the standing pose into a recording's first frame."""
 RECORDING_BALANCE_LIMIT = 0.0
@@ -59,7 +67,7 @@ class Demonstration:
     """A demonstration mapped onto the robot.
 
     Attributes:
-        source: ``"builtin"`` or the BVH file's path as given.
+        source: ``"synthetic"`` or the BVH file's path as given.
         synthetic: True for the built-in demonstration (generated, not recorded).
         joint_angles: ``(T, 25)`` robot joint angles at ``CONTROL_DT``, within the joint limits.
         frames: T.
@@ -186,50 +194,61 @@ def retargeting_from_records(balance: dict | None, pace: dict | None) -> dict:
     return options
 
 
+def shipped_recording() -> Path:
+    """The path of the shipped recording (``PICK_UP``) inside the installed package."""
+    return Path(str(resources.files("npimitate").joinpath("data", PICK_UP_FILE)))
+
+
+def demo_file(source: str | os.PathLike) -> Path | None:
+    """The BVH file a demonstration source reads (None for ``"synthetic"``)."""
+    if isinstance(source, str) and source == SYNTHETIC:
+        return None
+    if isinstance(source, str) and source == PICK_UP:
+        return shipped_recording()
+    return Path(source)
+
+
 def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> None:
-    """Raise ``FileNotFoundError`` naming ``option`` unless ``source`` is ``"builtin"`` or an
-    existing file: commands call it before they create their output folder."""
-    if not (isinstance(source, str) and source == BUILTIN) and not Path(source).is_file():
-        raise FileNotFoundError(f"{option}: no such BVH file: {source}")
+    """Raise ``FileNotFoundError`` naming ``option`` unless ``source`` is ``"synthetic"``,
+    ``"pick-up"`` or an existing file: commands call it before they create their output folder."""
+    path = demo_file(source)
+    if path is not None and not path.is_file():
+        raise FileNotFoundError(
+            f"{option}: no such BVH file: {source} (or '{PICK_UP}', '{SYNTHETIC}')"
+        )
 
 
 def load_demonstration(
-    source: str | os.PathLike = BUILTIN,
+    source: str | os.PathLike = DEFAULT_DEMO,
     *,
     seed: int = 0,
     balance_limit=_DEFAULT,
     speed_limit: float | None = MAX_JOINT_SPEED,
-    design: LiftDesign | None = None,
 ) -> Demonstration:
-    """Load the demonstration ``source``: ``"builtin"`` (synthetic, deterministic in ``seed``;
-    219 frames = 7.008 s) or the path of a BVH file (``seed`` unused; the recording is preceded by
-    ``LEAD_IN_S`` of lead-in from the standing pose).
+    """Load the demonstration ``source``: ``"pick-up"`` (the shipped recording), ``"synthetic"``
+    (deterministic in ``seed``; 219 frames = 7.008 s) or the path of a BVH file (``seed`` unused
+    for recordings; a recording is preceded by ``LEAD_IN_S`` of lead-in from the standing pose).
 
     ``balance_limit``: balance the retargeted postures to this bound (a float in (-1, 1)), or
     None for none; by default recordings are balanced to ``RECORDING_BALANCE_LIMIT`` and the
-    built-in lift is not. ``speed_limit``: slow the motion down until no joint moves faster
-    (rad/s; None: as demonstrated). ``design``: the built-in lift's key postures and timing
-    (``npimitate.sim.synthetic_teacher.LiftDesign``; None: ``DESIGN``, the shipped one), for
-    probes of the demonstration; only with ``"builtin"``.
+    synthetic lift is not. ``speed_limit``: slow the motion down until no joint moves faster
+    (rad/s; None: as demonstrated).
 
     Raises:
         FileNotFoundError: the file does not exist.
         npimitate.sim.bvh.BVHError: the file is malformed (the message names the file and line).
         ValueError: the skeleton lacks joints the correspondence needs (all listed).
         ValueError: ``balance_limit`` is not strictly between -1 and 1, or ``speed_limit`` is
-            not a positive speed, or ``design`` comes with a BVH file.
+            not a positive speed.
     """
     check_retargeting(None if balance_limit is _DEFAULT else balance_limit, speed_limit)
-    builtin = isinstance(source, str) and source == BUILTIN
-    if design is not None and not builtin:
-        raise ValueError(f"design: only the built-in demonstration has one, got source {source!r}")
-    if builtin:
-        motion = synthetic_lift(seed, DESIGN if design is None else design)
+    path = demo_file(source)
+    if path is None:
+        motion = synthetic_lift(seed)
         limit = None if balance_limit is _DEFAULT else balance_limit
         return _from_retargeted(
-            BUILTIN, True, retarget(motion), motion.parents, 0, limit, speed_limit
+            SYNTHETIC, True, retarget(motion), motion.parents, 0, limit, speed_limit
         )
-    path = Path(source)
     motion = read_bvh(path)
     frames = int(round(LEAD_IN_S / CONTROL_DT))
     limit = RECORDING_BALANCE_LIMIT if balance_limit is _DEFAULT else balance_limit

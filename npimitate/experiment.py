@@ -20,19 +20,16 @@ from typing import NamedTuple
 import numpy as np
 
 from npimitate.controller import PolicyController, motion_phase
+from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.inference.planning import PlannerConfig, PlanningResult
 from npimitate.progress import ProgressCallback, silent
-from npimitate.sim.robot import ServoGains, servo_gains_in_effect
+from npimitate.sim.robot import COMPLIANT, SERVO_PROFILES, ServoProfile
 
-# The simulated robot holds about half of what the paper's HOAP-2 held (docs/robot.md: with its
-# arms extended it tips over its toes at 0.6-0.75 kg, where the paper's robot held 1.2 kg), and a
-# constant-offset search of the latent space finds no stable lift at 0.6 kg or more. The default
-# masses are therefore the paper's scaled to this robot: train on 0 and 0.5 kg (the paper: 0 and
-# 1.0 kg), compare at 0.25 kg (the paper: 0.5 kg), sweep 0 to 0.75 kg. Every mass is an option.
-DEFAULT_TRAIN_KG: tuple[float, ...] = (0.0, 0.5)
-DEFAULT_COMPARE_KG: float = 0.25
-FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 0.751, 0.05), 3))
-QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75)
+# The paper's masses: train on 0 and 1.0 kg, compare at 0.5 kg, sweep 0 to 1.5 kg.
+DEFAULT_TRAIN_KG: tuple[float, ...] = (0.0, 1.0)
+DEFAULT_COMPARE_KG: float = 0.5
+FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 1.501, 0.1), 3))
+QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 
 # The entropy gate's threshold is the largest predictive entropy on the histories' own states plus
 # this margin. Measured (docs/results.md, "The entropy gate's margin"; 2026-12-14) on four sets of
@@ -105,7 +102,10 @@ the load tells it the mass. On the CMU clip its fitted COP length scales are lon
 the two plans blended by the sensed load, much as a movement primitive conditioned on the load
 would (docs/results.md, "The load felt at the start"). The features are those of
 ``npimitate.controller.FEATURES``."""
-DEFAULT_POLICY_INPUTS = "posture+cop+phase"
+DEFAULT_POLICY_INPUTS = "cop+load+phase"
+"""The default state: chosen by counts over seeds on the shipped recording (docs/results.md,
+"Choosing the policy's state"): it completes 0-1.0 kg and the perturbed 1.0 kg lift more often
+than the posture states. ``"posture+cop"`` is the paper's state."""
 
 
 def check_policy_noise(noise: float | str) -> float | str:
@@ -168,15 +168,15 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
                         kernel: str = "se", seed: int = 0, restarts: int = 2,
                         holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
                         grid: Sequence[float] = POLICY_NOISE_GRID,
-                        prior_means: Sequence[str] = ("zero",)):  # fmt: skip
+                        prior_means: Sequence[str] = ("zero",),
+                        servo: ServoProfile = COMPLIANT):  # fmt: skip
     """``policy_noise="select"``: fit the policy at each noise of ``grid`` (largest first) and run
     it, gated, closed loop at the training masses; keep the first that completes the lift at all
     of them (``choose_noise``: else the one that lifts the most of them; ``POLICY_NOISE_VARIANCE``
     if none lifts any). With several ``prior_means`` (``policy_mean="select"``) the grid is
     tried for each in order, until one lifts every training mass (``choose_policy``); a grid of
     one noise (a fixed ``policy_noise``) selects the prior mean alone. Each mass is run once,
-    however many histories it has (``npimitate.noise_injection`` adds several per mass); the
-    first history's actions are the gate's nominal plan.
+    however many histories it has; the first history's actions are the gate's nominal plan.
 
     Returns ``(noise, tried, fits)`` with ``fits`` the ``fit_policies`` result at ``noise``; its
     GP's ``prior_mean`` is the prior mean chosen.
@@ -194,7 +194,7 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
             latent_space, fits[prior_mean, noise][0], histories, histories[0].actions,
             margin=margin,
         )  # fmt: skip
-        result, *_ = policy_sweep(controller, masses, steps)
+        result, *_ = policy_sweep(controller, masses, steps, servo=servo)
         return completed_lifts(result, latent_space, teacher)
 
     prior_mean, noise, tried = choose_policy(prior_means, grid, lifts)
@@ -249,7 +249,7 @@ class LiftExperimentConfig:
     """Settings of ``run_lift_experiment``.
 
     Attributes:
-        demo: ``"builtin"`` (the synthetic teacher) or a BVH file path.
+        demo: ``"synthetic"`` (the synthetic teacher) or a BVH file path.
         seed: seeds everything (demo jitter, PPCA, exploration, inference).
         latent_dim: latent posture dimensions (the paper: 2).
         train_masses_kg: masses whose plans become the policy's histories (the paper: 0 and 1 kg;
@@ -296,17 +296,21 @@ class LiftExperimentConfig:
         holding_grid: points per axis of the grid over the lift test's disc around the offering
             pose, each held still with every swept mass (``npimitate.holding``): the heaviest
             mass the robot can end a lift with. 0 skips it.
+        perturbed_runs: runs of the heaviest training mass under small smooth perturbations of
+            the latent actions, by the policy closed loop and by that mass's plan open loop, the
+            same perturbations for both (``npimitate.perturbation``); 0 skips them.
+        perturbation_scale: the perturbations' size, in teacher-path standard deviations.
         filmstrip: render the paper's figure 7.
-        servo: the joint servo gains the robot is simulated with (``sim.robot.ServoGains``);
-            ``None``: as modelled (kp 40 N m/rad, kv 2 N m s/rad; ``docs/robot.md``). Reported
-            as ``report.json["robot"]``.
+        servo: the robot's joint servos (``sim.robot.ServoProfile``): ``COMPLIANT`` (default,
+            as modelled in ``hoap2.xml``) or ``RIGID`` (the paper's simulator), from
+            ``SERVO_PROFILES``; ``docs/robot.md``. Reported as ``report.json["robot"]``.
         retargeting: ``npimitate.demonstration.load_demonstration`` options
             (``balance_limit``, ``speed_limit``; a value None switches the rule off); empty: the
             demonstration's defaults. Recorded as ``report.json["demo"]`` ``balance`` and
             ``pace``.
     """
 
-    demo: str = "builtin"
+    demo: str = DEFAULT_DEMO
     seed: int = 0
     latent_dim: int = 2
     train_masses_kg: tuple[float, ...] = DEFAULT_TRAIN_KG
@@ -328,8 +332,10 @@ class LiftExperimentConfig:
     policy_inputs: str = DEFAULT_POLICY_INPUTS
     probe_limit: bool = True
     holding_grid: int = 7
+    perturbed_runs: int = 20
+    perturbation_scale: float = 0.1
     filmstrip: bool = True
-    servo: ServoGains | None = None
+    servo: ServoProfile = COMPLIANT
     retargeting: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -349,6 +355,13 @@ class LiftExperimentConfig:
         if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
             # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
             raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
+        runs = self.perturbed_runs
+        if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
+            raise ValueError(f"perturbed_runs: expected an integer >= 0, got {runs!r}")
+        if not (np.isfinite(self.perturbation_scale) and self.perturbation_scale > 0):
+            raise ValueError(
+                f"perturbation_scale: expected a number > 0, got {self.perturbation_scale!r}"
+            )
         if self.holdout_every < 2:
             raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
         check_policy_noise(self.policy_noise)
@@ -359,8 +372,8 @@ class LiftExperimentConfig:
                 f"holding_grid: expected 0 (off) or at least 2 points per axis, "
                 f"got {self.holding_grid!r}"
             )
-        if self.servo is not None and not isinstance(self.servo, ServoGains):
-            raise TypeError(f"servo: expected ServoGains or None, got {type(self.servo).__name__}")
+        if not isinstance(self.servo, ServoProfile):
+            raise TypeError(f"servo: expected a ServoProfile, got {type(self.servo).__name__}")
         from npimitate.demonstration import check_retargeting
 
         unknown = set(self.retargeting) - {"balance_limit", "speed_limit"}
@@ -382,7 +395,7 @@ class LiftExperimentConfig:
         def listed(values) -> str:
             return ",".join(f"{m:g}" for m in values)
 
-        if self.demo != "builtin":
+        if self.demo != DEFAULT_DEMO:
             parts.append(f"--demo {self.demo}")
         if self.seed:
             parts.append(f"--seed {self.seed}")
@@ -405,8 +418,10 @@ class LiftExperimentConfig:
             )
         if self.policy_mean != DEFAULT_POLICY_MEAN:
             parts.append(f"--policy-mean {self.policy_mean}")
-        if self.servo is not None:
-            parts.append(f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
+        if self.servo != COMPLIANT:
+            name = self.servo.name
+            parts.append(f"--servo {name}" if name in SERVO_PROFILES else
+                         f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
         for key, option in (("balance_limit", "--balance-limit"),
                             ("speed_limit", "--max-joint-speed")):  # fmt: skip
             if key in self.retargeting:
@@ -427,6 +442,7 @@ class LiftExperimentConfig:
             nuts_points=60,
             probe_limit=False,
             holding_grid=5,
+            perturbed_runs=4,
         )
         settings.update(overrides)
         return cls(**settings)
@@ -610,8 +626,8 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
     """The GP policy of a ``policy_noise`` and ``policy_mean`` choice: selected closed loop at
     the training masses (``select_policy_noise``) where either is ``"select"``, else fitted
     (``fit_policies``). ``settings``: ``kernel``, ``seed``, ``restarts``, ``holdout_every`` and,
-    for a selection, ``margin``. A ``"select"`` of the prior mean leaves out ``"posture"`` where
-    the histories' states hold no posture (``starts_with_posture``).
+    for a selection, ``margin`` and ``servo``. A ``"select"`` of the prior mean leaves out
+    ``"posture"`` where the histories' states hold no posture (``starts_with_posture``).
 
     Returns ``((gp_fit, linear_fit, holdout), tried)`` with ``tried`` the selection's records, or
     None where nothing was selected.
@@ -619,6 +635,7 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
     prior_means = prior_means_for(policy_mean, histories)
     if check_policy_noise(noise) != "select" and len(prior_means) == 1:
         settings.pop("margin", None)
+        settings.pop("servo", None)
         return fit_policies(histories, noise=noise, prior_mean=prior_means[0], **settings), None
     grid = POLICY_NOISE_GRID if noise == "select" else (noise,)
     _, tried, fits = select_policy_noise(
@@ -792,17 +809,22 @@ def parse_kernel_names(text: str) -> list[str]:
     return names
 
 
-def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float]):
-    """Execute one latent plan ``(T, d_a)`` open loop at each mass; returns a ``RolloutResult``."""
+def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float], *,
+                    servo: ServoProfile = COMPLIANT):  # fmt: skip
+    """Execute one latent plan ``(T, d_a)`` open loop at each mass on the robot with ``servo``;
+    returns a ``RolloutResult``."""
     from npimitate.sim.rollout import rollout
 
     targets = np.asarray(latent_space.decode(np.asarray(plan)), dtype=float)
     masses = np.asarray(masses_kg, dtype=float)
-    return rollout(np.broadcast_to(targets, (len(masses),) + targets.shape).copy(), masses)
+    return rollout(
+        np.broadcast_to(targets, (len(masses),) + targets.shape).copy(), masses, servo=servo
+    )
 
 
-def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps: int):
-    """Run the closed-loop controller at each mass.
+def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps: int, *,
+                 servo: ServoProfile = COMPLIANT):  # fmt: skip
+    """Run the closed-loop controller at each mass on the robot with ``servo``.
 
     Returns ``(RolloutResult, actions (B, T, d_a), states (B, T, d_s), gated (B, T))``; rows of
     the controller records after a failure are padded with NaN.
@@ -812,7 +834,7 @@ def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps
     results, actions, states, gated = [], [], [], []
     for mass in masses_kg:
         controller.reset()
-        results.append(closed_loop(controller, np.array([mass]), steps))
+        results.append(closed_loop(controller, np.array([mass]), steps, servo=servo))
         d_a = controller.nominal_actions.shape[1]
         a = np.full((steps, d_a), np.nan)
         s = np.full((steps, controller.state_dim), np.nan)
@@ -898,7 +920,8 @@ def mean_history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarra
 def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: np.ndarray,
                    plan_mass_kg: float, plan_states: np.ndarray,
                    training_states: Sequence[np.ndarray] = (),
-                   heavier_actions: np.ndarray | None = None):  # fmt: skip
+                   heavier_actions: np.ndarray | None = None,
+                   servo: ServoProfile = COMPLIANT):  # fmt: skip
     """The paper's figure-6 comparison at an untrained mass: run the closed-loop policy and the
     open-loop nominal plan ``(T, d_a)`` at ``plan_mass_kg`` and measure each one's COP trace
     against that of a plan made for the mass (its executed ``plan_states (T, d_s)``, COP in
@@ -928,12 +951,14 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
         )
     mass = float(plan_mass_kg)
     controller.reset()
-    policy_result, *_ = policy_sweep(controller, [mass], len(nominal_actions))
+    policy_result, *_ = policy_sweep(controller, [mass], len(nominal_actions), servo=servo)
     policy_actions = controller.actions.copy()
-    open_result = open_loop_sweep(latent_space, nominal_actions, [mass])
+    open_result = open_loop_sweep(latent_space, nominal_actions, [mass], servo=servo)
     heavier_result = None
     if heavier_actions is not None:
-        heavier_result = open_loop_sweep(latent_space, np.asarray(heavier_actions), [mass])
+        heavier_result = open_loop_sweep(
+            latent_space, np.asarray(heavier_actions), [mass], servo=servo
+        )
     blends = None
     if len(training_states) == 2:
         lighter, heavier = (np.asarray(s, dtype=float)[:, :d] for s in training_states)
@@ -980,7 +1005,7 @@ class Teacher:
 
 
 def load_teacher(
-    demo: str = "builtin", *, latent_dim: int = 2, seed: int = 0, **retargeting
+    demo: str = "synthetic", *, latent_dim: int = 2, seed: int = 0, **retargeting
 ) -> Teacher:
     """Load (and retarget) a demonstration and fit its latent posture space (section II-B).
 
@@ -1014,6 +1039,7 @@ class PlanningRun:
 def plan_until_lift(
     mass: float, teacher_path: np.ndarray, latent_space, *, seed: int, attempts: int = 1,
     config: PlannerConfig | None = None, progress: ProgressCallback = silent, log=None,
+    servo: ServoProfile = COMPLIANT,
 ) -> tuple[list[PlanningRun], int]:  # fmt: skip
     """Plan ``mass`` (``plan_for_mass`` with the lift test as ``accept``) until a plan does the
     lift or ``attempts`` runs are spent, each from the teacher, run k with planning seed
@@ -1026,7 +1052,7 @@ def plan_until_lift(
     for attempt in range(attempts):
         result = plan_for_mass(
             float(mass), teacher_path, latent_space, seed=seed + 100 * attempt, config=config,
-            progress=progress, accept=lift_test(latent_space, teacher_path),
+            progress=progress, accept=lift_test(latent_space, teacher_path), servo=servo,
         )  # fmt: skip
         lifts = plan_completes_lift(result, latent_space, teacher_path)
         runs.append(PlanningRun(result, seed + 100 * attempt, lifts))
@@ -1050,6 +1076,7 @@ def plan_masses(
     seed: int = 0,
     progress: ProgressCallback = silent,
     attempts: int = 1,
+    servo: ServoProfile = COMPLIANT,
 ) -> dict[float, PlanningResult]:
     """Plan for each mass (section II-C) as ``npimitate lift`` does (``plan_until_lift``, mass i
     from planning seed ``seed + 1000 (i + 1)``; ``lift`` uses 2 ``attempts``); returns mass ->
@@ -1058,7 +1085,7 @@ def plan_masses(
     for i, m in enumerate(masses_kg):
         runs, kept = plan_until_lift(
             m, teacher.path, teacher.latent, seed=seed + 1000 * (i + 1), attempts=attempts,
-            config=config, progress=progress,
+            config=config, progress=progress, servo=servo,
         )  # fmt: skip
         plans[float(m)] = runs[kept].result
     return plans
@@ -1082,6 +1109,5 @@ def run_lift_experiment(
     from npimitate.lift_run import LiftRun
 
     started = time.perf_counter()
-    with servo_gains_in_effect(config.servo):
-        run = LiftRun(config, out, force=force, progress=progress, log=log)
-        return run.execute(started)
+    run = LiftRun(config, out, force=force, progress=progress, log=log)
+    return run.execute(started)

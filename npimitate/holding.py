@@ -117,11 +117,14 @@ def holding_map(
     nthread: int | None = None,
     progress: ProgressCallback = silent,
     label: str = "holding map",
+    servo=None,
 ) -> HoldingMap:
     """Hold each latent posture ``points (N, d)`` still with each mass; see the module docstring.
 
-    ``centre`` and ``radius`` only describe where the points came from (``disc_grid``).
+    ``centre`` and ``radius`` only describe where the points came from (``disc_grid``);
+    ``servo``: the robot's ``ServoProfile`` (default ``COMPLIANT``).
     """
+    from npimitate.sim.robot import COMPLIANT
     from npimitate.sim.rollout import rollout
 
     points = np.asarray(points, dtype=float)
@@ -139,7 +142,7 @@ def holding_map(
     for n, pose in enumerate(poses):
         progress(label, n, len(points))
         targets = np.broadcast_to(pose, (masses.size, hold_steps, pose.shape[0]))
-        result = rollout(targets, masses, nthread=nthread, pose=pose)
+        result = rollout(targets, masses, nthread=nthread, pose=pose, servo=servo or COMPLIANT)
         held[n] = ~np.asarray(result.failed)
     progress(label, len(points), len(points))
     return HoldingMap(
@@ -170,15 +173,13 @@ def lift_pose_holding(
     }
 
 
-def holding_record(maps: dict[str, HoldingMap]) -> dict:
-    """``holding_map.json``: ``robot_limit``, the servo gains simulated (``robot``; call it while
-    they are in effect) and, per pose, every posture's latent point and which masses it held
+def holding_record(maps: dict[str, HoldingMap], servo) -> dict:
+    """``holding_map.json``: ``robot_limit``, the ``servo`` profile the maps were measured with
+    (``robot``) and, per pose, every posture's latent point and which masses it held
     (``postures {pose: {points (N, d), held (N, M)}}``)."""
-    from npimitate.sim.robot import robot_settings
-
     return {
         "robot_limit": robot_limit(maps),
-        "robot": robot_settings(),
+        "robot": servo.as_dict(),
         "postures": {
             name: {"points": hmap.points.tolist(), "held": hmap.held.tolist()}
             for name, hmap in maps.items()

@@ -53,7 +53,9 @@ from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
-from npimitate.sim.robot import robot_settings
+
+PERTURBATION_STREAM = 7
+"""The entropy stream, beside the run's seed, of the robustness stage's perturbations."""
 
 
 def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
@@ -138,6 +140,7 @@ class LiftRun:
         )
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent, plans) if config.probe_limit else None
+        robustness = self.robustness(latent, teacher, heaviest, controller)
 
         report = {
             "schema": SCHEMA,
@@ -173,8 +176,9 @@ class LiftRun:
             "holdout_mse": holdout_mse,
             "policy_vs_plan": comparison,
             "limit_probe": probe,
+            "robustness": robustness,
             "robot_limit": robot_limit,
-            "robot": robot_settings(),
+            "robot": self.config.servo.as_dict(),
             "seed": int(config.seed),
             "seconds_total": float(time.perf_counter() - started),
             "versions": versions(),
@@ -233,6 +237,7 @@ class LiftRun:
         runs, kept = plan_until_lift(
             mass, teacher, latent, seed=self.config.seed + 1000 * (index + 1),
             attempts=attempts, config=self.config.planner, progress=self.progress, log=self.log,
+            servo=self.config.servo,
         )  # fmt: skip
         result = runs[kept].result
         self._attempts[mass] = (len(runs), sum(run.result.seconds for run in runs))
@@ -260,7 +265,8 @@ class LiftRun:
         from npimitate.provenance import plan_origin_record
 
         origin = plan_origin_record(
-            self._demonstration, demo=self.config.demo, seed=self.config.seed
+            self._demonstration, demo=self.config.demo, seed=self.config.seed,
+            servo=self.config.servo,
         )
         write_plan_folder(folder, run, attempts=attempts, origin=origin)
 
@@ -269,7 +275,7 @@ class LiftRun:
         self._step("GP policy (type-II MAP)", 0, 1)
         settings = dict(
             kernel=config.kernel, seed=config.seed, restarts=config.policy_restarts,
-            holdout_every=config.holdout_every,
+            holdout_every=config.holdout_every, servo=config.servo,
         )  # fmt: skip
         (policy, linear, holdout), tried = fit_policy_as_configured(
             latent, teacher, histories, noise=config.policy_noise,
@@ -362,7 +368,7 @@ class LiftRun:
         masses = self.swept_masses()
         steps = nominal.plan.shape[0]
         self._step("open-loop sweep of the 0 kg plan", 0, 1)
-        ol = open_loop_sweep(latent, nominal.plan, masses)
+        ol = open_loop_sweep(latent, nominal.plan, masses, servo=self.config.servo)
         self._step("open-loop sweep of the 0 kg plan", 1, 1)
 
         controller = policy_controller(
@@ -378,7 +384,9 @@ class LiftRun:
         d = latent.latent_dim
         for i, m in enumerate(masses):
             self._step("closed-loop policy sweep", i, len(masses))
-            result, _, _, gated_steps = policy_sweep(controller, [m], steps)
+            result, _, _, gated_steps = policy_sweep(
+                controller, [m], steps, servo=self.config.servo
+            )
             results.append(result)
             gated.append(gated_steps[0])
             stable.extend(completed_lifts(result, latent, nominal.teacher))
@@ -433,7 +441,7 @@ class LiftRun:
         masses = self.swept_masses()
         name = f"open-loop sweep of the {heaviest.mass_kg:g} kg plan"
         self._step(name, 0, 1)
-        result = open_loop_sweep(latent, heaviest.plan, masses)
+        result = open_loop_sweep(latent, heaviest.plan, masses, servo=self.config.servo)
         self._step(name, 1, 1)
         ok = completed_lifts(result, latent, heaviest.teacher)
         record = open_loop_record(heaviest.mass_kg, masses, ok, result)
@@ -491,8 +499,35 @@ class LiftRun:
         record, self._compare_runs = policy_vs_plan(
             latent, controller, nominal.plan, m, plans[m].history_states,
             extremes if len(trained) >= 2 else (), heavier_actions=heavier,
+            servo=self.config.servo,
         )  # fmt: skip
         return {"mass_kg": record["mass_kg"], "plan_stable": bool(plans[m].stable), **record}
+
+    def robustness(self, latent, teacher, heaviest, controller) -> dict | None:
+        """The heaviest training mass under ``perturbed_runs`` small perturbations of the latent
+        actions: lifts completed by the policy closed loop and by the plan open loop
+        (``npimitate.perturbation``)."""
+        from npimitate.perturbation import action_offsets, perturbed_lifts
+
+        runs = self.config.perturbed_runs
+        if not runs:
+            return None
+        self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 0, 1)
+        rng = np.random.default_rng([self.config.seed, PERTURBATION_STREAM])
+        scale = self.config.perturbation_scale
+        offsets = action_offsets(teacher, runs, scale, rng)
+        result = perturbed_lifts(
+            latent, teacher, controller, heaviest.plan, heaviest.mass_kg, offsets, scale=scale,
+            servo=self.config.servo,
+        )  # fmt: skip
+        record = result.record()
+        self.log(
+            f"robustness at {heaviest.mass_kg:g} kg: the policy completes "
+            f"{record['policy_completed']} of {runs} perturbed lifts, the plan open loop "
+            f"{record['plan_completed']}"
+        )
+        self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 1, 1)
+        return record
 
     def probe_limit(self, policy_run, teacher, latent, plans: dict) -> dict | None:
         """Plan at the first swept mass above the policy's stable range: whose limit is it?
@@ -534,9 +569,10 @@ class LiftRun:
         if not self.config.holding_grid:
             return None
         maps = lift_pose_holding(
-            latent, teacher, masses, per_axis=self.config.holding_grid, progress=self.progress
+            latent, teacher, masses, per_axis=self.config.holding_grid, progress=self.progress,
+            servo=self.config.servo,
         )
-        record = holding_record(maps)
+        record = holding_record(maps, self.config.servo)
         write_json(self.folder / "holding_map.json", record)
         self._holding = maps
         summary = record["robot_limit"]
@@ -663,8 +699,8 @@ class LiftRun:
 
         m, m0 = self.config.compare_mass_kg, nominal.mass_kg
         runs_at_m = self._compare_runs
-        at_zero = open_loop_sweep(latent, nominal.plan, [nominal.mass_kg])
-        planned = open_loop_sweep(latent, plans[m].plan, [m])
+        at_zero = open_loop_sweep(latent, nominal.plan, [nominal.mass_kg], servo=self.config.servo)
+        planned = open_loop_sweep(latent, plans[m].plan, [m], servo=self.config.servo)
         times = np.linspace(0.0, 6.9, 6)
         rows = [
             (f"plan {m0:g} kg, actual {m0:g} kg", at_zero, m0),

@@ -20,18 +20,16 @@ from pathlib import Path
 SUMMARY_FILE = "plan.json"
 
 
-def plan_origin_record(demonstration, *, demo: str, seed: int) -> dict:
+def plan_origin_record(demonstration, *, demo: str, seed: int, servo) -> dict:
     """The ``plan.json`` keys that say what a plan was made from: ``demo`` (as given), ``seed``
     (of the latent space), ``balance`` and ``pace`` (the demonstration's retargeting records) and
-    ``robot`` (the servo gains in effect now)."""
-    from npimitate.sim.robot import robot_settings
-
+    ``robot`` (the ``servo`` profile simulated)."""
     return {
         "demo": str(demo),
         "seed": int(seed),
         "balance": demonstration.balance_record(),
         "pace": demonstration.pace_record(),
-        "robot": robot_settings(),
+        "robot": servo.as_dict(),
     }
 
 
@@ -40,10 +38,10 @@ class PlanOrigin:
     """What plans were made from; a field is None where no ``plan.json`` recorded it.
 
     Attributes:
-        demo: the demonstration as given to the command that planned (``"builtin"`` or a path).
+        demo: the demonstration as given to the command that planned (``"synthetic"`` or a path).
         seed: the seed of the latent space.
         retargeting: ``load_demonstration`` options (``balance_limit``, ``speed_limit``).
-        servo: ``npimitate.sim.robot.ServoGains`` simulated.
+        servo: ``npimitate.sim.robot.ServoProfile`` simulated.
     """
 
     demo: str | None = None
@@ -64,7 +62,7 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
         ValueError: ``plan.json`` is not readable JSON (the message names the file).
     """
     from npimitate.demonstration import retargeting_from_records
-    from npimitate.sim.robot import ServoGains
+    from npimitate.sim.robot import ServoProfile
 
     path = Path(folder) / SUMMARY_FILE
     if not path.is_file():
@@ -79,13 +77,13 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
         demo=record.get("demo"),
         seed=record.get("seed"),
         retargeting=tuple(sorted(retargeting.items())) if retargeting else None,
-        servo=ServoGains(kp=robot["servo_kp"], kv=robot["servo_kv"]) if robot else None,
+        servo=ServoProfile.from_dict(robot) if robot else None,
     )
 
 
 def _describe(field: str, value) -> str:
     if field == "servo":
-        return f"kp {value.kp:g}, kv {value.kv:g}"
+        return f"{value.name} (kp {value.kp:g}, kv {value.kv:g})"
     if field == "retargeting":
         return ", ".join(f"{k} {v}" for k, v in value)
     return str(value)
@@ -97,7 +95,7 @@ def same_demo(a: str, b: str) -> bool:
     another command ran), files of the same name."""
     if a == b:
         return True
-    if "builtin" in (a, b):
+    if "synthetic" in (a, b):
         return False
     first, second = Path(a), Path(b)
     if first.is_file() and second.is_file():
@@ -118,7 +116,7 @@ def common_origin(folders) -> PlanOrigin:
         "demo": "demonstrations",
         "seed": "latent-space seeds",
         "retargeting": "retargeting rules",
-        "servo": "servo gains",
+        "servo": "servo profiles",
     }
     for field, label in labels.items():
         seen = {f: getattr(o, field) for f, o in origins.items() if getattr(o, field) is not None}
@@ -138,11 +136,11 @@ def lift_run_origin(run: str | os.PathLike) -> dict:
     """What the ``npimitate lift`` run folder ``run`` was made from, from its ``report.json``:
     ``demo``, ``seed``, ``trained_on_kg``, ``plan_folders`` (the training plans' folders, in the
     order of ``trained_on_kg``), ``retargeting`` (``load_teacher`` options), ``servo``
-    (``ServoGains``, or None where the report predates recording them) and the whole ``report``.
+    (``ServoProfile``, or None where the report predates recording them) and the whole ``report``.
     The studies in ``benchmarks/`` rebuild a finished run's teacher, robot and histories from it."""
     from npimitate.demonstration import retargeting_from_records
     from npimitate.plan_io import lift_plan_folder
-    from npimitate.sim.robot import ServoGains
+    from npimitate.sim.robot import ServoProfile
 
     path = Path(run) / "report.json"
     try:
@@ -160,6 +158,6 @@ def lift_run_origin(run: str | os.PathLike) -> dict:
         "trained_on_kg": trained,
         "plan_folders": [lift_plan_folder(run, m) for m in trained],
         "retargeting": retargeting_from_records(demo.get("balance"), demo.get("pace")),
-        "servo": ServoGains(robot["servo_kp"], robot["servo_kv"]) if robot else None,
+        "servo": ServoProfile.from_dict(robot) if robot else None,
         "report": report,
     }

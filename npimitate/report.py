@@ -14,10 +14,11 @@
                     cop_rmse_open_loop_heavier (with a heavier training plan),
                     history_blend {plan, policy, open_loop[, open_loop_heavier]} or null},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
+    robustness {mass_kg, scale, runs, policy_completed, plan_completed, policy, plan} or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
-    robot {servo_kp, servo_kv}, seed, seconds_total,
+    robot {servo_profile, servo_kp, servo_kv, servo_interpolate}, seed, seconds_total,
     versions {npimitate, jax, numpyro, mujoco, arviz}
 
 ``plans[].attempts`` counts the planning runs of the mass (``LiftExperimentConfig.plan_attempts``:
@@ -189,7 +190,21 @@ def comparison_rows(report: dict) -> list[tuple[str, str, str]]:
         _cop_row(report["policy_vs_plan"]),
     ]
     rows[2:2] = _heavier_plan_rows(report)  # beside the 0 kg plan's
-    return rows + _robot_limit_rows(report)
+    return rows + _robustness_rows(report) + _robot_limit_rows(report)
+
+
+def _robustness_rows(report: dict) -> list[tuple[str, str, str]]:
+    robust = report.get("robustness")
+    if not robust:
+        return []
+    return [
+        (
+            f"lifts completed at {robust['mass_kg']:g} kg under small action perturbations: "
+            "policy / plan open loop",
+            "not reported",
+            f"{robust['policy_completed']} / {robust['plan_completed']} of {robust['runs']}",
+        )
+    ]
 
 
 def _cop_row(versus: dict) -> tuple[str, str, str]:
@@ -198,14 +213,14 @@ def _cop_row(versus: dict) -> tuple[str, str, str]:
         "policy / open loop"
     )
     measured = f"{_fmt(versus['cop_rmse_policy'])} / {_fmt(versus['cop_rmse_open_loop'])}"
-    if "cop_rmse_open_loop_heavier" in versus:  # reports of session 18 on
+    if "cop_rmse_open_loop_heavier" in versus:
         quantity += " (0 kg plan / heavier plan)"
         measured += f" / {_fmt(versus['cop_rmse_open_loop_heavier'])}"
     return quantity, "policy ≈ plan (fig. 6)", measured
 
 
 def _heavier_plan_rows(report: dict) -> list[tuple[str, str, str]]:
-    heavier = report.get("open_loop_heavier")  # absent from reports of before session 18
+    heavier = report.get("open_loop_heavier")
     if not heavier:
         return []
     return [
@@ -289,7 +304,12 @@ def sweep_outcomes(run: dict) -> dict[float, str]:
 def _robot_line(robot: dict | None) -> str:
     if not robot:
         return ""
-    return f" Servos: kp {robot['servo_kp']:g} N m/rad, kv {robot['servo_kv']:g} N m s/rad."
+    name = robot.get("servo_profile", "custom")
+    return (
+        f" Servos: {name}, kp {robot['servo_kp']:g} N m/rad, kv {robot['servo_kv']:g} N m s/rad"
+        + (", targets interpolated across the physics substeps." if robot.get("servo_interpolate")
+           else ".")
+    )
 
 
 def _pace_line(pace: dict | None) -> str:

@@ -26,11 +26,11 @@ import numpy as np
 
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
 from npimitate.sim.robot import (
+    COMPLIANT,
     RobotIndex,
-    ServoGains,
+    ServoProfile,
     check_actuator_order,
     load_model,
-    servo_gains,
     set_object_mass,
     validate_mass,
 )
@@ -227,29 +227,31 @@ def settled_start(
 
 
 _START_CACHE_SIZE = 256
-_start_models: dict[ServoGains, tuple[mujoco.MjModel, TaskKinematics]] = {}
+_start_models: dict[ServoProfile, tuple[mujoco.MjModel, TaskKinematics]] = {}
 
 
 @lru_cache(maxsize=_START_CACHE_SIZE)
 def _cached_start(
-    mass: float, pose_bytes: bytes, gains: ServoGains
+    mass: float, pose_bytes: bytes, servo: ServoProfile
 ) -> tuple[np.ndarray, np.ndarray]:
-    if gains not in _start_models:
-        model = load_model(gains)
-        _start_models[gains] = (model, TaskKinematics(model))
-    model, kin = _start_models[gains]
+    if servo not in _start_models:
+        model = load_model(servo)
+        _start_models[servo] = (model, TaskKinematics(model))
+    model, kin = _start_models[servo]
     set_object_mass(model, mass)
     return settled_start(model, kin, np.frombuffer(pose_bytes, dtype=np.float64))
 
 
-def start_state(mass: float, pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Settled start of ``hoap2.xml`` holding ``mass`` kg at ``pose (25,)``, with the current
-    servo gains (``robot.servo_gains``), cached.
+def start_state(
+    mass: float, pose: np.ndarray | None = None, servo: ServoProfile = COMPLIANT
+) -> tuple[np.ndarray, np.ndarray]:
+    """Settled start of ``hoap2.xml`` holding ``mass`` kg at ``pose (25,)`` with the ``servo``
+    profile, cached.
 
     Returns copies of ``(state (nstate,), warmstart (nv,))``; see ``settled_start``.
     """
     q = validate_pose(pose)
-    state, warmstart = _cached_start(validate_mass(mass), q.tobytes(), servo_gains())
+    state, warmstart = _cached_start(validate_mass(mass), q.tobytes(), servo)
     return state.copy(), warmstart.copy()
 
 
@@ -261,6 +263,16 @@ def validate_targets(targets: np.ndarray, shape: tuple[int, ...], name: str) -> 
     if not np.isfinite(a).all():
         raise ValueError(f"{name}: expected finite joint targets, got NaN or inf")
     return a
+
+
+def substep_targets(previous: np.ndarray, targets: np.ndarray, substeps: int,
+                    servo: ServoProfile) -> np.ndarray:
+    """The servo targets of each physics substep of one control step, ``(substeps, ..., 25)``:
+    ``targets`` held, or ramped linearly from ``previous`` where ``servo.interpolate``."""
+    if not servo.interpolate:
+        return np.broadcast_to(targets, (substeps,) + np.shape(targets))
+    u = (np.arange(1, substeps + 1) / substeps).reshape((substeps,) + (1,) * np.ndim(targets))
+    return previous + u * (targets - previous)
 
 
 def pose_reached(joint_angles: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -278,8 +290,9 @@ class LiftTask:
     the failure was seen; -1 if none) and ``success`` describe the episode so far.
     """
 
-    def __init__(self, bounds: FailureBounds | None = None):
-        self.model = load_model()
+    def __init__(self, bounds: FailureBounds | None = None, servo: ServoProfile = COMPLIANT):
+        self.servo = servo
+        self.model = load_model(servo)
         self.data = mujoco.MjData(self.model)
         self.kin = TaskKinematics(self.model)
         self.bounds = bounds or FailureBounds()
@@ -295,7 +308,7 @@ class LiftTask:
         mass = validate_mass(mass)
         q = validate_pose(pose)
         set_object_mass(self.model, mass)
-        state, warmstart = start_state(mass, q)
+        state, warmstart = start_state(mass, q, self.servo)
         mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self.data.ctrl[self.kin.index.actuator_ids] = q
         self.data.qacc_warmstart[:] = warmstart
@@ -311,12 +324,13 @@ class LiftTask:
     def step(self, targets: np.ndarray) -> Observation:
         """Hold ``targets (25,)`` (rad, clipped to the joint limits) for one control period."""
         a = validate_targets(targets, (N_JOINTS,), "targets")
-        self._last_target = a
+        previous, self._last_target = self._last_target, a
         if self.failed:
             self.steps += 1
             return self._obs
-        self.data.ctrl[self.kin.index.actuator_ids] = a
-        for _ in range(self.kin.substeps):
+        ids = self.kin.index.actuator_ids
+        for target in substep_targets(previous, a, self.kin.substeps, self.servo):
+            self.data.ctrl[ids] = target
             mujoco.mj_step(self.model, self.data)
         self._obs = self._observe()
         mujoco.mj_getState(self.model, self.data, self._state, mujoco.mjtState.mjSTATE_FULLPHYSICS)

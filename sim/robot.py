@@ -6,8 +6,6 @@ Everything is looked up by name; the joint order is ``npimitate.sim.joints.JOINT
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -30,18 +28,24 @@ GRIP_SUFFIX = "_hand_grip"
 
 
 @dataclass(frozen=True)
-class ServoGains:
-    """Position-servo gains of every joint but the hand grips.
+class ServoProfile:
+    """How the robot's joint servos are simulated: every joint but the hand grips.
 
     Attributes:
-        kp: stiffness, N m/rad (``hoap2.xml``: 40).
-        kv: velocity gain (damping), N m s/rad (``hoap2.xml``: 2).
+        kp: stiffness, N m/rad.
+        kv: velocity gain (damping), N m s/rad.
+        interpolate: ramp each control step's target linearly from the previous one across the
+            physics substeps, as a position loop with its own faster clock does; without it the
+            target jumps once per 32 ms control step.
 
-    The torque limit (+-9 N m) is not a gain and stays as modelled.
+    The torque limit (+-9 N m, ``hoap2.xml``) is not part of the profile and stays as modelled.
+    The profiles the project measures are ``SERVO_PROFILES``; ``docs/robot.md`` says what each
+    one holds.
     """
 
     kp: float
     kv: float
+    interpolate: bool = False
 
     def __post_init__(self):
         for name, positive in (("kp", True), ("kv", False)):
@@ -53,54 +57,41 @@ class ServoGains:
             if not ok:
                 bound = "> 0" if positive else ">= 0"
                 raise ValueError(f"servo {name}: expected a finite number {bound}, got {value!r}")
+        if not isinstance(self.interpolate, bool):
+            raise ValueError(f"servo interpolate: expected true or false, got {self.interpolate!r}")
+
+    @property
+    def name(self) -> str:
+        """The ``SERVO_PROFILES`` name of this profile, or ``"custom"``."""
+        return next((k for k, v in SERVO_PROFILES.items() if v == self), "custom")
+
+    def as_dict(self) -> dict:
+        """The profile as written into result files (``robot`` of plan.json and report.json)."""
+        return {
+            "servo_profile": self.name,
+            "servo_kp": float(self.kp),
+            "servo_kv": float(self.kv),
+            "servo_interpolate": bool(self.interpolate),
+        }
+
+    @classmethod
+    def from_dict(cls, robot: dict) -> ServoProfile:
+        """Inverse of ``as_dict`` (a file without ``servo_interpolate`` did not interpolate)."""
+        return cls(
+            kp=robot["servo_kp"], kv=robot["servo_kv"],
+            interpolate=robot.get("servo_interpolate", False),
+        )  # fmt: skip
 
 
-_servo_override: ServoGains | None = None
+COMPLIANT = ServoProfile(kp=40.0, kv=2.0)
+"""The servos written in ``hoap2.xml``: a soft position spring whose target jumps once per control
+step. The default: it is the model on which the paper's gap between plan and policy exists."""
 
+RIGID = ServoProfile(kp=600.0, kv=6.0, interpolate=True)
+"""The paper's simulator (Webots' HOAP-2): a position loop that is practically rigid below the
+servos' 9 N m, its target interpolated across the physics substeps (``docs/robot.md``)."""
 
-def use_servo_gains(gains: ServoGains | None) -> None:
-    """Simulate every joint servo with ``gains`` from now on, in this process (``None``: as
-    modelled in ``hoap2.xml``). Models compiled afterwards (``load_model``, and the rollouts' and
-    settled starts' caches, which are keyed by the gains) use them; a ``LiftTask`` made earlier
-    keeps its own. Servo stiffness is the one robot figure the published HOAP-2 data leave open
-    (``docs/robot.md``), so it is a setting, reported with every result."""
-    global _servo_override
-    if gains is not None and not isinstance(gains, ServoGains):
-        raise TypeError(f"gains: expected ServoGains or None, got {type(gains).__name__}")
-    _servo_override = gains
-
-
-@contextmanager
-def servo_gains_in_effect(gains: ServoGains | None) -> Iterator[ServoGains]:
-    """``use_servo_gains(gains)`` inside a ``with`` block, the previous setting restored after;
-    yields the gains in effect (``None``: the setting in effect stays)."""
-    previous = _servo_override
-    if gains is not None:
-        use_servo_gains(gains)
-    try:
-        yield servo_gains()
-    finally:
-        use_servo_gains(previous)
-
-
-def servo_gains() -> ServoGains:
-    """The joint servo gains the simulator uses now (``use_servo_gains``, else the model's)."""
-    return _servo_override if _servo_override is not None else modelled_servo_gains()
-
-
-def servo_gains_from(kp: float | None = None, kv: float | None = None) -> ServoGains | None:
-    """``ServoGains`` with ``kp`` and ``kv`` where given and the model's values where not; None
-    when neither is given (command-line options that leave the model as it is)."""
-    if kp is None and kv is None:
-        return None
-    modelled = modelled_servo_gains()
-    return ServoGains(kp=modelled.kp if kp is None else kp, kv=modelled.kv if kv is None else kv)
-
-
-def robot_settings() -> dict:
-    """The simulated robot's settings as written into result files: ``{servo_kp, servo_kv}``."""
-    gains = servo_gains()
-    return {"servo_kp": float(gains.kp), "servo_kv": float(gains.kv)}
+SERVO_PROFILES: dict[str, ServoProfile] = {"compliant": COMPLIANT, "rigid": RIGID}
 
 
 def _compile() -> mujoco.MjModel:
@@ -112,27 +103,17 @@ def _joint_servos(model: mujoco.MjModel) -> list[int]:
     return [i for i in range(model.nu) if not model.actuator(i).name.endswith(GRIP_SUFFIX)]
 
 
-def read_servo_gains(model: mujoco.MjModel) -> ServoGains:
+def read_servo_gains(model: mujoco.MjModel) -> ServoProfile:
     """The gains of a compiled model's joint servos (they must all be the same)."""
     servos = _joint_servos(model)
     kp = {float(model.actuator_gainprm[i, 0]) for i in servos}
     kv = {float(-model.actuator_biasprm[i, 2]) for i in servos}
     if len(kp) != 1 or len(kv) != 1:
         raise ValueError(f"model: the joint servos have different gains (kp {kp}, kv {kv})")
-    return ServoGains(kp=kp.pop(), kv=kv.pop())
+    return ServoProfile(kp=kp.pop(), kv=kv.pop())
 
 
-_modelled: list[ServoGains] = []
-
-
-def modelled_servo_gains() -> ServoGains:
-    """The joint servo gains written in ``hoap2.xml``."""
-    if not _modelled:
-        _modelled.append(read_servo_gains(_compile()))
-    return _modelled[0]
-
-
-def set_servo_gains(model: mujoco.MjModel, gains: ServoGains) -> None:
+def set_servo_gains(model: mujoco.MjModel, gains: ServoProfile) -> None:
     """Set the joint servos' gains in place on a compiled position-actuator model
     (force ``kp (target - q) - kv qdot``); the grips keep theirs."""
     for i in _joint_servos(model):
@@ -141,11 +122,10 @@ def set_servo_gains(model: mujoco.MjModel, gains: ServoGains) -> None:
         model.actuator_biasprm[i, 2] = -gains.kv
 
 
-def load_model(gains: ServoGains | None = None) -> mujoco.MjModel:
-    """Compile ``hoap2.xml`` (object mass 0 kg) with the servo ``gains`` (default: the current
-    ones, ``servo_gains``)."""
+def load_model(servo: ServoProfile = COMPLIANT) -> mujoco.MjModel:
+    """Compile ``hoap2.xml`` (object mass 0 kg) with the joint servos' gains of ``servo``."""
     model = _compile()
-    set_servo_gains(model, servo_gains() if gains is None else gains)
+    set_servo_gains(model, servo)
     return model
 
 

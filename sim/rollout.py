@@ -26,13 +26,14 @@ from npimitate.sim.lift_task import (
     TaskKinematics,
     pose_reached,
     start_state,
+    substep_targets,
     validate_pose,
     validate_targets,
 )
 from npimitate.sim.robot import (
-    ServoGains,
+    COMPLIANT,
+    ServoProfile,
     load_model,
-    servo_gains,
     set_object_mass,
     validate_mass,
 )
@@ -61,14 +62,10 @@ class RolloutResult(NamedTuple):
     states: np.ndarray | None = None
 
 
-def _base_model() -> tuple[mujoco.MjModel, TaskKinematics]:
-    """The compiled model with the current servo gains; rows get copies, so it is never changed."""
-    return _compiled_model(servo_gains())
-
-
 @lru_cache(maxsize=2)
-def _compiled_model(gains: ServoGains) -> tuple[mujoco.MjModel, TaskKinematics]:
-    model = load_model(gains)
+def _compiled_model(servo: ServoProfile) -> tuple[mujoco.MjModel, TaskKinematics]:
+    """The compiled model with ``servo``'s gains; rows get copies, so it is never changed."""
+    model = load_model(servo)
     return model, TaskKinematics(model)
 
 
@@ -102,13 +99,15 @@ def rollout(
     nthread: int | None = None,
     pose: np.ndarray | None = None,
     bounds: FailureBounds | None = None,
+    servo: ServoProfile = COMPLIANT,
 ) -> RolloutResult:
     """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default all).
 
     ``actions (B, T, 25)``: joint position targets (rad) per control step; ``masses (B,)`` kg, one
     per row (each row gets its own copy of the model). Every row starts from the settled start at
-    ``pose`` (default ``STAND_POSE``). Deterministic: equal inputs give bitwise-equal outputs, and a
-    row does not depend on the other rows or on ``nthread``. A diverged row is a failed row.
+    ``pose`` (default ``STAND_POSE``), its joint servos simulated as ``servo``. Deterministic:
+    equal inputs give bitwise-equal outputs, and a row does not depend on the other rows or on
+    ``nthread``. A diverged row is a failed row.
     """
     masses = _validate_masses(masses)
     B = masses.shape[0]
@@ -123,19 +122,21 @@ def rollout(
     if nthread < 1:
         raise ValueError(f"nthread: expected a positive number of threads, got {nthread}")
 
-    base, kin = _base_model()
+    base, kin = _compiled_model(servo)
     T, S = a.shape[1], kin.substeps
     models, states, warmstarts = [], [], []
     for m in masses:
         model = copy.copy(base)
         set_object_mass(model, m)
-        state, warmstart = start_state(m, q0)
+        state, warmstart = start_state(m, q0, servo)
         models.append(model)
         states.append(state)
         warmstarts.append(warmstart)
-    control = np.zeros((B, T, base.nu))
-    control[:, :, kin.index.actuator_ids] = a
-    control = np.repeat(control, S, axis=1)
+    previous = np.concatenate([np.broadcast_to(q0, (B, 1, N_JOINTS)), a[:, :-1]], axis=1)
+    targets = substep_targets(previous, a, S, servo)  # (S, B, T, 25)
+    control = np.zeros((B, T, S, base.nu))
+    control[..., kin.index.actuator_ids] = np.moveaxis(targets, 0, 2)
+    control = control.reshape(B, T * S, base.nu)
     nthread = min(nthread, B)
     datas = [mujoco.MjData(base) for _ in range(nthread)]
     with mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0) as runner:
@@ -169,6 +170,7 @@ def closed_loop(
     *,
     pose: np.ndarray | None = None,
     bounds: FailureBounds | None = None,
+    servo: ServoProfile = COMPLIANT,
 ) -> RolloutResult:
     """Run a feedback ``controller`` (observation -> targets ``(25,)``) for each mass ``(B,)``.
 
@@ -180,7 +182,7 @@ def closed_loop(
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps: expected a positive integer, got {steps!r}")
     steps = int(steps)
-    task = LiftTask(bounds)
+    task = LiftTask(bounds, servo)
     B = masses.shape[0]
     out = {
         "joint_angles": np.zeros((B, steps, N_JOINTS)),

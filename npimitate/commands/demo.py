@@ -17,6 +17,7 @@ from pathlib import Path
 import click
 
 from npimitate.commands.lift import retargeting_from_options, retargeting_options
+from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
 
 
@@ -53,9 +54,10 @@ def latent_dataset(demo, latent, z):
 @click.option(
     "--demo",
     "source",
-    default="builtin",
+    default=DEFAULT_DEMO,
     show_default=True,
-    help="'builtin' (the synthetic lift-and-offer) or the path of a BVH file.",
+    help="The demonstration: 'pick-up' (the shipped CMU recording), 'synthetic' (a generated "
+    "lift and offer) or a BVH file.",
 )
 @click.option(
     "--latent-dim",

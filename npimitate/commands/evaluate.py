@@ -8,6 +8,7 @@ import click
 
 from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
 from npimitate.commands.lift import mass_list, mean_option, noise_option
+from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERNELS
 
 
@@ -15,7 +16,7 @@ from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERN
 @plan_option
 @click.option("--demo", default=None,
               help="The demonstration of the plans (rebuilds the latent space); default: the one "
-              "their plan.json records, else builtin.")  # fmt: skip
+              "their plan.json records.")  # fmt: skip
 @click.option("--masses", "sweep", default="0,0.25,0.5,0.75", show_default=True,
               callback=mass_list, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
@@ -44,20 +45,19 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
     """
     from npimitate.demonstration import require_demo_source
     from npimitate.runfolder import prepare_run_folder, write_json
-    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
+    from npimitate.sim.robot import COMPLIANT
 
     sweep = list(sweep)
     histories = load_histories(plans, latent_dim=2, inputs=inputs)
     origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
     comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
-    demo = recorded_or_given("--demo", demo, origin.demo, "builtin")
+    demo = recorded_or_given("--demo", demo, origin.demo, DEFAULT_DEMO)
     seed = recorded_or_given("--seed", seed, origin.seed, 0)
     require_demo_source(demo)
     folder = prepare_run_folder(out, force=force)
-    with servo_gains_in_effect(origin.servo or modelled_servo_gains()):
-        result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
-                                retargeting=origin.retargeting_options,
-                                comparison=comparison, policy_mean=policy_mean)  # fmt: skip
+    result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
+                            retargeting=origin.retargeting_options, comparison=comparison,
+                            policy_mean=policy_mean, servo=origin.servo or COMPLIANT)  # fmt: skip
     write_json(folder / "evaluation.json", result)
     heavier, also = result.get("open_loop_heavier"), ""
     if heavier:
@@ -134,11 +134,11 @@ def recorded_or_given(option: str, given, recorded, default):
 
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
-                   retargeting=None, comparison=None,
-                   policy_mean=DEFAULT_POLICY_MEAN) -> dict:  # fmt: skip
+                   retargeting=None, comparison=None, policy_mean=DEFAULT_POLICY_MEAN,
+                   servo=None) -> dict:  # fmt: skip
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
-    (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)``; the robot is the
-    one in effect (``sim.robot.servo_gains_in_effect``). ``comparison`` (``comparison_of``'s
+    (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the
+    ``servo`` profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s
     dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``), and a history heavier
     than the first adds ``open_loop_heavier``, the heaviest one's plan swept open loop (as in
     ``lift``'s report.json: the baseline that senses nothing); ``policy_noise`` and
@@ -159,17 +159,18 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         policy_vs_plan,
     )
     from npimitate.report import max_stable_mass, stable_range
-    from npimitate.sim.robot import robot_settings
+    from npimitate.sim.robot import COMPLIANT
 
+    servo = servo or COMPLIANT
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
     (gp, _, holdout), selection = fit_policy_as_configured(
         teacher.latent, teacher.path, histories, noise=policy_noise, policy_mean=policy_mean,
-        kernel=kernel, seed=seed,
+        kernel=kernel, seed=seed, servo=servo,
     )  # fmt: skip
     nominal = histories[0].actions
-    open_loop = open_loop_sweep(teacher.latent, nominal, sweep)
+    open_loop = open_loop_sweep(teacher.latent, nominal, sweep, servo=servo)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
-    closed, _, _, gated = policy_sweep(controller, sweep, len(nominal))
+    closed, _, _, gated = policy_sweep(controller, sweep, len(nominal), servo=servo)
     trained = [h.mass_kg for h in histories]
     ol_ok = completed_lifts(open_loop, teacher.latent, teacher.path)
     cl_ok = completed_lifts(closed, teacher.latent, teacher.path)
@@ -206,12 +207,12 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "balance": teacher.demo.balance_record(),
             "pace": teacher.demo.pace_record(),
         },
-        "robot": robot_settings(),
+        "robot": servo.as_dict(),
     }
     heaviest = max(histories, key=lambda h: h.mass_kg)
     heavier = heaviest.actions if heaviest.mass_kg > histories[0].mass_kg else None
     if heavier is not None:  # the baseline that senses nothing
-        heavy = open_loop_sweep(teacher.latent, heaviest.actions, sweep)
+        heavy = open_loop_sweep(teacher.latent, heaviest.actions, sweep, servo=servo)
         heavy_ok = completed_lifts(heavy, teacher.latent, teacher.path)
         result["open_loop_heavier"] = {
             "plan_mass_kg": heaviest.mass_kg,
@@ -223,6 +224,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         record, _ = policy_vs_plan(
             teacher.latent, controller, nominal, comparison["mass_kg"],
             comparison["plan_states"], comparison["training_states"], heavier_actions=heavier,
+            servo=servo,
         )  # fmt: skip
         result["policy_vs_plan"] = {
             "mass_kg": record["mass_kg"], "plan_stable": comparison["plan_stable"], **record

@@ -14,12 +14,14 @@ from pathlib import Path
 import click
 
 from npimitate.commands.lift import mass_list, servo_from_options, servo_options
+from npimitate.demonstration import DEFAULT_DEMO
 
 
 @click.command("hold-map")
 @click.option(
-    "--demo", "demo", default="builtin", show_default=True,
-    help="Demonstration: 'builtin' (synthetic) or a BVH file.",
+    "--demo", "demo", default=DEFAULT_DEMO, show_default=True,
+    help="The demonstration: 'pick-up' (the shipped CMU recording), 'synthetic' (a generated "
+    "lift and offer) or a BVH file.",
 )  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the demo and PPCA.")
 @click.option(
@@ -37,7 +39,7 @@ from npimitate.commands.lift import mass_list, servo_from_options, servo_options
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @servo_options
 def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Path | None,
-             force: bool, servo_kp: float | None, servo_kv: float | None) -> None:  # fmt: skip
+             force: bool, servo: str) -> None:  # fmt: skip
     """Hold postures near the lift test's deepest and offering poses still, with each mass.
 
     Each posture of a grid over the lift test's disc around each key pose (radius: half the
@@ -54,17 +56,17 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from npimitate.holding import holding_record, lift_pose_holding
     from npimitate.progress import Progress
     from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
-    from npimitate.sim.robot import servo_gains_in_effect
 
-    servo = servo_from_options(servo_kp, servo_kv)
+    servo = servo_from_options(servo)
     require_demo_source(demo)
     folder = prepare_run_folder(out or Path("runs/hold-map"), force=force)
     teacher = load_teacher(demo, seed=seed)
-    with servo_gains_in_effect(servo), Progress() as progress:
+    with Progress() as progress:
         maps = lift_pose_holding(
-            teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback
+            teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback,
+            servo=servo,
         )
-        record = {"demo": demo, "seed": seed, **holding_record(maps)}
+        record = {"demo": demo, "seed": seed, **holding_record(maps, servo)}
     summary = record["robot_limit"]
     write_json(folder / "holding_map.json", record)
     fig = plot_holding_map(maps, teacher.path)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import (
     DEFAULT_POLICY_INPUTS,
     DEFAULT_POLICY_MEAN,
@@ -78,28 +79,23 @@ def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
 
 
 def servo_options(command):
-    """``--servo-kp`` and ``--servo-kv``: the joint servo gains to simulate (default: the
-    model's); read them with ``servo_from_options``."""
-    command = click.option(
-        "--servo-kv", type=float, default=None,
-        help="Joint servo velocity gain, N m s/rad (default: the model's, 2).",
-    )(command)  # fmt: skip
+    """``--servo``: the robot's servo profile (``npimitate.sim.robot.SERVO_PROFILES``); read it
+    with ``servo_from_options``."""
+    from npimitate.sim.robot import SERVO_PROFILES
+
     return click.option(
-        "--servo-kp", type=float, default=None,
-        help="Joint servo stiffness, N m/rad (default: the model's, 40; docs/robot.md measures "
-        "how the robot's load limit depends on it).",
+        "--servo", type=click.Choice(list(SERVO_PROFILES)), default="compliant",
+        show_default=True,
+        help="The joint servos: 'compliant' (a soft position spring, kp 40 N m/rad) or 'rigid' "
+        "(the paper's simulator: stiff below 9 N m, targets interpolated); docs/robot.md.",
     )(command)  # fmt: skip
 
 
-def servo_from_options(kp: float | None, kv: float | None):
-    """``ServoGains`` from ``--servo-kp/--servo-kv`` (an unset one keeps the model's value), or
-    None when neither is set."""
-    from npimitate.sim.robot import servo_gains_from
+def servo_from_options(name: str):
+    """The ``ServoProfile`` of ``--servo``."""
+    from npimitate.sim.robot import SERVO_PROFILES
 
-    try:
-        return servo_gains_from(kp, kv)
-    except ValueError as err:
-        raise click.BadParameter(str(err), param_hint="--servo-kp/--servo-kv") from None
+    return SERVO_PROFILES[name]
 
 
 _OFF = object()
@@ -154,9 +150,10 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
 @click.option(
     "--demo",
     "demo",
-    default="builtin",
+    default=DEFAULT_DEMO,
     show_default=True,
-    help="The demonstration: 'builtin' (a synthetic lift and offer) or a BVH file.",
+    help="The demonstration: 'pick-up' (the shipped CMU recording of a person picking a box "
+    "up), 'synthetic' (a generated lift and offer) or a BVH file.",
 )
 @click.option(
     "--quick",
@@ -175,16 +172,15 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @click.option(
     "--train-masses",
-    default="0,0.5",
+    default="0,1.0",
     show_default=True,
     callback=mass_list,
-    help="Comma-separated masses (kg) whose plans train the policy (the paper: 0,1.0; "
-    "scaled to this robot's capacity by default, see README).",
+    help="Comma-separated masses (kg) whose plans train the policy (the paper's: 0,1.0).",
 )
 @click.option(
     "--compare-mass",
     type=float,
-    default=0.25,
+    default=0.5,
     show_default=True,
     help="An untrained mass (kg), planned too, to compare the policy with its plan (fig. 6).",
 )
@@ -192,8 +188,8 @@ def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
     "--sweep-masses",
     default=None,
     callback=mass_list,
-    help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-0.75 "
-    "in 0.05 steps; --quick: 0-0.75 in 0.125 steps); the training masses are always added.",
+    help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-1.5 "
+    "in 0.1 steps; --quick: 0-1.5 in 0.25 steps); the training masses are always added.",
 )
 @click.option(
     "--plan-attempts",
@@ -238,8 +234,7 @@ def lift(
     policy_noise: float | str,
     policy_mean: str,
     no_filmstrip: bool,
-    servo_kp: float | None,
-    servo_kv: float | None,
+    servo: str,
     balance_limit,
     max_joint_speed,
 ) -> None:
@@ -268,7 +263,7 @@ def lift(
         policy_noise=policy_noise,
         policy_mean=policy_mean,
         filmstrip=not no_filmstrip,
-        servo=servo_from_options(servo_kp, servo_kv),
+        servo=servo_from_options(servo),
         retargeting=retargeting_from_options(balance_limit, max_joint_speed),
     )
     if sweep_masses is not None:

@@ -4,10 +4,10 @@ Writes into ``--out``: ``plan.nc`` (plan and history H), ``trials.nc`` (every ro
 ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior, stable plans only),
 ``figures/planning.png`` (the paper's figure 3) and ``plan.json`` =
 ``{mass_kg, stable, completes_lift, trials, seconds, latent_rmse_to_teacher, mean_abs_cop,
-mean_abs_gyro, ppc_coverage_90, ppc_cop_bias_sd, robot {servo_kp, servo_kv}, ...}`` (``ppc_*``:
+mean_abs_gyro, ppc_coverage_90, ppc_cop_bias_sd, robot {servo_profile, ...}, ...}`` (``ppc_*``:
 the share of steps whose executed COP lies in the model's 90 % band, and the mean COP residual
 in band standard deviations, ``npimitate.inference.planning.predictive_bias``; ``robot``: the
-servo gains simulated, ``--servo-kp/--servo-kv``). A mass with no stable plan ends
+servo profile simulated, ``--servo``). A mass with no stable plan ends
 after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
 the demonstrated lift (``npimitate.experiment.lift_completed``) rather than, say, stand still.
 With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again from the
@@ -28,13 +28,14 @@ from npimitate.commands.lift import (
     servo_from_options,
     servo_options,
 )
+from npimitate.demonstration import DEFAULT_DEMO
 
 
 @click.command("plan")
 @click.option("--mass", "mass", type=float, required=True, help="Object mass in kg (>= 0).")
 @click.option(
-    "--demo", "demo", default="builtin", show_default=True,
-    help="Demonstration: 'builtin' (synthetic) or a BVH file.",
+    "--demo", "demo", default=DEFAULT_DEMO, show_default=True,
+    help="Demonstration: 'synthetic' (synthetic) or a BVH file.",
 )  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the whole run.")
 @click.option(
@@ -52,8 +53,8 @@ from npimitate.commands.lift import (
 @servo_options
 @retargeting_options
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
-         max_trials: int | None, plan_attempts: int, servo_kp: float | None,
-         servo_kv: float | None, balance_limit, max_joint_speed) -> None:  # fmt: skip
+         max_trials: int | None, plan_attempts: int, servo: str, balance_limit,
+         max_joint_speed) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
@@ -72,28 +73,27 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.progress import Progress
     from npimitate.provenance import plan_origin_record
     from npimitate.runfolder import prepare_run_folder
-    from npimitate.sim.robot import servo_gains_in_effect
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
     require_demo_source(demo)
-    servo = servo_from_options(servo_kp, servo_kv)
+    servo = servo_from_options(servo)
     retargeting = retargeting_from_options(balance_limit, max_joint_speed)
     config = PlannerConfig.quick() if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
     folder = prepare_run_folder(out or Path(f"runs/plan-{mass:g}kg"), force=force)
 
-    with servo_gains_in_effect(servo), Progress() as progress:
+    with Progress() as progress:
         progress.callback("teacher: latent posture space", 0, 1)
         loaded = load_teacher(demo, seed=seed, **retargeting)
         demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
         progress.callback("teacher: latent posture space", 1, 1)
         runs, kept = plan_until_lift(
             mass, teacher, latent, seed=seed, attempts=plan_attempts, config=config,
-            progress=progress.callback, log=progress.log,
+            progress=progress.callback, log=progress.log, servo=servo,
         )  # fmt: skip
-        origin = plan_origin_record(demonstration, demo=demo, seed=seed)
+        origin = plan_origin_record(demonstration, demo=demo, seed=seed, servo=servo)
         for number, run in enumerate(runs, start=1):
             if number != kept + 1:  # a planning run not kept is a plan folder of its own
                 write_plan_folder(folder / f"attempt-{number}", run, attempts=len(runs),

@@ -32,8 +32,8 @@ DEMO_KEYS = {
 
 
 def test_load_builtin_demonstration():
-    d = load_demonstration("builtin", seed=0)
-    assert d.source == "builtin" and d.synthetic
+    d = load_demonstration("synthetic", seed=0)
+    assert d.source == "synthetic" and d.synthetic
     assert d.joint_angles.shape == (EPISODE_STEPS, 25) and d.frames == EPISODE_STEPS
     assert d.duration_s == pytest.approx(7.008)
     assert d.clipped_joints == ()
@@ -85,7 +85,7 @@ def test_demo_builtin_writes_the_run_folder(tmp_path, capsys):
     assert main(["demo", "--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary) == DEMO_KEYS
-    assert summary["source"] == "builtin" and summary["synthetic"] is True
+    assert summary["source"] == "synthetic" and summary["synthetic"] is True
     assert summary["frames"] == EPISODE_STEPS and summary["latent_dim"] == 2
     assert len(summary["explained_variance"]) == 2 and sum(summary["explained_variance"]) > 0.95
     xr = pytest.importorskip("xarray")

@@ -50,7 +50,7 @@ def test_summaries_of_a_known_map():
 def teacher():
     from npimitate.experiment import load_teacher
 
-    return load_teacher("builtin", seed=0)
+    return load_teacher("synthetic", seed=0)
 
 
 @pytest.mark.slow
@@ -102,7 +102,7 @@ def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, ca
         (["--masses", "0,-1"], "--masses"),
         (["--grid", "2"], "--grid"),
         (["--demo", "no-such-file.bvh"], "--demo"),
-        (["--servo-kp", "0"], "--servo-kp"),
+        (["--servo", "stiff"], "--servo"),
     ],
 )
 def test_hold_map_command_refuses_bad_input_in_one_line(argv, named, tmp_path, capsys):
@@ -113,18 +113,17 @@ def test_hold_map_command_refuses_bad_input_in_one_line(argv, named, tmp_path, c
     assert named in err and err.count("\n") == 1
 
 
-def test_hold_map_command_simulates_the_servo_gains_it_is_given(tmp_path):
+def test_hold_map_command_simulates_the_servo_profile_it_is_given(tmp_path):
     import json
 
     from npimitate.cli import main
-    from npimitate.sim.robot import modelled_servo_gains, servo_gains
+    from npimitate.sim.robot import RIGID
 
-    out = tmp_path / "stiff"
-    argv = ["hold-map", "--masses", "1.0", "--grid", "3", "--servo-kp", "150", "--servo-kv", "5"]
+    out = tmp_path / "rigid"
+    argv = ["hold-map", "--demo", "synthetic", "--masses", "1.0", "--grid", "3", "--servo", "rigid"]
     assert main([*argv, "--out", str(out)]) == 0
     data = json.loads((out / "holding_map.json").read_text())
-    assert data["robot"] == {"servo_kp": 150.0, "servo_kv": 5.0}
-    # the model's servos hold nothing heavy near the offering pose (test above); stiff ones
-    # hold 1.0 kg there (docs/robot.md, "Servo stiffness")
+    assert data["robot"] == RIGID.as_dict()
+    # compliant servos hold nothing heavy near the offering pose (test above); rigid ones hold
+    # 1.0 kg there
     assert data["robot_limit"]["max_held_kg"] == 1.0
-    assert servo_gains() == modelled_servo_gains()  # the command's setting does not outlive it

@@ -93,7 +93,7 @@ def test_report_has_the_contract_keys(report):
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("plans/*/plan.json"))]
     assert len(summaries) == len(list(out.glob("plans/*/plan.nc"))) >= 2
     for summary in summaries:
-        assert summary["demo"] == "builtin" and summary["seed"] == data["seed"]
+        assert summary["demo"] == "synthetic" and summary["seed"] == data["seed"]
         assert summary["robot"] == data["robot"]
         assert summary["balance"] == data["demo"]["balance"]
         assert summary["pace"] == data["demo"]["pace"]

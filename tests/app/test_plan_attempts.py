@@ -194,7 +194,7 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
     assert seeds == [7, 107]  # stops at the first run that lifts
     kept = json.loads((out / "plan.json").read_text())
     assert kept["planning_seed"] == 107 and kept["completes_lift"] is True
-    assert kept["attempts"] == 2 and kept["demo"] == "builtin"
+    assert kept["attempts"] == 2 and kept["demo"] == "synthetic"
     first = json.loads((out / "attempt-1" / "plan.json").read_text())
     assert first["planning_seed"] == 7 and first["completes_lift"] is False
     assert not (out / "attempt-2").exists()

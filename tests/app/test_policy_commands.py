@@ -18,6 +18,7 @@ from npimitate.experiment import (
     POLICY_NOISE_VARIANCE,
     parse_kernel_names,
 )
+from npimitate.sim.robot import COMPLIANT
 
 COMMANDS = ("fit-policy", "evaluate")
 POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "prior_mean", "noise", "noise_variance",
@@ -129,11 +130,12 @@ def test_evaluate_refuses_plans_made_with_different_servo_gains(tmp_path, capsys
     soft = write_fake_plan(tmp_path / "soft")
     stiff = write_fake_plan(tmp_path / "stiff", mass_kg=1.0)
     (soft / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 40.0, "servo_kv": 2.0}}))
-    (stiff / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 150.0, "servo_kv": 5.0}}))
+    (stiff / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 600.0, "servo_kv": 6.0,
+                                                           "servo_interpolate": True}}))
     argv = ["evaluate", "--plan", str(soft), "--plan", str(stiff), "--out", str(tmp_path / "out")]
     assert main(argv) == 2
     err = one_line_error(capsys)
-    assert "--plan" in err and "servo gains" in err and "kp 150" in err
+    assert "--plan" in err and "servo profiles" in err and "rigid (kp 600" in err
     assert not (tmp_path / "out").exists()
 
 
@@ -151,7 +153,7 @@ def test_evaluate_refuses_plans_of_different_retargeting_rules(tmp_path, capsys)
 
 
 @pytest.mark.parametrize(
-    ("option", "given", "recorded"), [("--seed", "3", 0), ("--demo", "builtin", "clip.bvh")]
+    ("option", "given", "recorded"), [("--seed", "3", 0), ("--demo", "synthetic", "clip.bvh")]
 )
 def test_evaluate_refuses_a_teacher_the_plans_were_not_made_with(
     option, given, recorded, tmp_path, capsys
@@ -200,8 +202,7 @@ def test_bad_policy_noise_is_a_one_line_error(command, noise, tmp_path, capsys):
 
 @pytest.mark.parametrize(
     ("command", "option", "value"),
-    [("lift", "--servo-kp", "-1"), ("lift", "--servo-kv", "nan"), ("plan", "--servo-kp", "0"),
-     ("lift", "--sweep-masses", "0,-0.5")],
+    [("lift", "--servo", "soft"), ("plan", "--servo", "40"), ("lift", "--sweep-masses", "0,-0.5")],
 )  # fmt: skip
 def test_bad_servo_gains_and_sweep_are_one_line_errors(command, option, value, tmp_path, capsys):
     out = tmp_path / "out"
@@ -307,8 +308,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     # seed 0, not balanced, paced to the default speed, the model's servos
     recorded = json.loads((plan / "plan.json").read_text())
     assert result["teacher"] == {k: recorded[k] for k in ("demo", "seed", "balance", "pace")}
-    assert result["teacher"]["demo"] == "builtin" and result["teacher"]["seed"] == 0
-    assert result["robot"] == recorded["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}
+    assert result["teacher"]["demo"] == "synthetic" and result["teacher"]["seed"] == 0
+    assert result["robot"] == recorded["robot"] == COMPLIANT.as_dict()
 
     open_loop, policy = result["open_loop"], result["policy"]
     assert open_loop["plan_mass_kg"] == 0.0
@@ -453,7 +454,7 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     from npimitate.plan_io import read_plan
 
     plan, steps = plan_folder
-    teacher = load_teacher("builtin", seed=0)
+    teacher = load_teacher("synthetic", seed=0)
     histories = load_histories([plan], latent_dim=2, phase=True)
     gp, _, _ = fit_policies(histories, noise=0.01)
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)

@@ -16,14 +16,14 @@ from npimitate.provenance import (
     plan_origin_record,
     same_demo,
 )
-from npimitate.sim.robot import ServoGains, servo_gains_in_effect
+from npimitate.sim.robot import ServoProfile
 
 
 def write_origin(folder, **changes):
     """A plan folder whose plan.json holds the origin of a built-in plan, with ``changes``."""
     folder.mkdir(parents=True)
     record = {
-        "demo": "builtin",
+        "demo": "synthetic",
         "seed": 0,
         "balance": {"limit": None, "frames": 0, "max_lean_rad": 0.0},
         "pace": {"speed_limit_rad_s": 2.5, "time_scale": 1.0},
@@ -35,17 +35,18 @@ def write_origin(folder, **changes):
 
 
 def test_record_round_trips_to_the_options_that_rebuild_the_demonstration(tmp_path):
-    demonstration = load_demonstration("builtin", balance_limit=0.1, speed_limit=0.5)
-    with servo_gains_in_effect(ServoGains(kp=150.0, kv=5.0)):
-        record = plan_origin_record(demonstration, demo="builtin", seed=3)
+    demonstration = load_demonstration("synthetic", balance_limit=0.1, speed_limit=0.5)
+    record = plan_origin_record(
+        demonstration, demo="synthetic", seed=3, servo=ServoProfile(kp=150.0, kv=5.0)
+    )
     folder = tmp_path / "plan"
     folder.mkdir()
     (folder / SUMMARY_FILE).write_text(json.dumps(record))
     origin = plan_origin(folder)
-    assert origin.demo == "builtin" and origin.seed == 3
-    assert origin.servo == ServoGains(kp=150.0, kv=5.0)
+    assert origin.demo == "synthetic" and origin.seed == 3
+    assert origin.servo == ServoProfile(kp=150.0, kv=5.0)
     assert origin.retargeting_options == {"balance_limit": 0.1, "speed_limit": 0.5}
-    rebuilt = load_demonstration("builtin", **origin.retargeting_options)
+    rebuilt = load_demonstration("synthetic", **origin.retargeting_options)
     assert rebuilt.frames == demonstration.frames > 219  # paced to 0.5 rad/s: slower
     assert (rebuilt.joint_angles == demonstration.joint_angles).all()
 
@@ -63,19 +64,20 @@ def test_agreeing_plans_share_their_origin(tmp_path):
     b = write_origin(tmp_path / "b")
     (tmp_path / "c").mkdir()  # no plan.json: it does not vote
     origin = common_origin([a, b, tmp_path / "c"])
-    assert origin.demo == "builtin" and origin.seed == 0
-    assert origin.servo == ServoGains(kp=40.0, kv=2.0)
+    assert origin.demo == "synthetic" and origin.seed == 0
+    assert origin.servo == ServoProfile(kp=40.0, kv=2.0)
     assert origin.retargeting_options == {"balance_limit": None, "speed_limit": 2.5}
 
 
 @pytest.mark.parametrize(
     ("changes", "words"),
     [
-        ({"demo": "clip.bvh"}, ["demonstrations", "builtin", "clip.bvh"]),
+        ({"demo": "clip.bvh"}, ["demonstrations", "synthetic", "clip.bvh"]),
         ({"seed": 4}, ["latent-space seeds", "4"]),
         ({"pace": {"speed_limit_rad_s": None, "time_scale": 1.0}}, ["retargeting rules", "None"]),
         ({"balance": {"limit": 0.2, "frames": 3, "max_lean_rad": 0.1}}, ["balance_limit 0.2"]),
-        ({"robot": {"servo_kp": 150.0, "servo_kv": 5.0}}, ["servo gains", "kp 150, kv 5"]),
+        ({"robot": {"servo_kp": 150.0, "servo_kv": 5.0}},
+         ["servo profiles", "custom (kp 150, kv 5)"]),
     ],
 )
 def test_plans_made_differently_are_refused_with_both_named(tmp_path, changes, words):
@@ -108,7 +110,7 @@ def test_a_recorded_relative_path_matches_the_file_of_that_name(tmp_path, monkey
     assert same_demo("../mocap/clip.bvh", str(clip))
     assert not same_demo("../mocap/clip.bvh", str(other))
     assert not same_demo(str(clip), str(other))  # two files found: they must be one
-    assert not same_demo("builtin", "builtin.bvh")
+    assert not same_demo("synthetic", "builtin.bvh")
 
 
 def test_unreadable_plan_json_names_the_file(tmp_path):
@@ -120,9 +122,9 @@ def test_unreadable_plan_json_names_the_file(tmp_path):
 
 
 def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
-    demonstration = load_demonstration("builtin", balance_limit=None, speed_limit=0.5)
+    demonstration = load_demonstration("synthetic", balance_limit=None, speed_limit=0.5)
     report = {
-        "demo": {"source": "builtin", "balance": demonstration.balance_record(),
+        "demo": {"source": "synthetic", "balance": demonstration.balance_record(),
                  "pace": demonstration.pace_record()},
         "seed": 4,
         "policy": {"trained_on_kg": [0, 0.5]},
@@ -130,11 +132,11 @@ def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
     }  # fmt: skip
     (tmp_path / "report.json").write_text(json.dumps(report))
     origin = lift_run_origin(tmp_path)
-    assert (origin["demo"], origin["seed"], origin["trained_on_kg"]) == ("builtin", 4, [0.0, 0.5])
+    assert (origin["demo"], origin["seed"], origin["trained_on_kg"]) == ("synthetic", 4, [0.0, 0.5])
     assert origin["plan_folders"] == [tmp_path / "plans" / "0p00kg", tmp_path / "plans" / "0p50kg"]
     assert origin["retargeting"] == {"balance_limit": None, "speed_limit": 0.5}
-    assert origin["servo"] == ServoGains(kp=150.0, kv=5.0)
-    del report["robot"]  # reports written before the robot was recorded
+    assert origin["servo"] == ServoProfile(kp=150.0, kv=5.0)
+    del report["robot"]  # a report without the robot
     (tmp_path / "report.json").write_text(json.dumps(report))
     assert lift_run_origin(tmp_path)["servo"] is None
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 import pytest
 
 from npimitate.report import max_stable_mass, stable_range
+from npimitate.sim.robot import RIGID
 
 
 def test_max_stable_mass_is_contiguous_from_the_lightest():
@@ -49,7 +50,7 @@ def test_report_md_says_how_the_policy_noise_was_set():
 
     report = {
         "seed": 0, "seconds_total": 1.0,
-        "demo": {"source": "builtin", "frames": 3, "synthetic": True},
+        "demo": {"source": "synthetic", "frames": 3, "synthetic": True},
         "latent": {"dim": 2, "explained_variance": 0.9}, "plans": [],
         "open_loop": {"masses_kg": [0.0], "stable": [True], "max_stable_mass_kg": 0.0},
         "policy": {"trained_on_kg": [0.0], "kernel": "se", "inputs": "posture+cop+phase",
@@ -96,9 +97,11 @@ def test_report_md_says_how_the_policy_noise_was_set():
     assert "| 0.100 / 0.100 / 0.050 |" in three
     # the servo gains simulated are stated beside the command (report.json "robot")
     assert "Servos:" not in fitted  # an older report without them
-    report["robot"] = {"servo_kp": 150.0, "servo_kv": 5.0}
+    report["robot"] = RIGID.as_dict()
     stiff = render_markdown(report, {}, "npimitate lift", "today")
-    assert "Servos: kp 150 N m/rad, kv 5 N m s/rad." in stiff.splitlines()[2]
+    assert "Servos: rigid, kp 600 N m/rad, kv 6 N m s/rad, targets interpolated" in (
+        stiff.splitlines()[2]
+    )
     # a demonstration balanced and paced for the robot says so on its line; one used as
     # demonstrated (the built-in lift) says nothing of either
     report["demo"].update(
@@ -164,8 +167,6 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
 
 def test_report_md_command_states_the_options_that_set_the_run():
     from npimitate.experiment import LiftExperimentConfig
-    from npimitate.sim.robot import ServoGains
-
     assert LiftExperimentConfig().command_line() == "npimitate lift"
     assert LiftExperimentConfig.quick().command_line() == "npimitate lift --quick"
     policy = LiftExperimentConfig(kernel="matern52", policy_inputs="cop+load+phase",
@@ -178,11 +179,10 @@ def test_report_md_command_states_the_options_that_set_the_run():
         "npimitate lift --policy-noise map"
     )
     stiff = LiftExperimentConfig.quick(
-        seed=2, train_masses_kg=(0.0, 1.0), compare_mass_kg=0.5, servo=ServoGains(150.0, 5.0)
+        seed=2, train_masses_kg=(0.0, 0.5), compare_mass_kg=0.25, servo=RIGID
     )
     assert stiff.command_line() == (
-        "npimitate lift --quick --seed 2 --train-masses 0,1 --compare-mass 0.5 "
-        "--servo-kp 150 --servo-kv 5"
+        "npimitate lift --quick --seed 2 --train-masses 0,0.5 --compare-mass 0.25 --servo rigid"
     )
     swept = LiftExperimentConfig(sweep_masses_kg=(0.0, 0.5, 1.5))
     assert swept.command_line() == "npimitate lift --sweep-masses 0,0.5,1.5"

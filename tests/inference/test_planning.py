@@ -33,7 +33,7 @@ TINY = dataclasses.replace(
 
 @pytest.fixture(scope="module")
 def teacher():
-    demo = load_demonstration("builtin")
+    demo = load_demonstration("synthetic")
     latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(0), num_steps=300)
     return np.asarray(latent.encode(demo.joint_angles)), latent
 

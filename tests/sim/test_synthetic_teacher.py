@@ -7,7 +7,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from npimitate.demonstration import load_demonstration
 from npimitate.sim.synthetic_teacher import CHANNELS, DESIGN, LiftDesign, lift_postures
 
 ANKLE = CHANNELS.index("ankle")
@@ -42,5 +41,3 @@ def test_bad_designs_are_named():
         LiftDesign((("stand", (0.0,) * 9), ("offer", (0.0,) * 8)), (), ())
     with pytest.raises(ValueError, match=r"no key posture named \['bottom'\]"):
         LiftDesign((("stand", (0.0,) * 9),), ((0.1, 1.0, "bottom"),), ())
-    with pytest.raises(ValueError, match="design: only the built-in"):
-        load_demonstration("some.bvh", design=DESIGN)

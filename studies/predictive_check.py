@@ -46,7 +46,7 @@ def main() -> None:
     from npimitate.runfolder import write_json
 
     start = time.perf_counter()
-    teacher = load_teacher("builtin")
+    teacher = load_teacher("synthetic")
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
     trials = []
     for seed in (int(s) for s in floats(args.seeds)):

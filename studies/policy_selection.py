@@ -83,7 +83,7 @@ def main() -> None:
     from npimitate.inference.exploration import explore_around
     from npimitate.provenance import lift_run_origin
     from npimitate.runfolder import write_json
-    from npimitate.sim.robot import modelled_servo_gains, servo_gains_in_effect
+    from npimitate.sim.robot import COMPLIANT
     from npimitate.sim.rollout import closed_loop, rollout
 
     try:
@@ -122,58 +122,58 @@ def main() -> None:
         }
         lift_index = [masses.index(m) for m in trained]
         candidates = []
-        with servo_gains_in_effect(origin["servo"] or modelled_servo_gains()):
-            plans_perturbed = {}
+        servo = origin["servo"] or COMPLIANT
+        plans_perturbed = {}
+        for s in scales:
+            counts = []
+            for history in histories:
+                actions = history.actions[None] + offsets[s]  # (K, T, d_a)
+                targets = np.asarray(latent.decode(actions.reshape(-1, actions.shape[-1])))
+                result = rollout(
+                    targets.reshape(args.perturbed_runs, steps, -1),
+                    np.full(args.perturbed_runs, history.mass_kg), servo=servo,
+                )
+                counts.append(int(sum(ex.completed_lifts(result, latent, path))))
+            plans_perturbed[str(s)] = counts
+        grid = sorted(ex.POLICY_NOISE_GRID, reverse=True)
+        for kernel, prior_mean, noise in itertools.product(kernels, prior_means, grid):
+            gp, _, holdout = ex.fit_policies(
+                histories, kernel=kernel, seed=origin["seed"], noise=noise,
+                prior_mean=prior_mean,
+            )  # fmt: skip
+            controller = ex.policy_controller(latent, gp, histories, histories[0].actions)
+            swept, *_ = ex.policy_sweep(controller, masses, steps, servo=servo)
+            lifts = ex.completed_lifts(swept, latent, path)
+            perturbed = {}
             for s in scales:
                 counts = []
                 for history in histories:
-                    actions = history.actions[None] + offsets[s]  # (K, T, d_a)
-                    targets = np.asarray(latent.decode(actions.reshape(-1, actions.shape[-1])))
-                    result = rollout(
-                        targets.reshape(args.perturbed_runs, steps, -1),
-                        np.full(args.perturbed_runs, history.mass_kg),
-                    )
-                    counts.append(int(sum(ex.completed_lifts(result, latent, path))))
-                plans_perturbed[str(s)] = counts
-            grid = sorted(ex.POLICY_NOISE_GRID, reverse=True)
-            for kernel, prior_mean, noise in itertools.product(kernels, prior_means, grid):
-                gp, _, holdout = ex.fit_policies(
-                    histories, kernel=kernel, seed=origin["seed"], noise=noise,
-                    prior_mean=prior_mean,
-                )  # fmt: skip
-                controller = ex.policy_controller(latent, gp, histories, histories[0].actions)
-                swept, *_ = ex.policy_sweep(controller, masses, steps)
-                lifts = ex.completed_lifts(swept, latent, path)
-                perturbed = {}
-                for s in scales:
-                    counts = []
-                    for history in histories:
-                        ok = 0
-                        for k in range(args.perturbed_runs):
-                            controller.reset()
-                            result = closed_loop(
-                                PerturbedController(controller, offsets[s][k]),
-                                np.array([history.mass_kg]), steps,
-                            )  # fmt: skip
-                            ok += bool(ex.completed_lifts(result, latent, path)[0])
-                        counts.append(ok)
-                    perturbed[str(s)] = counts
-                candidate = {
-                    "kernel": kernel,
-                    "prior_mean": prior_mean,
-                    "noise_variance": noise,
-                    "lifts": lifts,
-                    "range_to_kg": range_from_first(masses, lifts),
-                    "perturbed_lifts": perturbed,
-                    "holdout_mse_gp": holdout["gp"],
-                    "log_marginal_likelihood": float(
-                        np.sum(gp.evidence()["log_marginal_likelihood"])
-                    ),
-                }
-                candidates.append(candidate)
-                marks = "".join("#" if ok else "." for ok in lifts)
-                print(f"{run.name:>20} seed {origin['seed']} {kernel:>8} {prior_mean:>7} "
-                      f"{noise:<6g} {marks} perturbed {perturbed}", flush=True)  # fmt: skip
+                    ok = 0
+                    for k in range(args.perturbed_runs):
+                        controller.reset()
+                        result = closed_loop(
+                            PerturbedController(controller, offsets[s][k]),
+                            np.array([history.mass_kg]), steps, servo=servo,
+                        )  # fmt: skip
+                        ok += bool(ex.completed_lifts(result, latent, path)[0])
+                    counts.append(ok)
+                perturbed[str(s)] = counts
+            candidate = {
+                "kernel": kernel,
+                "prior_mean": prior_mean,
+                "noise_variance": noise,
+                "lifts": lifts,
+                "range_to_kg": range_from_first(masses, lifts),
+                "perturbed_lifts": perturbed,
+                "holdout_mse_gp": holdout["gp"],
+                "log_marginal_likelihood": float(
+                    np.sum(gp.evidence()["log_marginal_likelihood"])
+                ),
+            }
+            candidates.append(candidate)
+            marks = "".join("#" if ok else "." for ok in lifts)
+            print(f"{run.name:>20} seed {origin['seed']} {kernel:>8} {prior_mean:>7} "
+                  f"{noise:<6g} {marks} perturbed {perturbed}", flush=True)  # fmt: skip
 
         by_key = {(c["kernel"], c["prior_mean"], c["noise_variance"]): c for c in candidates}
         selected, oracle = {}, {}
