@@ -27,7 +27,7 @@ import click
 import jax
 import numpy as np
 
-import npimitate  # noqa: F401  (float64)
+import npimitate
 from npimitate.inference.policy_fit import (
     fit_gp_policy,
     fit_linear_policy,
@@ -138,6 +138,7 @@ def main(
     repeats: int,
     plans,
 ) -> None:
+    npimitate.configure()
     rng = np.random.default_rng(seed)
     if plans:
         from npimitate.commands.fit_policy import load_histories

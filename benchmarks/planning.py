@@ -4,7 +4,7 @@ Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. The report's `
 whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where
 none near the offering pose does, no plan can complete the lift. Run alone with
 ``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
-``npimitate bench --only planning``; ``--servo-kp/--servo-kv`` simulate other servo gains.
+``--servo rigid`` simulates the paper's servos.
 Also reports the teacher path executed open loop at the same mass, to show what planning buys.
 """
 
@@ -23,14 +23,13 @@ def main() -> None:
     parser.add_argument("--mass", type=float, default=1.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--demo", default="synthetic", help="'synthetic' or a BVH file")
+    parser.add_argument("--demo", default="pick-up", help="'pick-up', 'synthetic' or a BVH file")
     parser.add_argument(
         "--sweep", action="store_true",
         help="also plan for 0 kg and execute that plan open loop at 0..1.5 kg (0.1 kg steps)",
     )  # fmt: skip
     parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
-    parser.add_argument("--servo-kp", type=float, default=None, help="joint servo stiffness")
-    parser.add_argument("--servo-kv", type=float, default=None, help="joint servo velocity gain")
+    parser.add_argument("--servo", choices=("compliant", "rigid"), default="compliant")
     parser.add_argument(
         "--time-limit",
         type=float,
@@ -41,13 +40,15 @@ def main() -> None:
 
     import numpy as np
 
+    import npimitate
     from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.runfolder import write_json
-    from npimitate.sim.robot import robot_settings, servo_gains_from, use_servo_gains
+    from npimitate.sim.robot import SERVO_PROFILES
 
-    use_servo_gains(servo_gains_from(args.servo_kp, args.servo_kv))
+    npimitate.configure()
+    servo = SERVO_PROFILES[args.servo]
     start = time.perf_counter()
     loaded = load_teacher(args.demo, seed=args.seed)
     latent, teacher = loaded.latent, loaded.path
@@ -58,14 +59,15 @@ def main() -> None:
 
         config = dataclasses.replace(config, time_limit_s=args.time_limit or None)
     result = plan_for_mass(
-        args.mass, teacher, latent, seed=args.seed, config=config, accept=lift_test(latent, teacher)
-    )
-    open_loop = rollout_latent_actions(latent, teacher[None], args.mass)
+        args.mass, teacher, latent, seed=args.seed, config=config,
+        accept=lift_test(latent, teacher), servo=servo,
+    )  # fmt: skip
+    open_loop = rollout_latent_actions(latent, teacher[None], args.mass, servo=servo)
     report = {
         "benchmark": "planning",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "config": "quick" if args.quick else "default",
-        "robot": robot_settings(),
+        "robot": servo.as_dict(),
         "teacher_seconds": teacher_s,
         **result.metrics(),
         "completes_lift": plan_completes_lift(result, latent, teacher),
@@ -88,12 +90,12 @@ def main() -> None:
 
         save_planning_figure(trials_dataset(result), args.figure)
     if args.sweep:
-        zero = plan_for_mass(0.0, teacher, latent, seed=args.seed, config=config)
+        zero = plan_for_mass(0.0, teacher, latent, seed=args.seed, config=config, servo=servo)
         masses = np.round(np.arange(0.0, 1.5001, 0.1), 1)
         from npimitate.sim.rollout import rollout
 
         targets = np.asarray(latent.decode(np.repeat(zero.plan[None], len(masses), 0)))
-        swept = rollout(targets, masses)
+        swept = rollout(targets, masses, servo=servo)
         stable = [float(m) for m, f in zip(masses, swept.failed, strict=True) if not f]
         largest = max((m for m in stable if all(m2 in stable for m2 in masses[masses <= m])),
                       default=None)  # fmt: skip

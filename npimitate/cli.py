@@ -1,7 +1,7 @@
 """The ``npimitate`` command line.
 
 Subcommands: ``lift`` (the whole experiment), ``demo``, ``plan``, ``fit-policy``, ``evaluate``,
-``hold-map``, ``bench``. Bad input (a malformed file, an impossible option, an existing run
+``hold-map``. Bad input (a malformed file, an impossible option, an existing run
 folder) exits with status 2 and a one-line message on stderr, never a traceback.
 """
 
@@ -13,7 +13,7 @@ import sys
 
 import click
 
-from npimitate import __version__
+from npimitate import __version__, configure
 from npimitate.errors import NoStablePlanError
 
 # Subcommand name -> "module:attribute" of its click command. Each subcommand lives in its own
@@ -24,7 +24,6 @@ COMMANDS: dict[str, str] = {
     "fit-policy": "npimitate.commands.fit_policy:fit_policy",
     "evaluate": "npimitate.commands.evaluate:evaluate",
     "lift": "npimitate.commands.lift:lift",
-    "bench": "npimitate.commands.bench:bench",
     "hold-map": "npimitate.commands.hold_map:hold_map",
 }
 
@@ -55,6 +54,8 @@ def cli() -> None:
     """Teach a simulated humanoid to lift objects of unseen mass from one demonstration.
 
     After Grimes & Rao, "Learning Nonparametric Policies by Imitation" (IROS 2008).
+    Compiled JAX programs are kept between runs in the folder that NPIMITATE_JAX_CACHE names
+    (default ~/.cache/npimitate/jax; 'off' switches the cache off).
     """
 
 
@@ -71,6 +72,7 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning usage and input errors into one line and status 2."""
+    configure()
     try:
         result = cli.main(args=argv, prog_name="npimitate", standalone_mode=False)
     except click.exceptions.Exit as exc:

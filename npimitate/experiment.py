@@ -1105,9 +1105,12 @@ def run_lift_experiment(
     progress: ProgressCallback = silent,
     log=print,
 ) -> dict:
-    """Run the whole experiment and write the run folder ``out``; returns ``report.json``'s dict."""
+    """Run the whole experiment and write the run folder ``out`` (``npimitate.runfolder``: it
+    appears only once complete); returns ``report.json``'s dict."""
     from npimitate.lift_run import LiftRun
+    from npimitate.runfolder import open_run_folder
 
     started = time.perf_counter()
-    run = LiftRun(config, out, force=force, progress=progress, log=log)
-    return run.execute(started)
+    with open_run_folder(out, force=force) as folder:
+        run = LiftRun(config, folder, progress=progress, log=log)
+        return run.execute(started)

@@ -52,7 +52,7 @@ from npimitate.experiment import (
 from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_plan_folder
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
-from npimitate.runfolder import atomic_path, prepare_run_folder, write_json, write_text
+from npimitate.runfolder import atomic_path, write_json, write_text
 
 PERTURBATION_STREAM = 7
 """The entropy stream, beside the run's seed, of the robustness stage's perturbations."""
@@ -76,17 +76,16 @@ class LiftRun:
     def __init__(
         self,
         config: LiftExperimentConfig,
-        out: str | Path,
+        folder: str | Path,
         *,
-        force: bool = False,
         progress: ProgressCallback = silent,
         log=print,
     ):
         self.config = config
-        self.folder = prepare_run_folder(out, force=force)
-        (self.folder / "figures").mkdir(exist_ok=True)
-        (self.folder / "plans").mkdir(exist_ok=True)
-        (self.folder / "policy").mkdir(exist_ok=True)
+        self.folder = Path(folder)
+        (self.folder / "figures").mkdir(parents=True, exist_ok=True)
+        (self.folder / "plans").mkdir(parents=True, exist_ok=True)
+        (self.folder / "policy").mkdir(parents=True, exist_ok=True)
         self.progress = progress
         self.log = log
         self.figures: dict[str, str] = {}

@@ -113,7 +113,7 @@ def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
     """Write ``plan.nc``, ``trials.nc`` and (if any) ``plan_posterior.nc`` into ``folder``.
 
     Args:
-        folder: an existing folder (see ``npimitate.runfolder.prepare_run_folder``).
+        folder: an existing folder (see ``npimitate.runfolder.open_run_folder``).
         result: ``npimitate.inference.planning.PlanningResult``.
 
     Returns:

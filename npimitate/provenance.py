@@ -56,21 +56,22 @@ class PlanOrigin:
 
 
 def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
-    """The origin recorded in ``folder/plan.json`` (every field None without the file).
+    """The origin recorded in ``folder/plan.json``.
 
     Raises:
-        ValueError: ``plan.json`` is not readable JSON (the message names the file).
+        ValueError: there is no ``plan.json``, or it is not a readable record of a plan's origin
+            (the message names the file, and the key where one is wrong).
     """
     from npimitate.demonstration import retargeting_from_records
     from npimitate.sim.robot import ServoProfile
 
     path = Path(folder) / SUMMARY_FILE
     if not path.is_file():
-        return PlanOrigin()
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: not a readable plan summary ({err})") from None
+        raise ValueError(
+            f"{folder}: no {SUMMARY_FILE}, so nothing says which demonstration, seed and robot "
+            "the plan was made with; use a folder written by `npimitate plan` or `lift`"
+        )
+    record = check_plan_summary(path)
     robot = record.get("robot")
     retargeting = retargeting_from_records(record.get("balance"), record.get("pace"))
     return PlanOrigin(
@@ -79,6 +80,57 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
         retargeting=tuple(sorted(retargeting.items())) if retargeting else None,
         servo=ServoProfile.from_dict(robot) if robot else None,
     )
+
+
+def check_plan_summary(path: Path) -> dict:
+    """``plan.json`` read and checked: a JSON object whose origin keys, where present, have the
+    types and ranges a plan's origin has (``demo`` a string, ``seed`` an integer 0..2^32-1,
+    ``balance`` and ``pace`` retargeting records, ``robot`` a servo profile record).
+
+    Raises:
+        ValueError: naming the file, the key and what was expected.
+    """
+    from npimitate.sim.robot import ServoProfile
+
+    try:
+        record = json.loads(path.read_text(encoding="utf-8-sig"),
+                            parse_constant=_refuse_constant)  # fmt: skip
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as err:
+        raise ValueError(f"{path}: not a readable plan summary ({err})") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(record).__name__}")
+
+    def bad(key, expected):
+        raise ValueError(f"{path}: {key}: expected {expected}, got {record[key]!r}")
+
+    if "demo" in record and not isinstance(record["demo"], str):
+        bad("demo", "a demonstration name or path (a string)")
+    if "seed" in record:
+        seed = record["seed"]
+        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+            bad("seed", "an integer 0..4294967295")
+    def number_or_null(value) -> bool:
+        return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+
+    for key, field in (("balance", "limit"), ("pace", "speed_limit_rad_s")):
+        value = record.get(key)
+        if key in record and not (
+            isinstance(value, dict) and field in value and number_or_null(value[field])
+        ):
+            bad(key, f"an object with a numeric or null {field!r}")
+    if "robot" in record:
+        try:
+            ServoProfile.from_dict(record["robot"])
+        except (TypeError, KeyError, ValueError) as err:
+            raise ValueError(
+                f"{path}: robot: expected servo_kp > 0, servo_kv >= 0 and servo_interpolate "
+                f"true or false ({err})"
+            ) from None
+    return record
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
 
 
 def _describe(field: str, value) -> str:

@@ -1,16 +1,35 @@
-"""Run folders: never overwritten silently, every file written atomically.
+"""Run folders: complete or clearly not, one writer at a time, never overwritten silently.
 
-A run folder holds the artifacts of one command (``report.json``, figures, netCDF files). Creating
-one that already holds files is refused unless ``force=True``. Each file is written to a temporary
-name in the same folder and renamed into place with ``os.replace``, so an interrupted run leaves
-either the old file, the new file, or nothing, never half a file. Nothing is pickled.
+A run folder holds the artifacts of one command (``report.json``, figures, netCDF files).
+``open_run_folder(out)`` is the only way a command gets one:
+
+- it refuses an existing ``out`` that holds files unless ``force=True``, and checks up front that
+  ``out``'s parent can be written;
+- it takes an exclusive lock (``.NAME.lock`` beside ``out``), so a second writer is refused with
+  the process id of the first;
+- the command writes into a staging folder beside ``out`` (``.NAME.partial-PID``). Only when the
+  command returns is the manifest ``run.json`` written (``status: "complete"``, the command, its
+  start and end, every file with its size and SHA-256) and the staging folder renamed onto
+  ``out``; with ``force`` the old folder is replaced as a whole, never mixed with the new files.
+- a command that fails or is interrupted leaves ``out`` as it was; its staging folder keeps what
+  was written, with ``run.json`` saying ``failed`` or ``interrupted``. A process killed outright
+  leaves a staging folder without ``run.json``, which the next writer of ``out`` removes.
+
+``require_complete(folder)`` is what every reader calls: a folder (or the run folder it lies in)
+whose ``run.json`` is missing or not ``complete`` is refused in one line. Each file is written to
+a temporary name and renamed into place (``atomic_path``), never half a file. Nothing is pickled.
 """
 
 from __future__ import annotations
 
 import contextlib
+import datetime
+import fcntl
+import hashlib
 import json
 import os
+import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,24 +37,177 @@ from typing import Any
 
 import numpy as np
 
+MANIFEST = "run.json"
+MANIFEST_SCHEMA = "npimitate.run/1"
 
-def prepare_run_folder(path: str | os.PathLike, *, force: bool = False) -> Path:
-    """Create ``path`` (and parents) for a new run; refuse a non-empty existing folder.
 
-    Raises:
-        FileExistsError: ``path`` exists and holds files, and ``force`` is False.
-        NotADirectoryError: ``path`` exists and is not a folder.
-    """
-    folder = Path(path)
+class RunFolderError(ValueError):
+    """A run folder that cannot be written, or read as complete (a user error: exit 2)."""
+
+
+def _check_target(folder: Path, force: bool) -> None:
+    if str(folder) in ("", "."):
+        raise RunFolderError("--out: expected a folder name, got the current folder")
     if folder.exists():
         if not folder.is_dir():
-            raise NotADirectoryError(f"run folder {folder} exists and is not a folder")
+            raise RunFolderError(f"--out: {folder} exists and is not a folder")
         if any(folder.iterdir()) and not force:
-            raise FileExistsError(
-                f"run folder {folder} already holds files; choose another --out or pass --force"
+            raise RunFolderError(
+                f"--out: run folder {folder} already holds files; choose another --out or pass "
+                "--force"
             )
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    parent = folder.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RunFolderError(f"--out: cannot create {parent}: {err.strerror}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunFolderError(f"--out: {parent} is not writable")
+
+
+@contextlib.contextmanager
+def _exclusive_lock(folder: Path) -> Iterator[None]:
+    path = folder.parent / f".{folder.name}.lock"
+    try:
+        handle = open(path, "a+")  # noqa: SIM115 (held for the run)
+    except OSError as err:
+        raise RunFolderError(f"--out: cannot lock {folder}: {err.strerror}") from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise RunFolderError(
+                f"--out: run folder {folder} is being written by {holder}; wait for it or "
+                "choose another --out"
+            ) from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"process {os.getpid()}")
+        handle.flush()
+        yield
+    finally:
+        handle.close()
+
+
+def _remove_stale_staging(folder: Path) -> None:
+    """Staging folders of ``folder`` left by killed writers (no manifest): what they hold never
+    became a run."""
+    for stale in folder.parent.glob(f".{folder.name}.partial-*"):
+        if stale.is_dir() and not (stale / MANIFEST).exists():
+            shutil.rmtree(stale, ignore_errors=True)
+
+
+def _file_list(folder: Path) -> list[dict]:
+    files = []
+    for path in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST):
+        digest = hashlib.sha256()
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+        files.append({"path": path.relative_to(folder).as_posix(),
+                      "bytes": path.stat().st_size, "sha256": digest.hexdigest()})  # fmt: skip
+    return files
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+
+
+def _write_manifest(staging: Path, command: str, started: str, status: str,
+                    error: str | None = None) -> None:  # fmt: skip
+    record = {
+        "schema": MANIFEST_SCHEMA,
+        "status": status,
+        "command": command,
+        "started": started,
+        "finished": _now(),
+        "files": _file_list(staging),
+    }
+    if error:
+        record["error"] = error
+    write_json(staging / MANIFEST, record)
+
+
+@contextlib.contextmanager
+def open_run_folder(path: str | os.PathLike, *, force: bool = False,
+                    command: str | None = None) -> Iterator[Path]:  # fmt: skip
+    """Yield the staging folder of the run folder ``path``; see the module docstring.
+
+    Raises:
+        RunFolderError: ``path`` holds files and ``force`` is False, is not a folder, cannot be
+            created or written, or another process is writing it.
+    """
+    folder = Path(path)
+    _check_target(folder, force)
+    command = command or " ".join(["npimitate", *sys.argv[1:]])
+    with _exclusive_lock(folder):
+        _check_target(folder, force)  # again: the folder may have appeared while we waited
+        _remove_stale_staging(folder)
+        staging = folder.parent / f".{folder.name}.partial-{os.getpid()}"
+        if staging.exists():
+            shutil.rmtree(staging)
+        try:
+            staging.mkdir()
+        except OSError as err:
+            raise RunFolderError(f"--out: cannot create {staging}: {err.strerror}") from None
+        started = _now()
+        try:
+            yield staging
+        except BaseException as err:
+            status = "interrupted" if isinstance(err, KeyboardInterrupt) else "failed"
+            with contextlib.suppress(OSError):
+                _write_manifest(staging, command, started, status, " ".join(str(err).split()))
+            if not any(p.name != MANIFEST for p in staging.iterdir()):
+                shutil.rmtree(staging, ignore_errors=True)
+            raise
+        _write_manifest(staging, command, started, "complete")
+        old = None
+        if folder.exists():
+            old = folder.parent / f".{folder.name}.replaced-{os.getpid()}"
+            os.replace(folder, old)
+        os.replace(staging, folder)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def run_manifest(folder: str | os.PathLike) -> tuple[Path, dict] | None:
+    """The manifest of the run folder holding ``folder`` (itself or the nearest folder above it
+    with a ``run.json``), as ``(run folder, record)``; None where there is none."""
+    here = Path(folder).resolve()
+    for candidate in (here, *here.parents):
+        path = candidate / MANIFEST
+        if path.is_file():
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise RunFolderError(f"{path}: not a readable run manifest ({err})") from None
+            if not isinstance(record, dict):
+                raise RunFolderError(f"{path}: not a run manifest (expected a JSON object)")
+            return candidate, record
+    return None
+
+
+def require_complete(folder: str | os.PathLike, option: str = "") -> None:
+    """Refuse ``folder`` unless the run folder holding it was written to the end.
+
+    Raises:
+        RunFolderError: no ``run.json`` above ``folder``, or its status is not ``complete``.
+    """
+    name = f"{option}: " if option else ""
+    found = run_manifest(folder)
+    if found is None:
+        raise RunFolderError(
+            f"{name}{folder} is not a complete run folder (no {MANIFEST}: a run that was cut "
+            "short, or not a npimitate run)"
+        )
+    run, record = found
+    status = record.get("status")
+    if status != "complete":
+        raise RunFolderError(
+            f"{name}{folder} is not a complete run folder ({run / MANIFEST} says {status!r})"
+        )
 
 
 @contextlib.contextmanager

@@ -44,22 +44,6 @@ def _best_range(candidates) -> float | None:
     return max(reached) if reached else None
 
 
-class PerturbedController:
-    """A policy controller whose latent actions are offset by ``offsets (T, d_a)`` before they
-    are decoded; the controller still records (and sees the consequences of) its own action."""
-
-    def __init__(self, controller, offsets):
-        self.controller, self.offsets = controller, offsets
-
-    def __call__(self, obs):
-        import numpy as np
-
-        self.controller(obs)
-        t = min(len(self.controller.actions) - 1, len(self.offsets) - 1)
-        action = self.controller.actions[-1] + self.offsets[t]
-        return np.asarray(self.controller.latent_space.decode(action), dtype=float)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", action="append", required=True, type=Path)
@@ -72,6 +56,10 @@ def main() -> None:
         "--inputs", default=None, help="the policy's state (lift --policy-inputs; default lift's)"
     )
     args = parser.parse_args()
+    import npimitate
+    from npimitate.perturbation import PerturbedController
+
+    npimitate.configure()
     scales = floats(args.scales) if args.perturbed_runs else []
     if args.perturbed_runs < 0 or (args.perturbed_runs and (not scales or min(scales) <= 0)):
         parser.error("--perturbed-runs must be >= 0 and every --scales value > 0")

@@ -36,6 +36,10 @@ def main() -> None:
 
     import numpy as np
 
+    import npimitate
+
+    npimitate.configure()
+
     from npimitate.experiment import load_teacher
     from npimitate.inference.planning import (
         PlannerConfig,

@@ -10,7 +10,9 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-import npimitate  # noqa: E402,F401  (enables float64 in JAX)
+import npimitate  # noqa: E402  (enables float64 in JAX)
+
+npimitate.configure()
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP_DIR = REPO.parent / "shared" / "mocap"

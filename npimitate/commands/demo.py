@@ -18,7 +18,7 @@ import click
 
 from npimitate.commands.lift import retargeting_from_options, retargeting_options
 from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
+from npimitate.runfolder import atomic_path, open_run_folder, write_json
 
 
 def latent_dataset(demo, latent, z):
@@ -95,87 +95,88 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
 
     retargeting = retargeting_from_options(balance_limit, max_joint_speed)
     require_demo_source(source)
-    run = prepare_run_folder(out, force=force)
+    with open_run_folder(out, force=force) as run:
+        import jax
 
-    import jax
+        from npimitate.demonstration import load_demonstration
+        from npimitate.figures.latent import (
+            key_frames,
+            plot_filmstrip,
+            plot_latent_path,
+            plot_rendered_filmstrip,
+            save_figure,
+        )
+        from npimitate.inference.posture_fit import fit_latent_space
 
-    from npimitate.demonstration import load_demonstration
-    from npimitate.figures.latent import (
-        key_frames,
-        plot_filmstrip,
-        plot_latent_path,
-        plot_rendered_filmstrip,
-        save_figure,
-    )
-    from npimitate.inference.posture_fit import fit_latent_space
-
-    demonstration = load_demonstration(source, seed=seed, **retargeting)
-    latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed))
-    z = latent.encode(demonstration.joint_angles)
-    with atomic_path(run / "latent_path.nc") as tmp:
-        latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
-    frames = key_frames(demonstration.frames)
-    label = "synthetic built-in demonstration" if demonstration.synthetic else Path(source).name
-    save_figure(
-        plot_latent_path(
-            z,
-            latent,
-            dt=demonstration.dt,
-            frames=frames,
-            title=f"Teacher path in latent posture space ({label})",
-        ),
-        run / "figures" / "latent_path.png",
-    )
-    save_figure(
-        plot_filmstrip(
-            demonstration.joint_angles,
-            demonstration.human_positions,
-            demonstration.human_parents,
-            dt=demonstration.dt,
-            frames=frames,
-            title=f"{label}: human (top), robot kinematic playback (bottom)",
-        ),
-        run / "figures" / "filmstrip.png",
-    )
-    if render:
+        demonstration = load_demonstration(source, seed=seed, **retargeting)
+        latent = fit_latent_space(
+            demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed)
+        )
+        z = latent.encode(demonstration.joint_angles)
+        with atomic_path(run / "latent_path.nc") as tmp:
+            latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
+        frames = key_frames(demonstration.frames)
+        label = "synthetic built-in demonstration" if demonstration.synthetic else Path(source).name
         save_figure(
-            plot_rendered_filmstrip(
+            plot_latent_path(
+                z,
+                latent,
+                dt=demonstration.dt,
+                frames=frames,
+                title=f"Teacher path in latent posture space ({label})",
+            ),
+            run / "figures" / "latent_path.png",
+        )
+        save_figure(
+            plot_filmstrip(
                 demonstration.joint_angles,
                 demonstration.human_positions,
                 demonstration.human_parents,
                 dt=demonstration.dt,
                 frames=frames,
-                title=f"{label}: human, robot (MuJoCo)",
+                title=f"{label}: human (top), robot kinematic playback (bottom)",
             ),
-            run / "figures" / "filmstrip_render.png",
+            run / "figures" / "filmstrip.png",
         )
-    summary = {
-        "source": demonstration.source,
-        "synthetic": demonstration.synthetic,
-        "frames": demonstration.frames,
-        "duration_s": demonstration.duration_s,
-        "latent_dim": latent_dim,
-        "explained_variance": [float(v) for v in latent.explained_variance],
-        "clipped_joints": list(demonstration.clipped_joints),
-        "balance": demonstration.balance_record(),
-        "pace": demonstration.pace_record(),
-    }
-    write_json(run / "demo.json", summary)
-    total = sum(summary["explained_variance"])
-    click.echo(
-        f"{label}: {summary['frames']} frames ({summary['duration_s']:.2f} s), "
-        f"{latent_dim} latent dims explain {100 * total:.1f} % of the joint-angle variance; "
-        + (
-            f"played {demonstration.time_scale:.2f} times slower (joints at most "
-            f"{demonstration.speed_limit:g} rad/s); "
-            if demonstration.time_scale != 1.0
-            else ""
+        if render:
+            save_figure(
+                plot_rendered_filmstrip(
+                    demonstration.joint_angles,
+                    demonstration.human_positions,
+                    demonstration.human_parents,
+                    dt=demonstration.dt,
+                    frames=frames,
+                    title=f"{label}: human, robot (MuJoCo)",
+                ),
+                run / "figures" / "filmstrip_render.png",
+            )
+        summary = {
+            "source": demonstration.source,
+            "synthetic": demonstration.synthetic,
+            "frames": demonstration.frames,
+            "duration_s": demonstration.duration_s,
+            "latent_dim": latent_dim,
+            "explained_variance": [float(v) for v in latent.explained_variance],
+            "clipped_joints": list(demonstration.clipped_joints),
+            "balance": demonstration.balance_record(),
+            "pace": demonstration.pace_record(),
+        }
+        write_json(run / "demo.json", summary)
+        total = sum(summary["explained_variance"])
+        click.echo(
+            f"{label}: {summary['frames']} frames ({summary['duration_s']:.2f} s), "
+            f"{latent_dim} latent dims explain {100 * total:.1f} % of the joint-angle variance; "
+            + (
+                f"played {demonstration.time_scale:.2f} times slower (joints at most "
+                f"{demonstration.speed_limit:g} rad/s); "
+                if demonstration.time_scale != 1.0
+                else ""
+            )
+            + (
+                f"{demonstration.balanced_frames} frames balanced (legs turned back by up to "
+                f"{summary['balance']['max_lean_rad']:.3f} rad); "
+                if demonstration.balanced_frames
+                else ""
+            )
+            + f"wrote {out}"
         )
-        + (
-            f"{demonstration.balanced_frames} frames balanced (legs turned back by up to "
-            f"{summary['balance']['max_lean_rad']:.3f} rad); "
-            if demonstration.balanced_frames
-            else ""
-        )
-        + f"wrote {run}"
-    )

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.fit_policy import inputs_option, load_histories, plan_option
+from npimitate.commands.fit_policy import (
+    inputs_option,
+    load_histories,
+    origin_of_plans,
+    plan_option,
+)
 from npimitate.commands.lift import mass_list, mean_option, noise_option
 from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERNELS
@@ -44,7 +49,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
     servo gains), and plans made differently are refused. Writes evaluation.json.
     """
     from npimitate.demonstration import require_demo_source
-    from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.runfolder import open_run_folder, write_json
     from npimitate.sim.robot import COMPLIANT
 
     sweep = list(sweep)
@@ -54,25 +59,30 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
     demo = recorded_or_given("--demo", demo, origin.demo, DEFAULT_DEMO)
     seed = recorded_or_given("--seed", seed, origin.seed, 0)
     require_demo_source(demo)
-    folder = prepare_run_folder(out, force=force)
-    result = evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise,
-                            retargeting=origin.retargeting_options, comparison=comparison,
-                            policy_mean=policy_mean, servo=origin.servo or COMPLIANT)  # fmt: skip
-    write_json(folder / "evaluation.json", result)
-    heavier, also = result.get("open_loop_heavier"), ""
-    if heavier:
-        also = f"the {heavier['plan_mass_kg']:g} kg plan up to {heavier['max_stable_mass_kg']} kg; "
-    click.echo(
-        f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; {also}"
-        f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
-        f"{folder / 'evaluation.json'}"
-    )
-    if comparison is not None:
-        versus = result["policy_vs_plan"]
+    with open_run_folder(out, force=force) as folder:
+        result = evaluate_plans(
+            histories, demo, sweep, kernel, seed, inputs, policy_noise,
+            retargeting=origin.retargeting_options, comparison=comparison,
+            policy_mean=policy_mean, servo=origin.servo or COMPLIANT,
+        )  # fmt: skip
+        write_json(folder / "evaluation.json", result)
+        heavier, also = result.get("open_loop_heavier"), ""
+        if heavier:
+            also = (
+                f"the {heavier['plan_mass_kg']:g} kg plan up to "
+                f"{heavier['max_stable_mass_kg']} kg; "
+            )
         click.echo(
-            f"COP RMSE to the {versus['mass_kg']:g} kg plan: policy "
-            f"{versus['cop_rmse_policy']:.3f}, open loop {versus['cop_rmse_open_loop']:.3f}"
+            f"open loop stable up to {result['open_loop']['max_stable_mass_kg']} kg; {also}"
+            f"policy stable over {result['policy']['stable_range_kg']} kg; wrote "
+            f"{out / 'evaluation.json'}"
         )
+        if comparison is not None:
+            versus = result["policy_vs_plan"]
+            click.echo(
+                f"COP RMSE to the {versus['mass_kg']:g} kg plan: policy "
+                f"{versus['cop_rmse_policy']:.3f}, open loop {versus['cop_rmse_open_loop']:.3f}"
+            )
 
 
 def comparison_of(plan_folders, compare_folder) -> dict:
@@ -104,16 +114,6 @@ def comparison_of(plan_folders, compare_folder) -> dict:
         "plan_states": states,
         "training_states": (() if lightest[0] == heaviest[0] else (lightest[2], heaviest[2])),
     }
-
-
-def origin_of_plans(plan_folders):
-    """``npimitate.provenance.common_origin`` of the plans, its refusal as a ``--plan`` error."""
-    from npimitate.provenance import common_origin
-
-    try:
-        return common_origin(plan_folders)
-    except ValueError as err:
-        raise click.BadParameter(str(err), param_hint="--plan") from None
 
 
 def recorded_or_given(option: str, given, recorded, default):

@@ -18,12 +18,17 @@ from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
 
 def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
                    inputs: str | None = None):  # fmt: skip
-    """``History`` objects from folders written by ``npimitate plan`` (their ``plan.nc``);
-    ``phase`` appends the motion's phase to the states, ``inputs`` (a ``POLICY_INPUTS`` choice)
-    sets their columns (``history_from_arrays``)."""
+    """``History`` objects from folders written by ``npimitate plan`` or ``lift`` (their
+    ``plan.nc``); ``phase`` appends the motion's phase to the states, ``inputs`` (a
+    ``POLICY_INPUTS`` choice) sets their columns (``history_from_arrays``).
+
+    Every folder must lie in a complete run folder (``runfolder.require_complete``) and record
+    its origin (``plan.json``), and all must share one (``provenance.common_origin``).
+    """
     from npimitate.experiment import history_from_arrays
     from npimitate.plan_io import read_plan
 
+    origin_of_plans(plan_folders)
     histories = []
     for folder in plan_folders:
         ds = read_plan(folder)
@@ -41,6 +46,20 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
             )  # fmt: skip
         )
     return histories
+
+
+def origin_of_plans(plan_folders):
+    """``npimitate.provenance.common_origin`` of the plans, each of which must lie in a complete
+    run folder (``runfolder.require_complete``); a refusal is a ``--plan`` error."""
+    from npimitate.provenance import common_origin
+    from npimitate.runfolder import require_complete
+
+    for folder in plan_folders:
+        require_complete(folder, "--plan")
+    try:
+        return common_origin(plan_folders)
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--plan") from None
 
 
 plan_option = click.option(
@@ -80,7 +99,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
     """
     from npimitate.experiment import fit_policies, noise_variances
-    from npimitate.runfolder import prepare_run_folder, write_json
+    from npimitate.runfolder import open_run_folder, write_json
 
     if policy_noise == "select":
         raise click.BadParameter(
@@ -88,25 +107,27 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
             param_hint="--policy-noise",
         )
     histories = load_histories(plans, latent_dim=2, inputs=inputs)
-    folder = prepare_run_folder(out, force=force)
-    gp, _, holdout = fit_policies(
-        histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise,
-        prior_mean=policy_mean,
-    )  # fmt: skip
-    summary = {
-        "trained_on_kg": [h.mass_kg for h in histories],
-        "kernel": kernel,
-        "inputs": inputs,
-        "prior_mean": policy_mean,
-        "noise": policy_noise,
-        "noise_variance": noise_variances(gp),
-        "restarts_agree": bool(gp.restarts_agree),
-        "optimisation": [r.to_dict() for r in gp.restarts],
-        "hyperparameters": [{k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters],
-        "holdout_mse": holdout,
-    }
-    write_json(folder / "policy.json", summary)
-    click.echo(
-        f"hold-out MSE: GP {holdout['gp']:.4g}, linear {holdout['linear']:.4g} "
-        f"({holdout['n_test']} held-out steps); wrote {folder / 'policy.json'}"
-    )
+    with open_run_folder(out, force=force) as folder:
+        gp, _, holdout = fit_policies(
+            histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise,
+            prior_mean=policy_mean,
+        )  # fmt: skip
+        summary = {
+            "trained_on_kg": [h.mass_kg for h in histories],
+            "kernel": kernel,
+            "inputs": inputs,
+            "prior_mean": policy_mean,
+            "noise": policy_noise,
+            "noise_variance": noise_variances(gp),
+            "restarts_agree": bool(gp.restarts_agree),
+            "optimisation": [r.to_dict() for r in gp.restarts],
+            "hyperparameters": [
+                {k: v.tolist() for k, v in h.items()} for h in gp.hyperparameters
+            ],
+            "holdout_mse": holdout,
+        }
+        write_json(folder / "policy.json", summary)
+        click.echo(
+            f"hold-out MSE: GP {holdout['gp']:.4g}, linear {holdout['linear']:.4g} "
+            f"({holdout['n_test']} held-out steps); wrote {out / 'policy.json'}"
+        )

@@ -55,37 +55,40 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from npimitate.figures.holding import plot_holding_map
     from npimitate.holding import holding_record, lift_pose_holding
     from npimitate.progress import Progress
-    from npimitate.runfolder import atomic_path, prepare_run_folder, write_json
+    from npimitate.runfolder import atomic_path, open_run_folder, write_json
 
     servo = servo_from_options(servo)
     require_demo_source(demo)
-    folder = prepare_run_folder(out or Path("runs/hold-map"), force=force)
-    teacher = load_teacher(demo, seed=seed)
-    with Progress() as progress:
-        maps = lift_pose_holding(
-            teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback,
-            servo=servo,
-        )
-        record = {"demo": demo, "seed": seed, **holding_record(maps, servo)}
-    summary = record["robot_limit"]
-    write_json(folder / "holding_map.json", record)
-    fig = plot_holding_map(maps, teacher.path)
-    with atomic_path(folder / "holding_map.png") as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    out = out or Path("runs/hold-map")
+    with open_run_folder(out, force=force) as folder:
+        teacher = load_teacher(demo, seed=seed)
+        with Progress() as progress:
+            maps = lift_pose_holding(
+                teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback,
+                servo=servo,
+            )
+            record = {"demo": demo, "seed": seed, **holding_record(maps, servo)}
+        summary = record["robot_limit"]
+        write_json(folder / "holding_map.json", record)
+        fig = plot_holding_map(maps, teacher.path)
+        with atomic_path(folder / "holding_map.png") as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
 
-    table = Table(title=f"share of postures holding each mass still ({summary['hold_s']:.0f} s)")
-    table.add_column("mass (kg)", justify="right")
-    for name in summary["poses"]:
-        table.add_column(f"near the {name} pose", justify="right")
-    for i, m in enumerate(summary["masses_kg"]):
-        shares = [f"{100 * p['share_held'][i]:.0f} %" for p in summary["poses"].values()]
-        table.add_row(f"{m:g}", *shares)
-    console = Console()
-    console.print(table)
-    limit = summary["max_held_kg"]
-    console.print(
-        "no posture near the offering pose holds any of these masses"
-        if limit is None
-        else f"heaviest mass a lift can end with: {limit:g} kg",
-    )
-    console.print(f"wrote {folder}/holding_map.json and holding_map.png")
+        table = Table(
+            title=f"share of postures holding each mass still ({summary['hold_s']:.0f} s)"
+        )
+        table.add_column("mass (kg)", justify="right")
+        for name in summary["poses"]:
+            table.add_column(f"near the {name} pose", justify="right")
+        for i, m in enumerate(summary["masses_kg"]):
+            shares = [f"{100 * p['share_held'][i]:.0f} %" for p in summary["poses"].values()]
+            table.add_row(f"{m:g}", *shares)
+        console = Console()
+        console.print(table)
+        limit = summary["max_held_kg"]
+        console.print(
+            "no posture near the offering pose holds any of these masses"
+            if limit is None
+            else f"heaviest mass a lift can end with: {limit:g} kg",
+        )
+        console.print(f"wrote {out}/holding_map.json and holding_map.png")

@@ -72,7 +72,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.plan_io import trials_dataset, write_plan_folder
     from npimitate.progress import Progress
     from npimitate.provenance import plan_origin_record
-    from npimitate.runfolder import prepare_run_folder
+    from npimitate.runfolder import open_run_folder
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
@@ -82,29 +82,29 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     config = PlannerConfig.quick() if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
-    folder = prepare_run_folder(out or Path(f"runs/plan-{mass:g}kg"), force=force)
-
-    with Progress() as progress:
-        progress.callback("teacher: latent posture space", 0, 1)
-        loaded = load_teacher(demo, seed=seed, **retargeting)
-        demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
-        progress.callback("teacher: latent posture space", 1, 1)
-        runs, kept = plan_until_lift(
-            mass, teacher, latent, seed=seed, attempts=plan_attempts, config=config,
-            progress=progress.callback, log=progress.log, servo=servo,
-        )  # fmt: skip
-        origin = plan_origin_record(demonstration, demo=demo, seed=seed, servo=servo)
-        for number, run in enumerate(runs, start=1):
-            if number != kept + 1:  # a planning run not kept is a plan folder of its own
-                write_plan_folder(folder / f"attempt-{number}", run, attempts=len(runs),
-                                  origin=origin)  # fmt: skip
-        write_plan_folder(folder, runs[kept], attempts=len(runs), origin=origin)
-        result = runs[kept].result
-        save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
-        verdict = "stable plan" if result.stable else "no stable plan"
-        progress.log(
-            f"{verdict} for {mass:g} kg after {result.plan_trials} trials "
-            f"in {result.seconds:.1f} s"
-            + (f" (planning run {kept + 1} of {len(runs)})" if len(runs) > 1 else "")
-            + f" -> {folder}"
-        )
+    out = out or Path(f"runs/plan-{mass:g}kg")
+    with open_run_folder(out, force=force) as folder:
+        with Progress() as progress:
+            progress.callback("teacher: latent posture space", 0, 1)
+            loaded = load_teacher(demo, seed=seed, **retargeting)
+            demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
+            progress.callback("teacher: latent posture space", 1, 1)
+            runs, kept = plan_until_lift(
+                mass, teacher, latent, seed=seed, attempts=plan_attempts, config=config,
+                progress=progress.callback, log=progress.log, servo=servo,
+            )  # fmt: skip
+            origin = plan_origin_record(demonstration, demo=demo, seed=seed, servo=servo)
+            for number, run in enumerate(runs, start=1):
+                if number != kept + 1:  # a planning run not kept is a plan folder of its own
+                    write_plan_folder(folder / f"attempt-{number}", run, attempts=len(runs),
+                                      origin=origin)  # fmt: skip
+            write_plan_folder(folder, runs[kept], attempts=len(runs), origin=origin)
+            result = runs[kept].result
+            save_planning_figure(trials_dataset(result), folder / "figures" / "planning.png")
+            verdict = "stable plan" if result.stable else "no stable plan"
+            progress.log(
+                f"{verdict} for {mass:g} kg after {result.plan_trials} trials "
+                f"in {result.seconds:.1f} s"
+                + (f" (planning run {kept + 1} of {len(runs)})" if len(runs) > 1 else "")
+                + f" -> {out}"
+            )

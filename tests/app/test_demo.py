@@ -31,13 +31,13 @@ DEMO_KEYS = {
 }
 
 
-def test_load_builtin_demonstration():
+def test_load_the_synthetic_demonstration():
     d = load_demonstration("synthetic", seed=0)
     assert d.source == "synthetic" and d.synthetic
     assert d.joint_angles.shape == (EPISODE_STEPS, 25) and d.frames == EPISODE_STEPS
     assert d.duration_s == pytest.approx(7.008)
     assert d.clipped_joints == ()
-    np.testing.assert_array_equal(d.joint_angles, load_demonstration(seed=0).joint_angles)
+    np.testing.assert_array_equal(d.joint_angles, load_demonstration("synthetic").joint_angles)
     with pytest.raises(ValueError):
         d.joint_angles[0, 0] = 1.0  # read-only
     # generated for this robot, it is used as generated (and needs no balancing at 0.2)
@@ -45,7 +45,7 @@ def test_load_builtin_demonstration():
     assert d.balance_record() == {"limit": None, "frames": 0, "max_lean_rad": 0.0}
     assert d.time_scale == 1.0  # its joints stay below MAX_JOINT_SPEED
     np.testing.assert_array_equal(
-        load_demonstration(seed=0, balance_limit=0.2).joint_angles, d.joint_angles
+        load_demonstration("synthetic", balance_limit=0.2).joint_angles, d.joint_angles
     )
 
 
@@ -54,6 +54,9 @@ def test_load_file_demonstration(mocap_dir):
     path = mocap_dir / "cmu-115-01-pick-up-box-bend-waist.bvh"
     d = load_demonstration(str(path))
     assert not d.synthetic and d.source == str(path)
+    shipped = load_demonstration("pick-up")  # the same recording, shipped in the package
+    assert shipped.source == "pick-up" and not shipped.synthetic
+    np.testing.assert_array_equal(shipped.joint_angles, d.joint_angles)
     # 122 recorded frames after the T-pose, played slower (the shoulders reach 6.3 rad/s),
     # preceded by the lead-in from the standing pose
     assert d.lead_in_frames == round(LEAD_IN_S / d.dt)
@@ -80,9 +83,9 @@ def test_load_file_demonstration(mocap_dir):
     np.testing.assert_array_equal(d.joint_angles[kept], raw.joint_angles[kept])
 
 
-def test_demo_builtin_writes_the_run_folder(tmp_path, capsys):
+def test_demo_synthetic_writes_the_run_folder(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["demo", "--out", str(out)]) == 0
+    assert main(["demo", "--demo", "synthetic", "--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
     assert set(summary) == DEMO_KEYS
     assert summary["source"] == "synthetic" and summary["synthetic"] is True

@@ -46,7 +46,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     ``(stable, lifts)`` pairs; returns the kept result, the planning seeds and ``plan.json``."""
     seeds = []
 
-    def planner(mass, teacher, latent, *, seed, config, progress, accept):
+    def planner(mass, teacher, latent, *, seed, config, progress, accept, servo):
         stable, lifts = outcomes[len(seeds)]
         seeds.append(seed)
         return Outcome(mass, stable, lifts, seed)
@@ -175,7 +175,7 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
 
     seeds, outcomes = [], [(True, False), (True, True)]
 
-    def planner(mass, teacher, latent, *, seed, config, progress, accept):
+    def planner(mass, teacher, latent, *, seed, config, progress, accept, servo):
         stable, lifts = outcomes[len(seeds)]
         seeds.append(seed)
         return Outcome(mass, stable, lifts, seed)
@@ -189,7 +189,8 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
     monkeypatch.setattr("npimitate.plan_io.trials_dataset", lambda result: None)
     monkeypatch.setattr("npimitate.figures.planning.save_planning_figure", lambda ds, path: None)
     out = tmp_path / "plan"
-    args = ["plan", "--mass", "1.0", "--seed", "7", "--plan-attempts", "3", "--out", str(out)]
+    args = ["plan", "--mass", "1.0", "--seed", "7", "--demo", "synthetic", "--plan-attempts", "3",
+            "--out", str(out)]  # fmt: skip
     assert main(args) == 0
     assert seeds == [7, 107]  # stops at the first run that lifts
     kept = json.loads((out / "plan.json").read_text())

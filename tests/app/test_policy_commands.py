@@ -10,6 +10,7 @@ import shutil
 import numpy as np
 import pytest
 import xarray as xr
+from plan_folders import ORIGIN, mark_complete, write_fake_plan
 
 from npimitate.cli import main
 from npimitate.experiment import (
@@ -34,22 +35,6 @@ def one_line_error(capsys) -> str:
     return err[0]
 
 
-def write_fake_plan(folder, *, mass_kg=0.0, stable=True, steps=20):
-    """A plan folder holding a ``plan.nc`` with the fields ``npimitate plan`` writes (random
-    numbers): enough for the commands to read it, with no simulation."""
-    rng = np.random.default_rng(0)
-    folder.mkdir(parents=True)
-    xr.Dataset(
-        {
-            "plan": (("time", "latent_dim"), rng.normal(size=(steps, 2))),
-            "history_states": (("time", "state"), rng.normal(size=(steps, 4))),
-            "initial_state": (("state",), np.zeros(4)),
-        },
-        attrs={"mass_kg": float(mass_kg), "stable": int(stable)},
-    ).to_netcdf(folder / "plan.nc", engine="h5netcdf")
-    return folder
-
-
 @pytest.mark.parametrize("command", COMMANDS)
 def test_missing_plan_folder_is_a_one_line_error(command, tmp_path, capsys):
     missing = tmp_path / "no-such-plan"
@@ -63,6 +48,8 @@ def test_missing_plan_folder_is_a_one_line_error(command, tmp_path, capsys):
 def test_folder_without_plan_nc_names_the_folder(command, tmp_path, capsys):
     empty = tmp_path / "empty-plan"
     empty.mkdir()
+    mark_complete(empty)
+    (empty / "plan.json").write_text(json.dumps(ORIGIN))
     assert main([command, "--plan", str(empty), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
     assert str(empty) in err and "plan.nc" in err
@@ -73,6 +60,8 @@ def test_folder_without_plan_nc_names_the_folder(command, tmp_path, capsys):
 def test_unreadable_plan_nc_names_the_file(command, tmp_path, capsys):
     garbage = tmp_path / "garbage-plan"
     garbage.mkdir()
+    mark_complete(garbage)
+    (garbage / "plan.json").write_text(json.dumps(ORIGIN))
     (garbage / "plan.nc").write_text("not a netCDF file\n")
     assert main([command, "--plan", str(garbage), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
@@ -83,6 +72,8 @@ def test_unreadable_plan_nc_names_the_file(command, tmp_path, capsys):
 def test_netcdf_that_is_not_a_plan_names_what_is_missing(tmp_path, capsys):
     other = tmp_path / "other"
     other.mkdir()
+    mark_complete(other)
+    (other / "plan.json").write_text(json.dumps(ORIGIN))
     xr.Dataset({"x": (("t",), np.zeros(3))}).to_netcdf(other / "plan.nc", engine="h5netcdf")
     assert main(["fit-policy", "--plan", str(other), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)

@@ -112,7 +112,7 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
         nominals.append(nominal)
         return object()
 
-    def fake_sweep(controller, masses, steps):
+    def fake_sweep(controller, masses, steps, **kwargs):
         swept.append(list(masses))
         return (masses,)
 
@@ -212,7 +212,9 @@ def test_a_held_noise_with_select_tries_each_prior_mean_at_that_noise(monkeypatc
 
     monkeypatch.setattr(experiment, "fit_policies", fake_fit)
     monkeypatch.setattr(experiment, "policy_controller", lambda *a, **k: object())
-    monkeypatch.setattr(experiment, "policy_sweep", lambda controller, masses, steps: (masses,))
+    monkeypatch.setattr(
+        experiment, "policy_sweep", lambda controller, masses, steps, **_: (masses,)
+    )
     monkeypatch.setattr(experiment, "completed_lifts", lambda result, *a: [False for _ in result])
     _, tried = fit_policy_as_configured(None, None, two_histories(), noise=0.02,
                                         policy_mean="select", margin=2.0)  # fmt: skip

@@ -51,19 +51,19 @@ def test_record_round_trips_to_the_options_that_rebuild_the_demonstration(tmp_pa
     assert (rebuilt.joint_angles == demonstration.joint_angles).all()
 
 
-def test_a_folder_without_plan_json_records_nothing(tmp_path):
+def test_a_folder_without_plan_json_is_refused(tmp_path):
     (tmp_path / "bare").mkdir()
-    origin = plan_origin(tmp_path / "bare")
-    assert (origin.demo, origin.seed, origin.retargeting, origin.servo) == (None,) * 4
-    assert origin.retargeting_options == {}
+    with pytest.raises(ValueError, match="bare: no plan.json"):
+        plan_origin(tmp_path / "bare")
+    with pytest.raises(ValueError, match="no plan.json"):
+        common_origin([write_origin(tmp_path / "a"), tmp_path / "bare"])
     assert retargeting_from_records(None, None) == {}
 
 
 def test_agreeing_plans_share_their_origin(tmp_path):
     a = write_origin(tmp_path / "a")
     b = write_origin(tmp_path / "b")
-    (tmp_path / "c").mkdir()  # no plan.json: it does not vote
-    origin = common_origin([a, b, tmp_path / "c"])
+    origin = common_origin([a, b])
     assert origin.demo == "synthetic" and origin.seed == 0
     assert origin.servo == ServoProfile(kp=40.0, kv=2.0)
     assert origin.retargeting_options == {"balance_limit": None, "speed_limit": 2.5}

@@ -169,10 +169,10 @@ def test_report_md_command_states_the_options_that_set_the_run():
     from npimitate.experiment import LiftExperimentConfig
     assert LiftExperimentConfig().command_line() == "npimitate lift"
     assert LiftExperimentConfig.quick().command_line() == "npimitate lift --quick"
-    policy = LiftExperimentConfig(kernel="matern52", policy_inputs="cop+load+phase",
+    policy = LiftExperimentConfig(kernel="matern52", policy_inputs="posture+cop",
                                   policy_noise=0.01, policy_mean="zero")  # fmt: skip
     assert policy.command_line() == (
-        "npimitate lift --kernel matern52 --policy-inputs cop+load+phase --policy-noise 0.01 "
+        "npimitate lift --kernel matern52 --policy-inputs posture+cop --policy-noise 0.01 "
         "--policy-mean zero"
     )
     assert LiftExperimentConfig(policy_noise="map").command_line() == (
