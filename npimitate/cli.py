@@ -60,14 +60,8 @@ def cli() -> None:
 
 
 # Errors that mean "the input was bad", reported in one line with exit status 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (
-    ValueError,
-    FileNotFoundError,
-    FileExistsError,
-    IsADirectoryError,
-    NotADirectoryError,
-    PermissionError,
-)
+# OSError covers a missing file, a folder in place of a file, no permission and a full disk.
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, OverflowError)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,8 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         result = cli.main(args=argv, prog_name="npimitate", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return exc.exit_code
-    except click.exceptions.Abort:
-        print("npimitate: aborted", file=sys.stderr)
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        print("npimitate: interrupted; the run folder was left as it was", file=sys.stderr)
         return 130
     except click.UsageError as exc:
         print(f"npimitate: error: {exc.format_message()}", file=sys.stderr)
@@ -87,10 +81,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"npimitate: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     except USER_ERRORS as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"npimitate: error: {message}", file=sys.stderr)
+        print(f"npimitate: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     return result if isinstance(result, int) else 0
+
+
+def _one_line(exc: BaseException) -> str:
+    """The error as one line; an OS error names its path."""
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        return f"{exc.filename}: {exc.strerror}"
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

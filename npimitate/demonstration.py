@@ -134,6 +134,7 @@ def _from_retargeted(
     speed_limit: float | None = MAX_JOINT_SPEED,
 ) -> Demonstration:
     q, human, lean, time_scale = r.joint_angles, r.human_positions, None, 1.0
+    check_motion(q, source)
     if speed_limit is not None:
         speed = joint_speed(q)
         q, time_scale = pace(q, speed, speed_limit)
@@ -162,6 +163,34 @@ def _from_retargeted(
         speed_limit=speed_limit,
         time_scale=float(time_scale),
     )
+
+
+MIN_MOTION_FRAMES = 10
+"""Fewest control periods (0.32 s) a demonstration must last."""
+MIN_MOTION_RAD = 0.05
+"""Least range some robot joint must move through in a demonstration."""
+
+
+def check_motion(joint_angles: np.ndarray, source: str) -> None:
+    """Refuse a degenerate demonstration: too short, or no joint moving.
+
+    Raises:
+        ValueError: naming ``source`` and the reason.
+    """
+    q = np.asarray(joint_angles)
+    if q.shape[0] < MIN_MOTION_FRAMES:
+        raise ValueError(
+            f"{source}: {q.shape[0]} frames at the 32 ms control period; a demonstration needs "
+            f"at least {MIN_MOTION_FRAMES}"
+        )
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"{source}: the retargeted joint angles are not all finite")
+    moved = float(np.max(q.max(axis=0) - q.min(axis=0)))
+    if moved < MIN_MOTION_RAD:
+        raise ValueError(
+            f"{source}: no joint moves more than {moved:.3g} rad; a demonstration must move "
+            f"(at least {MIN_MOTION_RAD} rad)"
+        )
 
 
 def check_retargeting(balance_limit=None, speed_limit=None) -> None:

@@ -386,47 +386,41 @@ class LiftExperimentConfig:
         policy_features(self.policy_inputs)
 
     def command_line(self) -> str:
-        """The ``npimitate lift`` command with the options that set this configuration's
-        choices of demonstration, seed, masses, policy and servos (``--quick`` when the planner
-        is quick's); other settings have no command-line option and are not shown."""
+        """The ``npimitate lift`` command that makes this configuration: ``--quick`` when the
+        planner is quick's, the options whose settings differ from its defaults and, where any
+        other setting differs, ``--config FILE`` (the whole configuration is report.json's
+        ``config``)."""
         quick = self.planner == PlannerConfig.quick()
+        base = LiftExperimentConfig.quick() if quick else LiftExperimentConfig()
         parts = ["npimitate lift"] + (["--quick"] if quick else [])
 
         def listed(values) -> str:
             return ",".join(f"{m:g}" for m in values)
 
-        if self.demo != DEFAULT_DEMO:
-            parts.append(f"--demo {self.demo}")
-        if self.seed:
-            parts.append(f"--seed {self.seed}")
-        if tuple(self.train_masses_kg) != DEFAULT_TRAIN_KG:
-            parts.append(f"--train-masses {listed(self.train_masses_kg)}")
-        if self.compare_mass_kg != DEFAULT_COMPARE_KG:
-            parts.append(f"--compare-mass {self.compare_mass_kg:g}")
-        if tuple(self.sweep_masses_kg) != (QUICK_SWEEP_KG if quick else FULL_SWEEP_KG):
-            parts.append(f"--sweep-masses {listed(self.sweep_masses_kg)}")
-        if self.plan_attempts != LiftExperimentConfig.plan_attempts:
-            parts.append(f"--plan-attempts {self.plan_attempts}")
-        if self.kernel != LiftExperimentConfig.kernel:
-            parts.append(f"--kernel {self.kernel}")
-        if self.policy_inputs != DEFAULT_POLICY_INPUTS:
-            parts.append(f"--policy-inputs {self.policy_inputs}")
-        if self.policy_noise != DEFAULT_POLICY_NOISE:
-            noise = self.policy_noise
-            parts.append(
-                f"--policy-noise {noise if isinstance(noise, str) else format(noise, 'g')}"
-            )
-        if self.policy_mean != DEFAULT_POLICY_MEAN:
-            parts.append(f"--policy-mean {self.policy_mean}")
-        if self.servo != COMPLIANT:
-            name = self.servo.name
-            parts.append(f"--servo {name}" if name in SERVO_PROFILES else
-                         f"--servo-kp {self.servo.kp:g} --servo-kv {self.servo.kv:g}")
-        for key, option in (("balance_limit", "--balance-limit"),
-                            ("speed_limit", "--max-joint-speed")):  # fmt: skip
-            if key in self.retargeting:
-                value = self.retargeting[key]
-                parts.append(f"{option} {'none' if value is None else format(value, 'g')}")
+        options = {
+            "demo": lambda v: f"--demo {v}",
+            "seed": lambda v: f"--seed {v}",
+            "train_masses_kg": lambda v: f"--train-masses {listed(v)}",
+            "compare_mass_kg": lambda v: f"--compare-mass {v:g}",
+            "sweep_masses_kg": lambda v: f"--sweep-masses {listed(v)}",
+            "policy_inputs": lambda v: f"--policy-inputs {v}",
+            "filmstrip": lambda v: "--no-filmstrip",
+        }
+        other = False
+        for field in dataclasses.fields(self):
+            value, default = getattr(self, field.name), getattr(base, field.name)
+            if field.name == "sweep_masses_kg":
+                value, default = tuple(value), tuple(default)
+            if value == default:
+                continue
+            if field.name in options:
+                parts.append(options[field.name](value))
+            elif field.name == "servo" and value.name in SERVO_PROFILES:
+                parts.append(f"--servo {value.name}")
+            else:
+                other = True
+        if other:
+            parts.append("--config FILE")
         return " ".join(parts)
 
     @classmethod

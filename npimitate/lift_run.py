@@ -2,7 +2,7 @@
 
 Artifacts in the run folder (all written atomically; nothing pickled):
 
-- ``report.json`` (schema ``npimitate.lift/1``, see ``npimitate.report``), ``report.md``;
+- ``report.json`` (schema ``npimitate.lift/2``, see ``npimitate.report``), ``report.md``;
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
@@ -179,6 +179,7 @@ class LiftRun:
             "robot_limit": robot_limit,
             "robot": self.config.servo.as_dict(),
             "seed": int(config.seed),
+            "config": dataclasses.asdict(config),
             "seconds_total": float(time.perf_counter() - started),
             "versions": versions(),
         }
@@ -716,6 +717,3 @@ class LiftRun:
             save_filmstrip(tmp, strip, times=times)
         self.figures["Fig. 7: filmstrip"] = "figures/fig7_filmstrip.png"
 
-
-def as_dict(config: LiftExperimentConfig) -> dict:
-    return dataclasses.asdict(config)

@@ -190,6 +190,12 @@ def read_plan(folder: str | os.PathLike) -> xr.Dataset:
         raise ValueError(
             f"{path} is not a plan file written by `npimitate plan`: no {', '.join(missing)}"
         )
+    mass = ds.attrs["mass_kg"]
+    if not (np.ndim(mass) == 0 and np.isfinite(float(mass)) and float(mass) >= 0):
+        raise ValueError(f"{path}: mass_kg: expected a finite mass >= 0 kg, got {mass!r}")
+    for name in ("plan", "initial_state"):
+        if not np.all(np.isfinite(ds[name].values)):
+            raise ValueError(f"{path}: {name}: expected finite values, got NaN or inf")
     return ds
 
 

@@ -1,6 +1,8 @@
 """The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
 
-``report.json`` carries the schema ``npimitate.lift/1``; its keys are read by tests and users:
+``report.json`` carries the schema ``npimitate.lift/2``; its keys are read by tests and users
+(``/2`` adds ``robustness`` and the servo profile's ``robot.servo_profile`` and
+``robot.servo_interpolate`` to ``/1``):
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
@@ -78,7 +80,7 @@ from typing import Any
 
 import numpy as np
 
-SCHEMA = "npimitate.lift/1"
+SCHEMA = "npimitate.lift/2"
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
 PAPER = {

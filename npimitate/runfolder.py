@@ -45,7 +45,9 @@ class RunFolderError(ValueError):
     """A run folder that cannot be written, or read as complete (a user error: exit 2)."""
 
 
-def _check_target(folder: Path, force: bool) -> None:
+def check_run_target(path: str | os.PathLike, force: bool = False) -> None:
+    """Refuse a run folder ``path`` that ``open_run_folder`` would refuse, before any work."""
+    folder = Path(path)
     if str(folder) in ("", "."):
         raise RunFolderError("--out: expected a folder name, got the current folder")
     if folder.exists():
@@ -140,10 +142,10 @@ def open_run_folder(path: str | os.PathLike, *, force: bool = False,
             created or written, or another process is writing it.
     """
     folder = Path(path)
-    _check_target(folder, force)
+    check_run_target(folder, force)
     command = command or " ".join(["npimitate", *sys.argv[1:]])
     with _exclusive_lock(folder):
-        _check_target(folder, force)  # again: the folder may have appeared while we waited
+        check_run_target(folder, force)  # again: the folder may have appeared while we waited
         _remove_stale_staging(folder)
         staging = folder.parent / f".{folder.name}.partial-{os.getpid()}"
         if staging.exists():

@@ -144,8 +144,20 @@ class _Tokens:
         return value
 
 
+MAX_FRAMES = 20_000
+"""Most frames a file may hold (166 s at 120 Hz): longer recordings are cut before reading."""
+MAX_DEPTH = 64
+"""Deepest joint nesting of a hierarchy (a human skeleton: under 10)."""
+MAX_JOINTS = 512
+FRAME_TIME_RANGE = (1e-4, 1.0)
+"""Seconds between frames a recording may have (10 kHz .. 1 Hz)."""
+
+
 def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None = None) -> BVHMotion:
-    """Parse BVH ``text``; ``unit_scale`` (metres per file unit) is guessed when None."""
+    """Parse BVH ``text``; ``unit_scale`` (metres per file unit) is guessed when None.
+
+    Files beyond ``MAX_FRAMES``, ``MAX_DEPTH``, ``MAX_JOINTS`` or ``FRAME_TIME_RANGE`` are refused
+    (``BVHError`` naming the limit)."""
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     motion_line = next((i for i, ln in enumerate(lines) if ln.strip() == "MOTION"), None)
     if motion_line is None:
@@ -158,8 +170,14 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
     offsets: list[tuple[float, float, float]] = []
     channels: list[tuple[str, ...]] = []
 
-    def read_joint(parent: int, is_end: bool, name: str) -> None:
+    def read_joint(parent: int, is_end: bool, name: str, depth: int = 0) -> None:
         index = len(names)
+        if depth > MAX_DEPTH or index >= MAX_JOINTS:
+            _, line = tokens.items[min(tokens.pos, len(tokens.items) - 1)]
+            limit = f"nested deeper than {MAX_DEPTH}" if depth > MAX_DEPTH else (
+                f"more than {MAX_JOINTS} joints"
+            )
+            raise BVHError(f"hierarchy {limit}", source=source, line=line)
         names.append(name)
         parents.append(parent)
         tokens.expect("{")
@@ -190,10 +208,10 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
                 break
             if tok == "JOINT":
                 child, _ = tokens.next("joint name")
-                read_joint(index, False, child)
+                read_joint(index, False, child, depth + 1)
             elif tok == "End":
                 tokens.expect("Site")
-                read_joint(index, True, f"{name}_end")
+                read_joint(index, True, f"{name}_end", depth + 1)
             else:
                 raise BVHError(
                     f"expected JOINT, End Site or '}}', found {tok!r}", source=source, line=line
@@ -291,6 +309,11 @@ def _read_motion_header(lines: list[str], motion_line: int, source: str) -> tupl
     frames = int(count)
     if frames == 0:
         raise BVHError("zero frames", source=source, line=i_frames + 1)
+    if frames > MAX_FRAMES:
+        raise BVHError(
+            f"{frames} frames: more than the {MAX_FRAMES} a recording may hold; cut it first",
+            source=source, line=i_frames + 1,
+        )  # fmt: skip
     if not time_ln.startswith("Frame Time:"):
         raise BVHError(
             f"expected 'Frame Time:', found {time_ln[:40]!r}", source=source, line=i_time + 1
@@ -303,6 +326,12 @@ def _read_motion_header(lines: list[str], motion_line: int, source: str) -> tupl
         raise BVHError(
             f"frame time must be a positive number, got {time_ln!r}", source=source, line=i_time + 1
         )
+    low, high = FRAME_TIME_RANGE
+    if not low <= frame_time <= high:
+        raise BVHError(
+            f"frame time {frame_time:g} s is outside {low:g}-{high:g} s", source=source,
+            line=i_time + 1,
+        )  # fmt: skip
     return frames, frame_time, i_time + 1
 
 
@@ -313,7 +342,7 @@ def read_bvh(path: str | os.PathLike, *, unit_scale: float | None = None) -> BVH
         raise FileNotFoundError(f"BVH file not found: {path}")
     raw = path.read_bytes()
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         raise BVHError("not a text file (invalid UTF-8)", source=path.name, line=line) from None

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import retargeting_from_options, retargeting_options
+from npimitate.commands.options import SEED, retargeting_from_options, retargeting_options
 from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.runfolder import atomic_path, open_run_folder, write_json
 
@@ -68,7 +68,7 @@ def latent_dataset(demo, latent, z):
 )
 @click.option(
     "--seed",
-    type=int,
+    type=SEED,
     default=0,
     show_default=True,
     help="Seed of the built-in demonstration and of the fit's initialisation.",

@@ -12,7 +12,7 @@ from npimitate.commands.fit_policy import (
     origin_of_plans,
     plan_option,
 )
-from npimitate.commands.lift import mass_list, mean_option, noise_option
+from npimitate.commands.options import SEED, mass_list, mean_option, noise_option
 from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERNELS
 
@@ -25,7 +25,7 @@ from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERN
 @click.option("--masses", "sweep", default="0,0.25,0.5,0.75", show_default=True,
               callback=mass_list, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
-@click.option("--seed", type=int, default=None,
+@click.option("--seed", type=SEED, default=None,
               help="The seed of the plans' latent space, which also seeds the fit; default: the "
               "one their plan.json records, else 0.")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import mean_option, noise_option
+from npimitate.commands.options import SEED, mean_option, noise_option
 from npimitate.experiment import (
     DEFAULT_POLICY_INPUTS,
     KERNELS,
@@ -83,7 +83,7 @@ inputs_option = click.option(
               help="GP kernel (ARD squared exponential is the paper's eq. 5).")  # fmt: skip
 @click.option("--restarts", type=int, default=2, show_default=True,
               help="Type-II MAP restarts per action dimension, then hops.")  # fmt: skip
-@click.option("--seed", type=int, default=0, show_default=True, help="Seeds the restarts.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seeds the restarts.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for policy.json.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")

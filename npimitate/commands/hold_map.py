@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import mass_list, servo_from_options, servo_options
+from npimitate.commands.options import SEED, mass_list, servo_from_options, servo_options
 from npimitate.demonstration import DEFAULT_DEMO
 
 
@@ -23,7 +23,7 @@ from npimitate.demonstration import DEFAULT_DEMO
     help="The demonstration: 'pick-up' (the shipped CMU recording), 'synthetic' (a generated "
     "lift and offer) or a BVH file.",
 )  # fmt: skip
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the demo and PPCA.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the demo and PPCA.")
 @click.option(
     "--masses", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.1,1.2,1.3,1.4,1.5",
     show_default=True, callback=mass_list, help="Comma-separated object masses (kg) to hold.",

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.lift import (
+from npimitate.commands.options import (
+    SEED,
     retargeting_from_options,
     retargeting_options,
     servo_from_options,
@@ -37,7 +38,7 @@ from npimitate.demonstration import DEFAULT_DEMO
     "--demo", "demo", default=DEFAULT_DEMO, show_default=True,
     help="Demonstration: 'synthetic' (synthetic) or a BVH file.",
 )  # fmt: skip
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the whole run.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the whole run.")
 @click.option(
     "--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
     help="Run folder (default runs/plan-<mass>kg).",

@@ -145,7 +145,7 @@ def test_demo_retargeting_rules_can_be_switched_off(mocap_dir, tmp_path):
      ("--max-joint-speed", "0"), ("--max-joint-speed", "-2"), ("--max-joint-speed", "inf"),
      ("--max-joint-speed", "fast")],
 )  # fmt: skip
-@pytest.mark.parametrize("command", ["demo", "plan", "lift"])
+@pytest.mark.parametrize("command", ["demo", "plan"])
 def test_bad_retargeting_rule_is_a_one_line_error(command, option, value, tmp_path, capsys):
     out = tmp_path / "out"
     argv = [command, option, value, "--out", str(out)]

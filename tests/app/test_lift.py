@@ -27,7 +27,7 @@ def report(tmp_path_factory):
 def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
-    assert data["schema"] == "npimitate.lift/1"
+    assert data["schema"] == "npimitate.lift/2"
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {

@@ -139,11 +139,6 @@ def test_plan_attempts_out_of_range_is_refused(attempts):
         LiftExperimentConfig(plan_attempts=attempts)
 
 
-def test_the_command_line_states_attempts_other_than_the_default():
-    assert "--plan-attempts" not in LiftExperimentConfig().command_line()
-    assert "--plan-attempts 1" in LiftExperimentConfig(plan_attempts=1).command_line()
-
-
 def test_the_limit_probe_reuses_a_plan_the_run_made_and_leaves_its_folder(monkeypatch, tmp_path):
     """Where the policy fails at its own training mass, the probe's mass is that mass: the
     training plan answers, and nothing is planned or written over its folder."""

@@ -179,13 +179,13 @@ def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("command", (*COMMANDS, "lift"))
+@pytest.mark.parametrize("command", COMMANDS)
 @pytest.mark.parametrize("noise", ["0", "-1e-3", "nan", "inf", "fit"])
 def test_bad_policy_noise_is_a_one_line_error(command, noise, tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
     out = tmp_path / "out"
     argv = [command, "--policy-noise", noise, "--out", str(out)]
-    assert main(argv + ([] if command == "lift" else ["--plan", str(plan)])) == 2
+    assert main([*argv, "--plan", str(plan)]) == 2
     err = one_line_error(capsys)
     assert "--policy-noise" in err and noise in err
     assert not out.exists()

@@ -179,8 +179,6 @@ def test_policy_mean_settings_and_bad_values():
     assert LiftExperimentConfig().policy_mean == "select"
     assert prior_means_of("select") == ("zero", "posture")
     assert prior_means_of("posture") == ("posture",)
-    assert "--policy-mean" not in LiftExperimentConfig().command_line()
-    assert "--policy-mean zero" in LiftExperimentConfig(policy_mean="zero").command_line()
     for bad in ("linear", "Zero", ""):
         with pytest.raises(ValueError, match="policy_mean: expected one of"):
             check_policy_mean(bad)

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import pytest
 
+from npimitate.cli import main
 from npimitate.report import max_stable_mass, stable_range
 from npimitate.sim.robot import RIGID
 
@@ -165,29 +166,29 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
     assert measured["heaviest mass a posture near the offering pose holds still (kg)"] == "1.0"
 
 
-def test_report_md_command_states_the_options_that_set_the_run():
+@pytest.mark.parametrize(
+    "settings",
+    [{}, {"seed": 2, "train_masses_kg": (0.0, 0.5), "compare_mass_kg": 0.25},
+     {"sweep_masses_kg": (0.0, 0.5, 1.5), "policy_inputs": "posture+cop", "filmstrip": False},
+     {"servo": RIGID, "demo": "synthetic"}],
+)  # fmt: skip
+@pytest.mark.parametrize("quick", [False, True])
+def test_report_md_command_makes_the_configuration_again(settings, quick, capsys):
+    from npimitate.config_file import config_to_toml
     from npimitate.experiment import LiftExperimentConfig
-    assert LiftExperimentConfig().command_line() == "npimitate lift"
-    assert LiftExperimentConfig.quick().command_line() == "npimitate lift --quick"
-    policy = LiftExperimentConfig(kernel="matern52", policy_inputs="posture+cop",
-                                  policy_noise=0.01, policy_mean="zero")  # fmt: skip
-    assert policy.command_line() == (
-        "npimitate lift --kernel matern52 --policy-inputs posture+cop --policy-noise 0.01 "
-        "--policy-mean zero"
-    )
-    assert LiftExperimentConfig(policy_noise="map").command_line() == (
-        "npimitate lift --policy-noise map"
-    )
-    stiff = LiftExperimentConfig.quick(
-        seed=2, train_masses_kg=(0.0, 0.5), compare_mass_kg=0.25, servo=RIGID
-    )
-    assert stiff.command_line() == (
-        "npimitate lift --quick --seed 2 --train-masses 0,0.5 --compare-mass 0.25 --servo rigid"
-    )
-    swept = LiftExperimentConfig(sweep_masses_kg=(0.0, 0.5, 1.5))
-    assert swept.command_line() == "npimitate lift --sweep-masses 0,0.5,1.5"
-    raw = LiftExperimentConfig(retargeting={"balance_limit": None, "speed_limit": 4.0})
-    assert raw.command_line() == "npimitate lift --balance-limit none --max-joint-speed 4"
+
+    config = (LiftExperimentConfig.quick if quick else LiftExperimentConfig)(**settings)
+    command = config.command_line()
+    assert command.startswith("npimitate lift") and "--config" not in command
+    assert main([*command.split()[1:], "--print-config"]) == 0
+    assert capsys.readouterr().out == config_to_toml(config)
+
+
+def test_report_md_command_points_to_the_configuration_for_other_settings():
+    from npimitate.experiment import LiftExperimentConfig
+
+    for settings in ({"kernel": "matern52"}, {"policy_noise": 0.01}, {"plan_attempts": 1}):
+        assert LiftExperimentConfig(**settings).command_line() == "npimitate lift --config FILE"
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,155 @@
+"""Command-line options shared by several ``npimitate`` commands, and their checks."""
+
+from __future__ import annotations
+
+import click
+
+from npimitate.demonstration import DEFAULT_DEMO
+from npimitate.experiment import DEFAULT_POLICY_MEAN, POLICY_MEANS
+
+SEED = click.IntRange(0, 2**32 - 1)
+"""The ``--seed`` of every command: 0 .. 2^32 - 1."""
+
+
+def demo_option(default: str | None = DEFAULT_DEMO, help_suffix: str = ""):
+    """The ``--demo`` option: the shipped recording, the synthetic lift or a BVH file."""
+    return click.option(
+        "--demo", "demo", default=default, show_default=default is not None,
+        help="The demonstration: 'pick-up' (the shipped CMU recording of a person picking a box "
+        "up), 'synthetic' (a generated lift and offer) or a BVH file." + help_suffix,
+    )  # fmt: skip
+
+
+def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
+    """Click callback: comma-separated masses -> ``tuple`` of finite floats >= 0 kg (click names
+    the option in its errors); an unset option (None) stays None."""
+    import math
+
+    if text is None:
+        return None
+    items = [v.strip() for v in text.split(",")]
+    if items and items[-1] == "":
+        items = items[:-1]  # a trailing comma
+    if not items:
+        raise click.BadParameter("expected at least one mass")
+    if "" in items:
+        raise click.BadParameter(f"an empty item in the mass list {text!r}")
+    try:
+        values = tuple(float(v) for v in items)
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
+    if any(not math.isfinite(v) or v < 0 for v in values):
+        raise click.BadParameter(f"masses must be finite numbers >= 0 kg, got {text!r}")
+    return values
+
+
+def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
+    """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
+    from npimitate.experiment import check_policy_noise
+
+    word = text.strip().lower()
+    try:
+        return check_policy_noise(word if word in ("select", "map") else float(text))
+    except ValueError:
+        raise click.BadParameter(
+            f"expected 'select', 'map' or a variance > 0, got {text!r}"
+        ) from None
+
+
+def noise_option(default: str):
+    """The ``--policy-noise`` option with its default (``"select"`` where the command can run
+    the robot)."""
+    return click.option(
+        "--policy-noise", default=default, show_default=True, callback=policy_noise,
+        help="The GP policy's noise variance on standardised actions: 'select' picks the "
+        "largest of npimitate.experiment.POLICY_NOISE_GRID whose policy still lifts every "
+        "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
+        "the paper did (on noiseless histories MAP drives it to ~0; see docs/results.md).",
+    )  # fmt: skip
+
+
+def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
+    """The ``--policy-mean`` option: the GP policy's prior mean (``"select"`` only where the
+    command can run the robot)."""
+    text = (
+        "The GP policy's prior mean: 'zero' is the paper's (away from its histories the policy "
+        "reverts to the motion's average posture); 'posture' makes the GP learn the step from "
+        "the current posture"
+    )
+    if "select" in choices:
+        text += (
+            "; 'select' takes the paper's unless no noise lifts every training mass with it, "
+            "then 'posture'"
+        )
+    return click.option(
+        "--policy-mean", type=click.Choice(choices), default=default, show_default=True,
+        help=text + " (docs/results.md, \"The policy's prior mean\").",
+    )  # fmt: skip
+
+
+def servo_options(command):
+    """``--servo``: the robot's servo profile (``npimitate.sim.robot.SERVO_PROFILES``); read it
+    with ``servo_from_options``."""
+    from npimitate.sim.robot import SERVO_PROFILES
+
+    return click.option(
+        "--servo", type=click.Choice(list(SERVO_PROFILES)), default="compliant",
+        show_default=True,
+        help="The joint servos: 'compliant' (a soft position spring, kp 40 N m/rad) or 'rigid' "
+        "(the paper's simulator: stiff below 9 N m, targets interpolated); docs/robot.md.",
+    )(command)  # fmt: skip
+
+
+def servo_from_options(name: str):
+    """The ``ServoProfile`` of ``--servo``."""
+    from npimitate.sim.robot import SERVO_PROFILES
+
+    return SERVO_PROFILES[name]
+
+
+_OFF = object()
+"""What ``--balance-limit none`` parses to: the rule switched off (None in Python, where None on
+the command line means "not given")."""
+
+
+def _limit_or_none(ctx, param, text: str | None):
+    """Click callback: an unset option stays None (not given); ``"none"`` switches the rule off
+    (``_OFF``); otherwise a float."""
+    if text is None:
+        return None
+    if text.strip().lower() == "none":
+        return _OFF
+    try:
+        return float(text)
+    except ValueError:
+        raise click.BadParameter(f"expected a number or 'none', got {text!r}") from None
+
+
+def retargeting_options(command):
+    """``--balance-limit`` and ``--max-joint-speed``: the retargeting rules of
+    ``npimitate.demonstration`` (default: its own); read them with ``retargeting_from_options``."""
+    command = click.option(
+        "--max-joint-speed", default=None, callback=_limit_or_none,
+        help="Slow the demonstration down until no joint moves faster (rad/s), or 'none' to play "
+        "it as demonstrated (default: npimitate.demonstration.MAX_JOINT_SPEED, 2.5).",
+    )(command)  # fmt: skip
+    return click.option(
+        "--balance-limit", default=None, callback=_limit_or_none,
+        help="Balance the postures' static centre of mass at 0 kg to at most this far over the "
+        "feet (-1 heels .. 1 toes), or 'none' (default: recordings 0, the built-in lift none).",
+    )(command)  # fmt: skip
+
+
+def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
+    """``load_demonstration`` options from ``--balance-limit/--max-joint-speed``: only those
+    given, each checked (``npimitate.demonstration.check_retargeting``)."""
+    from npimitate.demonstration import check_retargeting
+
+    given = {"balance_limit": balance_limit, "speed_limit": max_joint_speed}
+    options = {k: (None if v is _OFF else v) for k, v in given.items() if v is not None}
+    try:
+        check_retargeting(**options)
+    except ValueError as err:
+        name = "--balance-limit" if str(err).startswith("balance") else "--max-joint-speed"
+        raise click.BadParameter(str(err).split(": ", 1)[1], param_hint=name) from None
+    return options
