@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import sys
 
 import click
@@ -86,6 +87,18 @@ def main(argv: list[str] | None = None) -> int:
     return result if isinstance(result, int) else 0
 
 
+def entry() -> None:
+    """The ``npimitate`` console script: ``main``, its status the process's. An interrupted run
+    leaves without the interpreter's teardown, where MuJoCo's rollout threads or XLA's thread
+    pools could still be unwinding (a segfault at exit is what an interrupt once gave)."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 def _one_line(exc: BaseException) -> str:
     """The error as one line; an OS error names its path."""
     if isinstance(exc, OSError) and exc.strerror and exc.filename:
@@ -94,4 +107,4 @@ def _one_line(exc: BaseException) -> str:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -54,9 +54,6 @@ from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, write_json, write_text
 
-PERTURBATION_STREAM = 7
-"""The entropy stream, beside the run's seed, of the robustness stage's perturbations."""
-
 
 def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
     """report.json's record of one plan's open-loop sweep (``open_loop``, ``open_loop_heavier``):
@@ -507,7 +504,7 @@ class LiftRun:
         """The heaviest training mass under ``perturbed_runs`` small perturbations of the latent
         actions: lifts completed by the policy closed loop and by the plan open loop
         (``npimitate.perturbation``)."""
-        from npimitate.perturbation import action_offsets, perturbed_lifts
+        from npimitate.perturbation import PERTURBATION_STREAM, action_offsets, perturbed_lifts
 
         runs = self.config.perturbed_runs
         if not runs:

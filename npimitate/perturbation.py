@@ -22,6 +22,8 @@ from npimitate.sim.rollout import closed_loop
 
 CORRELATION_STEPS = 30.0
 RAMP_STEPS = 20.0
+PERTURBATION_STREAM = 7
+"""The entropy stream, beside a run's seed, of its perturbations: ``default_rng([seed, 7])``."""
 
 
 def action_offsets(teacher: np.ndarray, runs: int, scale: float,

@@ -14,7 +14,7 @@ from npimitate.commands.fit_policy import (
 )
 from npimitate.commands.options import SEED, mass_list, mean_option, noise_option
 from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERNELS
+from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, FULL_SWEEP_KG, KERNELS
 
 
 @click.command("evaluate")
@@ -22,8 +22,13 @@ from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERN
 @click.option("--demo", default=None,
               help="The demonstration of the plans (rebuilds the latent space); default: the one "
               "their plan.json records.")  # fmt: skip
-@click.option("--masses", "sweep", default="0,0.25,0.5,0.75", show_default=True,
-              callback=mass_list, help="Comma-separated masses (kg) to sweep.")  # fmt: skip
+@click.option("--masses", "sweep", default=",".join(f"{m:g}" for m in FULL_SWEEP_KG),
+              show_default=True, callback=mass_list,
+              help="Comma-separated masses (kg) to sweep.")  # fmt: skip
+@click.option("--perturbed-runs", type=click.IntRange(0, 1000), default=20, show_default=True,
+              help="Runs of the heaviest plan's mass under small action perturbations, by the "
+              "policy closed loop and by that plan open loop (lift's robustness; the same "
+              "perturbations as lift's for the seed).")  # fmt: skip
 @click.option("--kernel", type=click.Choice(KERNELS), default="se", show_default=True)
 @click.option("--seed", type=SEED, default=None,
               help="The seed of the plans' latent space, which also seeds the fit; default: the "
@@ -39,7 +44,7 @@ from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, KERN
 @inputs_option
 @noise_option(DEFAULT_POLICY_NOISE)
 @mean_option()
-def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
+def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compare_plan, inputs,
              policy_noise, policy_mean) -> None:  # fmt: skip
     """Execute the first --plan open loop and the GP policy closed loop at each mass.
 
@@ -64,6 +69,7 @@ def evaluate(plans, demo, sweep, kernel, seed, out, force, compare_plan, inputs,
             histories, demo, sweep, kernel, seed, inputs, policy_noise,
             retargeting=origin.retargeting_options, comparison=comparison,
             policy_mean=policy_mean, servo=origin.servo or COMPLIANT,
+            perturbed_runs=perturbed_runs,
         )  # fmt: skip
         write_json(folder / "evaluation.json", result)
         heavier, also = result.get("open_loop_heavier"), ""
@@ -135,18 +141,21 @@ def recorded_or_given(option: str, given, recorded, default):
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
                    retargeting=None, comparison=None, policy_mean=DEFAULT_POLICY_MEAN,
-                   servo=None) -> dict:  # fmt: skip
+                   servo=None, perturbed_runs: int = 0) -> dict:  # fmt: skip
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
     (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the
     ``servo`` profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s
     dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``), and a history heavier
     than the first adds ``open_loop_heavier``, the heaviest one's plan swept open loop (as in
     ``lift``'s report.json: the baseline that senses nothing); ``policy_noise`` and
-    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``). Returns
-    ``evaluation.json``'s dict."""
+    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``);
+    ``perturbed_runs`` adds ``robustness`` at the heaviest history's mass, with the perturbations
+    ``lift`` draws for ``seed`` (``npimitate.perturbation``). Returns ``evaluation.json``'s
+    dict."""
     import numpy as np
 
     from npimitate.experiment import (
+        LiftExperimentConfig,
         completed_lifts,
         fallback_share,
         fit_policy_as_configured,
@@ -220,6 +229,16 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "max_stable_mass_kg": max_stable_mass(sweep, heavy_ok),
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in heavy.cop],
         }
+    if perturbed_runs:
+        from npimitate.perturbation import PERTURBATION_STREAM, action_offsets, perturbed_lifts
+
+        scale = LiftExperimentConfig.perturbation_scale
+        rng = np.random.default_rng([seed, PERTURBATION_STREAM])
+        offsets = action_offsets(teacher.path, perturbed_runs, scale, rng)
+        result["robustness"] = perturbed_lifts(
+            teacher.latent, teacher.path, controller, heaviest.actions, heaviest.mass_kg,
+            offsets, scale=scale, servo=servo,
+        ).record()  # fmt: skip
     if comparison is not None:
         record, _ = policy_vs_plan(
             teacher.latent, controller, nominal, comparison["mass_kg"],

@@ -29,7 +29,7 @@ from npimitate.demonstration import DEFAULT_DEMO
     show_default=True, callback=mass_list, help="Comma-separated object masses (kg) to hold.",
 )  # fmt: skip
 @click.option(
-    "--grid", type=click.IntRange(min=3), default=7, show_default=True,
+    "--grid", type=click.IntRange(3, 25), default=7, show_default=True,
     help="Points per axis of the square grid over each disc (7: 29 postures per disc).",
 )  # fmt: skip
 @click.option(
