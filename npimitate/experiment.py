@@ -249,25 +249,22 @@ class LiftExperimentConfig:
     """Settings of ``run_lift_experiment``.
 
     Attributes:
-        demo: ``"synthetic"`` (the synthetic teacher) or a BVH file path.
+        demo: ``"pick-up"`` (the shipped recording, the default), ``"synthetic"`` (the synthetic
+            teacher) or a BVH file path.
         seed: seeds everything (demo jitter, PPCA, exploration, inference).
         latent_dim: latent posture dimensions (the paper: 2).
-        train_masses_kg: masses whose plans become the policy's histories (the paper: 0 and 1 kg;
-            here scaled to the simulated robot, see ``DEFAULT_TRAIN_KG``).
+        train_masses_kg: masses whose plans become the policy's histories (the paper's 0 and
+            1.0 kg by default).
         compare_mass_kg: a mass not trained on, planned too, to compare the policy with its plan
-            (the paper's figure 6: 0.5 kg; here 0.25 kg).
+            (the paper's figure 6: 0.5 kg).
         sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps (the training
             masses are always added).
         planner: ``PlannerConfig`` for every plan.
         plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the lift
             within the planner's trial budget is planned again from the teacher with a fresh
             planning seed, until one does or the attempts are spent (the first stable plan is kept
-            then). 1: one run, as before session 13. A mass that no posture near the offering pose
-            holds still (the run's holding map) is planned once: no plan of it can end the lift. Of
-            session 11's CMU runs of the paper's masses, two had a 1.0 kg plan that stood without
-            lifting in 10 trials; re-run with 2 attempts, seed 8's second run lifted (its policy
-            then covered 0-1.2 kg, the robot's limit, instead of 0-0.4 kg) and seed 2's did not
-            (docs/results.md, "Planning a mass again when its plan does not lift").
+            then); 1: one run. A mass that no posture near the offering pose holds still (the
+            run's holding map) is planned once: no plan of it can end the lift.
         kernel: GP policy kernel name, one of ``KERNELS``.
         policy_restarts: type-II MAP restarts of the GP hyperparameters.
         holdout_every: every k-th time step of the histories is held out for the MSE comparison.

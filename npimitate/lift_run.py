@@ -53,6 +53,7 @@ from npimitate.plan_io import lift_plan_folder, mass_tag, trials_dataset, write_
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, max_stable_mass, render_markdown, stable_range, versions
 from npimitate.runfolder import atomic_path, write_json, write_text
+from npimitate.sim.lift_task import CONTROL_DT
 
 
 def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
@@ -698,7 +699,8 @@ class LiftRun:
         runs_at_m = self._compare_runs
         at_zero = open_loop_sweep(latent, nominal.plan, [nominal.mass_kg], servo=self.config.servo)
         planned = open_loop_sweep(latent, plans[m].plan, [m], servo=self.config.servo)
-        times = np.linspace(0.0, 6.9, 6)
+        steps = len(nominal.plan)  # six frames over the whole motion
+        times = np.linspace(0.0, (steps - 1) * CONTROL_DT, 6)
         rows = [
             (f"plan {m0:g} kg, actual {m0:g} kg", at_zero, m0),
             (f"plan {m0:g} kg, actual {m:g} kg", runs_at_m.open_loop, m),

@@ -1,4 +1,4 @@
-"""The notebooks of ``notebooks/`` run top to bottom (issue 7): a cell that raises fails the test.
+"""The notebooks of ``notebooks/`` run top to bottom: a cell that raises fails the test.
 
 Each notebook is executed in a fresh kernel by nbclient (MPLBACKEND=Agg, no display; the notebooks
 switch to the inline backend themselves, so their figures come out as PNG outputs, which the test
@@ -34,9 +34,6 @@ def test_notebook_is_stored_without_outputs(name):
     assert last.cell_type == "markdown" and "showed" in last.source
 
 
-# Measured here on 2026-12-14 (session 5, cores shared with a lift or a test run): map_planning
-# 96 s (152 s in session 6, with the plan posterior fitted twice), posterior_uncertainty 200 s,
-# priors_and_kernels 403 s (NUTS for three of its six candidates).
 RUNS = [
     pytest.param("map_planning", marks=pytest.mark.slow),
     pytest.param("posterior_uncertainty", marks=pytest.mark.slow),

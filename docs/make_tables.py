@@ -1,0 +1,173 @@
+"""Write the results tables of README.md and docs/results.md from the committed run records.
+
+    python docs/make_tables.py          # rewrite the tables in place
+    python docs/make_tables.py --check  # exit 1 if a document's table differs from the records
+
+The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``npimitate lift
+--seed N``), ``paper_state/seedN.json`` (``evaluation.json`` of ``npimitate evaluate --inputs
+posture+cop`` on that run's plans) and ``single/NAME.json`` (one ``lift`` each). A table sits in
+a document between the lines ``<!-- table:NAME -->`` and ``<!-- /table:NAME -->``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+RUNS = DOCS / "runs"
+DOCUMENTS = (DOCS.parent / "README.md", DOCS / "results.md")
+
+
+def _load(folder: str) -> dict[str, dict]:
+    paths = sorted((RUNS / folder).glob("*.json"), key=lambda p: (len(p.stem), p.stem))
+    return {p.stem: json.loads(p.read_text()) for p in paths}
+
+
+def _span(values, spec=".2f") -> str:
+    values = [v for v in values if v is not None]
+    if not values:
+        return "none"
+    lo, hi = min(values), max(values)
+    return format(lo, spec) if lo == hi else f"{lo:{spec}}-{hi:{spec}}"
+
+
+def _lifts_to_1kg(record: dict) -> bool:
+    """The policy completes every swept mass from 0 to 1.0 kg."""
+    policy = record["policy"]
+    return all(ok for m, ok in zip(policy["masses_kg"], policy["stable"], strict=True)
+               if m <= 1.0 + 1e-9)  # fmt: skip
+
+
+def _range_to(record: dict) -> float | None:
+    """The heaviest mass of the policy's run of completed lifts from 0 kg."""
+    top = None
+    for m, ok in zip(record["policy"]["masses_kg"], record["policy"]["stable"], strict=True):
+        if not ok:
+            break
+        top = m
+    return top
+
+
+def _cop_closer(record: dict) -> bool:
+    versus = record["policy_vs_plan"]
+    return versus["cop_rmse_policy"] < versus["cop_rmse_open_loop"]
+
+
+def _state_column(records: dict[str, dict]) -> dict[str, str]:
+    """The figures of one policy state over the runs."""
+    n = len(records)
+    robust = [r["robustness"] for r in records.values()]
+    gp_better = sum(r["holdout_mse"]["gp"] < r["holdout_mse"]["linear"] for r in records.values())
+    at_least = sum(r["policy_completed"] >= r["plan_completed"] for r in robust)
+    return {
+        "lifts": f"{sum(map(_lifts_to_1kg, records.values()))} of {n} "
+        f"(to {_span([_range_to(r) for r in records.values()], '.1f')} kg)",
+        "mse": f"{gp_better} of {n} "
+        f"(GP {_span([r['holdout_mse']['gp'] for r in records.values()], '.1e')}, "
+        f"linear {_span([r['holdout_mse']['linear'] for r in records.values()], '.2f')})",
+        "cop": f"{sum(map(_cop_closer, records.values()))} of {n} (policy "
+        f"{_span([r['policy_vs_plan']['cop_rmse_policy'] for r in records.values()], '.3f')}, "
+        f"0 kg plan "
+        f"{_span([r['policy_vs_plan']['cop_rmse_open_loop'] for r in records.values()], '.3f')})",
+        "robust": f"{sum(r['policy_completed'] for r in robust)} of "
+        f"{sum(r['runs'] for r in robust)} (the plan alone: "
+        f"{sum(r['plan_completed'] for r in robust)}); at least the plan's on {at_least} of {n}",
+    }
+
+
+def default_table() -> str:
+    """The paper's four results over the seeds, for the default policy and the paper's state."""
+    runs, paper = _load("default"), _load("paper_state")
+    n = len(runs)
+    open_loop = [r["open_loop"]["max_stable_mass_kg"] for r in runs.values()]
+    fails = sum(m is not None and m < 1.0 for m in open_loop)
+    plans = sum(all(p["completes_lift"] for p in r["plans"]) for r in runs.values())
+    default, state = _state_column(runs), _state_column(paper)
+    seconds = [r["seconds_total"] for r in runs.values()]
+    rows = [
+        ("the open-loop 0 kg plan fails below 1.0 kg", "fails above 0.4 kg",
+         f"{fails} of {n} (lifts to {_span(open_loop, '.1f')} kg)", "same plans"),
+        ("the policy lifts every mass 0-1.0 kg", "0-1.2 kg", default["lifts"], state["lifts"]),
+        ("GP hold-out MSE below the linear fit's", "0.023 / 0.339", default["mse"], state["mse"]),
+        ("COP at 0.5 kg closer to the 0.5 kg plan's than the open-loop 0 kg plan's",
+         "match closely", default["cop"], state["cop"]),
+        ("1.0 kg lifts completed under small action perturbations", "not reported",
+         default["robust"], state["robust"]),
+        ("training plans (0, 0.5, 1.0 kg) that complete the lift", "all", f"{plans} of {n}",
+         "same plans"),
+        ("heaviest mass a posture near the final pose holds still", "1.2 kg",
+         f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg", ""),
+        ("variance explained by 2 latent dimensions", "0.98",
+         _span([sum(r["latent"]["explained_variance"]) for r in runs.values()], ".3f"), ""),
+        ("seconds per run (2 runs at a time on 2 cores)", "", _span(seconds, ".0f"), ""),
+    ]  # fmt: skip
+    head = ("| result | paper | default policy (cop+load+phase), seeds 0-"
+            f"{n - 1} | paper's state (posture+cop), same plans |\n|---|---|---|---|")  # fmt: skip
+    return head + "\n" + "\n".join(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows)
+
+
+def single_table() -> str:
+    """One ``lift`` each at the default settings on other teachers and robots."""
+    runs = _load("single")
+    labels = {"synthetic": "`--demo synthetic`", "raise": "raise both hands (Bandai clip)",
+              "rigid": "`--servo rigid`"}  # fmt: skip
+    rows = []
+    for name, r in runs.items():
+        versus, robust = r["policy_vs_plan"], r.get("robustness") or {}
+        plans = " / ".join("yes" if p["completes_lift"] else "no" for p in r["plans"])
+        rows.append(
+            f"| {labels.get(name, name)} | {plans} | {r['open_loop']['max_stable_mass_kg']} | "
+            f"{_fmt_range(r['policy']['stable_range_kg'])} | "
+            f"{r['holdout_mse']['gp']:.1e} / {r['holdout_mse']['linear']:.2f} | "
+            f"{versus['cop_rmse_policy']:.3f} / {versus['cop_rmse_open_loop']:.3f} | "
+            f"{robust.get('policy_completed', '-')} / {robust.get('plan_completed', '-')} | "
+            f"{r['robot_limit']['max_held_kg']} | {r['seconds_total']:.0f} |"
+        )
+    head = ("| run (seed 0) | plans 0 / 1.0 / 0.5 kg lift | open-loop 0 kg plan lifts to (kg) | "
+            "policy lifts (kg) | hold-out MSE GP / linear | COP RMSE at 0.5 kg, policy / 0 kg "
+            "plan | perturbed 1.0 kg lifts, policy / plan (of 20) | final-pose limit (kg) | s |"
+            "\n|---|---|---|---|---|---|---|---|---|")  # fmt: skip
+    return head + "\n" + "\n".join(rows)
+
+
+def _fmt_range(value) -> str:
+    return "none" if value is None else f"{value[0]:g}-{value[1]:g}"
+
+
+TABLES = {"default": default_table, "single": single_table}
+
+
+def render(text: str) -> str:
+    """``text`` with every marked table replaced by its current form."""
+    for name, make in TABLES.items():
+        pattern = re.compile(rf"(<!-- table:{name} -->\n).*?(\n<!-- /table:{name} -->)", re.S)
+        if pattern.search(text):
+            table = make()
+            text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
+    return text
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true")
+    args = parser.parse_args()
+    stale = []
+    for path in DOCUMENTS:
+        text = path.read_text()
+        new = render(text)
+        if new != text:
+            stale.append(path.name)
+            if not args.check:
+                path.write_text(new)
+    if args.check and stale:
+        print(f"tables out of date in {', '.join(stale)}: run python docs/make_tables.py")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
