@@ -12,8 +12,8 @@ its own default search: npimitate ``--restarts`` starts then length-scale hops, 
 ``--sklearn-restarts`` starts. The hold-out MSE is the median over the ``--repeats`` warm
 fits, each with its own seed (both marginal likelihoods are multimodal on planner histories, so
 the optimum a fit reaches can depend on it); ``holdout_mse_by_seed`` has every seed's. Writes
-the fit and query times side by side, plus extras (batch throughput, the JAX single-state path, sklearn with one
-start, the sparse hold-out curve).
+the fit and query times side by side, plus extras (batch throughput, the JAX single-state path,
+sklearn with one start, the sparse hold-out curve).
 """
 
 from __future__ import annotations
