@@ -37,13 +37,13 @@ import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
 
-from npimitate.models.kernels import Matern32, Matern52, SquaredExponential
+from npimitate.models.kernels import ARD_KERNELS
 from npimitate.models.pytree import pytree_dataclass
 
 STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")
 
 # Kernels of the dynamics GP by name: each is built as ``cls(variance, lengthscale)`` (ARD).
-DYNAMICS_KERNELS = {"se": SquaredExponential, "matern32": Matern32, "matern52": Matern52}
+DYNAMICS_KERNELS = ARD_KERNELS
 
 # Relative jitter on the inducing kernel matrix; float64 keeps this small.
 _JITTER = 1e-6

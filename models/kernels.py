@@ -16,14 +16,22 @@ instead of numbers is a *prior over kernels*; ``npimitate.models.gp`` samples su
 A kernel of your own is a frozen dataclass subclassing ``Kernel`` and decorated with
 ``npimitate.models.pytree.pytree_dataclass``, not ``jax.tree_util.register_dataclass``: with the
 latter, jit may run another kernel's compiled program on it (``npimitate.models.pytree``).
+
+The kernels are also known by name (``KERNEL_TERMS``): the GP policy's ``--kernel`` choices
+(``KERNELS``, templates with priors from ``kernel_prior``) and the sensor-dynamics GP's
+(``ARD_KERNELS``) are names of that one registry.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import operator
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+import numpyro.distributions as dist
 
 from npimitate.models.pytree import pytree_dataclass
 
@@ -221,3 +229,55 @@ class Product(Kernel):
 def stationary_kernels() -> tuple[type[Kernel], ...]:
     """The stationary kernel families with ``(variance, lengthscale, ...)`` fields, for sweeps."""
     return (SquaredExponential, Matern32, Matern52, RationalQuadratic)
+
+
+KERNEL_TERMS: dict[str, tuple[type[Kernel], ...]] = {
+    "se": (SquaredExponential,),
+    "matern32": (Matern32,),
+    "matern52": (Matern52,),
+    "rq": (RationalQuadratic,),
+    "se+matern32": (SquaredExponential, Matern32),
+}
+"""The kernels by name, each as the stationary kernels it sums: ARD squared exponential (the
+paper's eq. 5), Matern 3/2 and 5/2, rational quadratic, and the sum of SE and Matern 3/2."""
+
+KERNELS: tuple[str, ...] = tuple(KERNEL_TERMS)
+"""Kernel names of the GP policy's ``--kernel``: every name of ``KERNEL_TERMS`` (SE the
+default); all with LogNormal priors on standardised data (``kernel_prior``)."""
+
+ARD_KERNELS: dict[str, type[Kernel]] = {
+    name: KERNEL_TERMS[name][0] for name in ("se", "matern32", "matern52")
+}
+"""The kernels of ``KERNEL_TERMS`` built as ``cls(variance, lengthscale)`` alone (ARD), by name:
+the sensor-dynamics GP's choices (``npimitate.models.dynamics``)."""
+
+
+def kernel_prior(name: str, input_dim: int) -> Kernel:
+    """A GP-policy kernel template (with hyperparameter priors) by name; see ``KERNELS``.
+
+    Every signal variance, each of the ``input_dim`` length scales and the rational quadratic's
+    ``alpha`` get a LogNormal(0, 1) prior (standardised data)."""
+    if name not in KERNELS:
+        raise ValueError(f"kernel: expected one of {sorted(KERNELS)}, got {name!r}")
+
+    def prior(cls):
+        extra = {"alpha": dist.LogNormal(0.0, 1.0)} if cls is RationalQuadratic else {}
+        return cls(
+            variance=dist.LogNormal(0.0, 1.0),
+            lengthscale=dist.LogNormal(np.zeros(input_dim), 1.0).to_event(1),
+            **extra,
+        )
+
+    return functools.reduce(operator.add, (prior(cls) for cls in KERNEL_TERMS[name]))
+
+
+def parse_kernel_names(text: str) -> list[str]:
+    """The kernel names of a comma-separated list such as ``"se,matern52"``, in its order.
+
+    Raises ValueError naming the unknown ones (or an empty list) and the names of ``KERNELS``.
+    """
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = sorted(set(names) - set(KERNELS)) if names else ["(none given)"]
+    if unknown:
+        raise ValueError(f"unknown kernels {unknown}; expected names of {list(KERNELS)}")
+    return names
