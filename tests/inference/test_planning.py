@@ -226,25 +226,17 @@ def _rollout(actions, *, failed=False, fail_step=-1):
     )  # fmt: skip
 
 
-def test_best_actions_prefers_surviving_then_nearest_the_task_then_nearest_the_teacher():
+def test_best_actions_prefers_surviving_then_nearest_the_teacher():
     teacher = np.zeros((10, 2))
-    near_teacher = _rollout(np.full((10, 2), 0.1))  # stands, does little of the task
-    near_task = _rollout(np.full((10, 2), 0.5))  # stands, nearly does it
-    does_task = _rollout(np.full((10, 2), 0.7))
-    also_does_task = _rollout(np.full((10, 2), 0.6))  # does it, nearer the teacher
-    fell = _rollout(np.zeros((10, 2)), failed=True, fail_step=4)
-    gaps = {0.1: 3.0, 0.5: 1.2, 0.7: 0.2, 0.6: 0.9, 0.0: 0.0}
+    near = _rollout(np.full((10, 2), 0.1))  # stands, nearest the teacher
+    far = _rollout(np.full((10, 2), 0.5))  # stands, further from it
+    fell = _rollout(np.zeros((10, 2)), failed=True, fail_step=4)  # on the teacher, but falls
+    fell_later = _rollout(np.full((10, 2), 0.7), failed=True, fail_step=8)
 
-    def gap(trial):
-        return gaps[float(trial.actions[0, 0])]
+    def best(trials):
+        return float(best_actions(trials, teacher, teacher)[0, 0])
 
-    def best(trials, task_gap=None):
-        return float(best_actions(trials, teacher, teacher, task_gap)[0, 0])
-
-    assert best([near_teacher, near_task, fell]) == 0.1  # no task: nearest the teacher
-    assert best([near_teacher, near_task, fell], gap) == 0.5  # nearest the task
-    # every motion that does the task counts the same: then the nearest the teacher
-    assert best([near_task, does_task, also_does_task], gap) == 0.6
-    # a fall is worse than standing, whatever the gap says of it
-    assert best([fell, near_teacher], gap) == 0.1
-    assert best([], gap) == 0.0  # nothing tried yet: the fallback
+    assert best([far, near, fell]) == 0.1  # of those that stood, the nearest the teacher
+    assert best([fell, far]) == 0.5  # a fall is worse than standing, however near the teacher
+    assert best([fell, fell_later]) == 0.7  # of falls, the one that stayed up longest
+    assert best([]) == 0.0  # nothing tried yet: the fallback

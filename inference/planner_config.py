@@ -1,0 +1,304 @@
+"""The planner's settings (``PlannerConfig``) and its records: one ``TrialRecord`` per rollout,
+and the ``PlanningResult`` of ``npimitate.inference.planning.plan_for_mass`` with the checks of
+the model's prediction against what an executed plan did (``predictive_coverage``,
+``predictive_bias``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import numpyro.distributions as dist
+
+from npimitate.inference.svi import PlanPosterior
+from npimitate.models.dynamics import STATE_NAMES, SensorDynamics, dynamics_kernel
+
+# z (2) + cop + pitch rate; the constrained entries of the state.
+COP, PITCH_RATE = STATE_NAMES.index("cop"), STATE_NAMES.index("pitch_rate")
+DYNAMICS_PRIOR_MEANS = ("zero", "linear")
+"""Prior means of the sensor-dynamics GP (``PlannerConfig.dynamics_prior_mean``)."""
+# two-sided 90 % interval of a Gaussian
+_Z90 = 1.6448536269514722
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of ``plan_for_mass``; latent scales are fractions of the teacher path's std.
+
+    Attributes:
+        max_trials: budget of executed plans.
+        explore_rollouts: exploration rollouts around the current plan before each plan.
+        explore_scale: perturbation std per latent dim, as a fraction of the teacher path's std.
+        explore_correlation_steps: time correlation of perturbations (control steps).
+        explore_ramp_steps: the perturbations fade in over this many control steps from the
+            start, so no exploration rollout (and no plan started from one) jumps off the start
+            posture; 0 (the default): no ramp. 16 removes the jump of 0.13-0.30 latent units that
+            the plans of seed 0 make at their first step, but that run's policy then lifted
+            0-0.25 and 0.4-0.5 kg instead of 0-0.5 kg (docs/results.md), so it is not the default.
+        train_size: fixed number of transitions the GP is conditioned on (subsampled / repeated).
+        inducing_size: fixed number of inducing inputs of the sparse GP.
+        hyper_size: the first ``hyper_size`` of the training set fit the hyperparameters (MAP
+            cost grows as ``hyper_size * inducing_size^2`` per step).
+        sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
+        sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
+        sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
+        sigma_smooth: smoothness objective, per-step change of the plan's departure from the
+            teacher (fraction of teacher std); None: off (eq. 3 alone).
+        dynamics_kernel: kernel of the sensor-dynamics GP, a key of
+            ``npimitate.models.dynamics.DYNAMICS_KERNELS`` (``"se"``, ``"matern32"``, ...).
+        dynamics_prior_mean: the dynamics GP's prior mean, ``"zero"`` (the paper's) or
+            ``"linear"``: an affine map of state and action fitted by least squares, which the GP
+            corrects (``npimitate.models.dynamics.linear_prior_mean``).
+        dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
+            scale)`` of the LogNormal priors of its (standardised) length scales, signal
+            variances and noise variances.
+        dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP; each
+            trial after the first starts its first restart at the previous MAP (same shapes, so
+            the compiled program is reused).
+        map_restarts, map_steps, map_learning_rate: plan MAP (AutoDelta).
+        plan_basis_steps: the MAP searches plans whose departure from the teacher is a sum of
+            smooth bumps ``plan_basis_steps`` control steps apart (``plan_basis``), so it cannot
+            put a jump between neighbouring steps that the servos could not follow and a policy
+            learned from the plan could not reproduce; the objective is the DBN's, unchanged.
+            ``None``: every a_t is searched freely.
+        posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan. The
+            width needs many constant-size Adam steps to settle: on seed 0, 300 steps left the
+            two starts' widths a factor 2.5 apart for the full 0.5 kg plan, 3000 brought them
+            within 1 % (quick 0 kg plan: 1.27 at 300, 1.02 at 1000).
+        posterior_check_scale: the posterior is fitted a second time from a starting width this
+            many times larger, and called converged only if both fits level off at the same
+            width (``fit_plan_posterior(check_scale=...)``; both fits, and every plan's, share one
+            compiled program, so the check costs a second or two); None: one fit, unchecked.
+        predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
+        time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
+    """
+
+    max_trials: int = 10
+    explore_rollouts: int = 8
+    # Broad, slowly varying exploration: near the robot's load limit the stable motions are
+    # offsets of the teacher path by about half its spread (e.g. drawing the object in), which
+    # small, fast perturbations never reach.
+    explore_scale: float = 0.5
+    explore_correlation_steps: float = 60.0
+    explore_ramp_steps: float = 0.0
+    train_size: int = 800
+    inducing_size: int = 64
+    hyper_size: int = 200
+    sigma_e: float = 0.3
+    sigma_cop: float = 0.02
+    sigma_gyro: float = 0.05
+    sigma_final: float | None = 0.05
+    sigma_smooth: float | None = 0.05
+    dynamics_kernel: str = "se"
+    dynamics_prior_mean: str = "zero"
+    dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
+    dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
+    dynamics_noise_prior: tuple[float, float] = (-3.0, 1.5)
+    dynamics_restarts: int = 1
+    dynamics_steps: int = 120
+    dynamics_learning_rate: float = 0.05
+    map_restarts: int = 2
+    # The MAP starts from the best motion executed so far; steps x learning rate (Adam moves each
+    # coordinate by at most about the learning rate per step) bounds how far it may move from it,
+    # a trust region: a MAP free to go further follows the learned model into regions it has
+    # never seen, and the executed plan falls where the exploration did not.
+    map_steps: int = 200
+    map_learning_rate: float = 0.002
+    plan_basis_steps: float | None = 6.0
+    posterior_rank: int = 4
+    posterior_steps: int = 3000
+    posterior_draws: int = 100
+    posterior_check_scale: float | None = 5.0
+    predictive_paths: int = 64
+    time_limit_s: float | None = 240.0
+
+    def __post_init__(self) -> None:
+        positive_ints = (
+            "max_trials", "explore_rollouts", "train_size", "inducing_size", "hyper_size",
+            "dynamics_restarts",
+            "dynamics_steps", "map_restarts", "map_steps", "posterior_rank", "posterior_steps",
+            "posterior_draws", "predictive_paths",
+        )  # fmt: skip
+        for name in positive_ints:
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"PlannerConfig.{name} must be an integer >= 1, got {value!r}")
+        positive = ("explore_scale", "explore_correlation_steps", "sigma_e", "sigma_cop",
+                    "sigma_gyro", "dynamics_learning_rate", "map_learning_rate")  # fmt: skip
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not self.explore_ramp_steps >= 0:
+            raise ValueError(
+                f"PlannerConfig.explore_ramp_steps must be >= 0, got {self.explore_ramp_steps!r}"
+            )
+        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
+        dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
+        if self.dynamics_prior_mean not in DYNAMICS_PRIOR_MEANS:
+            raise ValueError(
+                f"PlannerConfig.dynamics_prior_mean must be one of {DYNAMICS_PRIOR_MEANS}, "
+                f"got {self.dynamics_prior_mean!r}"
+            )
+        for name in ("dynamics_lengthscale_prior", "dynamics_variance_prior",
+                     "dynamics_noise_prior"):  # fmt: skip
+            loc_scale = getattr(self, name)
+            if len(loc_scale) != 2 or not loc_scale[1] > 0:
+                raise ValueError(
+                    f"PlannerConfig.{name} must be (loc, scale > 0) of a LogNormal, "
+                    f"got {loc_scale!r}"
+                )
+        if not self.inducing_size <= self.hyper_size <= self.train_size:
+            raise ValueError(
+                "PlannerConfig needs inducing_size <= hyper_size <= train_size, got "
+                f"{self.inducing_size}, {self.hyper_size}, {self.train_size}"
+            )
+
+    @classmethod
+    def quick(cls, **overrides) -> PlannerConfig:
+        """A small configuration for smoke runs, CI notebooks and ``--quick``; keyword arguments
+        override single settings (e.g. ``dynamics_kernel="matern52"``)."""
+        settings = dict(
+            max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
+            dynamics_steps=80, map_restarts=1,
+            posterior_steps=1000, posterior_draws=40, predictive_paths=32, time_limit_s=None,
+        )  # fmt: skip
+        return cls(**{**settings, **overrides})
+
+    def dynamics_priors(self) -> dict:
+        """The dynamics GP's ``kernel`` and prior keyword arguments of ``sensor_dynamics_model``."""
+        return {
+            "kernel": self.dynamics_kernel,
+            "lengthscale_prior": dist.LogNormal(*self.dynamics_lengthscale_prior),
+            "variance_prior": dist.LogNormal(*self.dynamics_variance_prior),
+            "noise_prior": dist.LogNormal(*self.dynamics_noise_prior),
+            "prior_mean": self.dynamics_prior_mean,
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialRecord:
+    """One rollout. ``kind`` is "explore" or "plan"; arrays over the T control steps.
+
+    Attributes:
+        actions: ``(T, d_a)`` latent actions; states: ``(T, d_s)`` observed (z1, z2, cop, pitch);
+        joint_angles: ``(T, 25)``; failed, fail_step (-1 if none);
+        predicted_mean, predicted_var: ``(T, d_s)`` the model's prediction for this action
+            sequence (NaN for exploration rollouts).
+    """
+
+    index: int
+    kind: str
+    actions: np.ndarray
+    states: np.ndarray
+    joint_angles: np.ndarray
+    failed: bool
+    fail_step: int
+    predicted_mean: np.ndarray
+    predicted_var: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanningResult:
+    """Outcome of ``plan_for_mass``.
+
+    Attributes:
+        mass_kg, stable, reason ("stable", "trial budget spent", "time limit", or, with an
+            ``accept`` test that no standing plan passed, "stable, not accepted").
+        plan: ``(T, d_a)`` the last executed plan; when ``stable``, the last one that stood.
+        history_states: ``(T, d_s)`` observed states of that execution; H = (plan, history_states).
+        teacher: ``(T, d_a)``; initial_state: ``(d_s,)``.
+        trials: every rollout in order; ``plan_trials`` counts executed plans.
+        dynamics: the last fitted ``SensorDynamics``; posterior: ``PlanPosterior`` or None.
+        seconds: wall time.
+    """
+
+    mass_kg: float
+    stable: bool
+    reason: str
+    plan: np.ndarray
+    history_states: np.ndarray
+    teacher: np.ndarray
+    initial_state: np.ndarray
+    trials: tuple[TrialRecord, ...]
+    dynamics: SensorDynamics | None
+    posterior: PlanPosterior | None
+    seconds: float
+    config: PlannerConfig
+
+    @property
+    def plan_trials(self) -> int:
+        return sum(t.kind == "plan" for t in self.trials)
+
+    @property
+    def final_trial(self) -> TrialRecord:
+        """The executed plan the result stands for: the last that stood when ``stable``, else the
+        last executed."""
+        return final_plan_trial(self.trials, self.stable)
+
+    def metrics(self) -> dict:
+        """The summary written to ``plan.json`` (see ``npimitate plan``)."""
+        final = self.final_trial
+        steps = final.fail_step if final.failed and final.fail_step >= 0 else len(final.states)
+        steps = max(steps, 1)  # a trial failing at step 0 still has its first observation
+        observed = final.states[:steps]
+        d_a = self.teacher.shape[1]
+        rmse = float(np.sqrt(np.mean((observed[:, :d_a] - self.teacher[:steps]) ** 2)))
+        return {
+            "mass_kg": float(self.mass_kg),
+            "stable": bool(self.stable),
+            "trials": int(self.plan_trials),
+            "exploration_rollouts": int(sum(t.kind == "explore" for t in self.trials)),
+            "seconds": float(self.seconds),
+            "latent_rmse_to_teacher": rmse,
+            "mean_abs_cop": float(np.mean(np.abs(observed[:, COP]))),
+            "mean_abs_gyro": float(np.mean(np.abs(observed[:, PITCH_RATE]))),
+            "ppc_coverage_90": predictive_coverage(final, COP),
+            "ppc_cop_bias_sd": predictive_bias(final, COP),
+            # the low-rank SVI posterior: has its ELBO levelled off, and how ill-conditioned is
+            # it (log10 of the learned model's amplification of a state error over the plan)
+            "posterior": None if self.posterior is None else dict(self.posterior.diagnostics),
+        }
+
+
+def _predicted_and_observed(trial: TrialRecord, index: int):
+    """``(observed, mean, sd)`` of state entry ``index`` over the trial's valid steps, or
+    ``None`` where there is no prediction (exploration rollouts, a failure at step 0)."""
+    steps = trial.fail_step if trial.failed and trial.fail_step >= 0 else len(trial.states)
+    mean = trial.predicted_mean[:steps, index]
+    if steps == 0 or not np.all(np.isfinite(mean)):
+        return None
+    return trial.states[:steps, index], mean, np.sqrt(trial.predicted_var[:steps, index])
+
+
+def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:
+    """Share of (valid) time steps whose observed value lies in the model's 90 % band."""
+    pieces = _predicted_and_observed(trial, index)
+    if pieces is None:
+        return float("nan")
+    obs, mean, sd = pieces
+    return float(np.mean(np.abs(obs - mean) <= _Z90 * sd))
+
+
+def predictive_bias(trial: TrialRecord, index: int = COP) -> float:
+    """Mean of (observed - predicted) over the valid steps, in units of the band's RMS standard
+    deviation: 0 for an unbiased prediction, whatever its width.
+
+    A plan is the MAP of the model's own prediction, so where the model is wrong it is wrong in
+    the plan's favour (the optimiser's curse): a positive COP bias says the executed plan leaned
+    further towards the toes than the model that chose it predicted, and it explains a coverage
+    below 90 % that no widening of the noise would fix.
+    """
+    pieces = _predicted_and_observed(trial, index)
+    if pieces is None:
+        return float("nan")
+    obs, mean, sd = pieces
+    return float(np.mean(obs - mean) / np.sqrt(np.mean(sd**2)))
+
+
+def final_plan_trial(trials, stable: bool) -> TrialRecord | None:
+    """The last executed plan among ``trials`` that stood (``stable``) or the last at all."""
+    plans = [t for t in trials if t.kind == "plan" and not (stable and t.failed)]
+    return plans[-1] if plans else None
