@@ -8,6 +8,8 @@ A plan folder holds
 * ``trials.nc``: every rollout of the planning loop (exploration and executed plans): actions,
   observed states, joint angles, whether and when it failed, and the model's prediction.
 * ``plan_posterior.nc``: ArviZ ``InferenceData`` of the low-rank SVI plan posterior (when stable).
+* ``plan.json``: the plan's metrics and what it was made from (``write_plan_folder``;
+  ``npimitate.provenance`` reads it back).
 
 Every file is written to a temporary name in the same folder and renamed into place
 (``npimitate.runfolder.atomic_path``).
@@ -21,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from npimitate.runfolder import atomic_path
+from npimitate.inference.svi import plan_inference_data
+from npimitate.runfolder import atomic_path, write_json
 
 
 def mass_tag(mass: float) -> str:
@@ -37,6 +40,7 @@ def lift_plan_folder(run: str | os.PathLike, mass: float) -> Path:
 PLAN_FILE = "plan.nc"
 TRIALS_FILE = "trials.nc"
 POSTERIOR_FILE = "plan_posterior.nc"
+SUMMARY_FILE = "plan.json"
 STATE_NAMES = ("z1", "z2", "cop", "pitch_rate")
 
 
@@ -127,8 +131,6 @@ def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
         "trials": _write(trials_dataset(result), folder / TRIALS_FILE),
     }
     if result.posterior is not None:
-        from npimitate.inference.svi import plan_inference_data
-
         idata = plan_inference_data(result.posterior)
         with atomic_path(folder / POSTERIOR_FILE) as tmp:
             idata.to_netcdf(str(tmp), engine="h5netcdf")
@@ -147,9 +149,6 @@ def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: 
         folder: created if missing.
         run: ``npimitate.experiment.PlanningRun``.
     """
-    from npimitate.provenance import SUMMARY_FILE
-    from npimitate.runfolder import write_json
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_planning_result(folder, run.result)

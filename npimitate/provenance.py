@@ -17,7 +17,9 @@ import json
 import os
 from pathlib import Path
 
-SUMMARY_FILE = "plan.json"
+from npimitate.demonstration import retargeting_from_records
+from npimitate.plan_io import SUMMARY_FILE, lift_plan_folder
+from npimitate.sim.robot import ServoProfile
 
 
 def plan_origin_record(demonstration, *, demo: str, seed: int, servo) -> dict:
@@ -62,9 +64,6 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
         ValueError: there is no ``plan.json``, or it is not a readable record of a plan's origin
             (the message names the file, and the key where one is wrong).
     """
-    from npimitate.demonstration import retargeting_from_records
-    from npimitate.sim.robot import ServoProfile
-
     path = Path(folder) / SUMMARY_FILE
     if not path.is_file():
         raise ValueError(
@@ -90,8 +89,6 @@ def check_plan_summary(path: Path) -> dict:
     Raises:
         ValueError: naming the file, the key and what was expected.
     """
-    from npimitate.sim.robot import ServoProfile
-
     try:
         record = json.loads(path.read_text(encoding="utf-8-sig"),
                             parse_constant=_refuse_constant)  # fmt: skip
@@ -190,10 +187,6 @@ def lift_run_origin(run: str | os.PathLike) -> dict:
     order of ``trained_on_kg``), ``retargeting`` (``load_teacher`` options), ``servo``
     (``ServoProfile``, or None where the report predates recording them) and the whole ``report``.
     The studies in ``benchmarks/`` rebuild a finished run's teacher, robot and histories from it."""
-    from npimitate.demonstration import retargeting_from_records
-    from npimitate.plan_io import lift_plan_folder
-    from npimitate.sim.robot import ServoProfile
-
     path = Path(run) / "report.json"
     try:
         report = json.loads(path.read_text())
