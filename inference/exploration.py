@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from npimitate.sim.robot import COMPLIANT
+from npimitate.sim.rollout import rollout
+
 
 def smooth_perturbations(
     rng: np.random.Generator,
@@ -99,9 +102,6 @@ def rollout_latent_actions(
 
     Returns the simulator's ``RolloutResult`` (arrays with leading batch ``B``).
     """
-    from npimitate.sim.robot import COMPLIANT
-    from npimitate.sim.rollout import rollout
-
     actions = np.asarray(actions, dtype=float)
     if actions.ndim != 3:
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")

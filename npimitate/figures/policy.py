@@ -13,14 +13,13 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from npimitate.inference.runtime_policy import gaussian_entropy
 from npimitate.sim.lift_task import CONTROL_DT
 
 
 def _entropy(variance: np.ndarray) -> np.ndarray:
     """Gaussian entropy (nats) of ``variance (m, d_a)``, summed over the action dimensions, as
     the controller's gate measures it."""
-    from npimitate.inference.runtime_policy import gaussian_entropy
-
     return gaussian_entropy(np.maximum(variance, 1e-300)).sum(axis=1)
 
 
