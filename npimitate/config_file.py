@@ -15,8 +15,8 @@ import math
 import tomllib
 from pathlib import Path
 
-from npimitate.experiment import LiftExperimentConfig
-from npimitate.inference.planning import PlannerConfig
+from npimitate.inference.planner_config import PlannerConfig
+from npimitate.lift_config import LiftExperimentConfig
 from npimitate.sim.robot import ServoProfile
 
 NONE = "none"

@@ -11,7 +11,7 @@ controller falls back to the nominal plan's action for that time step: the robot
 the plan it was bootstrapped from would do, rather than trust an extrapolation.
 
 With ``phase_steps`` the state gains a fourth input, the motion's phase t / (T - 1) from the
-controller's own step counter (``npimitate.experiment.POLICY_INPUTS`` says why). ``features``
+controller's own step counter (``npimitate.histories.POLICY_INPUTS`` says why). ``features``
 chooses the state's inputs and their order among the posture, the COP, the phase and the load on
 the feet read at the episode's first observation (``npimitate.sim.sensors.foot_load``).
 """

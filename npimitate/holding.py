@@ -2,7 +2,7 @@
 
 A lift is complete when the motion passes within the lift tolerance of the teacher's deepest
 posture and ends within it of the teacher's final (offering) posture
-(``npimitate.experiment.lift_completed``). A mass that no posture in the offering disc can hold
+(``npimitate.lift_criterion.lift_completed``). A mass that no posture in the offering disc can hold
 still is a mass no plan and no policy can lift: the robot's limit, not the learner's. Near the
 deepest posture the motion only has to pass, so a disc there that holds nothing says the motion
 must go through it without stopping. ``holding_map`` measures this with the simulator alone: each
@@ -21,9 +21,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from npimitate.experiment import LIFT_TOLERANCE, lift_key_poses, lift_radius
+from npimitate.lift_criterion import LIFT_TOLERANCE, lift_key_poses, lift_radius
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import CONTROL_DT
+from npimitate.sim.robot import COMPLIANT
+from npimitate.sim.rollout import rollout
 
 HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
 
@@ -124,9 +126,6 @@ def holding_map(
     ``centre`` and ``radius`` only describe where the points came from (``disc_grid``);
     ``servo``: the robot's ``ServoProfile`` (default ``COMPLIANT``).
     """
-    from npimitate.sim.robot import COMPLIANT
-    from npimitate.sim.rollout import rollout
-
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != latent_space.latent_dim or len(points) == 0:
         raise ValueError(
@@ -157,7 +156,7 @@ def lift_pose_holding(
     tolerance: float = LIFT_TOLERANCE, **kwargs,
 ) -> dict[str, HoldingMap]:  # fmt: skip
     """``holding_map`` over the lift test's discs around the teacher's ``"deepest"`` and
-    ``"offering"`` postures (``npimitate.experiment.lift_key_poses``; radius ``tolerance`` times
+    ``"offering"`` postures (``npimitate.lift_criterion.lift_key_poses``; radius ``tolerance`` times
     the teacher path's spread, as ``lift_completed``)."""
     radius = lift_radius(teacher, tolerance)
     return {

@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 
 from npimitate.controller import PolicyController
-from npimitate.experiment import completed_lifts
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
+from npimitate.lift_criterion import completed_lifts
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop
 

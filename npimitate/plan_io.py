@@ -147,7 +147,7 @@ def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: 
 
     Args:
         folder: created if missing.
-        run: ``npimitate.experiment.PlanningRun``.
+        run: ``npimitate.planning_runs.PlanningRun``.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

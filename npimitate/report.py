@@ -47,12 +47,12 @@ mostly that plan, not the GP.
 
 ``policy.history_blend`` is, per swept mass, where the closed-loop latent posture lay between the
 lightest (0) and the heaviest (1) training histories, averaged over the motion
-(``npimitate.experiment.history_blend``; null with one training mass). A policy that
+(``npimitate.evaluation.history_blend``; null with one training mass). A policy that
 interpolates by the object's mass blends in proportion to it; one that follows a history
 whatever the mass shows about the same blend at every mass.
 
 ``policy.history_separation`` is how far apart the lightest and heaviest training histories lie:
-the RMS latent-posture distance between them over the motion (``npimitate.experiment.
+the RMS latent-posture distance between them over the motion (``npimitate.evaluation.
 history_separation``; null with one training mass). Histories far apart make a working policy
 rarer: of the 22 CMU runs of the README's table that record it, the policy covered 0-1.0 kg on 13
 of the 17 with them less than 0.78 latent units apart, and on 1 of the 5 (seed 0, 0.80) with them
@@ -400,7 +400,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     if figures:
         lines += ["", "## Figures", ""]
         inputs = report["policy"].get("inputs", "posture+cop")
-        if "posture" not in inputs.split("+"):  # the features, as experiment.policy_features
+        if "posture" not in inputs.split("+"):  # the features, as histories.policy_features
             if any(caption.startswith("Fig. 4") for caption in figures):
                 lines += [f"Fig. 4 is drawn over the motion's phase and the load at the start, "
                           f"not over latent postures: the policy's state, `{inputs}`, holds no "

@@ -104,7 +104,7 @@ def foot_load(pressures: np.ndarray, robot_weight_n: float) -> np.ndarray:
 
     Standing still it is the held mass over the robot's mass (0 empty-handed); the motion's own
     accelerations move it too (by 0.1-0.14 during the CMU lift), which is why a policy reads it
-    once, at rest (``npimitate.experiment.POLICY_INPUTS``).
+    once, at rest (``npimitate.histories.POLICY_INPUTS``).
     """
     pressures = np.asarray(pressures, dtype=np.float64)
     if pressures.shape[-1] != len(PRESSURE_SENSORS):

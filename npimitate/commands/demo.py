@@ -21,35 +21,6 @@ from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.runfolder import atomic_path, open_run_folder, write_json
 
 
-def latent_dataset(demo, latent, z):
-    """The teacher path and its latent space as an ``xarray.Dataset``."""
-    import numpy as np
-    import xarray as xr
-
-    from npimitate.sim.joints import JOINT_NAMES
-
-    t = np.arange(demo.frames) * demo.dt
-    latent_names = [f"z{i + 1}" for i in range(latent.latent_dim)]
-    return xr.Dataset(
-        {
-            "z": (("time", "latent"), np.asarray(z)),
-            "joint_angles": (("time", "joint"), np.asarray(demo.joint_angles)),
-            "mean": (("joint",), np.asarray(latent.mean)),
-            "components": (("joint", "latent"), np.asarray(latent.components)),
-            "explained_variance": (("latent",), np.asarray(latent.explained_variance)),
-        },
-        coords={"time": t, "joint": list(JOINT_NAMES), "latent": latent_names},
-        attrs={
-            "source": str(demo.source),
-            "synthetic": int(demo.synthetic),
-            "noise_variance": float(latent.noise_variance),
-            "control_dt_s": float(demo.dt),
-            "description": "teacher path e_1:T in the PPCA latent posture space (Grimes & Rao "
-            "2008, section II-B)",
-        },
-    )
-
-
 @click.command("demo")
 @click.option(
     "--demo",
@@ -98,6 +69,7 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
     with open_run_folder(out, force=force) as run:
         import jax
 
+        from npimitate.datasets import latent_dataset
         from npimitate.demonstration import load_demonstration
         from npimitate.figures.latent import (
             key_frames,

@@ -14,7 +14,9 @@ from npimitate.commands.fit_policy import (
 )
 from npimitate.commands.options import SEED, mass_list, mean_option, noise_option
 from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.experiment import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE, FULL_SWEEP_KG, KERNELS
+from npimitate.lift_config import FULL_SWEEP_KG
+from npimitate.models.kernels import KERNELS
+from npimitate.policy_choice import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE
 
 
 @click.command("evaluate")
@@ -145,7 +147,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
     """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
     (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the
     ``servo`` profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s
-    dict) adds ``policy_vs_plan`` (``npimitate.experiment.policy_vs_plan``), and a history heavier
+    dict) adds ``policy_vs_plan`` (``npimitate.evaluation.policy_vs_plan``), and a history heavier
     than the first adds ``open_loop_heavier``, the heaviest one's plan swept open loop (as in
     ``lift``'s report.json: the baseline that senses nothing); ``policy_noise`` and
     ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``);
@@ -154,21 +156,23 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
     dict."""
     import numpy as np
 
-    from npimitate.experiment import (
-        LiftExperimentConfig,
-        completed_lifts,
+    from npimitate.evaluation import (
         fallback_share,
-        fit_policy_as_configured,
         history_separation,
-        load_teacher,
-        noise_variances,
         open_loop_sweep,
-        policy_controller,
         policy_sweep,
         policy_vs_plan,
     )
+    from npimitate.lift_config import LiftExperimentConfig
+    from npimitate.lift_criterion import completed_lifts
+    from npimitate.policy_choice import (
+        fit_policy_as_configured,
+        noise_variances,
+        policy_controller,
+    )
     from npimitate.report import max_stable_mass, stable_range
     from npimitate.sim.robot import COMPLIANT
+    from npimitate.teacher import load_teacher
 
     servo = servo or COMPLIANT
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))

@@ -7,13 +7,10 @@ from pathlib import Path
 import click
 
 from npimitate.commands.options import SEED, mean_option, noise_option
-from npimitate.experiment import (
-    DEFAULT_POLICY_INPUTS,
-    KERNELS,
-    POLICY_INPUTS,
-    POLICY_NOISE_VARIANCE,
-)
+from npimitate.histories import DEFAULT_POLICY_INPUTS, POLICY_INPUTS
 from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
+from npimitate.models.kernels import KERNELS
+from npimitate.policy_choice import POLICY_NOISE_VARIANCE
 
 
 def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
@@ -25,7 +22,7 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
     Every folder must lie in a complete run folder (``runfolder.require_complete``) and record
     its origin (``plan.json``), and all must share one (``provenance.common_origin``).
     """
-    from npimitate.experiment import history_from_arrays
+    from npimitate.histories import history_from_arrays
     from npimitate.plan_io import read_plan
 
     origin_of_plans(plan_folders)
@@ -98,7 +95,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
     Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
     """
-    from npimitate.experiment import fit_policies, noise_variances
+    from npimitate.policy_choice import fit_policies, noise_variances
     from npimitate.runfolder import open_run_folder, write_json
 
     if policy_noise == "select":

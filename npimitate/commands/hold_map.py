@@ -51,11 +51,11 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from rich.table import Table
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import load_teacher
     from npimitate.figures.holding import plot_holding_map
     from npimitate.holding import holding_record, lift_pose_holding
     from npimitate.progress import Progress
     from npimitate.runfolder import atomic_path, open_run_folder, write_json
+    from npimitate.teacher import load_teacher
 
     servo = servo_from_options(servo)
     require_demo_source(demo)

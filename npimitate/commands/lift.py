@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from npimitate.commands.options import SEED, demo_option, mass_list, servo_options
-from npimitate.experiment import POLICY_INPUTS
+from npimitate.histories import POLICY_INPUTS
 
 # option -> the LiftExperimentConfig field it sets (an error in a field names its option)
 OPTION_FIELDS = {
@@ -96,7 +96,7 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     from rich.console import Console
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import run_lift_experiment
+    from npimitate.lift_run import run_lift_experiment
     from npimitate.progress import Progress
     from npimitate.report import summary_table
     from npimitate.runfolder import check_run_target
@@ -118,7 +118,7 @@ def lift_config(ctx: click.Context, quick: bool, config_file: Path | None):
     ``--config``, then every option given on the command line."""
     import dataclasses
 
-    from npimitate.experiment import LiftExperimentConfig
+    from npimitate.lift_config import LiftExperimentConfig
     from npimitate.sim.robot import SERVO_PROFILES
 
     base = LiftExperimentConfig.quick() if quick else LiftExperimentConfig()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.experiment import DEFAULT_POLICY_MEAN, POLICY_MEANS
+from npimitate.policy_choice import DEFAULT_POLICY_MEAN, POLICY_MEANS, check_policy_noise
 
 SEED = click.IntRange(0, 2**32 - 1)
 """The ``--seed`` of every command: 0 .. 2^32 - 1."""
@@ -45,8 +45,6 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
     """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
-    from npimitate.experiment import check_policy_noise
-
     word = text.strip().lower()
     try:
         return check_policy_noise(word if word in ("select", "map") else float(text))

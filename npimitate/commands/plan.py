@@ -9,9 +9,9 @@ the share of steps whose executed COP lies in the model's 90 % band, and the mea
 in band standard deviations, ``npimitate.inference.planning.predictive_bias``; ``robot``: the
 servo profile simulated, ``--servo``). A mass with no stable plan ends
 after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
-the demonstrated lift (``npimitate.experiment.lift_completed``) rather than, say, stand still.
+the demonstrated lift (``npimitate.lift_criterion.lift_completed``) rather than, say, stand still.
 With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again from the
-teacher with a fresh seed, as ``lift`` does (``npimitate.experiment.plan_until_lift``); the plan
+teacher with a fresh seed, as ``lift`` does (``npimitate.planning_runs.plan_until_lift``); the plan
 kept is in ``--out``, each other planning run in ``--out/attempt-K`` (K counts from 1), and
 ``plan.json`` records ``planning_seed`` and ``attempts``.
 """
@@ -67,13 +67,14 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     import numpy as np
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.experiment import load_teacher, plan_until_lift
     from npimitate.figures.planning import save_planning_figure
-    from npimitate.inference.planning import PlannerConfig
+    from npimitate.inference.planner_config import PlannerConfig
     from npimitate.plan_io import trials_dataset, write_plan_folder
+    from npimitate.planning_runs import plan_until_lift
     from npimitate.progress import Progress
     from npimitate.provenance import plan_origin_record
     from npimitate.runfolder import open_run_folder
+    from npimitate.teacher import load_teacher
 
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")

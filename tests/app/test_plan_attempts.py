@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from npimitate import experiment, lift_run
+from npimitate import lift_run, planning_runs
 from npimitate.experiment import LiftExperimentConfig
 from npimitate.holding import HoldingMap
 
@@ -51,7 +51,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
         seeds.append(seed)
         return Outcome(mass, stable, lifts, seed)
 
-    monkeypatch.setattr("npimitate.inference.planning.plan_for_mass", planner)
+    monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
     written = {}  # plan folder -> the planning seed of the result written there
 
     def write(folder, result):
@@ -59,8 +59,8 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
         return {}
 
     monkeypatch.setattr("npimitate.plan_io.write_planning_result", write)
-    monkeypatch.setattr(experiment, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
-    monkeypatch.setattr(experiment, "lift_test", lambda latent, teacher: None)
+    monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
+    monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = lift_run.LiftRun(config, tmp_path / "run", log=lambda message: None)
     run._demonstration = Demonstration()
@@ -176,10 +176,10 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
         return Outcome(mass, stable, lifts, seed)
 
     teacher = types.SimpleNamespace(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
-    monkeypatch.setattr("npimitate.inference.planning.plan_for_mass", planner)
-    monkeypatch.setattr(experiment, "load_teacher", lambda demo, seed, **rules: teacher)
-    monkeypatch.setattr(experiment, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
-    monkeypatch.setattr(experiment, "lift_test", lambda latent, teacher: None)
+    monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
+    monkeypatch.setattr("npimitate.teacher.load_teacher", lambda demo, seed, **rules: teacher)
+    monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
+    monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
     monkeypatch.setattr("npimitate.plan_io.write_planning_result", lambda folder, result: {})
     monkeypatch.setattr("npimitate.plan_io.trials_dataset", lambda result: None)
     monkeypatch.setattr("npimitate.figures.planning.save_planning_figure", lambda ds, path: None)

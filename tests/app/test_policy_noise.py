@@ -1,5 +1,5 @@
-"""The GP policy's noise setting (``npimitate.experiment.POLICY_NOISE_VARIANCE``): held where it is
-given, fitted with ``"map"``, and bad values refused by name; and its prior mean
+"""The GP policy's noise setting (``npimitate.policy_choice.POLICY_NOISE_VARIANCE``): held
+where it is given, fitted with ``"map"``, and bad values refused by name; and its prior mean
 (``policy_mean``): the paper's first, the posture mean where the paper's lifts no training set."""
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def test_select_is_a_setting_not_a_prior():
 def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(monkeypatch):
     """Histories that share a mass (noise-injected ones) add training data, not closed-loop
     checks; the closed loop itself is stubbed here (the lift tests run it for real)."""
-    from npimitate import experiment
+    from npimitate import policy_choice
 
     histories = two_histories()
     histories = [histories[0], histories[1], histories[1], histories[0]]
@@ -116,19 +116,20 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
         swept.append(list(masses))
         return (masses,)
 
-    monkeypatch.setattr(experiment, "fit_policies", lambda *a, **k: (object(), None, None))
-    monkeypatch.setattr(experiment, "policy_controller", fake_controller)
-    monkeypatch.setattr(experiment, "policy_sweep", fake_sweep)
+    monkeypatch.setattr(policy_choice, "fit_policies", lambda *a, **k: (object(), None, None))
+    monkeypatch.setattr(policy_choice, "policy_controller", fake_controller)
+    monkeypatch.setattr(policy_choice, "policy_sweep", fake_sweep)
     lifts_at_0kg_only = lambda result, *a: [m == 0.0 for m in result]  # noqa: E731
-    monkeypatch.setattr(experiment, "completed_lifts", lifts_at_0kg_only)
-    noise, tried, _ = experiment.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    monkeypatch.setattr(policy_choice, "completed_lifts", lifts_at_0kg_only)
+    noise, tried, _ = policy_choice.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
     assert swept == [[0.0, 0.5]] * 2  # each training mass once per grid value
     assert all(n is histories[0].actions for n in nominals)
     assert [t["lifts"] for t in tried] == [[True, False], [True, False]]
     assert noise == 0.03  # both fail at 0.5 kg: the larger of the two that lift 0 kg, not refitted
     swept.clear()
-    monkeypatch.setattr(experiment, "completed_lifts", lambda result, *a: [False for _ in result])
-    noise, tried, _ = experiment.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    lifts_none = lambda result, *a: [False for _ in result]  # noqa: E731
+    monkeypatch.setattr(policy_choice, "completed_lifts", lifts_none)
+    noise, tried, _ = policy_choice.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
     assert noise == POLICY_NOISE_VARIANCE and swept == [[0.0, 0.5]] * 3  # the fallback, refitted
 
 
@@ -200,7 +201,7 @@ def test_a_held_prior_mean_and_noise_fit_without_the_robot():
 
 
 def test_a_held_noise_with_select_tries_each_prior_mean_at_that_noise(monkeypatch):
-    from npimitate import experiment
+    from npimitate import policy_choice
 
     fitted = []
 
@@ -208,16 +209,17 @@ def test_a_held_noise_with_select_tries_each_prior_mean_at_that_noise(monkeypatc
         fitted.append((settings["prior_mean"], settings["noise"]))
         return (object(), None, None)
 
-    monkeypatch.setattr(experiment, "fit_policies", fake_fit)
-    monkeypatch.setattr(experiment, "policy_controller", lambda *a, **k: object())
+    monkeypatch.setattr(policy_choice, "fit_policies", fake_fit)
+    monkeypatch.setattr(policy_choice, "policy_controller", lambda *a, **k: object())
     monkeypatch.setattr(
-        experiment, "policy_sweep", lambda controller, masses, steps, **_: (masses,)
+        policy_choice, "policy_sweep", lambda controller, masses, steps, **_: (masses,)
     )
-    monkeypatch.setattr(experiment, "completed_lifts", lambda result, *a: [False for _ in result])
+    lifts_none = lambda result, *a: [False for _ in result]  # noqa: E731
+    monkeypatch.setattr(policy_choice, "completed_lifts", lifts_none)
     _, tried = fit_policy_as_configured(None, None, two_histories(), noise=0.02,
                                         policy_mean="select", margin=2.0)  # fmt: skip
     assert [(t["prior_mean"], t["noise_variance"]) for t in tried] == [
         ("zero", 0.02), ("posture", 0.02),
     ]  # fmt: skip
     # nothing lifts: the paper's mean at the default noise is fitted last
-    assert fitted[-1] == ("zero", experiment.POLICY_NOISE_VARIANCE)
+    assert fitted[-1] == ("zero", policy_choice.POLICY_NOISE_VARIANCE)

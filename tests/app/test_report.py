@@ -212,7 +212,8 @@ def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier, t
     import xarray as xr
 
     from npimitate.experiment import LiftExperimentConfig
-    from npimitate.lift_run import LiftRun, open_loop_record
+    from npimitate.lift_run import LiftRun
+    from npimitate.lift_run_policy import open_loop_record
     from npimitate.sim.rollout import RolloutResult
 
     masses, steps = [0.0, 0.5], 4

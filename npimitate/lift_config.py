@@ -1,0 +1,221 @@
+"""The lift experiment's configuration, ``LiftExperimentConfig``: the paper's masses by default,
+the planner's settings, the policy's choices and the evaluation's, checked when made, and the
+``npimitate lift`` command line that makes it (``command_line``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from npimitate.demonstration import DEFAULT_DEMO, check_retargeting
+from npimitate.histories import DEFAULT_POLICY_INPUTS, policy_features
+from npimitate.inference.planner_config import PlannerConfig
+from npimitate.models.kernels import KERNELS
+from npimitate.policy_choice import (
+    DEFAULT_POLICY_MEAN,
+    DEFAULT_POLICY_NOISE,
+    ENTROPY_MARGIN_NATS,
+    check_policy_mean,
+    check_policy_noise,
+)
+from npimitate.sim.robot import COMPLIANT, SERVO_PROFILES, ServoProfile
+
+# The paper's masses: train on 0 and 1.0 kg, compare at 0.5 kg, sweep 0 to 1.5 kg.
+DEFAULT_TRAIN_KG: tuple[float, ...] = (0.0, 1.0)
+DEFAULT_COMPARE_KG: float = 0.5
+FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 1.501, 0.1), 3))
+QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+
+
+@dataclasses.dataclass(frozen=True)
+class LiftExperimentConfig:
+    """Settings of ``run_lift_experiment``.
+
+    Attributes:
+        demo: ``"pick-up"`` (the shipped recording, the default), ``"synthetic"`` (the synthetic
+            teacher) or a BVH file path.
+        seed: seeds everything (demo jitter, PPCA, exploration, inference).
+        latent_dim: latent posture dimensions (the paper: 2).
+        train_masses_kg: masses whose plans become the policy's histories (the paper's 0 and
+            1.0 kg by default).
+        compare_mass_kg: a mass not trained on, planned too, to compare the policy with its plan
+            (the paper's figure 6: 0.5 kg).
+        sweep_masses_kg: masses of the open-loop and closed-loop evaluation sweeps (the training
+            masses are always added).
+        planner: ``PlannerConfig`` for every plan.
+        plan_attempts: planning runs per mass, at most 10: a mass whose plan does not do the lift
+            within the planner's trial budget is planned again from the teacher with a fresh
+            planning seed, until one does or the attempts are spent (the first stable plan is kept
+            then); 1: one run. A mass that no posture near the offering pose holds still (the
+            run's holding map) is planned once: no plan of it can end the lift.
+        kernel: GP policy kernel name, one of ``KERNELS``.
+        policy_restarts: type-II MAP restarts of the GP hyperparameters.
+        holdout_every: every k-th time step of the histories is held out for the MSE comparison.
+        nuts_chains, nuts_warmup, nuts_samples: NUTS over the policy's hyperparameters
+            (0 samples: skipped).
+        nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
+            leapfrog step factorises the kernel matrix; the MAP policy uses every step).
+        policy_noise: the GP policy's noise variance on standardised actions: ``"select"``
+            (default) picks the largest of ``POLICY_NOISE_GRID`` that passes a closed-loop check
+            at the training masses (``select_policy_noise``); a number holds it fixed; ``"map"``
+            fits it by type-II MAP under ``npimitate.models.gp.default_noise_prior`` (the
+            paper's rule).
+        policy_mean: the GP policy's prior mean, one of ``POLICY_MEANS``: ``"select"``
+            (default) tries the paper's constant and then the current posture
+            (``SELECTED_PRIOR_MEANS``) in the closed-loop check at the training masses;
+            ``"zero"`` or ``"posture"`` holds one.
+        entropy_threshold: nats; above it the controller falls back to the nominal plan's action.
+            ``None``: derived from the training data (the largest entropy seen on the histories
+            plus ``entropy_margin``).
+        entropy_margin: nats added to the derived threshold (``ENTROPY_MARGIN_NATS``).
+        policy_inputs: the policy's state, one of ``POLICY_INPUTS``: ``"posture+cop"`` is the
+            paper's (z1, z2, cop); ``"posture+cop+phase"`` adds the phase t / (T - 1) of the
+            motion (see ``POLICY_INPUTS``).
+        probe_limit: plan at the first mass above the policy's stable range, to tell whether the
+            policy or the robot is the limit.
+        holding_grid: points per axis of the grid over the lift test's disc around the offering
+            pose, each held still with every swept mass (``npimitate.holding``): the heaviest
+            mass the robot can end a lift with. 0 skips it.
+        perturbed_runs: runs of the heaviest training mass under small smooth perturbations of
+            the latent actions, by the policy closed loop and by that mass's plan open loop, the
+            same perturbations for both (``npimitate.perturbation``); 0 skips them.
+        perturbation_scale: the perturbations' size, in teacher-path standard deviations.
+        filmstrip: render the paper's figure 7.
+        servo: the robot's joint servos (``sim.robot.ServoProfile``): ``COMPLIANT`` (default,
+            as modelled in ``hoap2.xml``) or ``RIGID`` (the paper's simulator), from
+            ``SERVO_PROFILES``; ``docs/robot.md``. Reported as ``report.json["robot"]``.
+        retargeting: ``npimitate.demonstration.load_demonstration`` options
+            (``balance_limit``, ``speed_limit``; a value None switches the rule off); empty: the
+            demonstration's defaults. Recorded as ``report.json["demo"]`` ``balance`` and
+            ``pace``.
+    """
+
+    demo: str = DEFAULT_DEMO
+    seed: int = 0
+    latent_dim: int = 2
+    train_masses_kg: tuple[float, ...] = DEFAULT_TRAIN_KG
+    compare_mass_kg: float = DEFAULT_COMPARE_KG
+    sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
+    planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
+    plan_attempts: int = 2
+    kernel: str = "se"
+    policy_restarts: int = 2
+    policy_noise: float | str = DEFAULT_POLICY_NOISE
+    policy_mean: str = DEFAULT_POLICY_MEAN
+    holdout_every: int = 5
+    nuts_chains: int = 2
+    nuts_warmup: int = 200
+    nuts_samples: int = 200
+    nuts_points: int = 120
+    entropy_threshold: float | None = None
+    entropy_margin: float = ENTROPY_MARGIN_NATS
+    policy_inputs: str = DEFAULT_POLICY_INPUTS
+    probe_limit: bool = True
+    holding_grid: int = 7
+    perturbed_runs: int = 20
+    perturbation_scale: float = 0.1
+    filmstrip: bool = True
+    servo: ServoProfile = COMPLIANT
+    retargeting: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.train_masses_kg:
+            raise ValueError("train_masses_kg: expected at least one mass")
+        for name in ("train_masses_kg", "sweep_masses_kg"):
+            for m in getattr(self, name):
+                if not np.isfinite(m) or m < 0:
+                    raise ValueError(f"{name}: expected finite masses >= 0 kg, got {m!r}")
+        if not np.isfinite(self.compare_mass_kg) or self.compare_mass_kg < 0:
+            raise ValueError(
+                f"compare_mass_kg: expected a mass >= 0 kg, got {self.compare_mass_kg!r}"
+            )
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
+        attempts = self.plan_attempts
+        if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
+            # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
+            raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
+        runs = self.perturbed_runs
+        if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
+            raise ValueError(f"perturbed_runs: expected an integer >= 0, got {runs!r}")
+        if not (np.isfinite(self.perturbation_scale) and self.perturbation_scale > 0):
+            raise ValueError(
+                f"perturbation_scale: expected a number > 0, got {self.perturbation_scale!r}"
+            )
+        if self.holdout_every < 2:
+            raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
+        check_policy_noise(self.policy_noise)
+        check_policy_mean(self.policy_mean)
+        grid = self.holding_grid
+        if not isinstance(grid, int) or isinstance(grid, bool) or grid == 1 or grid < 0:
+            raise ValueError(
+                f"holding_grid: expected 0 (off) or at least 2 points per axis, "
+                f"got {self.holding_grid!r}"
+            )
+        if not isinstance(self.servo, ServoProfile):
+            raise TypeError(f"servo: expected a ServoProfile, got {type(self.servo).__name__}")
+        unknown = set(self.retargeting) - {"balance_limit", "speed_limit"}
+        if unknown:
+            raise ValueError(
+                f"retargeting: expected the options balance_limit and speed_limit, got "
+                f"{sorted(unknown)}"
+            )
+        check_retargeting(**self.retargeting)
+        policy_features(self.policy_inputs)
+
+    def command_line(self) -> str:
+        """The ``npimitate lift`` command that makes this configuration: ``--quick`` when the
+        planner is quick's, the options whose settings differ from its defaults and, where any
+        other setting differs, ``--config FILE`` (the whole configuration is report.json's
+        ``config``)."""
+        quick = self.planner == PlannerConfig.quick()
+        base = LiftExperimentConfig.quick() if quick else LiftExperimentConfig()
+        parts = ["npimitate lift"] + (["--quick"] if quick else [])
+
+        def listed(values) -> str:
+            return ",".join(f"{m:g}" for m in values)
+
+        options = {
+            "demo": lambda v: f"--demo {v}",
+            "seed": lambda v: f"--seed {v}",
+            "train_masses_kg": lambda v: f"--train-masses {listed(v)}",
+            "compare_mass_kg": lambda v: f"--compare-mass {v:g}",
+            "sweep_masses_kg": lambda v: f"--sweep-masses {listed(v)}",
+            "policy_inputs": lambda v: f"--policy-inputs {v}",
+            "filmstrip": lambda v: "--no-filmstrip",
+        }
+        other = False
+        for field in dataclasses.fields(self):
+            value, default = getattr(self, field.name), getattr(base, field.name)
+            if field.name == "sweep_masses_kg":
+                value, default = tuple(value), tuple(default)
+            if value == default:
+                continue
+            if field.name in options:
+                parts.append(options[field.name](value))
+            elif field.name == "servo" and value.name in SERVO_PROFILES:
+                parts.append(f"--servo {value.name}")
+            else:
+                other = True
+        if other:
+            parts.append("--config FILE")
+        return " ".join(parts)
+
+    @classmethod
+    def quick(cls, **overrides) -> LiftExperimentConfig:
+        """A small configuration for tests and notebooks (a few minutes on 2 cores)."""
+        settings = dict(
+            sweep_masses_kg=QUICK_SWEEP_KG,
+            planner=PlannerConfig.quick(),
+            policy_restarts=2,
+            nuts_chains=2,
+            nuts_warmup=100,
+            nuts_samples=100,
+            nuts_points=60,
+            probe_limit=False,
+            holding_grid=5,
+            perturbed_runs=4,
+        )
+        settings.update(overrides)
+        return cls(**settings)

@@ -1,0 +1,264 @@
+"""The policy stages of a lift run (``npimitate.lift_run.LiftRun``): the GP policy fitted as
+configured (``policy/policy_map.json``) and by NUTS (``policy/policy_nuts.nc``), the open-loop and
+closed-loop sweeps (``evaluation.nc``), the comparison with the plan for an untrained mass, and
+the perturbed runs of the heaviest training mass."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from npimitate.datasets import evaluation_dataset
+from npimitate.evaluation import (
+    fallback_share,
+    history_separation,
+    mean_history_blend,
+    open_loop_sweep,
+    policy_sweep,
+    policy_vs_plan,
+)
+from npimitate.histories import History, stack_histories, state_names
+from npimitate.inference.policy_nuts import sample_gp_policy
+from npimitate.lift_criterion import completed_lifts
+from npimitate.models.kernels import kernel_prior
+from npimitate.perturbation import PERTURBATION_STREAM, action_offsets, perturbed_lifts
+from npimitate.policy_choice import fit_policy_as_configured, noise_variances, policy_controller
+from npimitate.report import max_stable_mass, stable_range
+from npimitate.runfolder import atomic_path, write_json
+
+
+def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
+    """report.json's record of one plan's open-loop sweep (``open_loop``, ``open_loop_heavier``):
+    ``stable`` is the completed lift, ``upright`` that it did not fall, from a ``RolloutResult``."""
+    return {
+        "plan_mass_kg": float(plan_mass_kg),
+        "masses_kg": masses,
+        "stable": lifted,
+        "upright": [not bool(f) for f in result.failed],
+        "max_stable_mass_kg": max_stable_mass(masses, lifted),
+    }
+
+
+class PolicyStages:
+    """``LiftRun``'s stages of the policy; they read the run's ``config``, ``folder``, ``log``,
+    ``_step`` and ``swept_masses``, and keep ``_noise_selection`` and ``_compare_runs`` for the
+    report and the figures."""
+
+    def fit_policy(self, histories: list[History], latent, teacher):
+        config = self.config
+        self._step("GP policy (type-II MAP)", 0, 1)
+        settings = dict(
+            kernel=config.kernel, seed=config.seed, restarts=config.policy_restarts,
+            holdout_every=config.holdout_every, servo=config.servo,
+        )  # fmt: skip
+        (policy, linear, holdout), tried = fit_policy_as_configured(
+            latent, teacher, histories, noise=config.policy_noise,
+            policy_mean=config.policy_mean, margin=config.entropy_margin, **settings,
+        )  # fmt: skip
+        self._noise_selection = tried
+        variances = noise_variances(policy)
+        noise = " / ".join(f"{v:g}" for v in variances)
+        if len(set(variances)) == 1:
+            noise = f"{variances[0]:g}"
+        if tried is not None:
+            self.log(
+                "policy: "
+                + ", ".join(
+                    f"{t['prior_mean']} mean, noise {t['noise_variance']} "
+                    f"{'lifts' if all(t['lifts']) else 'fails'}"
+                    for t in tried
+                )
+                + f" at the training masses -> {policy.prior_mean} mean, noise {noise}"
+            )
+        else:
+            how = "fitted (type-II MAP)" if config.policy_noise == "map" else "held"
+            self.log(f"policy: {policy.prior_mean} mean, noise {how}: {noise}")
+        write_json(
+            self.folder / "policy" / "policy_map.json",
+            {
+                "kernel": config.kernel,
+                "inputs": config.policy_inputs,
+                "state": state_names(config.policy_inputs, config.latent_dim),
+                "prior_mean": policy.prior_mean,
+                "noise": config.policy_noise,
+                "noise_variance": noise_variances(policy),
+                "noise_selection": self._noise_selection,
+                "restarts_agree": bool(policy.restarts_agree),
+                "evidence": {k: v.tolist() for k, v in policy.evidence().items()},
+                "optimisation": [r.to_dict() for r in policy.restarts],
+                "hyperparameters": [
+                    {k: np.asarray(v).tolist() for k, v in h.items()}
+                    for h in policy.hyperparameters
+                ],
+                "holdout_mse": holdout,
+            },
+        )
+        self._step("GP policy (type-II MAP)", 1, 1)
+        self.log(
+            f"policy: hold-out MSE GP {holdout['gp']:.4f} vs linear {holdout['linear']:.4f} "
+            f"({holdout['n_test']} held-out steps); MAP restarts agree: {policy.restarts_agree}"
+        )
+        return policy, linear, holdout
+
+    def nuts(self, histories: list[History], key, policy) -> None:
+        config = self.config
+        if config.nuts_samples <= 0:
+            return
+        self._step("GP policy (NUTS over hyperparameters)", 0, 1)
+        train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
+        keep = np.unique(np.linspace(0, len(train_s) - 1, config.nuts_points).astype(int))
+        train_s, train_a = train_s[keep], train_a[keep]
+        posterior = sample_gp_policy(
+            train_s,
+            train_a,
+            rng_key=key,
+            kernel_prior=kernel_prior(config.kernel, train_s.shape[1]),
+            noise_prior=policy.noise_prior,  # the MAP fit's: a fixed variance or the prior
+            prior_mean=policy.prior_mean,
+            num_chains=config.nuts_chains,
+            num_warmup=config.nuts_warmup,
+            num_samples=config.nuts_samples,
+        )
+        posterior.idata.posterior.attrs["policy_state"] = ", ".join(
+            state_names(config.policy_inputs, config.latent_dim)
+        )  # the order of the length scales' last dimension
+        with atomic_path(self.folder / "policy" / "policy_nuts.nc") as tmp:
+            posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
+        self._step("GP policy (NUTS over hyperparameters)", 1, 1)
+
+    def sweeps(self, latent, nominal, heaviest, policy, histories):
+        """The evaluation sweeps: the 0 kg plan and the heaviest training plan (if heavier) open
+        loop, and the policy closed loop; writes ``evaluation.nc``."""
+        config = self.config
+        masses = self.swept_masses()
+        steps = nominal.plan.shape[0]
+        self._step("open-loop sweep of the 0 kg plan", 0, 1)
+        ol = open_loop_sweep(latent, nominal.plan, masses, servo=self.config.servo)
+        self._step("open-loop sweep of the 0 kg plan", 1, 1)
+
+        controller = policy_controller(
+            latent, policy, histories, nominal.plan, margin=config.entropy_margin,
+            threshold=config.entropy_threshold,
+        )  # fmt: skip
+        threshold = controller.entropy_threshold
+        stable = []
+        results = []
+        gated = []
+        blends = []
+        ordered = sorted(histories, key=lambda h: h.mass_kg)
+        d = latent.latent_dim
+        for i, m in enumerate(masses):
+            self._step("closed-loop policy sweep", i, len(masses))
+            result, _, _, gated_steps = policy_sweep(
+                controller, [m], steps, servo=self.config.servo
+            )
+            results.append(result)
+            gated.append(gated_steps[0])
+            stable.extend(completed_lifts(result, latent, nominal.teacher))
+            postures = np.full((steps, d), np.nan)  # NaN after a fall, as policy_sweep's states
+            postures[: len(controller.postures)] = controller.postures
+            blends.append(
+                None if len(ordered) < 2 else mean_history_blend(
+                    postures, ordered[0].latent_postures, ordered[-1].latent_postures
+                )
+            )  # fmt: skip
+        self._step("closed-loop policy sweep", len(masses), len(masses))
+        open_ok = completed_lifts(ol, latent, nominal.teacher)
+        heavier, heavier_result = None, None  # one training mass: no heavier plan
+        if heaviest.mass_kg > nominal.mass_kg:
+            heavier, heavier_result = self.heavier_open_loop(latent, heaviest)
+        self.write_evaluation(
+            masses, ol, results, open_ok, stable, np.stack(gated), heavier, heavier_result
+        )
+        open_loop = open_loop_record(nominal.mass_kg, masses, open_ok, ol)
+        policy_run = {
+            "trained_on_kg": [float(m) for m in config.train_masses_kg],
+            "kernel": config.kernel,
+            "inputs": config.policy_inputs,
+            "mean": config.policy_mean,
+            "prior_mean": policy.prior_mean,
+            "noise": config.policy_noise,
+            "noise_variance": noise_variances(policy),
+            "noise_selection": self._noise_selection,
+            "entropy_threshold_nats": float(threshold),
+            "masses_kg": masses,
+            "stable": stable,
+            "upright": [not bool(r.failed[0]) for r in results],
+            "fallback_share": [
+                fallback_share(g, r.fail_step[0]) for g, r in zip(gated, results, strict=True)
+            ],
+            "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
+            # where the closed-loop posture lies between the lightest (0) and heaviest (1)
+            # training histories, averaged over the motion (evaluation.history_blend)
+            "history_blend": blends,
+            "history_separation": history_separation(ordered, d),
+        }
+        self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
+        self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
+        return open_loop, heavier, policy_run, controller
+
+    def heavier_open_loop(self, latent, heaviest):
+        """The heaviest training plan, open loop, over the sweep: the baseline that senses nothing.
+        Where it lifts every mass the policy is trained over, a policy can cover that range by
+        following its heavier history alone; what sets the policy apart is then whether it
+        follows the plan for the mass (``policy_vs_plan``). Returns ``(record, RolloutResult)``."""
+        masses = self.swept_masses()
+        name = f"open-loop sweep of the {heaviest.mass_kg:g} kg plan"
+        self._step(name, 0, 1)
+        result = open_loop_sweep(latent, heaviest.plan, masses, servo=self.config.servo)
+        self._step(name, 1, 1)
+        ok = completed_lifts(result, latent, heaviest.teacher)
+        record = open_loop_record(heaviest.mass_kg, masses, ok, result)
+        top = record["max_stable_mass_kg"]
+        self.log(f"open loop ({heaviest.mass_kg:g} kg plan) stable up to {top} kg")
+        return record, result
+
+    def write_evaluation(
+        self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
+        heavier_result,
+    ) -> None:  # fmt: skip
+        """``evaluation.nc`` (``npimitate.datasets.evaluation_dataset``): joint angles and sensor
+        traces of every sweep, per mass, and the steps at which the policy's entropy gate fell
+        back to the nominal plan; ``heavier`` and ``heavier_result`` are None where there is no
+        heavier training plan."""
+        ds = evaluation_dataset(
+            masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
+            heavier_result,
+        )  # fmt: skip
+        with atomic_path(self.folder / "evaluation.nc") as tmp:
+            ds.to_netcdf(str(tmp), engine="h5netcdf")
+
+    def compare(self, latent, plans, nominal, policy, controller) -> dict:
+        m = self.config.compare_mass_kg
+        trained = sorted(self.config.train_masses_kg)
+        extremes = [plans[trained[0]].history_states, plans[trained[-1]].history_states]
+        heavier = plans[trained[-1]].plan if trained[-1] > nominal.mass_kg else None
+        record, self._compare_runs = policy_vs_plan(
+            latent, controller, nominal.plan, m, plans[m].history_states,
+            extremes if len(trained) >= 2 else (), heavier_actions=heavier,
+            servo=self.config.servo,
+        )  # fmt: skip
+        return {"mass_kg": record["mass_kg"], "plan_stable": bool(plans[m].stable), **record}
+
+    def robustness(self, latent, teacher, heaviest, controller) -> dict | None:
+        """The heaviest training mass under ``perturbed_runs`` small perturbations of the latent
+        actions: lifts completed by the policy closed loop and by the plan open loop
+        (``npimitate.perturbation``)."""
+        runs = self.config.perturbed_runs
+        if not runs:
+            return None
+        self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 0, 1)
+        rng = np.random.default_rng([self.config.seed, PERTURBATION_STREAM])
+        scale = self.config.perturbation_scale
+        offsets = action_offsets(teacher, runs, scale, rng)
+        result = perturbed_lifts(
+            latent, teacher, controller, heaviest.plan, heaviest.mass_kg, offsets, scale=scale,
+            servo=self.config.servo,
+        )  # fmt: skip
+        record = result.record()
+        self.log(
+            f"robustness at {heaviest.mass_kg:g} kg: the policy completes "
+            f"{record['policy_completed']} of {runs} perturbed lifts, the plan open loop "
+            f"{record['plan_completed']}"
+        )
+        self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 1, 1)
+        return record

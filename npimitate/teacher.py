@@ -1,0 +1,38 @@
+"""The teacher: a demonstration, its latent posture space (section II-B) and the teacher path
+e_{1:T} in it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from npimitate.demonstration import load_demonstration
+from npimitate.inference.posture_fit import fit_latent_space
+
+
+@dataclasses.dataclass(frozen=True)
+class Teacher:
+    """A demonstration, its latent posture space and the teacher path e_{1:T} ``(T, d)``."""
+
+    demo: object
+    latent: object
+    path: np.ndarray
+
+
+def load_teacher(
+    demo: str = "synthetic", *, latent_dim: int = 2, seed: int = 0, **retargeting
+) -> Teacher:
+    """Load (and retarget) a demonstration and fit its latent posture space (section II-B).
+
+    ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
+    (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
+    pacing, or (``design``) the built-in lift with other key postures; the commands use the
+    defaults."""
+    demonstration = load_demonstration(demo, seed=seed, **retargeting)
+    latent = fit_latent_space(
+        demonstration.joint_angles, latent_dim, rng_key=jax.random.PRNGKey(seed)
+    )
+    path = np.asarray(latent.encode(demonstration.joint_angles), dtype=float)
+    return Teacher(demonstration, latent, path)
