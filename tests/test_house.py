@@ -12,7 +12,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE_DIRS = {"npimitate": REPO / "npimitate", "npimitate.models": REPO / "models",
-                "npimitate.inference": REPO / "inference", "npimitate.sim": REPO / "sim"}  # fmt: skip
+                "npimitate.inference": REPO / "inference",
+                "npimitate.sim": REPO / "sim"}  # fmt: skip
 
 
 def package_modules() -> dict[str, Path]:
