@@ -38,10 +38,14 @@ def test_report_has_the_contract_keys(report):
     assert data["policy"]["mean"] == "select"  # the default: the paper's, unless it lifts none
     assert data["policy"]["prior_mean"] in ("zero", "posture")
     assert set(data["holdout_mse"]) >= {"gp", "linear"}
+    offering = data["robot_limit"]["poses"]["offering"]
+    held = dict(zip(data["robot_limit"]["masses_kg"], offering["share_held"], strict=True))
     for plan in data["plans"]:
         assert isinstance(plan["completes_lift"], bool) and plan["stable"] >= plan["completes_lift"]
-        # planned again only when a run did not lift: one run if the plan kept lifts, else all
-        assert 1 <= plan["attempts"] <= 2 and (plan["completes_lift"] or plan["attempts"] == 2)
+        # planned again only when a run did not lift and some posture near the offering pose
+        # holds the mass: one run if the plan kept lifts or nothing can end the lift, else all
+        holdable = held.get(plan["mass_kg"], 1.0) > 0
+        assert plan["attempts"] == (2 if not plan["completes_lift"] and holdable else 1)
         # every stable plan's posterior is fitted from two starting widths and checked
         if plan["stable"]:
             assert isinstance(plan["posterior_converged"], bool)
