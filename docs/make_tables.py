@@ -31,21 +31,25 @@ def _span(values, spec=".2f") -> str:
     values = [v for v in values if v is not None]
     if not values:
         return "none"
-    lo, hi = min(values), max(values)
-    return format(lo, spec) if lo == hi else f"{lo:{spec}}-{hi:{spec}}"
+    lo, hi = format(min(values), spec), format(max(values), spec)
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def _swept(record: dict) -> list[tuple[float, bool]]:
+    """(mass, completed) of the policy's sweep, from a report.json or an evaluation.json."""
+    masses = record["policy"].get("masses_kg", record.get("masses_kg"))
+    return list(zip(masses, record["policy"]["stable"], strict=True))
 
 
 def _lifts_to_1kg(record: dict) -> bool:
     """The policy completes every swept mass from 0 to 1.0 kg."""
-    policy = record["policy"]
-    return all(ok for m, ok in zip(policy["masses_kg"], policy["stable"], strict=True)
-               if m <= 1.0 + 1e-9)  # fmt: skip
+    return all(ok for m, ok in _swept(record) if m <= 1.0 + 1e-9)
 
 
 def _range_to(record: dict) -> float | None:
     """The heaviest mass of the policy's run of completed lifts from 0 kg."""
     top = None
-    for m, ok in zip(record["policy"]["masses_kg"], record["policy"]["stable"], strict=True):
+    for m, ok in _swept(record):
         if not ok:
             break
         top = m
@@ -100,10 +104,12 @@ def default_table() -> str:
         ("training plans (0, 0.5, 1.0 kg) that complete the lift", "all", f"{plans} of {n}",
          "same plans"),
         ("heaviest mass a posture near the final pose holds still", "1.2 kg",
-         f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg", ""),
+         f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg "
+         "(the top of the sweep: 1.5 kg)", ""),
         ("variance explained by 2 latent dimensions", "0.98",
          _span([sum(r["latent"]["explained_variance"]) for r in runs.values()], ".3f"), ""),
-        ("seconds per run (2 runs at a time on 2 cores)", "", _span(seconds, ".0f"), ""),
+        ("seconds per run (two at a time on 2 cores, beside other jobs)", "",
+         _span(seconds, ".0f"), ""),
     ]  # fmt: skip
     head = ("| result | paper | default policy (cop+load+phase), seeds 0-"
             f"{n - 1} | paper's state (posture+cop), same plans |\n|---|---|---|---|")  # fmt: skip
@@ -117,8 +123,12 @@ def single_table() -> str:
               "rigid": "`--servo rigid`"}  # fmt: skip
     rows = []
     for name, r in runs.items():
-        versus, robust = r["policy_vs_plan"], r.get("robustness") or {}
         plans = " / ".join("yes" if p["completes_lift"] else "no" for p in r["plans"])
+        if r.get("status") == "failed":  # the run's manifest: it stopped before a policy
+            rows.append(f"| {labels.get(name, name)} | {plans} | the run stopped: {r['error']} "
+                        "| | | | | | |")  # fmt: skip
+            continue
+        versus, robust = r["policy_vs_plan"], r.get("robustness") or {}
         rows.append(
             f"| {labels.get(name, name)} | {plans} | {r['open_loop']['max_stable_mass_kg']} | "
             f"{_fmt_range(r['policy']['stable_range_kg'])} | "
@@ -144,10 +154,10 @@ TABLES = {"default": default_table, "single": single_table}
 def render(text: str) -> str:
     """``text`` with every marked table replaced by its current form."""
     for name, make in TABLES.items():
-        pattern = re.compile(rf"(<!-- table:{name} -->\n).*?(\n<!-- /table:{name} -->)", re.S)
+        pattern = re.compile(rf"(<!-- table:{name} -->\n)(?:.*?\n)?(<!-- /table:{name} -->)", re.S)
         if pattern.search(text):
             table = make()
-            text = pattern.sub(lambda m, t=table: m.group(1) + t + m.group(2), text)
+            text = pattern.sub(lambda m, t=table: m.group(1) + t + "\n" + m.group(2), text)
     return text
 
 
