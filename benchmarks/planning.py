@@ -1,4 +1,4 @@
-"""Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the built-in demo.
+"""Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the shipped recording.
 
 Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. The report's ``holding`` says
 whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where

@@ -5,8 +5,10 @@
 
 The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``npimitate lift
 --seed N``), ``paper_state/seedN.json`` (``evaluation.json`` of ``npimitate evaluate --inputs
-posture+cop`` on that run's plans) and ``single/NAME.json`` (one ``lift`` each). A table sits in
-a document between the lines ``<!-- table:NAME -->`` and ``<!-- /table:NAME -->``.
+posture+cop`` on that run's plans), ``single/NAME.json`` (one ``lift`` each) and
+``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md).
+A table sits in a document between the lines ``<!-- table:NAME -->`` and
+``<!-- /table:NAME -->``.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ class Demonstration:
 
     Attributes:
         source: ``"synthetic"`` or the BVH file's path as given.
-        synthetic: True for the built-in demonstration (generated, not recorded).
+        synthetic: True for the synthetic demonstration (generated, not recorded).
         joint_angles: ``(T, 25)`` robot joint angles at ``CONTROL_DT``, within the joint limits.
         frames: T.
         duration_s: ``T * CONTROL_DT`` (each frame is one control period, as in an episode).
@@ -77,7 +77,7 @@ class Demonstration:
         human_parents: ``(J,)`` parent index of each human joint, -1 for the root.
         dropped_tpose: whether a calibration T-pose first frame was dropped.
         lead_in_frames: frames of the move from the standing pose that precede the recording
-            (0 for the built-in demonstration); the human is shown still in its first pose there.
+            (0 for the synthetic demonstration); the human is shown still in its first pose there.
         balance_limit: the bound the postures were balanced to, or None where they were not.
         balance_lean: ``(T,)`` the lean of the legs applied to each frame (rad; 0 where none was,
             and in the lead-in).

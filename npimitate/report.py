@@ -343,7 +343,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         f"{report['seconds_total']:.0f} s in all." + _robot_line(report.get("robot")),
         "",
         f"Demonstration: `{demo['source']}` ({demo['frames']} frames"
-        + (", **synthetic** built-in teacher" if demo["synthetic"] else "")
+        + (", **synthetic** teacher" if demo["synthetic"] else "")
         + ")."
         + _balance_line(demo.get("balance"))
         + _pace_line(demo.get("pace")),

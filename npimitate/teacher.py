@@ -8,7 +8,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from npimitate.demonstration import load_demonstration
+from npimitate.demonstration import DEFAULT_DEMO, load_demonstration
 from npimitate.inference.posture_fit import fit_latent_space
 
 
@@ -22,14 +22,13 @@ class Teacher:
 
 
 def load_teacher(
-    demo: str = "synthetic", *, latent_dim: int = 2, seed: int = 0, **retargeting
+    demo: str = DEFAULT_DEMO, *, latent_dim: int = 2, seed: int = 0, **retargeting
 ) -> Teacher:
     """Load (and retarget) a demonstration and fit its latent posture space (section II-B).
 
     ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
     (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
-    pacing, or (``design``) the built-in lift with other key postures; the commands use the
-    defaults."""
+    pacing; the commands use the defaults."""
     demonstration = load_demonstration(demo, seed=seed, **retargeting)
     latent = fit_latent_space(
         demonstration.joint_angles, latent_dim, rng_key=jax.random.PRNGKey(seed)

@@ -1,8 +1,8 @@
-"""The built-in demonstration: a synthetic human "lift and offer", about 7 s, as a BVH motion.
+"""The synthetic demonstration: a generated human "lift and offer", about 7 s, as a BVH motion.
 
 SYNTHETIC: no person was recorded. The motion is generated as joint rotations of a 16-joint human
 skeleton (the joint names of the CMU re-fit family, centimetres, Y up, facing +Z) and returned as a
-:class:`npimitate.sim.bvh.BVHMotion`, so the built-in path goes through the same forward kinematics
+:class:`npimitate.sim.bvh.BVHMotion`, so the synthetic path goes through the same forward kinematics
 and kinematic correspondence as a recorded BVH file.
 
 The motion, at 120 Hz: stand with the knees slightly bent (as the robot's ``STAND_POSE``) holding
@@ -69,7 +69,7 @@ _ARMS = slice(5, 9)
 
 @dataclasses.dataclass(frozen=True)
 class LiftDesign:
-    """The key postures and the timing of the synthetic lift; ``DESIGN`` is the built-in one.
+    """The key postures and the timing of the synthetic lift; ``DESIGN`` is the shipped one.
 
     Attributes:
         poses: key postures by name, each nine angles in degrees, in the order of ``CHANNELS``;
@@ -144,7 +144,7 @@ DESIGN = LiftDesign(
     body_track=((0.1, 2.3, "bottom"), (2.5, 4.5, "offer")),
     arm_track=((0.1, 2.0, "bottom"), (1.9, 3.6, "chest"), (3.4, 5.2, "offer")),
 )
-"""The built-in lift and offer."""
+"""The synthetic lift and offer."""
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:
@@ -181,7 +181,7 @@ def lift_postures(seed: int = 0, design: LiftDesign = DESIGN) -> tuple[np.ndarra
 
 
 def synthetic_lift(seed: int = 0, design: LiftDesign = DESIGN) -> BVHMotion:
-    """The built-in demonstration as a BVH motion (120 Hz, 841 frames, 7.0 s), deterministic in
+    """The synthetic demonstration as a BVH motion (120 Hz, 841 frames, 7.0 s), deterministic in
     ``seed``; ``design`` its key postures and timing. Root position channels keep the left foot
     planted."""
     _, p = lift_postures(seed, design)

@@ -1,6 +1,6 @@
 """Benchmark: how well the learned sensor dynamics predict the plans they choose.
 
-Plans for each ``--masses`` x ``--seeds`` from the built-in demonstration and scores every executed
+Plans for each ``--masses`` x ``--seeds`` from the synthetic demonstration and scores every executed
 plan (not only the final one) against the model's Monte Carlo prediction for it: the share of
 steps whose executed COP lies in the 90 % band (``ppc_coverage_90``) and the mean COP residual in
 band standard deviations (``ppc_cop_bias_sd``). Trials are grouped by their place in the planning

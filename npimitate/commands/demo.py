@@ -42,7 +42,7 @@ from npimitate.runfolder import atomic_path, open_run_folder, write_json
     type=SEED,
     default=0,
     show_default=True,
-    help="Seed of the built-in demonstration and of the fit's initialisation.",
+    help="Seed of the synthetic demonstration and of the fit's initialisation.",
 )
 @click.option(
     "--out",
@@ -88,7 +88,7 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
         with atomic_path(run / "latent_path.nc") as tmp:
             latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
         frames = key_frames(demonstration.frames)
-        label = "synthetic built-in demonstration" if demonstration.synthetic else Path(source).name
+        label = "synthetic demonstration" if demonstration.synthetic else Path(source).name
         save_figure(
             plot_latent_path(
                 z,

@@ -134,7 +134,7 @@ def retargeting_options(command):
     return click.option(
         "--balance-limit", default=None, callback=_limit_or_none,
         help="Balance the postures' static centre of mass at 0 kg to at most this far over the "
-        "feet (-1 heels .. 1 toes), or 'none' (default: recordings 0, the built-in lift none).",
+        "feet (-1 heels .. 1 toes), or 'none' (default: recordings 0, the synthetic lift none).",
     )(command)  # fmt: skip
 
 

@@ -295,7 +295,7 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     result = json.loads((out / "evaluation.json").read_text())
     assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse", "teacher", "robot"}
     assert result["masses_kg"] == sweep
-    # the teacher and the robot the plan was made with (its plan.json): the built-in lift,
+    # the teacher and the robot the plan was made with (its plan.json): the synthetic lift,
     # seed 0, not balanced, paced to the default speed, the model's servos
     recorded = json.loads((plan / "plan.json").read_text())
     assert result["teacher"] == {k: recorded[k] for k in ("demo", "seed", "balance", "pace")}

@@ -20,7 +20,7 @@ from npimitate.sim.robot import ServoProfile
 
 
 def write_origin(folder, **changes):
-    """A plan folder whose plan.json holds the origin of a built-in plan, with ``changes``."""
+    """A plan folder whose plan.json holds the origin of a synthetic-lift plan, with ``changes``."""
     folder.mkdir(parents=True)
     record = {
         "demo": "synthetic",

@@ -104,7 +104,7 @@ def test_report_md_says_how_the_policy_noise_was_set():
         stiff.splitlines()[2]
     )
     # a demonstration balanced and paced for the robot says so on its line; one used as
-    # demonstrated (the built-in lift) says nothing of either
+    # demonstrated (the synthetic lift) says nothing of either
     report["demo"].update(
         balance={"limit": None, "frames": 0, "max_lean_rad": 0.0},
         pace={"speed_limit_rad_s": 2.5, "time_scale": 1.0},

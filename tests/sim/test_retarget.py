@@ -1,4 +1,4 @@
-"""Kinematic correspondence human -> robot, and the built-in synthetic teacher."""
+"""Kinematic correspondence human -> robot, and the synthetic teacher."""
 
 from __future__ import annotations
 
