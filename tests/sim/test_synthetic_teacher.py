@@ -1,4 +1,4 @@
-"""The synthetic lift's design: key postures and tracks as a value, changed one channel at a time."""
+"""The synthetic lift's design: key postures and tracks as a value, changed a channel at a time."""
 
 from __future__ import annotations
 
