@@ -126,6 +126,28 @@ def check_plan_summary(path: Path) -> dict:
     return record
 
 
+def _check_report(path: Path, report) -> None:
+    """The keys of ``report.json`` that ``lift_run_origin`` reads, with their types."""
+    def fail(key, expected):
+        raise ValueError(f"{path}: {key}: expected {expected}")
+
+    if not isinstance(report, dict):
+        fail("(the file)", "a JSON object")
+    if not str(report.get("schema", "")).startswith("npimitate.lift/"):
+        fail("schema", "'npimitate.lift/N'")
+    demo = report.get("demo")
+    if not isinstance(demo, dict) or not isinstance(demo.get("source"), str):
+        fail("demo.source", "a demonstration name or path")
+    seed = report.get("seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        fail("seed", "an integer >= 0")
+    policy = report.get("policy")
+    trained = policy.get("trained_on_kg") if isinstance(policy, dict) else None
+    if not isinstance(trained, list) or not trained or not all(
+            isinstance(m, int | float) and not isinstance(m, bool) and m >= 0 for m in trained):
+        fail("policy.trained_on_kg", "a list of masses >= 0 kg")
+
+
 def _refuse_constant(name: str):
     raise ValueError(f"{name} is not a number JSON allows")
 
@@ -186,14 +208,23 @@ def lift_run_origin(run: str | os.PathLike) -> dict:
     ``demo``, ``seed``, ``trained_on_kg``, ``plan_folders`` (the training plans' folders, in the
     order of ``trained_on_kg``), ``retargeting`` (``load_teacher`` options), ``servo``
     (``ServoProfile``, or None where the report predates recording them) and the whole ``report``.
-    The studies in ``benchmarks/`` rebuild a finished run's teacher, robot and histories from it."""
+    The studies in ``studies/`` rebuild a finished run's teacher, robot and histories from it.
+
+    Raises:
+        ValueError: the run folder is not complete (``runfolder.require_complete``), or its
+            report is not a ``npimitate.lift`` report (the message names the file and the key).
+    """
+    from npimitate.runfolder import require_complete
+
+    require_complete(run)
     path = Path(run) / "report.json"
     try:
-        report = json.loads(path.read_text())
+        report = json.loads(path.read_text(), parse_constant=_refuse_constant)
     except FileNotFoundError:
         raise FileNotFoundError(f"{run}: no report.json; is it a `npimitate lift` run?") from None
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, ValueError) as err:
         raise ValueError(f"{path}: not readable JSON ({err})") from None
+    _check_report(path, report)
     demo = report["demo"]
     robot = report.get("robot")
     trained = [float(m) for m in report["policy"]["trained_on_kg"]]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from plan_folders import mark_complete
 
 from npimitate.demonstration import load_demonstration, retargeting_from_records
 from npimitate.provenance import (
@@ -124,6 +125,7 @@ def test_unreadable_plan_json_names_the_file(tmp_path):
 def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
     demonstration = load_demonstration("synthetic", balance_limit=None, speed_limit=0.5)
     report = {
+        "schema": "npimitate.lift/2",
         "demo": {"source": "synthetic", "balance": demonstration.balance_record(),
                  "pace": demonstration.pace_record()},
         "seed": 4,
@@ -131,17 +133,27 @@ def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
         "robot": {"servo_kp": 150.0, "servo_kv": 5.0},
     }  # fmt: skip
     (tmp_path / "report.json").write_text(json.dumps(report))
+    with pytest.raises(ValueError, match="not a complete run folder"):
+        lift_run_origin(tmp_path)
+    mark_complete(tmp_path)
     origin = lift_run_origin(tmp_path)
     assert (origin["demo"], origin["seed"], origin["trained_on_kg"]) == ("synthetic", 4, [0.0, 0.5])
     assert origin["plan_folders"] == [tmp_path / "plans" / "0p00kg", tmp_path / "plans" / "0p50kg"]
     assert origin["retargeting"] == {"balance_limit": None, "speed_limit": 0.5}
     assert origin["servo"] == ServoProfile(kp=150.0, kv=5.0)
+    for key, bad in (("seed", "x"), ("schema", "other/1"), ("policy", {"trained_on_kg": []})):
+        (tmp_path / "report.json").write_text(json.dumps({**report, key: bad}))
+        with pytest.raises(ValueError, match=key):
+            lift_run_origin(tmp_path)
     del report["robot"]  # a report without the robot
     (tmp_path / "report.json").write_text(json.dumps(report))
     assert lift_run_origin(tmp_path)["servo"] is None
 
 
 def test_a_folder_that_is_not_a_lift_run_is_named(tmp_path):
+    with pytest.raises(ValueError, match="not a complete run folder"):
+        lift_run_origin(tmp_path)
+    mark_complete(tmp_path)
     with pytest.raises(FileNotFoundError, match="no report.json"):
         lift_run_origin(tmp_path)
     (tmp_path / "report.json").write_text("{truncated")
