@@ -46,7 +46,10 @@ class Progress:
         self._progress.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, kind, value, traceback) -> None:
+        if kind is not None:  # an error leaves no half-drawn bars above its one-line message
+            self._progress.live.transient = True
+            self.console.quiet = True
         self._progress.stop()
 
     def callback(self, step: str, done: int, total: int) -> None:

@@ -79,11 +79,16 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
             save_figure,
         )
         from npimitate.inference.posture_fit import fit_latent_space
+        from npimitate.progress import Progress
 
-        demonstration = load_demonstration(source, seed=seed, **retargeting)
-        latent = fit_latent_space(
-            demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed)
-        )
+        with Progress() as progress:
+            progress.callback("teacher: retargeting, pacing and balancing", 0, 2)
+            demonstration = load_demonstration(source, seed=seed, **retargeting)
+            progress.callback("teacher: latent posture space", 1, 2)
+            latent = fit_latent_space(
+                demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed)
+            )
+            progress.callback("teacher: latent posture space", 2, 2)
         z = latent.encode(demonstration.joint_angles)
         with atomic_path(run / "latent_path.nc") as tmp:
             latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
