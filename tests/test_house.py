@@ -70,9 +70,10 @@ def test_the_package_imports_form_no_circle():
     assert not cycles, "import circles: " + "; ".join(" -> ".join(c) for c in cycles[:5])
 
 
+# The phrases are spelt with character classes so that this file does not match itself.
 HISTORY = re.compile(
-    r"\bsessions? \d+|\bissues? #?\d+|#\d{1,3}\b(?![0-9a-fA-F])|lab notebook|kept for the record"
-    r"|\bbefore (it|this|that) changed\b|\bnot adopted\b",
+    r"\bsession[s]? \d+|\bissue[s]? #?\d+|#\d{1,3}\b(?![0-9a-fA-F])|lab[ ]notebook"
+    r"|kept[ ]for the record|\bbefore (it|this|that) changed\b|\bnot[ ]adopted\b",
     re.I,
 )
 
@@ -84,8 +85,7 @@ def tracked_text_files() -> list[Path]:
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     suffixes = {".py", ".md", ".toml", ".ipynb", ".xml", ".txt", ".cfg", ".yml", ".yaml", ""}
-    return [REPO / f for f in listed if Path(f).suffix in suffixes and (REPO / f).is_file()
-            and f != "tests/test_house.py"]  # fmt: skip
+    return [REPO / f for f in listed if Path(f).suffix in suffixes and (REPO / f).is_file()]
 
 
 def test_no_text_of_the_project_tells_its_development_history():
