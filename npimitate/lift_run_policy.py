@@ -20,7 +20,7 @@ from npimitate.histories import History, stack_histories, state_names
 from npimitate.inference.policy_nuts import sample_gp_policy
 from npimitate.lift_criterion import completed_lifts
 from npimitate.models.kernels import kernel_prior
-from npimitate.perturbation import PERTURBATION_STREAM, action_offsets, perturbed_lifts
+from npimitate.perturbation import perturbed_lifts
 from npimitate.policy_choice import fit_policy_as_configured, noise_variances, policy_controller
 from npimitate.report import max_stable_mass, stable_range
 from npimitate.runfolder import atomic_path, write_json
@@ -247,12 +247,9 @@ class PolicyStages:
         if not runs:
             return None
         self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 0, 1)
-        rng = np.random.default_rng([self.config.seed, PERTURBATION_STREAM])
-        scale = self.config.perturbation_scale
-        offsets = action_offsets(teacher, runs, scale, rng)
         result = perturbed_lifts(
-            latent, teacher, controller, heaviest.plan, heaviest.mass_kg, offsets, scale=scale,
-            servo=self.config.servo,
+            latent, teacher, controller, heaviest.plan, heaviest.mass_kg, runs=runs,
+            scale=self.config.perturbation_scale, seed=self.config.seed, servo=self.config.servo,
         )  # fmt: skip
         record = result.record()
         self.log(

@@ -75,10 +75,14 @@ class Robustness:
 
 
 def perturbed_lifts(latent_space, teacher: np.ndarray, controller: PolicyController,
-                    plan_actions: np.ndarray, mass_kg: float, offsets: np.ndarray, *,
-                    scale: float, servo: ServoProfile = COMPLIANT) -> Robustness:  # fmt: skip
+                    plan_actions: np.ndarray, mass_kg: float, *, runs: int, scale: float,
+                    seed: int, servo: ServoProfile = COMPLIANT) -> Robustness:  # fmt: skip
     """Run the policy closed loop and ``plan_actions (T, d_a)`` open loop at ``mass_kg`` with each
-    of ``offsets (K, T, d_a)`` added to their latent actions; which runs complete the lift."""
+    of ``runs`` offsets (``action_offsets``, drawn from ``default_rng([seed,
+    PERTURBATION_STREAM])``, so every command draws the same ones for a seed) added to their
+    latent actions; which runs complete the lift."""
+    rng = np.random.default_rng([seed, PERTURBATION_STREAM])
+    offsets = action_offsets(teacher, runs, scale, rng)
     plan_actions = np.asarray(plan_actions, dtype=float)
     steps = len(plan_actions)
     opened = rollout_latent_actions(

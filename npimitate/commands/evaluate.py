@@ -234,14 +234,12 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "mean_abs_cop": [float(np.mean(np.abs(c))) for c in heavy.cop],
         }
     if perturbed_runs:
-        from npimitate.perturbation import PERTURBATION_STREAM, action_offsets, perturbed_lifts
+        from npimitate.perturbation import perturbed_lifts
 
-        scale = LiftExperimentConfig.perturbation_scale
-        rng = np.random.default_rng([seed, PERTURBATION_STREAM])
-        offsets = action_offsets(teacher.path, perturbed_runs, scale, rng)
         result["robustness"] = perturbed_lifts(
             teacher.latent, teacher.path, controller, heaviest.actions, heaviest.mass_kg,
-            offsets, scale=scale, servo=servo,
+            runs=perturbed_runs, scale=LiftExperimentConfig.perturbation_scale, seed=seed,
+            servo=servo,
         ).record()  # fmt: skip
     if comparison is not None:
         record, _ = policy_vs_plan(
