@@ -1,10 +1,11 @@
-"""Generic MAP estimation of any NumPyro model: AutoDelta objective, optax, several restarts.
+"""MAP estimation of any NumPyro model by ``numpyro.infer.SVI``, from several starts at once.
 
 ``map_estimate(model, rng_key, *args, **kwargs)`` maximises ``log p(latents, observed | args)``
-over the model's continuous latent sites. This is the objective SVI optimises with an
-``AutoDelta`` guide (a point mass in constrained space, so no Jacobian term); the latents are
-optimised in unconstrained space (``biject_to(site.support)``) with any optax optimiser, for all
-restarts at once (``vmap``) inside one compiled ``lax.scan``.
+over the model's continuous latent sites: ``SVI(model, AutoDelta(model), optimiser,
+Trace_ELBO())`` (a point mass in constrained space, so no Jacobian term), each restart started
+at its own point (``init_to_value``), all restarts at once (``vmap``) inside one compiled
+``lax.scan`` of ``SVI.update``. The guide and the ELBO are arguments: another autoguide fits
+that approximation from the same starts instead.
 
 Compilation happens once per (model, optimiser, number of steps, restarts, static arguments,
 array shapes): array arguments (and Python floats) are traced, so calling again with new data of
@@ -27,12 +28,19 @@ import numpy as np
 import optax
 from numpyro import handlers
 from numpyro.distributions.transforms import biject_to
-from numpyro.infer.util import constrain_fn, log_density
+from numpyro.infer import SVI, Trace_ELBO
+from numpyro.infer.autoguide import AutoDelta
+from numpyro.infer.initialization import init_to_value
+from numpyro.infer.util import constrain_fn
 
 from npimitate.inference.compiled import CallSignature, hashable
 
 DEFAULT_OPTIMIZER = optax.adam(0.02)
 """Adam with step 0.02 in unconstrained space; one shared object so compilations are reused."""
+
+
+DEFAULT_ELBO = Trace_ELBO()
+"""One shared ELBO object, so that compiled programs are reused."""
 
 
 class MapEstimateError(RuntimeError):
@@ -88,46 +96,34 @@ def _latent_sites(model, rng_key, args, kwargs) -> dict[str, dict]:
 _COMPILED: dict[tuple, tuple[Callable, list]] = {}
 
 
-def _compiled_runner(model, optimizer, num_steps, signature: CallSignature):
-    """The jitted ``(u0: restarts x unconstrained, dyn_leaves) -> (u, losses, final)``, cached."""
-    key = (model, hashable(optimizer), num_steps, *signature.key())
+def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSignature):
+    """The jitted ``(keys, u0: restarts x unconstrained, dyn_leaves) -> (values, losses, final)``,
+    cached: one ``numpyro.infer.SVI`` run per restart, all restarts under one ``vmap``."""
+    key = (model, hashable(guide), hashable(elbo), hashable(optimizer), num_steps,
+           *signature.key())  # fmt: skip
     hit = _COMPILED.get(key)
     if hit is not None:
         return hit[0]
-    user_optimizer = optimizer
-    optimizer = optax.with_extra_args_support(optimizer)
     rebuild = signature.rebuilder()
 
-    def run_one(u0, dyn_leaves):
+    def run_one(rng_key, u0, dyn_leaves):
         args, kwargs = rebuild(dyn_leaves)
+        start = constrain_fn(model, args, kwargs, u0)
+        svi_guide = guide(model, init_loc_fn=init_to_value(values=start))
+        svi = SVI(model, svi_guide, optimizer, elbo)
+        state = svi.init(rng_key, *args, **kwargs)
 
-        def loss(u):
-            constrained = constrain_fn(model, args, kwargs, u)
-            log_joint, _ = log_density(model, args, kwargs, constrained)
-            return -log_joint
+        def step(svi_state, _):
+            return svi.update(svi_state, *args, **kwargs)
 
-        state = optimizer.init(u0)
-        try:
-            uses_state = optax.tree.get(state, "value") is not None
-        except (KeyError, ValueError):
-            uses_state = False
-        value_and_grad = optax.value_and_grad_from_state(loss) if uses_state else None
+        state, losses = jax.lax.scan(step, state, None, length=num_steps)
+        params = svi.get_params(state)
+        values = svi_guide.median(params)
+        return values, losses, svi.evaluate(state, *args, **kwargs)
 
-        def step(carry, _):
-            u, st = carry
-            if uses_state:
-                value, grad = value_and_grad(u, state=st)
-            else:
-                value, grad = jax.value_and_grad(loss)(u)
-            updates, st = optimizer.update(grad, st, u, value=value, grad=grad, value_fn=loss)
-            return (optax.apply_updates(u, updates), st), value
-
-        (u, _), losses = jax.lax.scan(step, (u0, state), None, length=num_steps)
-        return u, losses, loss(u)
-
-    runner = jax.jit(jax.vmap(run_one, in_axes=(0, None)))
+    runner = jax.jit(jax.vmap(run_one, in_axes=(0, 0, None)))
     # The static leaves are kept alive with the cache entry, so ids in the key stay unique.
-    _COMPILED[key] = (runner, [user_optimizer, *signature.static])
+    _COMPILED[key] = (runner, [guide, elbo, optimizer, *signature.static])
     return runner
 
 
@@ -172,6 +168,8 @@ def map_estimate(
     init_radius: float = 2.0,
     init_scale: float = 0.1,
     max_attempts: int = 3,
+    guide: Callable = AutoDelta,
+    elbo=None,
     **kwargs,
 ) -> MapResult:
     """Maximum a posteriori values of the latent sites of ``model(*args, **kwargs)``.
@@ -183,12 +181,17 @@ def map_estimate(
             new values of the same shape); everything else is static.
         restarts: number of independent starts optimised together.
         num_steps: optimiser steps per start.
-        optimizer: an optax transformation (default ``DEFAULT_OPTIMIZER``, Adam 0.02); line-search
-            methods such as ``optax.lbfgs()`` work (the loss is passed as ``value_fn``).
+        optimizer: an optax transformation (default ``DEFAULT_OPTIMIZER``, Adam 0.02), or a
+            ``numpyro.optim`` optimiser.
         init_values: site -> constrained starting value; restart 0 starts exactly there, the others
             at ``init_scale`` Gaussian perturbations of it in unconstrained space. Sites not given
             start uniformly in ``(-init_radius, init_radius)`` in unconstrained space.
         max_attempts: rounds of starts tried to replace non-finite restarts.
+        guide: the autoguide class, called as ``guide(model, init_loc_fn=...)``. ``AutoDelta``
+            (the default) makes the loss the negative log joint and ``params`` the MAP; another
+            guide (``AutoNormal``, ``AutoLowRankMultivariateNormal``) fits that approximation
+            from the same starts, and ``params`` is its median.
+        elbo: the ``numpyro.infer`` ELBO (default ``Trace_ELBO()``).
 
     Returns:
         ``MapResult`` with the best restart's constrained ``params`` and the loss traces.
@@ -203,6 +206,7 @@ def map_estimate(
             f"{max_attempts}"
         )
     optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
+    elbo = DEFAULT_ELBO if elbo is None else elbo
     k_trace, k_starts = jax.random.split(rng_key)
     sites = _latent_sites(model, k_trace, args, kwargs)
     if init_values is not None:
@@ -213,9 +217,9 @@ def map_estimate(
             )
 
     signature = CallSignature.of(args, kwargs)
-    runner = _compiled_runner(model, optimizer, num_steps, signature)
+    runner = _compiled_runner(model, guide, elbo, optimizer, num_steps, signature)
 
-    kept_u, kept_losses, kept_final = [], [], []
+    kept_values, kept_losses, kept_final = [], [], []
     dropped = 0
     for attempt in range(max_attempts):
         u0 = _initial_unconstrained(
@@ -227,16 +231,19 @@ def map_estimate(
             init_scale,
             keep_first=attempt == 0,
         )
-        u, losses, final = runner(u0, signature.dynamic)
+        round_key = jax.random.fold_in(k_starts, max_attempts + attempt)
+        values, losses, final = runner(
+            jax.random.split(round_key, restarts), u0, signature.dynamic
+        )
         losses = np.asarray(losses)
         final = np.asarray(final)
         ok = np.isfinite(final) & np.isfinite(losses).all(axis=1)
-        for name in u:
-            ok &= np.isfinite(np.asarray(u[name]).reshape(restarts, -1)).all(axis=1)
+        for name in values:
+            ok &= np.isfinite(np.asarray(values[name]).reshape(restarts, -1)).all(axis=1)
         need = restarts - len(kept_final)
         dropped += int((~ok).sum()) if attempt == 0 else int(min((~ok).sum(), need))
         for i in np.flatnonzero(ok)[:need]:
-            kept_u.append({name: u[name][i] for name in u})
+            kept_values.append({name: values[name][i] for name in values})
             kept_losses.append(losses[i])
             kept_final.append(final[i])
         if len(kept_final) == restarts:
@@ -255,16 +262,10 @@ def map_estimate(
             stacklevel=2,
         )
 
-    restart_params = {}
-    for name, site in sites.items():
-        transform = biject_to(site["fn"].support)
-        stacked = jnp.stack([ku[name] for ku in kept_u])
-        restart_params[name] = np.asarray(jax.vmap(transform)(stacked))
-    # Constrain with the model's own supports at these args (they may depend on the data).
+    restart_params = {n: np.stack([np.asarray(kv[n]) for kv in kept_values]) for n in sites}
     final_losses = np.asarray(kept_final)
     best = int(np.argmin(final_losses))
-    params = constrain_fn(model, args, kwargs, kept_u[best])
-    params = {name: np.asarray(v) for name, v in params.items()}
+    params = {name: restart_params[name][best] for name in sites}
     deterministic = _deterministic_sites(model, params, args, kwargs)
     return MapResult(
         params=params,
@@ -280,7 +281,9 @@ def map_estimate(
 
 def _deterministic_sites(model, params, args, kwargs) -> dict[str, np.ndarray]:
     # Only deterministic sites; sampling sites are substituted, so the seed is never used for them.
-    seeded = handlers.seed(handlers.substitute(model, data=params), jax.random.PRNGKey(0))
+    # JAX arrays: a model's scan indexes its sites' values with traced step numbers.
+    data = {name: jnp.asarray(value) for name, value in params.items()}
+    seeded = handlers.seed(handlers.substitute(model, data=data), jax.random.PRNGKey(0))
     tr = handlers.trace(seeded).get_trace(*args, **kwargs)
     return {
         name: np.asarray(site["value"])

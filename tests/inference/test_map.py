@@ -80,3 +80,69 @@ def test_model_without_latents_is_rejected():
 
     with pytest.raises(ValueError, match="no latent sample sites"):
         map_estimate(observed_only, jax.random.PRNGKey(0), np.zeros(3))
+
+
+# ---- a linear-Gaussian state-space model: its MAP states are the Kalman (RTS) smoother's means
+
+A = np.array([[1.0, 0.1], [-0.2, 0.95]])
+B = np.array([[0.0], [0.1]])
+C = np.array([[1.0, 0.0]])
+Q = np.diag([0.02, 0.05])
+R = np.array([[0.1]])
+P0 = np.eye(2)
+
+
+def linear_gaussian_dbn(actions, observations):
+    """s_0 ~ N(0, P0); s_{t+1} ~ N(A s_t + B a_t, Q); y_t ~ N(C s_t, R), as NumPyro sample sites."""
+    from numpyro.contrib.control_flow import scan
+
+    s0 = numpyro.sample("s0", dist.MultivariateNormal(jnp.zeros(2), jnp.asarray(P0)))
+    numpyro.sample("y0", dist.Normal(jnp.asarray(C) @ s0, np.sqrt(R[0, 0])), obs=observations[0])
+
+    def step(s, inputs):
+        a, y = inputs
+        s = numpyro.sample("s", dist.MultivariateNormal(A @ s + B @ a, jnp.asarray(Q)))
+        numpyro.sample("y", dist.Normal(jnp.asarray(C) @ s, np.sqrt(R[0, 0])), obs=y)
+        return s, None
+
+    scan(step, s0, (actions[:-1], observations[1:]))
+
+
+def rts_smoother(actions, observations):
+    """Kalman filter and Rauch-Tung-Striebel smoother means, the closed-form answer."""
+    T = len(observations)
+    m, P = np.zeros(2), P0.copy()
+    filt_m, filt_P, pred_m, pred_P = [], [], [], []
+    for t in range(T):
+        if t > 0:
+            m, P = A @ m + B @ actions[t - 1], A @ P @ A.T + Q
+        pred_m.append(m), pred_P.append(P)
+        gain = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+        m, P = m + gain @ (observations[t] - C @ m), (np.eye(2) - gain @ C) @ P
+        filt_m.append(m), filt_P.append(P)
+    smooth = [filt_m[-1]]
+    for t in range(T - 2, -1, -1):
+        J = filt_P[t] @ A.T @ np.linalg.inv(pred_P[t + 1])
+        smooth.insert(0, filt_m[t] + J @ (smooth[0] - pred_m[t + 1]))
+    return np.stack(smooth)
+
+
+def test_svi_autodelta_recovers_the_kalman_smoother(rng):
+    import optax
+
+    T = 25
+    actions = rng.normal(size=(T, 1))
+    s = rng.multivariate_normal(np.zeros(2), P0)
+    observations = []
+    for t in range(T):
+        if t > 0:
+            s = A @ s + B @ actions[t - 1] + rng.multivariate_normal(np.zeros(2), Q)
+        observations.append(C @ s + rng.normal(0.0, np.sqrt(R[0, 0]), size=1))
+    observations = np.stack(observations)
+
+    res = map_estimate(
+        linear_gaussian_dbn, jax.random.PRNGKey(0), actions, observations,
+        restarts=2, num_steps=8000, optimizer=optax.adam(optax.exponential_decay(0.05, 8000, 1e-3)),
+    )  # fmt: skip
+    states = np.concatenate([res.params["s0"][None], res.params["s"]])
+    np.testing.assert_allclose(states, rts_smoother(actions, observations), atol=1e-4)
