@@ -154,6 +154,55 @@ PARETO_K_BAD = 0.7
 #: Share of points with k > ``PARETO_K_BAD`` from which ``loo`` and ``compare_loo`` warn.
 PARETO_K_BAD_SHARE = 0.1
 
+#: r-hat (rank-normalised, split) above which chains have not mixed (Vehtari et al. 2021).
+R_HAT_MAX = 1.01
+#: Bulk and tail ESS per chain below which the draws are too few to summarise the posterior.
+ESS_PER_CHAIN_MIN = 100
+
+
+def posterior_checks(
+    idata: az.InferenceData,
+    var_names=None,
+    *,
+    r_hat_max: float = R_HAT_MAX,
+    ess_per_chain_min: float = ESS_PER_CHAIN_MIN,
+    max_bad_share: float = PARETO_K_BAD_SHARE,
+) -> dict:
+    """Every ArviZ check of an MCMC posterior, and whether it passes them all.
+
+    ``convergence_summary`` (worst r-hat, worst bulk and tail ESS, divergences, draws) and, where
+    ``idata`` has a ``log_likelihood`` group, PSIS-LOO's Pareto k per observed variable: the
+    largest k and the share of points with k > ``PARETO_K_BAD``. ``failures`` names each check
+    that fails (r-hat above ``r_hat_max``, an ESS below ``ess_per_chain_min`` per chain, any
+    divergence, ``loo_problems``); ``passes`` is true when there are none. The numbers are plain
+    floats and ints, for ``report.json``.
+    """
+    summary = convergence_summary(idata, var_names)
+    chains = int(idata.posterior.sizes["chain"])
+    failures = []
+    if not summary["r_hat_max"] <= r_hat_max:  # NaN (one chain) fails too
+        failures.append(f"r-hat {summary['r_hat_max']:.3f} > {r_hat_max}")
+    for kind in ("bulk", "tail"):
+        ess = summary[f"ess_{kind}_min"]
+        if not ess >= ess_per_chain_min * chains:
+            failures.append(f"{kind} ESS {ess:.0f} < {ess_per_chain_min * chains:.0f}")
+    if summary["divergences"]:
+        failures.append(f"{summary['divergences']} divergent transitions")
+    loo_checks = {}
+    if "log_likelihood" in idata.groups():
+        for name in idata.log_likelihood.data_vars:
+            with warnings.catch_warnings():  # the verdict is reported, not warned
+                warnings.simplefilter("ignore")
+                elpd = az.loo(idata, var_name=name, pointwise=True)
+            k = np.asarray(elpd["pareto_k"]).ravel()
+            loo_checks[name] = {
+                "pareto_k_max": float(np.max(k)),
+                "pareto_k_bad_share": float(np.mean(k > PARETO_K_BAD)),
+                "p_loo": float(elpd["p_loo"]),
+            }
+            failures += [f"{name}: {p}" for p in loo_problems(elpd, max_bad_share=max_bad_share)]
+    return {**summary, "loo": loo_checks, "failures": failures, "passes": not failures}
+
 
 class LOOUnreliableWarning(UserWarning):
     """PSIS-LOO was computed but its estimate cannot be trusted (see ``loo_problems``)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npimitate.sim.robot import COMPLIANT
+from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
 
@@ -93,7 +93,8 @@ def explore_around(
 
 
 def rollout_latent_actions(
-    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None, servo=None
+    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None,
+    servo: ServoProfile = COMPLIANT,
 ):
     """Decode latent actions ``(B, T, d_a)`` to joint targets and roll them out at one mass.
 
@@ -107,4 +108,4 @@ def rollout_latent_actions(
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")
     targets = np.asarray(latent_space.decode(actions), dtype=float)
     masses = np.full(actions.shape[0], float(mass))
-    return rollout(targets, masses, nthread=nthread, pose=pose, servo=servo or COMPLIANT)
+    return rollout(targets, masses, nthread=nthread, pose=pose, servo=servo)

@@ -59,7 +59,7 @@ from npimitate.inference.svi import fit_plan_posterior
 from npimitate.models.dbn import planning_dbn, rollout_gain
 from npimitate.models.dynamics import STATE_NAMES
 from npimitate.sim.lift_task import LiftTask
-from npimitate.sim.robot import COMPLIANT
+from npimitate.sim.robot import COMPLIANT, ServoProfile
 
 __all__ = [
     "COP", "DYNAMICS_PRIOR_MEANS", "PITCH_RATE", "STAGES", "PlannerConfig", "PlanningResult",
@@ -95,10 +95,12 @@ def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarra
     return np.asarray(max(trials, key=score).actions, dtype=float)
 
 
-def initial_state_for(latent_space, mass: float, *, pose=None, servo=None) -> np.ndarray:
+def initial_state_for(
+    latent_space, mass: float, *, pose=None, servo: ServoProfile = COMPLIANT
+) -> np.ndarray:
     """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``
     (``servo``: the robot's ``ServoProfile``, default ``COMPLIANT``)."""
-    obs = LiftTask(servo=servo or COMPLIANT).reset(float(mass), pose)
+    obs = LiftTask(servo=servo).reset(float(mass), pose)
     z = np.asarray(latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
     return np.concatenate([z, [float(obs.cop), float(obs.pitch_rate)]])
 
@@ -114,7 +116,7 @@ def plan_for_mass(
     nthread: int | None = None,
     pose: np.ndarray | None = None,
     accept: Callable[[TrialRecord], bool] | None = None,
-    servo=None,
+    servo: ServoProfile = COMPLIANT,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 

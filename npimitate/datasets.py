@@ -34,15 +34,11 @@ def latent_dataset(demo, latent, z):
     )
 
 
-def evaluation_dataset(
-    masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier, heavier_result,
-) -> xr.Dataset:  # fmt: skip
-    """``evaluation.nc``: joint angles and sensor traces of every sweep, per mass, and the steps at
-    which the policy's entropy gate fell back to the nominal plan. ``open_loop``: the nominal
-    plan's sweep (a ``RolloutResult`` over ``masses``); ``policy_results``: the policy's, one
-    one-mass ``RolloutResult`` per mass; ``open_ok``, ``policy_ok``: the lifts completed;
-    ``policy_gated (masses, T)``; ``heavier`` (its ``open_loop_record``) and ``heavier_result``:
-    the heaviest training plan's sweep, None where there is no heavier training plan."""
+def evaluation_dataset(sweeps) -> xr.Dataset:
+    """``evaluation.nc`` of ``npimitate.sweeps.MassSweeps``: joint angles and sensor traces of
+    every sweep, per mass, the lifts each completed, and the steps at which the policy's entropy
+    gate fell back to the nominal plan (``heavier_plan_*`` only where a heavier training plan
+    was swept)."""
     fields = {
         "joint_angles": ("mass", "time", "joint"),
         "cop": ("mass", "time"),
@@ -50,18 +46,17 @@ def evaluation_dataset(
         "failed": ("mass",),
         "fail_step": ("mass",),
     }
+    swept = {"open_loop": (sweeps.open_loop, sweeps.open_loop_lifted),
+             "policy": (sweeps.policy, sweeps.policy_lifted)}  # fmt: skip
+    if sweeps.heavier is not None:
+        swept["heavier_plan"] = (sweeps.heavier, sweeps.heavier_lifted)
     data = {}
-    for field, dims in fields.items():
-        data[f"open_loop_{field}"] = (dims, np.asarray(getattr(open_loop, field)))
-        rows = [getattr(r, field) for r in policy_results]  # one row per mass
-        data[f"policy_{field}"] = (dims, np.concatenate(rows))
-        if heavier_result is not None:
-            data[f"heavier_plan_{field}"] = (dims, np.asarray(getattr(heavier_result, field)))
-    data["open_loop_completed_lift"] = ("mass", np.asarray(open_ok, dtype=bool))
-    data["policy_completed_lift"] = ("mass", np.asarray(policy_ok, dtype=bool))
-    data["policy_gated"] = (("mass", "time"), np.asarray(policy_gated, dtype=bool))
-    if heavier is not None:
-        data["heavier_plan_completed_lift"] = ("mass", np.asarray(heavier["stable"], bool))
+    for name, (result, lifted) in swept.items():
+        for field, dims in fields.items():
+            data[f"{name}_{field}"] = (dims, np.asarray(getattr(result, field)))
+        data[f"{name}_completed_lift"] = ("mass", np.asarray(lifted, dtype=bool))
+    data["policy_gated"] = (("mass", "time"), np.asarray(sweeps.gated, dtype=bool))
+    masses = sweeps.masses_kg
     return xr.Dataset(
         data,
         coords={"mass": np.asarray(masses, dtype=float), "joint": list(JOINT_NAMES)},

@@ -47,13 +47,17 @@ def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps
         actions.append(a)
         states.append(s)
         gated.append(g)
-    merged = type(results[0])(
+    return concat_rollouts(results), np.stack(actions), np.stack(states), np.stack(gated)
+
+
+def concat_rollouts(results):
+    """``RolloutResult``s stacked along the batch, in order (one result of every row)."""
+    return type(results[0])(
         *[
             None if values[0] is None else np.concatenate(values)
             for values in zip(*results, strict=True)
         ]
     )
-    return merged, np.stack(actions), np.stack(states), np.stack(gated)
 
 
 def fallback_share(gated: np.ndarray, fail_step: int) -> float:

@@ -14,7 +14,7 @@ from npimitate.controller import motion_phase
 from npimitate.inference.planner_config import PlanningResult
 from npimitate.inference.policy_gp import holdout_split
 from npimitate.sim.lift_task import LiftTask
-from npimitate.sim.robot import robot_weight_n
+from npimitate.sim.robot import COMPLIANT, ServoProfile, robot_weight_n
 from npimitate.sim.sensors import foot_load
 
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase", "cop+load+phase")
@@ -64,15 +64,16 @@ def uses_phase(policy_inputs: str) -> bool:
     return "phase" in policy_features(policy_inputs)
 
 
-def start_load(mass_kg: float) -> float:
-    """The load the feet feel at the reset observation holding ``mass_kg`` (``foot_load``): what
-    the ``load`` feature of a policy state holds through an episode at that mass."""
-    return _start_load(float(mass_kg))
+def start_load(mass_kg: float, servo: ServoProfile = COMPLIANT) -> float:
+    """The load the feet feel at the reset observation holding ``mass_kg`` (``foot_load``) on the
+    robot with ``servo``: what the ``load`` feature of a policy state holds through an episode
+    at that mass."""
+    return _start_load(float(mass_kg), servo)
 
 
 @functools.lru_cache(maxsize=256)
-def _start_load(mass_kg: float) -> float:
-    task = LiftTask()
+def _start_load(mass_kg: float, servo: ServoProfile) -> float:
+    task = LiftTask(servo=servo)
     return float(foot_load(task.reset(mass_kg).pressures, robot_weight_n(task.model)))
 
 
@@ -144,13 +145,15 @@ def filter_cop(cop: np.ndarray, weight: float = COP_FILTER) -> np.ndarray:
 def history_from_arrays(
     mass_kg: float, plan: np.ndarray, history_states: np.ndarray, initial_state: np.ndarray,
     latent_dim: int, *, phase: bool = False, inputs: str | None = None,
+    servo: ServoProfile = COMPLIANT,
 ) -> History:  # fmt: skip
     """A ``History`` from a plan ``(T, d_a)``, its observed states ``(T, d_s)`` (row t after
     action t: latent posture, COP, ...) and the state before the first action ``(d_s,)``.
 
     ``inputs``: the ``POLICY_INPUTS`` choice of the policy state's columns; None: the posture and
     the COP, with the motion's phase last where ``phase``. The COP is filtered as the controller
-    filters it; the load is ``start_load(mass_kg)``, as the controller reads it at the reset."""
+    filters it; the load is ``start_load(mass_kg, servo)``, as the controller reads it at the
+    reset of the robot the plan ran on."""
     if inputs is None:
         inputs = "posture+cop+phase" if phase else "posture+cop"
     observed = np.vstack([np.asarray(initial_state)[None], np.asarray(history_states)[:-1]])
@@ -158,7 +161,7 @@ def history_from_arrays(
     columns = {
         "posture": lambda: observed[:, :latent_dim],
         "cop": lambda: filter_cop(observed[:, latent_dim])[:, None],
-        "load": lambda: np.full((steps, 1), start_load(mass_kg)),
+        "load": lambda: np.full((steps, 1), start_load(mass_kg, servo)),
         "phase": lambda: motion_phase(np.arange(steps), steps)[:, None],
     }
     states = np.column_stack([columns[f]() for f in policy_features(inputs)])
@@ -167,17 +170,18 @@ def history_from_arrays(
 
 
 def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = False,
-                      inputs: str | None = None) -> History:  # fmt: skip
+                      inputs: str | None = None,
+                      servo: ServoProfile = COMPLIANT) -> History:  # fmt: skip
     """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
 
     The planner's ``history_states[t]`` is the observation after action t, so the state in which
     a_t was taken is the previous row (the reset observation for t = 0). The policy state keeps
     the latent posture and the COP (the paper's 3-D state), not the gyro; ``phase`` and
-    ``inputs`` as ``history_from_arrays``.
+    ``inputs`` as ``history_from_arrays``; ``servo``: the robot the plan ran on.
     """
     return history_from_arrays(
         result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim,
-        phase=phase, inputs=inputs,
+        phase=phase, inputs=inputs, servo=servo,
     )  # fmt: skip
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from npimitate.lift_criterion import LIFT_TOLERANCE, lift_key_poses, lift_radius
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import CONTROL_DT
-from npimitate.sim.robot import COMPLIANT
+from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
 HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
@@ -119,7 +119,7 @@ def holding_map(
     nthread: int | None = None,
     progress: ProgressCallback = silent,
     label: str = "holding map",
-    servo=None,
+    servo: ServoProfile = COMPLIANT,
 ) -> HoldingMap:
     """Hold each latent posture ``points (N, d)`` still with each mass; see the module docstring.
 
@@ -141,7 +141,7 @@ def holding_map(
     for n, pose in enumerate(poses):
         progress(label, n, len(points))
         targets = np.broadcast_to(pose, (masses.size, hold_steps, pose.shape[0]))
-        result = rollout(targets, masses, nthread=nthread, pose=pose, servo=servo or COMPLIANT)
+        result = rollout(targets, masses, nthread=nthread, pose=pose, servo=servo)
         held[n] = ~np.asarray(result.failed)
     progress(label, len(points), len(points))
     return HoldingMap(

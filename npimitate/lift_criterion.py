@@ -62,8 +62,8 @@ def completed_lifts(result, latent_space, teacher: np.ndarray) -> list[bool]:
     """Per row of a ``RolloutResult``: no failure, final pose reached, and a real lift
     (``lift_completed``)."""
     return [
-        bool(result.success[i]) and lift_completed(result.joint_angles[i], latent_space, teacher)
-        for i in range(len(result.success))
+        bool(reached) and lift_completed(angles, latent_space, teacher)
+        for reached, angles in zip(result.reached_final_pose, result.joint_angles, strict=True)
     ]
 
 

@@ -2,7 +2,7 @@
 
 Artifacts in the run folder (all written atomically; nothing pickled):
 
-- ``report.json`` (schema ``npimitate.lift/2``, see ``npimitate.report``), ``report.md``;
+- ``report.json`` (schema ``npimitate.lift/3``, see ``npimitate.report``), ``report.md``;
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
@@ -42,7 +42,7 @@ from npimitate.plan_io import lift_plan_folder, write_plan_folder
 from npimitate.planning_runs import plan_until_lift
 from npimitate.progress import ProgressCallback, silent
 from npimitate.provenance import plan_origin_record
-from npimitate.report import SCHEMA, render_markdown, versions
+from npimitate.report import SCHEMA, plan_posterior_checks, render_markdown, versions
 from npimitate.runfolder import atomic_path, open_run_folder, write_json, write_text
 from npimitate.teacher import load_teacher
 
@@ -93,18 +93,18 @@ class LiftRun(PolicyStages, RunFigures):
                     f"{lift_plan_folder(self.folder, m)}"
                 )
         histories = [
-            history_from_plan(plans[m], config.latent_dim, inputs=config.policy_inputs)
+            history_from_plan(
+                plans[m], config.latent_dim, inputs=config.policy_inputs, servo=config.servo
+            )
             for m in config.train_masses_kg
         ]
 
         policy, linear, holdout_mse = self.fit_policy(histories, latent, teacher)
-        self.nuts(histories, nuts_key, policy)
+        nuts_checks = self.nuts(histories, nuts_key, policy)
 
         nominal = plans[config.train_masses_kg[0]]
         heaviest = plans[max(config.train_masses_kg)]
-        open_loop, heavier, policy_run, controller = self.sweeps(
-            latent, nominal, heaviest, policy, histories
-        )
+        open_loop, heavier, policy_run, controller = self.sweeps(latent, nominal, policy, histories)
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent, plans) if config.probe_limit else None
         robustness = self.robustness(latent, teacher, heaviest, controller)
@@ -144,6 +144,10 @@ class LiftRun(PolicyStages, RunFigures):
             "policy_vs_plan": comparison,
             "limit_probe": probe,
             "robustness": robustness,
+            "posterior_checks": {
+                "policy_nuts": nuts_checks,
+                "plans": [plan_posterior_checks(m, r.posterior) for m, r in plans.items()],
+            },
             "robot_limit": robot_limit,
             "robot": self.config.servo.as_dict(),
             "seed": int(config.seed),

@@ -8,34 +8,20 @@ from __future__ import annotations
 import numpy as np
 
 from npimitate.datasets import evaluation_dataset
-from npimitate.evaluation import (
-    fallback_share,
-    history_separation,
-    mean_history_blend,
-    open_loop_sweep,
-    policy_sweep,
-    policy_vs_plan,
-)
+from npimitate.evaluation import policy_vs_plan
 from npimitate.histories import History, stack_histories, state_names
+from npimitate.inference.diagnostics import posterior_checks
 from npimitate.inference.policy_nuts import sample_gp_policy
-from npimitate.lift_criterion import completed_lifts
 from npimitate.models.kernels import kernel_prior
 from npimitate.perturbation import perturbed_lifts
-from npimitate.policy_choice import fit_policy_as_configured, noise_variances, policy_controller
-from npimitate.report import max_stable_mass, stable_range
+from npimitate.policy_choice import (
+    fit_policy_as_configured,
+    noise_variances,
+    policy_controller,
+    policy_description,
+)
 from npimitate.runfolder import atomic_path, write_json
-
-
-def open_loop_record(plan_mass_kg: float, masses: list[float], lifted: list[bool], result) -> dict:
-    """report.json's record of one plan's open-loop sweep (``open_loop``, ``open_loop_heavier``):
-    ``stable`` is the completed lift, ``upright`` that it did not fall, from a ``RolloutResult``."""
-    return {
-        "plan_mass_kg": float(plan_mass_kg),
-        "masses_kg": masses,
-        "stable": lifted,
-        "upright": [not bool(f) for f in result.failed],
-        "max_stable_mass_kg": max_stable_mass(masses, lifted),
-    }
+from npimitate.sweeps import run_sweeps
 
 
 class PolicyStages:
@@ -99,10 +85,12 @@ class PolicyStages:
         )
         return policy, linear, holdout
 
-    def nuts(self, histories: list[History], key, policy) -> None:
+    def nuts(self, histories: list[History], key, policy) -> dict | None:
+        """NUTS over the policy's hyperparameters; writes ``policy_nuts.nc`` and returns its
+        ArviZ checks (``posterior_checks``), or None where NUTS is switched off."""
         config = self.config
         if config.nuts_samples <= 0:
-            return
+            return None
         self._step("GP policy (NUTS over hyperparameters)", 0, 1)
         train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
         keep = np.unique(np.linspace(0, len(train_s) - 1, config.nuts_points).astype(int))
@@ -123,109 +111,45 @@ class PolicyStages:
         )  # the order of the length scales' last dimension
         with atomic_path(self.folder / "policy" / "policy_nuts.nc") as tmp:
             posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
+        checks = posterior_checks(posterior.idata)
+        verdict = "passes" if checks["passes"] else "fails: " + "; ".join(checks["failures"])
+        self.log(f"policy NUTS posterior {verdict}")
         self._step("GP policy (NUTS over hyperparameters)", 1, 1)
+        return checks
 
-    def sweeps(self, latent, nominal, heaviest, policy, histories):
-        """The evaluation sweeps: the 0 kg plan and the heaviest training plan (if heavier) open
-        loop, and the policy closed loop; writes ``evaluation.nc``."""
+    def sweeps(self, latent, nominal, policy, histories):
+        """The evaluation sweeps (``npimitate.sweeps.run_sweeps``): the nominal (0 kg) plan and
+        the heaviest training plan open loop, and the policy closed loop; writes
+        ``evaluation.nc``. Returns the open-loop, heavier and policy records and the controller."""
         config = self.config
-        masses = self.swept_masses()
-        steps = nominal.plan.shape[0]
-        self._step("open-loop sweep of the 0 kg plan", 0, 1)
-        ol = open_loop_sweep(latent, nominal.plan, masses, servo=self.config.servo)
-        self._step("open-loop sweep of the 0 kg plan", 1, 1)
-
         controller = policy_controller(
             latent, policy, histories, nominal.plan, margin=config.entropy_margin,
             threshold=config.entropy_threshold,
         )  # fmt: skip
-        threshold = controller.entropy_threshold
-        stable = []
-        results = []
-        gated = []
-        blends = []
-        ordered = sorted(histories, key=lambda h: h.mass_kg)
-        d = latent.latent_dim
-        for i, m in enumerate(masses):
-            self._step("closed-loop policy sweep", i, len(masses))
-            result, _, _, gated_steps = policy_sweep(
-                controller, [m], steps, servo=self.config.servo
-            )
-            results.append(result)
-            gated.append(gated_steps[0])
-            stable.extend(completed_lifts(result, latent, nominal.teacher))
-            postures = np.full((steps, d), np.nan)  # NaN after a fall, as policy_sweep's states
-            postures[: len(controller.postures)] = controller.postures
-            blends.append(
-                None if len(ordered) < 2 else mean_history_blend(
-                    postures, ordered[0].latent_postures, ordered[-1].latent_postures
-                )
-            )  # fmt: skip
-        self._step("closed-loop policy sweep", len(masses), len(masses))
-        open_ok = completed_lifts(ol, latent, nominal.teacher)
-        heavier, heavier_result = None, None  # one training mass: no heavier plan
-        if heaviest.mass_kg > nominal.mass_kg:
-            heavier, heavier_result = self.heavier_open_loop(latent, heaviest)
-        self.write_evaluation(
-            masses, ol, results, open_ok, stable, np.stack(gated), heavier, heavier_result
-        )
-        open_loop = open_loop_record(nominal.mass_kg, masses, open_ok, ol)
-        policy_run = {
-            "trained_on_kg": [float(m) for m in config.train_masses_kg],
-            "kernel": config.kernel,
-            "inputs": config.policy_inputs,
-            "mean": config.policy_mean,
-            "prior_mean": policy.prior_mean,
-            "noise": config.policy_noise,
-            "noise_variance": noise_variances(policy),
-            "noise_selection": self._noise_selection,
-            "entropy_threshold_nats": float(threshold),
-            "masses_kg": masses,
-            "stable": stable,
-            "upright": [not bool(r.failed[0]) for r in results],
-            "fallback_share": [
-                fallback_share(g, r.fail_step[0]) for g, r in zip(gated, results, strict=True)
-            ],
-            "stable_range_kg": stable_range(masses, stable, config.train_masses_kg),
-            # where the closed-loop posture lies between the lightest (0) and heaviest (1)
-            # training histories, averaged over the motion (evaluation.history_blend)
-            "history_blend": blends,
-            "history_separation": history_separation(ordered, d),
-        }
-        self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
-        self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
-        return open_loop, heavier, policy_run, controller
-
-    def heavier_open_loop(self, latent, heaviest):
-        """The heaviest training plan, open loop, over the sweep: the baseline that senses nothing.
-        Where it lifts every mass the policy is trained over, a policy can cover that range by
-        following its heavier history alone; what sets the policy apart is then whether it
-        follows the plan for the mass (``policy_vs_plan``). Returns ``(record, RolloutResult)``."""
-        masses = self.swept_masses()
-        name = f"open-loop sweep of the {heaviest.mass_kg:g} kg plan"
-        self._step(name, 0, 1)
-        result = open_loop_sweep(latent, heaviest.plan, masses, servo=self.config.servo)
-        self._step(name, 1, 1)
-        ok = completed_lifts(result, latent, heaviest.teacher)
-        record = open_loop_record(heaviest.mass_kg, masses, ok, result)
-        top = record["max_stable_mass_kg"]
-        self.log(f"open loop ({heaviest.mass_kg:g} kg plan) stable up to {top} kg")
-        return record, result
-
-    def write_evaluation(
-        self, masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
-        heavier_result,
-    ) -> None:  # fmt: skip
-        """``evaluation.nc`` (``npimitate.datasets.evaluation_dataset``): joint angles and sensor
-        traces of every sweep, per mass, and the steps at which the policy's entropy gate fell
-        back to the nominal plan; ``heavier`` and ``heavier_result`` are None where there is no
-        heavier training plan."""
-        ds = evaluation_dataset(
-            masses, open_loop, policy_results, open_ok, policy_ok, policy_gated, heavier,
-            heavier_result,
+        sweeps = run_sweeps(
+            latent, nominal.teacher, controller, histories, self.swept_masses(),
+            servo=config.servo, progress=self._step,
         )  # fmt: skip
         with atomic_path(self.folder / "evaluation.nc") as tmp:
-            ds.to_netcdf(str(tmp), engine="h5netcdf")
+            evaluation_dataset(sweeps).to_netcdf(str(tmp), engine="h5netcdf")
+        open_loop, heavier = sweeps.open_loop_record(), sweeps.heavier_record()
+        policy_run = {
+            **policy_description(
+                policy, trained_on_kg=config.train_masses_kg, kernel=config.kernel,
+                inputs=config.policy_inputs, mean=config.policy_mean, noise=config.policy_noise,
+                noise_selection=self._noise_selection,
+            ),
+            "entropy_threshold_nats": float(controller.entropy_threshold),
+            **sweeps.policy_record(),
+        }
+        self.log(f"open loop (0 kg plan) stable up to {open_loop['max_stable_mass_kg']} kg")
+        if heavier is not None:
+            self.log(
+                f"open loop ({heavier['plan_mass_kg']:g} kg plan) stable up to "
+                f"{heavier['max_stable_mass_kg']} kg"
+            )
+        self.log(f"policy stable over {policy_run['stable_range_kg']} kg")
+        return open_loop, heavier, policy_run, controller
 
     def compare(self, latent, plans, nominal, policy, controller) -> dict:
         m = self.config.compare_mass_kg

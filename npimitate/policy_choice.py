@@ -273,6 +273,24 @@ def gate_threshold(variance: np.ndarray, margin: float = ENTROPY_MARGIN_NATS) ->
     return float(np.max(entropy)) + margin
 
 
+def policy_description(
+    gp_fit, *, trained_on_kg, kernel: str, inputs: str, mean: str, noise, noise_selection
+) -> dict:
+    """How a swept GP policy was made, for report.json's and evaluation.json's ``policy`` (beside
+    the sweep's verdicts): the training masses, the kernel, the state, the prior-mean choice and
+    the prior mean fitted, the noise choice, the fitted noise variances and the selection."""
+    return {
+        "trained_on_kg": [float(m) for m in trained_on_kg],
+        "kernel": kernel,
+        "inputs": inputs,
+        "mean": mean,
+        "prior_mean": gp_fit.prior_mean,
+        "noise": noise,
+        "noise_variance": noise_variances(gp_fit),
+        "noise_selection": noise_selection,
+    }
+
+
 def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
                       margin=ENTROPY_MARGIN_NATS,
                       threshold=None) -> PolicyController:  # fmt: skip

@@ -1,8 +1,8 @@
 """The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
 
-``report.json`` carries the schema ``npimitate.lift/2``; its keys are read by tests and users
-(``/2`` adds ``robustness`` and the servo profile's ``robot.servo_profile`` and
-``robot.servo_interpolate`` to ``/1``):
+``report.json`` carries the schema ``npimitate.lift/3``; its keys are read by tests and users
+(``/3`` adds ``posterior_checks`` to ``/2``, which added ``robustness`` and the servo profile's
+``robot.servo_profile`` and ``robot.servo_interpolate`` to ``/1``):
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
@@ -20,8 +20,20 @@
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
+    posterior_checks {policy_nuts {r_hat_max, ess_bulk_min, ess_tail_min, divergences, draws,
+                                   loo {var: {pareto_k_max, pareto_k_bad_share, p_loo}},
+                                   failures, passes} or null,
+                      plans [{mass_kg, fitted, elbo_level, elbo_change_se, sd_over_init_scale,
+                              sd_ratio_between_starts, converged, ..., passes}]},
     robot {servo_profile, servo_kp, servo_kv, servo_interpolate}, seed, seconds_total,
     versions {npimitate, jax, numpyro, mujoco, arviz}
+
+``posterior_checks`` holds the ArviZ checks of every posterior the run computes
+(``npimitate.inference.diagnostics.posterior_checks``): for the NUTS posterior over the policy's
+hyperparameters, r-hat, bulk and tail ESS, divergences and PSIS-LOO's Pareto k, with the names of
+the checks it fails; for each plan's low-rank SVI posterior, the ELBO's levelling and the
+agreement of two fits from different starting widths (``inference.svi.fit_plan_posterior``).
+``passes`` is false for a posterior that fails a check (null: not checked); report.md marks it.
 
 ``plans[].attempts`` counts the planning runs of the mass (``LiftExperimentConfig.plan_attempts``:
 a plan that does not lift is planned again); ``trials`` are the kept run's, ``seconds`` every
@@ -74,13 +86,12 @@ The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measur
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from importlib import metadata
 from typing import Any
 
 import numpy as np
 
-SCHEMA = "npimitate.lift/2"
+SCHEMA = "npimitate.lift/3"
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
 PAPER = {
@@ -102,46 +113,6 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-def max_stable_mass(masses_kg: Sequence[float], stable: Sequence[bool]) -> float | None:
-    """Largest mass up to which every swept mass, from the lightest, was stable (None if none)."""
-    order = np.argsort(masses_kg)
-    best = None
-    for i in order:
-        if not stable[i]:
-            break
-        best = float(masses_kg[i])
-    return best
-
-
-def stable_range(
-    masses_kg: Sequence[float], stable: Sequence[bool], trained_on_kg: Sequence[float]
-) -> list[float] | None:
-    """The contiguous run of stable swept masses that holds the most trained masses.
-
-    A run is a maximal block of neighbouring swept masses that were all stable. Returns
-    ``[lo, hi]`` of the run containing the most training masses (ties: the lighter run), or None
-    when no training mass lies in any stable run.
-    """
-    order = np.argsort(masses_kg)
-    m = np.asarray(masses_kg, dtype=float)[order]
-    s = np.asarray(stable, dtype=bool)[order]
-    runs, start = [], None
-    for i, ok in enumerate(s):
-        if ok and start is None:
-            start = i
-        if (not ok or i == len(s) - 1) and start is not None:
-            end = i if ok else i - 1
-            runs.append((m[start], m[end]))
-            start = None
-    best, best_count = None, 0
-    tol = 1e-9
-    for lo, hi in runs:
-        count = sum(lo - tol <= t <= hi + tol for t in trained_on_kg)
-        if count > best_count:
-            best, best_count = [float(lo), float(hi)], count
-    return best
 
 
 def _fmt(value: Any, spec: str = ".3f") -> str:
@@ -333,6 +304,56 @@ def _balance_line(balance: dict | None) -> str:
     )
 
 
+def plan_posterior_checks(mass_kg: float, posterior) -> dict:
+    """``posterior_checks.plans[]`` of one plan: its ``PlanPosterior.diagnostics`` as JSON
+    numbers and booleans, ``passes`` its ``converged`` (null: not checked or no posterior)."""
+    if posterior is None:
+        return {"mass_kg": float(mass_kg), "fitted": False, "passes": None}
+    values = {
+        name: bool(v) if isinstance(v, (bool, np.bool_)) else float(v)
+        for name, v in posterior.diagnostics.items()
+        if v is not None
+    }
+    return {"mass_kg": float(mass_kg), "fitted": True, **values,
+            "passes": posterior.diagnostics.get("converged")}  # fmt: skip
+
+
+def posterior_lines(report: dict) -> list[str]:
+    """report.md's section on the posteriors' checks (nothing for a report without them)."""
+    checks = report.get("posterior_checks")
+    if not checks:
+        return []
+    lines = ["", "## Posterior checks", ""]
+    nuts = checks.get("policy_nuts")
+    if nuts is None:
+        lines += ["NUTS over the policy's hyperparameters was not run.", ""]
+    else:
+        k_max = max((v["pareto_k_max"] for v in nuts["loo"].values()), default=float("nan"))
+        verdict = "passes" if nuts["passes"] else "**fails**: " + "; ".join(nuts["failures"])
+        lines += [
+            "| posterior | r-hat (max) | bulk ESS (min) | tail ESS (min) | divergences "
+            "| Pareto k (max) | verdict |",
+            "|---|---|---|---|---|---|---|",
+            f"| policy hyperparameters, NUTS ({nuts['draws']} draws) | {nuts['r_hat_max']:.3f} "
+            f"| {nuts['ess_bulk_min']:.0f} | {nuts['ess_tail_min']:.0f} | {nuts['divergences']} "
+            f"| {k_max:.2f} | {verdict} |",
+            "",
+        ]
+    lines += ["| plan posterior (low-rank SVI) | ELBO levelled off | width ratio of two starts "
+              "| verdict |", "|---|---|---|---|"]  # fmt: skip
+    for plan in checks.get("plans", []):
+        if not plan.get("fitted"):
+            cells = ["—", "—", "no posterior (no stable plan)"]
+        else:
+            ratio = plan.get("sd_ratio_between_starts")
+            passes = plan.get("passes")
+            verdict = "not checked" if passes is None else "passes" if passes else "**fails**"
+            cells = [str(plan.get("elbo_level", "—")),
+                     "—" if ratio is None else f"{ratio:.2f}", verdict]  # fmt: skip
+        lines.append(f"| {plan['mass_kg']:.2f} kg | " + " | ".join(cells) + " |")
+    return lines
+
+
 def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:
     """``report.md``: the paper's table beside the measured one, the plans, and the figures."""
     demo = report["demo"]
@@ -397,6 +418,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         cells += [policy.get(m, "—"), share]
         lines.append("| " + " | ".join(cells) + " |")
     lines += limit_lines(report)
+    lines += posterior_lines(report)
     if figures:
         lines += ["", "## Figures", ""]
         inputs = report["policy"].get("inputs", "posture+cop")

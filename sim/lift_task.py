@@ -287,7 +287,7 @@ class LiftTask:
 
     ``reset(mass, pose)`` starts an episode; ``step(targets (25,))`` advances one control period and
     returns the ``Observation``. ``failed`` / ``fail_step`` (0-based index of the step after which
-    the failure was seen; -1 if none) and ``success`` describe the episode so far.
+    the failure was seen; -1 if none) and ``reached_final_pose`` describe the episode so far.
     """
 
     def __init__(self, bounds: FailureBounds | None = None, servo: ServoProfile = COMPLIANT):
@@ -346,7 +346,7 @@ class LiftTask:
         return self._state.copy()
 
     @property
-    def success(self) -> bool:
+    def reached_final_pose(self) -> bool:
         """No failure so far and the joints are at the last target (within ``POSE_TOLERANCE``)."""
         return (not self.failed) and bool(pose_reached(self._obs.joint_angles, self._last_target))
 

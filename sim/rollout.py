@@ -46,7 +46,8 @@ class RolloutResult(NamedTuple):
 
     ``joint_angles (B, T, 25)`` rad, ``gyro (B, T, 3)`` rad/s, ``pitch_rate (B, T)`` rad/s,
     ``pressures (B, T, 8)`` N, ``cop (B, T)`` in [-1, 1], ``failed (B,)`` bool, ``fail_step (B,)``
-    int (-1 if none), ``success (B,)`` bool (no failure and the final pose reached);
+    int (-1 if none), ``reached_final_pose (B,)`` bool (no failure and the final pose reached;
+    whether the run did the lift is ``npimitate.lift_criterion.completed_lifts``);
     ``states (B, T, nstate)``: the full MuJoCo physics state (``mjSTATE_FULLPHYSICS``) of each row,
     for rendering and evaluation only (never a learner input).
     """
@@ -58,7 +59,7 @@ class RolloutResult(NamedTuple):
     cop: np.ndarray
     failed: np.ndarray
     fail_step: np.ndarray
-    success: np.ndarray
+    reached_final_pose: np.ndarray
     states: np.ndarray | None = None
 
 
@@ -148,7 +149,7 @@ def rollout(
     fail_step = _first_failure(kin.failure(state, sensordata, bounds))
     obs = {k: _hold_after_failure(v, fail_step) for k, v in kin.observe(state, sensordata).items()}
     failed = fail_step >= 0
-    success = ~failed & pose_reached(obs["joint_angles"][:, -1], a[:, -1])
+    reached = ~failed & pose_reached(obs["joint_angles"][:, -1], a[:, -1])
     held_states = _hold_after_failure(state, fail_step)
     return RolloutResult(
         joint_angles=obs["joint_angles"],
@@ -158,7 +159,7 @@ def rollout(
         cop=obs["cop"],
         failed=failed,
         fail_step=fail_step.astype(np.int64),
-        success=success,
+        reached_final_pose=reached,
         states=held_states,
     )
 
@@ -194,7 +195,7 @@ def closed_loop(
     states = np.zeros((B, steps, task.kin.nstate))
     failed = np.zeros(B, dtype=bool)
     fail_step = np.full(B, -1, dtype=np.int64)
-    success = np.zeros(B, dtype=bool)
+    reached = np.zeros(B, dtype=bool)
     for b, m in enumerate(masses):
         obs = task.reset(m, pose)
         for t in range(steps):
@@ -204,7 +205,7 @@ def closed_loop(
             for key in out:
                 out[key][b, t] = getattr(obs, key)
             states[b, t] = task.state
-        failed[b], fail_step[b], success[b] = task.failed, task.fail_step, task.success
+        failed[b], fail_step[b], reached[b] = task.failed, task.fail_step, task.reached_final_pose
     return RolloutResult(
         joint_angles=out["joint_angles"],
         gyro=out["gyro"],
@@ -213,6 +214,6 @@ def closed_loop(
         cop=out["cop"],
         failed=failed,
         fail_step=fail_step,
-        success=success,
+        reached_final_pose=reached,
         states=states,
     )

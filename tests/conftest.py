@@ -40,3 +40,10 @@ def render():
     except RuntimeError as err:
         pytest.skip(str(err))
     return module
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--update-golden", action="store_true",
+        help="rewrite the golden files (tests/app/golden) from the current code, not check them",
+    )  # fmt: skip

@@ -17,6 +17,7 @@ from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.lift_config import FULL_SWEEP_KG
 from npimitate.models.kernels import KERNELS
 from npimitate.policy_choice import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE
+from npimitate.sim.robot import COMPLIANT
 
 
 @click.command("evaluate")
@@ -36,7 +37,7 @@ from npimitate.policy_choice import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE
               help="The seed of the plans' latent space, which also seeds the fit; default: the "
               "one their plan.json records, else 0.")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for evaluation.json.")  # fmt: skip
+              help="Folder for evaluation.json and evaluation.nc.")  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
 @click.option("--compare-plan", type=click.Path(exists=True, file_okay=False, path_type=Path),
               default=None,
@@ -53,12 +54,12 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
     The policy is fitted on every --plan's history; the first plan is also the nominal plan the
     policy falls back to where its entropy gate says it is unsure. The teacher and the robot are
     rebuilt as the plans were made (their plan.json: demonstration, seed, retargeting rules,
-    servo gains), and plans made differently are refused. Writes evaluation.json.
+    servo gains), and plans made differently are refused. Writes evaluation.json and
+    evaluation.nc (every sweep's traces, as lift's).
     """
+    from npimitate.datasets import evaluation_dataset
     from npimitate.demonstration import require_demo_source
-    from npimitate.runfolder import open_run_folder, write_json
-    from npimitate.sim.robot import COMPLIANT
-
+    from npimitate.runfolder import atomic_path, open_run_folder, write_json
     sweep = list(sweep)
     histories = load_histories(plans, latent_dim=2, inputs=inputs)
     origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
@@ -67,13 +68,15 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
     seed = recorded_or_given("--seed", seed, origin.seed, 0)
     require_demo_source(demo)
     with open_run_folder(out, force=force) as folder:
-        result = evaluate_plans(
+        result, sweeps = evaluate_plans(
             histories, demo, sweep, kernel, seed, inputs, policy_noise,
             retargeting=origin.retargeting_options, comparison=comparison,
             policy_mean=policy_mean, servo=origin.servo or COMPLIANT,
             perturbed_runs=perturbed_runs,
         )  # fmt: skip
         write_json(folder / "evaluation.json", result)
+        with atomic_path(folder / "evaluation.nc") as tmp:
+            evaluation_dataset(sweeps).to_netcdf(str(tmp), engine="h5netcdf")
         heavier, also = result.get("open_loop_heavier"), ""
         if heavier:
             also = (
@@ -143,76 +146,45 @@ def recorded_or_given(option: str, given, recorded, default):
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
                    retargeting=None, comparison=None, policy_mean=DEFAULT_POLICY_MEAN,
-                   servo=None, perturbed_runs: int = 0) -> dict:  # fmt: skip
-    """Fit the policy on ``histories`` and sweep it and the first history's plan over ``sweep``
-    (kg), with the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the
-    ``servo`` profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s
-    dict) adds ``policy_vs_plan`` (``npimitate.evaluation.policy_vs_plan``), and a history heavier
-    than the first adds ``open_loop_heavier``, the heaviest one's plan swept open loop (as in
-    ``lift``'s report.json: the baseline that senses nothing); ``policy_noise`` and
-    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``);
-    ``perturbed_runs`` adds ``robustness`` at the heaviest history's mass, with the perturbations
-    ``lift`` draws for ``seed`` (``npimitate.perturbation``). Returns ``evaluation.json``'s
-    dict."""
-    import numpy as np
-
-    from npimitate.evaluation import (
-        fallback_share,
-        history_separation,
-        open_loop_sweep,
-        policy_sweep,
-        policy_vs_plan,
-    )
+                   servo=COMPLIANT, perturbed_runs: int = 0):  # fmt: skip
+    """Fit the policy on ``histories`` and sweep it, the first history's plan and the heaviest
+    history's (where heavier) over ``sweep`` (kg) as ``lift`` does (``npimitate.sweeps``), with
+    the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the ``servo``
+    profile. ``comparison`` (``comparison_of``'s dict) adds ``policy_vs_plan``
+    (``npimitate.evaluation.policy_vs_plan``); ``policy_noise`` and ``policy_mean`` choose the
+    policy as ``lift`` does (``fit_policy_as_configured``); ``perturbed_runs`` adds
+    ``robustness`` at the heaviest history's mass, with the perturbations ``lift`` draws for
+    ``seed`` (``npimitate.perturbation``). Returns ``(evaluation.json's dict, MassSweeps)``."""
+    from npimitate.evaluation import policy_vs_plan
     from npimitate.lift_config import LiftExperimentConfig
-    from npimitate.lift_criterion import completed_lifts
     from npimitate.policy_choice import (
         fit_policy_as_configured,
-        noise_variances,
         policy_controller,
+        policy_description,
     )
-    from npimitate.report import max_stable_mass, stable_range
-    from npimitate.sim.robot import COMPLIANT
+    from npimitate.sweeps import run_sweeps
     from npimitate.teacher import load_teacher
 
-    servo = servo or COMPLIANT
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
     (gp, _, holdout), selection = fit_policy_as_configured(
         teacher.latent, teacher.path, histories, noise=policy_noise, policy_mean=policy_mean,
         kernel=kernel, seed=seed, servo=servo,
     )  # fmt: skip
     nominal = histories[0].actions
-    open_loop = open_loop_sweep(teacher.latent, nominal, sweep, servo=servo)
     controller = policy_controller(teacher.latent, gp, histories, nominal)
-    closed, _, _, gated = policy_sweep(controller, sweep, len(nominal), servo=servo)
-    trained = [h.mass_kg for h in histories]
-    ol_ok = completed_lifts(open_loop, teacher.latent, teacher.path)
-    cl_ok = completed_lifts(closed, teacher.latent, teacher.path)
+    sweeps = run_sweeps(teacher.latent, teacher.path, controller, histories, sweep, servo=servo)
     result = {
-        "masses_kg": sweep,
-        "open_loop": {
-            "plan_mass_kg": histories[0].mass_kg,
-            "stable": ol_ok,
-            "max_stable_mass_kg": max_stable_mass(sweep, ol_ok),
-            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in open_loop.cop],
-        },
+        "masses_kg": sweeps.masses_kg,
+        "open_loop": sweeps.open_loop_record(),
         "policy": {
-            "trained_on_kg": trained,
-            "kernel": kernel,
-            "inputs": inputs,
-            "mean": policy_mean,
-            "prior_mean": gp.prior_mean,
-            "noise": policy_noise,
-            "noise_variance": noise_variances(gp),
-            "noise_selection": selection,
+            **policy_description(
+                gp, trained_on_kg=sweeps.trained_on_kg, kernel=kernel, inputs=inputs,
+                mean=policy_mean, noise=policy_noise, noise_selection=selection,
+            ),
             "evidence": {k: v.tolist() for k, v in gp.evidence().items()},
-            "stable": cl_ok,
-            "stable_range_kg": stable_range(sweep, cl_ok, trained),
-            "fallback_share": [
-                fallback_share(g, f) for g, f in zip(gated, closed.fail_step, strict=True)
-            ],
-            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in closed.cop],
-            "history_separation": history_separation(histories, teacher.latent.latent_dim),
-        },
+            "entropy_threshold_nats": float(controller.entropy_threshold),
+            **sweeps.policy_record(),
+        },  # fmt: skip
         "holdout_mse": holdout,
         "teacher": {
             "demo": str(demo),
@@ -222,17 +194,9 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         },
         "robot": servo.as_dict(),
     }
+    if sweeps.heavier is not None:  # the baseline that senses nothing
+        result["open_loop_heavier"] = sweeps.heavier_record()
     heaviest = max(histories, key=lambda h: h.mass_kg)
-    heavier = heaviest.actions if heaviest.mass_kg > histories[0].mass_kg else None
-    if heavier is not None:  # the baseline that senses nothing
-        heavy = open_loop_sweep(teacher.latent, heaviest.actions, sweep, servo=servo)
-        heavy_ok = completed_lifts(heavy, teacher.latent, teacher.path)
-        result["open_loop_heavier"] = {
-            "plan_mass_kg": heaviest.mass_kg,
-            "stable": heavy_ok,
-            "max_stable_mass_kg": max_stable_mass(sweep, heavy_ok),
-            "mean_abs_cop": [float(np.mean(np.abs(c))) for c in heavy.cop],
-        }
     if perturbed_runs:
         from npimitate.perturbation import perturbed_lifts
 
@@ -242,6 +206,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             servo=servo,
         ).record()  # fmt: skip
     if comparison is not None:
+        heavier = heaviest.actions if sweeps.heavier is not None else None
         record, _ = policy_vs_plan(
             teacher.latent, controller, nominal, comparison["mass_kg"],
             comparison["plan_states"], comparison["training_states"], heavier_actions=heavier,
@@ -250,4 +215,4 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         result["policy_vs_plan"] = {
             "mass_kg": record["mass_kg"], "plan_stable": comparison["plan_stable"], **record
         }  # fmt: skip
-    return result
+    return result, sweeps

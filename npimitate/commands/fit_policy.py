@@ -24,8 +24,10 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
     """
     from npimitate.histories import history_from_arrays
     from npimitate.plan_io import read_plan
+    from npimitate.sim.robot import COMPLIANT
 
-    origin_of_plans(plan_folders)
+    origin = origin_of_plans(plan_folders)
+    servo = origin.servo or COMPLIANT  # the robot the plans ran on: its reset load
     histories = []
     for folder in plan_folders:
         ds = read_plan(folder)
@@ -40,6 +42,7 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
                 latent_dim,
                 phase=phase,
                 inputs=inputs,
+                servo=servo,
             )  # fmt: skip
         )
     return histories

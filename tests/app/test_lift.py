@@ -12,8 +12,8 @@ from npimitate.cli import main
 
 REPORT_KEYS = {
     "schema", "demo", "latent", "plans", "open_loop", "open_loop_heavier", "policy", "holdout_mse",
-    "policy_vs_plan", "limit_probe", "robustness", "robot_limit", "robot", "config", "seed",
-    "seconds_total", "versions",
+    "policy_vs_plan", "limit_probe", "robustness", "posterior_checks", "robot_limit", "robot",
+    "config", "seed", "seconds_total", "versions",
 }  # fmt: skip
 
 
@@ -28,7 +28,7 @@ def report(tmp_path_factory):
 def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
-    assert data["schema"] == "npimitate.lift/2"
+    assert data["schema"] == "npimitate.lift/3"
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
@@ -51,6 +51,14 @@ def test_report_has_the_contract_keys(report):
             assert isinstance(plan["posterior_converged"], bool)
         else:
             assert plan["posterior_converged"] is None
+    # every posterior's checks, the plans' agreeing with their verdicts above
+    checks = data["posterior_checks"]
+    verdicts = [p["posterior_converged"] for p in data["plans"]]
+    assert [p["passes"] for p in checks["plans"]] == verdicts
+    nuts = checks["policy_nuts"]
+    assert {"r_hat_max", "ess_bulk_min", "ess_tail_min", "divergences", "loo"} <= set(nuts)
+    assert nuts["passes"] == (nuts["failures"] == [])
+    assert set(nuts["loo"]) == {f"a{j}.y" for j in range(2)}
     # where the closed-loop posture lay between the lightest and heaviest training histories
     policy = data["policy"]
     blends = dict(zip(policy["masses_kg"], policy["history_blend"], strict=True))

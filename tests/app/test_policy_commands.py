@@ -13,6 +13,7 @@ import xarray as xr
 from plan_folders import ORIGIN, mark_complete, write_fake_plan
 
 from npimitate.cli import main
+from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import (
     DEFAULT_POLICY_INPUTS,
     POLICY_NOISE_GRID,
@@ -293,13 +294,20 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert main(["evaluate", "--plan", str(plan), "--masses", "0,0.25", "--out", str(out)]) == 0
     assert str(out / "evaluation.json") in capsys.readouterr().out
     result = json.loads((out / "evaluation.json").read_text())
-    assert set(result) == {"masses_kg", "open_loop", "policy", "holdout_mse", "teacher", "robot"}
+    assert set(result) == {
+        "masses_kg", "open_loop", "policy", "holdout_mse", "teacher", "robot", "robustness"
+    }
     assert result["masses_kg"] == sweep
-    # the teacher and the robot the plan was made with (its plan.json): the synthetic lift,
-    # seed 0, not balanced, paced to the default speed, the model's servos
+    # every sweep's traces, as lift writes them, agreeing with the verdicts
+    with xr.open_dataset(out / "evaluation.nc", engine="h5netcdf") as ds:
+        assert list(ds["mass"].values) == sweep
+        assert list(ds["policy_completed_lift"].values) == result["policy"]["stable"]
+        assert list(ds["open_loop_completed_lift"].values) == result["open_loop"]["stable"]
+    # the teacher and the robot the plan was made with (its plan.json): the default
+    # demonstration, seed 0, the model's servos
     recorded = json.loads((plan / "plan.json").read_text())
     assert result["teacher"] == {k: recorded[k] for k in ("demo", "seed", "balance", "pace")}
-    assert result["teacher"]["demo"] == "synthetic" and result["teacher"]["seed"] == 0
+    assert result["teacher"]["demo"] == DEFAULT_DEMO and result["teacher"]["seed"] == 0
     assert result["robot"] == recorded["robot"] == COMPLIANT.as_dict()
 
     open_loop, policy = result["open_loop"], result["policy"]
@@ -443,9 +451,11 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
         policy_vs_plan,
     )
     from npimitate.plan_io import read_plan
+    from npimitate.provenance import plan_origin
 
     plan, steps = plan_folder
-    teacher = load_teacher("synthetic", seed=0)
+    origin = plan_origin(plan)  # the teacher the plan was made with
+    teacher = load_teacher(origin.demo, seed=origin.seed, **origin.retargeting_options)
     histories = load_histories([plan], latent_dim=2, phase=True)
     gp, _, _ = fit_policies(histories, noise=0.01)
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)

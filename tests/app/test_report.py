@@ -1,10 +1,13 @@
 from __future__ import annotations
 
+import json
+
+import numpy as np
 import pytest
 
 from npimitate.cli import main
-from npimitate.report import max_stable_mass, stable_range
 from npimitate.sim.robot import RIGID
+from npimitate.sweeps import max_stable_mass, stable_range
 
 
 def test_max_stable_mass_is_contiguous_from_the_lightest():
@@ -122,6 +125,34 @@ def test_report_md_says_how_the_policy_noise_was_set():
     assert "Played 2.52 times slower than demonstrated" in line and "2.5 rad/s" in line
 
 
+def test_report_md_marks_a_posterior_that_fails_its_checks():
+    from types import SimpleNamespace
+
+    from npimitate.report import plan_posterior_checks, posterior_lines
+
+    assert posterior_lines({}) == []  # a report from before the checks
+    unchecked = SimpleNamespace(diagnostics={"elbo_level": True, "converged": None})
+    wide = SimpleNamespace(
+        diagnostics={"elbo_level": np.True_, "sd_ratio_between_starts": 1.6, "converged": False}
+    )
+    plans = [plan_posterior_checks(0.0, None), plan_posterior_checks(0.5, unchecked),
+             plan_posterior_checks(1.0, wide)]  # fmt: skip
+    assert plans[0] == {"mass_kg": 0.0, "fitted": False, "passes": None}
+    assert plans[2]["elbo_level"] is True and plans[2]["passes"] is False
+    json.dumps(plans)  # plain JSON values
+    nuts = {"r_hat_max": 1.08, "ess_bulk_min": 35.0, "ess_tail_min": 60.0, "divergences": 2,
+            "draws": 400, "loo": {"a0.y": {"pareto_k_max": 0.4}, "a1.y": {"pareto_k_max": 0.9}},
+            "failures": ["r-hat 1.080 > 1.01", "2 divergent transitions"], "passes": False}
+    lines = posterior_lines({"posterior_checks": {"policy_nuts": nuts, "plans": plans}})
+    assert "| policy hyperparameters, NUTS (400 draws) | 1.080 | 35 | 60 | 2 | 0.90 | " \
+           "**fails**: r-hat 1.080 > 1.01; 2 divergent transitions |" in lines
+    assert "| 0.00 kg | — | — | no posterior (no stable plan) |" in lines
+    assert "| 0.50 kg | True | — | not checked |" in lines
+    assert "| 1.00 kg | True | 1.60 | **fails** |" in lines
+    off = posterior_lines({"posterior_checks": {"policy_nuts": None, "plans": []}})
+    assert "NUTS over the policy's hyperparameters was not run." in off
+
+
 def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
     from npimitate.report import comparison_rows, limit_lines
 
@@ -207,14 +238,10 @@ def test_bad_retargeting_in_the_config_names_it(retargeting, words):
 
 
 @pytest.mark.parametrize("heavier", [True, False])
-def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier, tmp_path):
-    import numpy as np
-    import xarray as xr
-
-    from npimitate.experiment import LiftExperimentConfig
-    from npimitate.lift_run import LiftRun
-    from npimitate.lift_run_policy import open_loop_record
+def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier):
+    from npimitate.datasets import evaluation_dataset
     from npimitate.sim.rollout import RolloutResult
+    from npimitate.sweeps import MassSweeps
 
     masses, steps = [0.0, 0.5], 4
 
@@ -223,25 +250,33 @@ def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier, t
             joint_angles=np.zeros((2, steps, 25)), gyro=np.zeros((2, steps, 3)),
             pitch_rate=np.zeros((2, steps)), pressures=np.zeros((2, steps, 8)),
             cop=np.full((2, steps), 0.1), failed=np.array([False, True]),
-            fail_step=np.array([-1, fail_step]), success=np.array([True, False]), states=None,
+            fail_step=np.array([-1, fail_step]), reached_final_pose=np.array([True, False]),
+            states=None,
         )  # fmt: skip
 
-    run = LiftRun(LiftExperimentConfig.quick(), tmp_path / "run", log=lambda *_: None)
-    nominal, policy = result(2), result(3)
-    rows = [RolloutResult(*[None if f is None else f[i : i + 1] for f in policy]) for i in range(2)]
-    heavy = result(1)
-    record = open_loop_record(0.5, masses, [True, False], heavy)
-    assert record == {"plan_mass_kg": 0.5, "masses_kg": masses, "stable": [True, False],
-                      "upright": [True, False], "max_stable_mass_kg": 0.0}  # fmt: skip
-    run.write_evaluation(
-        masses, nominal, rows, [True, False], [True, False], np.zeros((2, steps), bool),
-        record if heavier else None, heavy if heavier else None,
+    sweeps = MassSweeps(
+        masses_kg=masses, trained_on_kg=[0.0, 0.5], nominal_mass_kg=0.0,
+        open_loop=result(2), open_loop_lifted=[True, False],
+        heavier_mass_kg=0.5 if heavier else None, heavier=result(1) if heavier else None,
+        heavier_lifted=[True, False] if heavier else None,
+        policy=result(3), policy_lifted=[True, False], gated=np.zeros((2, steps), bool),
+        history_blend=[0.0, 1.0], history_separation=0.5,
     )  # fmt: skip
-    with xr.open_dataset(run.folder / "evaluation.nc", engine="h5netcdf") as ds:
-        assert list(ds["open_loop_fail_step"].values) == [-1, 2]
-        assert list(ds["policy_fail_step"].values) == [-1, 3]
-        if heavier:
-            assert list(ds["heavier_plan_fail_step"].values) == [-1, 1]
-            assert list(ds["heavier_plan_completed_lift"].values) == [True, False]
-        else:
-            assert not [name for name in ds.data_vars if name.startswith("heavier_plan")]
+    record = sweeps.heavier_record()
+    if heavier:
+        assert record == {"plan_mass_kg": 0.5, "masses_kg": masses, "stable": [True, False],
+                          "upright": [True, False], "max_stable_mass_kg": 0.0,
+                          "mean_abs_cop": [0.1, 0.1]}  # fmt: skip
+    else:
+        assert record is None
+    assert sweeps.policy_record()["stable_range_kg"] == [0.0, 0.0]
+    assert sweeps.policy_record()["fallback_share"] == [0.0, 0.0]
+    ds = evaluation_dataset(sweeps)
+    assert list(ds["open_loop_fail_step"].values) == [-1, 2]
+    assert list(ds["policy_fail_step"].values) == [-1, 3]
+    assert list(ds["policy_completed_lift"].values) == [True, False]
+    if heavier:
+        assert list(ds["heavier_plan_fail_step"].values) == [-1, 1]
+        assert list(ds["heavier_plan_completed_lift"].values) == [True, False]
+    else:
+        assert not [name for name in ds.data_vars if name.startswith("heavier_plan")]

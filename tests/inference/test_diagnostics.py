@@ -24,6 +24,7 @@ from npimitate.inference.diagnostics import (
     idata_from_mcmc,
     loo,
     loo_problems,
+    posterior_checks,
 )
 from npimitate.inference.mcmc import run_nuts
 from npimitate.models.gp import default_kernel_prior, default_noise_prior
@@ -130,3 +131,34 @@ def test_loo_is_quiet_for_a_noisy_gp():
         compare_loo({"a": noisy, "b": _gp_loo_idata(noise_variance=2e-2)}, var_name="a0.y")
     assert not loo_problems(elpd)
     assert elpd["p_loo"] < elpd["n_data_points"]
+
+
+def _draws_idata(rng, shift=0.0, diverging=0):
+    """4 chains x 1000 independent draws of the posterior of ``mu`` given 50 N(mu, 1) observations
+    under a N(0, 1) prior (chain 3 shifted by ``shift``), their log likelihood, and
+    ``diverging`` divergent transitions."""
+    y = rng.normal(size=50)
+    mu = y.sum() / 51 + rng.normal(size=(4, 1000)) / np.sqrt(51)
+    mu[3] += shift / np.sqrt(51)
+    log_lik = -0.5 * (y - mu[..., None]) ** 2 - 0.5 * np.log(2 * np.pi)
+    div = np.zeros((4, 1000), bool)
+    div.flat[:diverging] = True
+    return az.from_dict(
+        posterior={"mu": mu}, log_likelihood={"y": log_lik}, sample_stats={"diverging": div},
+        observed_data={"y": y},
+    )  # fmt: skip
+
+
+def test_posterior_checks_pass_mixed_chains_and_name_each_failure(rng):
+    good = posterior_checks(_draws_idata(rng))
+    assert good["passes"] and good["failures"] == []
+    assert good["draws"] == 4000 and good["ess_bulk_min"] > 2000
+    assert good["loo"]["y"]["pareto_k_max"] < 0.7 and good["loo"]["y"]["p_loo"] < 3
+
+    stuck = posterior_checks(_draws_idata(rng, shift=3.0))  # three posterior sds
+    assert not stuck["passes"] and stuck["r_hat_max"] > 1.1
+    assert any(f.startswith("r-hat") for f in stuck["failures"])
+    assert any(f.startswith("bulk ESS") for f in stuck["failures"])
+
+    diverged = posterior_checks(_draws_idata(rng, diverging=3))
+    assert diverged["failures"] == ["3 divergent transitions"]

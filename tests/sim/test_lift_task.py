@@ -43,14 +43,14 @@ def test_reset_starts_at_rest_in_the_pose(task):
     assert task.mass == 0.5 and not task.failed and task.fail_step == -1
 
 
-def test_step_tracks_targets_and_reports_success(task):
+def test_step_tracks_targets_and_reports_reaching_the_final_pose(task):
     task.reset(0.0)
     goal = STAND_POSE.copy()
     goal[JOINT_INDEX["neck_pan"]] = 0.5
     for _ in range(30):
         obs = task.step(goal)
     assert obs.joint_angles[JOINT_INDEX["neck_pan"]] == pytest.approx(0.5, abs=0.02)
-    assert task.success and task.steps == 30
+    assert task.reached_final_pose and task.steps == 30
 
 
 def test_tipping_is_a_failure_and_the_episode_freezes(task):
@@ -62,7 +62,7 @@ def test_tipping_is_a_failure_and_the_episode_freezes(task):
         )
     observations = [task.step(lean) for _ in range(60)]
     assert task.failed and 0 <= task.fail_step < 60
-    assert not task.success
+    assert not task.reached_final_pose
     frozen = observations[task.fail_step]
     for later in observations[task.fail_step :]:
         np.testing.assert_array_equal(later.joint_angles, frozen.joint_angles)

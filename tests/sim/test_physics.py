@@ -54,7 +54,7 @@ def lean():
 
 def test_standing_still_for_7_s_at_0_kg():
     r = _hold(STAND_POSE, np.array([0.0]))
-    assert not r.failed[0] and r.success[0]
+    assert not r.failed[0] and r.reached_final_pose[0]
     assert np.abs(r.cop[0]).max() < 0.1
     assert np.abs(r.gyro[0]).max() < 0.01
     assert r.pressures[0].min() > 0.5  # every corner of both soles carries load

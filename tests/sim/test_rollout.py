@@ -44,7 +44,7 @@ def test_shapes(batch):
     assert r.pressures.shape == (3, T, 8)
     for name in ("pitch_rate", "cop"):
         assert getattr(r, name).shape == (3, T)
-    assert r.failed.dtype == bool and r.success.dtype == bool
+    assert r.failed.dtype == bool and r.reached_final_pose.dtype == bool
     assert r.fail_step.shape == (3,)
     np.testing.assert_array_equal(r.pitch_rate, r.gyro[..., 1])
 
@@ -52,7 +52,7 @@ def test_shapes(batch):
 def test_outcomes(batch):
     _, _, r = batch
     assert list(r.failed) == [False, False, True]
-    assert list(r.success) == [True, True, False]
+    assert list(r.reached_final_pose) == [True, True, False]
     assert r.fail_step[0] == r.fail_step[1] == -1 and r.fail_step[2] >= T // 4
     # after the failure the row repeats the failing step
     s = r.fail_step[2]
