@@ -67,8 +67,8 @@ class PlannerConfig:
             within 1 % (quick 0 kg plan: 1.27 at 300, 1.02 at 1000).
         posterior_check_scale: the posterior is fitted a second time from a starting width this
             many times larger, and called converged only if both fits level off at the same
-            width (``fit_plan_posterior(check_scale=...)``; both fits run side by side in one
-            vmapped program shared by every plan); None: one fit, unchecked.
+            width (``fit_plan_posterior(check_scale=...)``; both fits, and every plan's, share one
+            compiled program, so the check costs a second or two); None: one fit, unchecked.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
         time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
     """

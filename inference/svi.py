@@ -107,8 +107,7 @@ def fit_plan_posterior(
 
     Calls with the same model, rank, step size, steps, draws and static arguments share one
     compiled program whatever the array arguments' values (``_compiled_fit``; pass the same
-    schedule object to reuse it), so later plans cost no compilation. The check's fit runs
-    beside the first in one vmapped program.
+    schedule object to reuse it), so the check's second fit and later plans cost no compilation.
 
     Raises:
         ValueError: the ELBO turned non-finite.
@@ -121,34 +120,29 @@ def fit_plan_posterior(
         raise ValueError(f"check_scale: expected a positive factor other than 1, got {check_scale}")
     fit_key, draw_key = jax.random.split(rng_key)
     signature = CallSignature.of(args, kwargs)
-    fit_starts, draw_sites, svi = _compiled_fit(
+    init_state, run_steps, draw_sites, svi = _compiled_fit(
         model, rank, learning_rate, num_steps, num_draws, signature
     )
     guide = svi.guide
 
-    scales = [init_scale] + ([init_scale * check_scale] if check_scale is not None else [])
-    # every start's fit at once: one vmapped program, about the cost of one fit on this scale
-    states, all_losses = fit_starts(
-        fit_key, init_values or {}, jnp.asarray(scales, dtype=float), signature.dynamic
-    )
-    all_losses = np.asarray(all_losses)
-    # the width of the sampled sites only (the draws carry deterministic sites too)
-    sites = [
-        name for name, site in guide.prototype_trace.items()
-        if site["type"] == "sample" and not site["is_observed"]
-    ]  # fmt: skip
-
-    def fitted(i):
-        losses = all_losses[i]
+    def fit(scale):
+        state = init_state(fit_key, init_values or {}, scale, signature.dynamic)
+        state, losses = run_steps(state, signature.dynamic)
+        params = svi.get_params(state)
+        losses = np.asarray(losses)
         if not np.all(np.isfinite(losses)):
             first = int(np.argmax(~np.isfinite(losses)))
             raise ValueError(f"plan posterior: the ELBO turned non-finite at step {first}")
-        params = svi.get_params(jax.tree.map(lambda leaf: leaf[i], states))
         latent = guide.sample_posterior(draw_key, params, sample_shape=(num_draws,))
+        # the width of the sampled sites only (the draws carry deterministic sites too)
+        sites = [
+            name for name, site in guide.prototype_trace.items()
+            if site["type"] == "sample" and not site["is_observed"]
+        ]  # fmt: skip
         sd = np.concatenate([np.ravel(np.asarray(latent[name]).std(0)) for name in sites])
         return params, losses, latent, sd
 
-    params, losses, draws_latent, sd = fitted(0)
+    params, losses, draws_latent, sd = fit(init_scale)
     draws = draw_sites(jax.random.fold_in(draw_key, 1), draws_latent, signature.dynamic)
     draws = {name: np.asarray(v) for name, v in {**draws, **draws_latent}.items()}
     # the guide is Gaussian in unconstrained space; its median is its location (the mean for
@@ -164,7 +158,7 @@ def fit_plan_posterior(
     if check_scale is not None:
         # the same fit from a starting width check_scale times larger: a fitted width is the
         # posterior's only if both starts reach it
-        *_, check_losses, _, check_sd = fitted(1)
+        *_, check_losses, _, check_sd = fit(init_scale * check_scale)
         ratio = float(np.median(check_sd / sd))
         agree = SD_AGREEMENT[0] <= ratio <= SD_AGREEMENT[1]
         diagnostics.update(
@@ -182,12 +176,12 @@ _COMPILED: dict[tuple, tuple] = {}
 
 def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: CallSignature):
     """Jitted programs for ``fit_plan_posterior``, cached per (model, rank, step size, steps,
-    draws, static arguments), so the plans of other masses (the same shapes) reuse them instead
-    of compiling anew:
+    draws, static arguments), so a second start and the plans of other masses (the same shapes)
+    reuse them instead of compiling anew:
 
-    - ``fit_starts(key, init_values, init_scales (k,), dyn_leaves) -> (svi_states, losses (k,
-      num_steps))``: ``num_steps`` SVI steps from the guide located at ``init_values`` with
-      marginal widths ``init_scales[i]``, for every start at once (``vmap``);
+    - ``init_state(key, init_values, init_scale, dyn_leaves) -> svi_state``: the guide located at
+      ``init_values`` with marginal widths ``init_scale``;
+    - ``run_steps(svi_state, dyn_leaves) -> (svi_state, losses)``: ``num_steps`` SVI steps;
     - ``draw_sites(key, latent_draws, dyn_leaves) -> model sites`` at guide draws;
 
     and the ``SVI`` whose guide they share. The guide's structure comes from the first call:
@@ -205,7 +199,9 @@ def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: C
     scale_param = f"{guide.prefix}_scale"
     latent_dim = guide.latent_dim
 
-    def init_state(rng_key, init_values, init_scale, args, kwargs):
+    @jax.jit
+    def init_state(rng_key, init_values, init_scale, dynamic):
+        args, kwargs = rebuild(dynamic)
         start = AutoLowRankMultivariateNormal(
             model, rank=rank, init_loc_fn=init_to_value(values=init_values)
         )
@@ -214,23 +210,16 @@ def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: C
         return start_svi.init(rng_key, *args, init_params=widths, **kwargs)
 
     @jax.jit
-    def fit_starts(rng_key, init_values, init_scales, dynamic):
+    def run_steps(state, dynamic):
         args, kwargs = rebuild(dynamic)
-
-        def fit_one(init_scale):
-            state = init_state(rng_key, init_values, init_scale, args, kwargs)
-            return jax.lax.scan(
-                lambda s, _: svi.update(s, *args, **kwargs), state, None, num_steps
-            )
-
-        return jax.vmap(fit_one)(init_scales)
+        return jax.lax.scan(lambda s, _: svi.update(s, *args, **kwargs), state, None, num_steps)
 
     @jax.jit
     def draw_sites(rng_key, latent, dynamic):
         args, kwargs = rebuild(dynamic)
         return Predictive(model, posterior_samples=latent)(rng_key, *args, **kwargs)
 
-    programs = (fit_starts, draw_sites, svi)
+    programs = (init_state, run_steps, draw_sites, svi)
     # the static leaves (and a schedule) live as long as the entry, so ids in the key stay unique
     _COMPILED[key] = (programs, [learning_rate, *signature.static])
     return programs
