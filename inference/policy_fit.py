@@ -28,6 +28,7 @@ import numpyro.distributions as dist
 
 from npimitate.inference.policy_gp import (
     GPPolicyFit,
+    PolicyProblem,
     Standardizer,
     check_policy_data,
     condition_jitted,
@@ -38,7 +39,7 @@ from npimitate.inference.policy_gp import (
 from npimitate.inference.policy_nuts import GPPolicyPosterior, sample_gp_policy
 from npimitate.inference.policy_search import RestartReport, optimise_hyperparameters
 from npimitate.models.baselines import design_matrix
-from npimitate.models.gp import default_kernel_prior, default_noise_prior, fill_kernel
+from npimitate.models.gp import fill_kernel
 from npimitate.models.kernels import Kernel
 from npimitate.models.sparse_gp import condition_sparse
 
@@ -101,11 +102,9 @@ def fit_gp_policy(
             f"hop_rounds must be >= 0 and hop_lengthscale > 0; got {hop_rounds} and "
             f"{hop_lengthscale}"
         )
-    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
-    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    R = residual_actions(S, A, prior_mean)
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
-    X, Y = s_scaler.forward(S), a_scaler.forward(R)
+    problem = PolicyProblem.of(S, A, kernel_prior, noise_prior, prior_mean)
+    kernel_prior, noise_prior = problem.kernel_prior, problem.noise_prior
+    s_scaler, a_scaler, X, Y = problem.state_scaler, problem.action_scaler, problem.X, problem.Y
     hypers, posts, reports = [], [], []
     for j in range(A.shape[1]):
         params, report = optimise_hyperparameters(
@@ -171,11 +170,9 @@ def fit_sparse_gp_policy(
     Returns a ``GPPolicyFit`` whose ``posteriors`` are ``SparsePosterior`` objects.
     """
     S, A = check_policy_data(states, actions)
-    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
-    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    R = residual_actions(S, A, prior_mean)
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
-    X, Y = s_scaler.forward(S), a_scaler.forward(R)
+    problem = PolicyProblem.of(S, A, kernel_prior, noise_prior, prior_mean)
+    kernel_prior, noise_prior = problem.kernel_prior, problem.noise_prior
+    s_scaler, a_scaler, X, Y = problem.state_scaler, problem.action_scaler, problem.X, problem.Y
     k_z, k_fit = jax.random.split(rng_key)
     Z = inducing_subset(S, num_inducing, rng_key=k_z) if inducing is None else inducing
     Z = jnp.asarray(s_scaler.forward(np.asarray(Z, dtype=float)))

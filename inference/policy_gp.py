@@ -11,7 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from npimitate.inference.policy_search import RestartReport
-from npimitate.models.gp import GPPosterior, check_training_data, condition, condition_traced
+from npimitate.models.gp import (
+    GPPosterior,
+    check_training_data,
+    condition,
+    condition_traced,
+    default_kernel_prior,
+    default_noise_prior,
+)
 from npimitate.models.gp_policy import policy_prior_mean
 from npimitate.models.kernels import Kernel
 
@@ -60,6 +67,31 @@ def residual_actions(states: np.ndarray, actions: np.ndarray, prior_mean: str) -
     """``actions - m(states)``: the targets a GP with prior mean function ``prior_mean`` is
     conditioned on (``policy_prior_mean``), ``(n, d_a)``."""
     return actions - policy_prior_mean(states, prior_mean, actions.shape[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyProblem:
+    """What every GP policy fit (MAP, sparse MAP, NUTS) fits: the priors (defaults filled in) and
+    the standardised states ``X (n, d_s)`` and targets ``Y (n, d_a)`` (the actions less the
+    prior mean function), with the two scalers that undo the standardisation."""
+
+    kernel_prior: Kernel
+    noise_prior: object
+    state_scaler: Standardizer
+    action_scaler: Standardizer
+    X: np.ndarray
+    Y: np.ndarray
+
+    @classmethod
+    def of(cls, states, actions, kernel_prior, noise_prior, prior_mean: str) -> PolicyProblem:
+        """Checked data (``check_policy_data``), default priors where None, standardised."""
+        S, A = check_policy_data(states, actions)
+        kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
+        noise_prior = default_noise_prior() if noise_prior is None else noise_prior
+        R = residual_actions(S, A, prior_mean)
+        s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
+        return cls(kernel_prior, noise_prior, s_scaler, a_scaler, s_scaler.forward(S),
+                   a_scaler.forward(R))  # fmt: skip
 
 
 _condition_jit = jax.jit(condition_traced)

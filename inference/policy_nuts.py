@@ -13,15 +13,13 @@ import numpyro.distributions as dist
 
 from npimitate.inference.policy_gp import (
     GPPolicyFit,
+    PolicyProblem,
     Standardizer,
     check_policy_data,
     condition_jitted,
-    residual_actions,
 )
 from npimitate.models.gp import (
     condition_traced,
-    default_kernel_prior,
-    default_noise_prior,
     fill_kernel,
 )
 from npimitate.models.gp_policy import action_prefix, gp_policy, policy_prior_mean
@@ -160,11 +158,9 @@ def sample_gp_policy(
     from npimitate.inference.mcmc import run_nuts
 
     S, A = check_policy_data(states, actions)
-    kernel_prior = default_kernel_prior(S.shape[1]) if kernel_prior is None else kernel_prior
-    noise_prior = default_noise_prior() if noise_prior is None else noise_prior
-    R = residual_actions(S, A, prior_mean)
-    s_scaler, a_scaler = Standardizer.fit(S), Standardizer.fit(R)
-    X, Y = s_scaler.forward(S), a_scaler.forward(R)
+    problem = PolicyProblem.of(S, A, kernel_prior, noise_prior, prior_mean)
+    kernel_prior, noise_prior = problem.kernel_prior, problem.noise_prior
+    s_scaler, a_scaler, X, Y = problem.state_scaler, problem.action_scaler, problem.X, problem.Y
     mcmc = run_nuts(
         gp_policy,
         rng_key,

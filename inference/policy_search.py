@@ -1,5 +1,6 @@
 """Type-II MAP of one action dimension's GP hyperparameters (``optimise_hyperparameters``):
-L-BFGS on a jitted objective ``-log p(theta) - log p(y | X, theta)`` from several starts, then
+L-BFGS on the jitted negative log joint of the NumPyro model (``gp_regression``, by
+``log_density``: no second copy of the density) from several starts, then
 length-scale hops, with a ``RestartReport`` of how the restarts and hops ended. The GP policy's
 fits (``npimitate.inference.policy_fit``) run it for each action dimension."""
 
@@ -16,9 +17,10 @@ import numpyro.distributions as dist
 import scipy.optimize
 from jax.flatten_util import ravel_pytree
 from numpyro.distributions.transforms import biject_to
+from numpyro.infer.util import log_density
 
-from npimitate.models.gp import fill_kernel, log_marginal_likelihood, prior_leaves
-from npimitate.models.sparse_gp import sparse_log_likelihood
+from npimitate.models.gp import gp_regression, prior_leaves
+from npimitate.models.sparse_gp import sparse_gp_regression
 
 
 # --------------------------------------------------------------------------- objective
@@ -36,18 +38,17 @@ def _constrain(u: dict, kernel_prior, noise_prior) -> dict:
 
 
 def _neg_log_posterior(u, X, y, kernel_prior, noise_prior, jitter, Z=None, method="exact"):
-    """``-log p(theta) - log p(y | X, theta)``: the density of ``gp_regression`` (eq. 5, 8), or of
-    ``sparse_gp_regression`` when ``Z`` is given, with ``theta`` constrained (MAP, no Jacobian)."""
-    priors = _priors(kernel_prior, noise_prior)
+    """``-log p(theta, y | X)`` of the NumPyro model itself, ``gp_regression`` (eq. 5, 8), or
+    ``sparse_gp_regression`` when ``Z`` is given, at ``theta`` constrained from ``u`` by the
+    priors' supports (MAP: no Jacobian), by ``numpyro.infer.util.log_density``."""
     values = _constrain(u, kernel_prior, noise_prior)
-    log_prior = sum(jnp.sum(priors[k].log_prob(v)) for k, v in values.items())
-    kernel = fill_kernel(kernel_prior, values)
-    noise = values.get("noise_variance", noise_prior)
+    priors = {"kernel_prior": kernel_prior, "noise_prior": noise_prior}
     if method == "exact":
-        log_lik = log_marginal_likelihood(kernel, noise, X, y, jitter=jitter)
+        model, args, kwargs = gp_regression, (X, y), {**priors, "jitter": jitter}
     else:
-        log_lik = sparse_log_likelihood(kernel, noise, X, y, Z, method=method)
-    return -(log_prior + log_lik)
+        model, args, kwargs = sparse_gp_regression, (X, y, Z), {**priors, "method": method}
+    log_joint, _ = log_density(model, args, kwargs, values)
+    return -log_joint
 
 
 _value_and_grad = jax.jit(jax.value_and_grad(_neg_log_posterior), static_argnames=("method",))

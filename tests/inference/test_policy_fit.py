@@ -48,6 +48,27 @@ def test_map_recovers_lengthscales_and_noise_and_restarts_agree(rng):
     assert all(len(r.losses) == 3 for r in fit.restarts)
 
 
+def test_map_is_the_numpyro_models_own_optimum(rng):
+    """The fit's hyperparameters maximise gp_regression's log joint: SVI with an AutoDelta guide
+    on the same model and standardised data, from its own random starts, finds the same point."""
+    import optax
+
+    from npimitate.inference.map import map_estimate
+    from npimitate.models.gp import default_kernel_prior, default_noise_prior, gp_regression
+
+    X, Y = draw_gp(rng, 60, outputs=1)
+    fit = fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=2)
+    Xs = np.asarray(fit.state_scaler.forward(X))
+    ys = np.asarray(fit.action_scaler.forward(Y))[:, 0]
+    svi = map_estimate(
+        gp_regression, jax.random.PRNGKey(1), Xs, ys, restarts=4, num_steps=3000,
+        optimizer=optax.adam(optax.exponential_decay(0.05, 3000, 1e-3)),
+        kernel_prior=default_kernel_prior(2), noise_prior=default_noise_prior(),
+    )  # fmt: skip
+    for name, value in fit.hyperparameters[0].items():
+        np.testing.assert_allclose(value, svi.params[name], rtol=2e-3, err_msg=name)
+
+
 def test_length_scale_hops_leave_a_broad_optimum_for_the_higher_one():
     # A slow trend in x0 and a ripple in x1 (a tenth of x1's spread), almost noiseless. From the
     # prior medians L-BFGS settles where x1's ripple is noise (long x1 length scale); random
