@@ -40,9 +40,10 @@ from npimitate.lift_run_figures import RunFigures
 from npimitate.lift_run_policy import PolicyStages
 from npimitate.plan_io import lift_plan_folder, write_plan_folder
 from npimitate.planning_runs import plan_until_lift
+from npimitate.posterior_report import plan_posterior_checks
 from npimitate.progress import ProgressCallback, silent
 from npimitate.provenance import plan_origin_record
-from npimitate.report import SCHEMA, plan_posterior_checks, render_markdown, versions
+from npimitate.report import SCHEMA, render_markdown, versions
 from npimitate.runfolder import atomic_path, open_run_folder, write_json, write_text
 from npimitate.teacher import load_teacher
 

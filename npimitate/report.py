@@ -91,6 +91,8 @@ from typing import Any
 
 import numpy as np
 
+from npimitate.posterior_report import posterior_lines
+
 SCHEMA = "npimitate.lift/3"
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
@@ -302,56 +304,6 @@ def _balance_line(balance: dict | None) -> str:
         f"{balance['max_lean_rad']:.3f} rad) so that the static centre of mass at 0 kg lies at "
         f"most at {balance['limit']:g} on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)."
     )
-
-
-def plan_posterior_checks(mass_kg: float, posterior) -> dict:
-    """``posterior_checks.plans[]`` of one plan: its ``PlanPosterior.diagnostics`` as JSON
-    numbers and booleans, ``passes`` its ``converged`` (null: not checked or no posterior)."""
-    if posterior is None:
-        return {"mass_kg": float(mass_kg), "fitted": False, "passes": None}
-    values = {
-        name: bool(v) if isinstance(v, (bool, np.bool_)) else float(v)
-        for name, v in posterior.diagnostics.items()
-        if v is not None
-    }
-    return {"mass_kg": float(mass_kg), "fitted": True, **values,
-            "passes": posterior.diagnostics.get("converged")}  # fmt: skip
-
-
-def posterior_lines(report: dict) -> list[str]:
-    """report.md's section on the posteriors' checks (nothing for a report without them)."""
-    checks = report.get("posterior_checks")
-    if not checks:
-        return []
-    lines = ["", "## Posterior checks", ""]
-    nuts = checks.get("policy_nuts")
-    if nuts is None:
-        lines += ["NUTS over the policy's hyperparameters was not run.", ""]
-    else:
-        k_max = max((v["pareto_k_max"] for v in nuts["loo"].values()), default=float("nan"))
-        verdict = "passes" if nuts["passes"] else "**fails**: " + "; ".join(nuts["failures"])
-        lines += [
-            "| posterior | r-hat (max) | bulk ESS (min) | tail ESS (min) | divergences "
-            "| Pareto k (max) | verdict |",
-            "|---|---|---|---|---|---|---|",
-            f"| policy hyperparameters, NUTS ({nuts['draws']} draws) | {nuts['r_hat_max']:.3f} "
-            f"| {nuts['ess_bulk_min']:.0f} | {nuts['ess_tail_min']:.0f} | {nuts['divergences']} "
-            f"| {k_max:.2f} | {verdict} |",
-            "",
-        ]
-    lines += ["| plan posterior (low-rank SVI) | ELBO levelled off | width ratio of two starts "
-              "| verdict |", "|---|---|---|---|"]  # fmt: skip
-    for plan in checks.get("plans", []):
-        if not plan.get("fitted"):
-            cells = ["—", "—", "no posterior (no stable plan)"]
-        else:
-            ratio = plan.get("sd_ratio_between_starts")
-            passes = plan.get("passes")
-            verdict = "not checked" if passes is None else "passes" if passes else "**fails**"
-            cells = [str(plan.get("elbo_level", "—")),
-                     "—" if ratio is None else f"{ratio:.2f}", verdict]  # fmt: skip
-        lines.append(f"| {plan['mass_kg']:.2f} kg | " + " | ".join(cells) + " |")
-    return lines
 
 
 def render_markdown(report: dict, figures: dict[str, str], command: str, date: str) -> str:

@@ -128,7 +128,7 @@ def test_report_md_says_how_the_policy_noise_was_set():
 def test_report_md_marks_a_posterior_that_fails_its_checks():
     from types import SimpleNamespace
 
-    from npimitate.report import plan_posterior_checks, posterior_lines
+    from npimitate.posterior_report import plan_posterior_checks, posterior_lines
 
     assert posterior_lines({}) == []  # a report from before the checks
     unchecked = SimpleNamespace(diagnostics={"elbo_level": True, "converged": None})
