@@ -21,6 +21,10 @@ Over t = 1..T:
 
 The MAP of ``actions`` under this model is eq. 3, ``argmax_a P(a_{1:T} | e_{1:T}, c_{1:T})``.
 
+``state_space_dbn`` is the same network with the states as latent sample sites drawn from the
+transition's predictive distribution, the constraints observed on them (its MAP is the joint MAP
+of actions and states); ``planning_dbn``, the mean rollout, is the one the planner runs.
+
 ``transition`` is any callable pytree ``(state (d_s,), action (d_a,)) -> (delta_mean (d_s,),
 delta_var (d_s,))`` such as ``npimitate.models.dynamics.SensorDynamics``.
 """
@@ -33,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
+from numpyro.contrib.control_flow import scan
 
 # Indices of (cop, pitch_rate) in the state (z1, z2, cop, pitch_rate).
 DEFAULT_CONSTRAINED = (2, 3)
@@ -110,33 +115,15 @@ def planning_dbn(
 
     Deterministic sites: ``state_mean (T, d_s)``, ``state_step_var (T, d_s)``.
     """
-    teacher = jnp.asarray(teacher)
-    if teacher.ndim != 2:
-        raise ValueError(f"teacher must have shape (T, d_a), got {tuple(teacher.shape)}")
-    initial_state = jnp.asarray(initial_state)
-    if initial_state.ndim != 1:
-        raise ValueError(f"initial_state must have shape (d_s,), got {tuple(initial_state.shape)}")
-    idx = jnp.asarray(tuple(constrained))
-    T, d_a = teacher.shape
-    if constraint_targets is None:
-        constraint_targets = jnp.zeros((T, idx.shape[0]))
-    elif jnp.shape(constraint_targets) != (T, idx.shape[0]):
-        raise ValueError(
-            f"constraint_targets must have shape {(T, idx.shape[0])}, "
-            f"got {tuple(jnp.shape(constraint_targets))}"
-        )
-
+    teacher, initial_state, idx, constraint_targets = _checked_inputs(
+        teacher, initial_state, constrained, constraint_targets
+    )
     actions = numpyro.sample("actions", dist.Normal(teacher, sigma_e).to_event(2))
     states, step_var = rollout_mean(transition, initial_state, actions)
     numpyro.deterministic("state_mean", states)
     numpyro.deterministic("state_step_var", step_var)
 
-    scale2 = jnp.square(jnp.broadcast_to(jnp.asarray(sigma_c), (idx.shape[0],)))
-    numpyro.sample(
-        "constraints",
-        dist.Normal(states[:, idx], jnp.sqrt(scale2)).to_event(2),
-        obs=constraint_targets,
-    )
+    scale2 = _observe_constraints(states, idx, sigma_c, constraint_targets)
     if use_model_variance:
         # Expected constraint log-likelihood under the model's predictive distribution,
         # E[log N(c | s, sigma_c^2)] = log N(c | mean, sigma_c^2) - var / (2 sigma_c^2): plans
@@ -144,6 +131,83 @@ def planning_dbn(
         # scale instead would reward uncertainty wherever the predicted COP is off target, and the
         # MAP plan would run off the explored region, where the model is wrong.)
         numpyro.factor("model_uncertainty", -0.5 * jnp.sum(step_var[:, idx] / scale2))
+    _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth)
+
+
+def state_space_dbn(
+    teacher: jax.Array,
+    initial_state: jax.Array,
+    transition: Callable,
+    *,
+    sigma_e: float | jax.Array = 0.1,
+    sigma_c: float | jax.Array = (0.02, 0.02),
+    constrained: Sequence[int] = DEFAULT_CONSTRAINED,
+    constraint_targets: jax.Array | None = None,
+    sigma_final: float | None = None,
+    sigma_smooth: float | jax.Array | None = None,
+    min_step_var: float = 1e-6,
+) -> None:
+    """The planning DBN with the sensor states as latent variables: sites ``actions (T, d_a)``,
+    ``states (T, d_s)``, ``constraints (T, k)``, ``final_pose``, ``smoothness``.
+
+    Each state is drawn from the learned transition's predictive distribution,
+    ``s_{t+1} ~ N(s_t + f(s_t, a_t), diag(v(s_t, a_t) + min_step_var))`` (under
+    ``numpyro.contrib.control_flow.scan``, so ``states`` is one site of ``T`` steps), and the
+    constraint targets are observed on the states themselves: the model's uncertainty enters as
+    transition noise, where ``planning_dbn`` rolls the mean forward and penalises the variance.
+    The MAP is the joint MAP of the actions and the states. Arguments as ``planning_dbn``;
+    ``min_step_var`` floors the transition variance, so that a near-deterministic model does not
+    make the joint density arbitrarily steep.
+    """
+    teacher, initial_state, idx, constraint_targets = _checked_inputs(
+        teacher, initial_state, constrained, constraint_targets
+    )
+    actions = numpyro.sample("actions", dist.Normal(teacher, sigma_e).to_event(2))
+
+    def step(state, action):
+        delta, var = transition(state, action)
+        scale = jnp.sqrt(var + min_step_var)
+        nxt = numpyro.sample("states", dist.Normal(state + delta, scale).to_event(1))
+        return nxt, nxt
+
+    _, states = scan(step, initial_state, actions)
+    _observe_constraints(states, idx, sigma_c, constraint_targets)
+    _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth)
+
+
+def _checked_inputs(teacher, initial_state, constrained, constraint_targets):
+    teacher = jnp.asarray(teacher)
+    if teacher.ndim != 2:
+        raise ValueError(f"teacher must have shape (T, d_a), got {tuple(teacher.shape)}")
+    initial_state = jnp.asarray(initial_state)
+    if initial_state.ndim != 1:
+        raise ValueError(f"initial_state must have shape (d_s,), got {tuple(initial_state.shape)}")
+    idx = jnp.asarray(tuple(constrained))
+    T = teacher.shape[0]
+    if constraint_targets is None:
+        constraint_targets = jnp.zeros((T, idx.shape[0]))
+    elif jnp.shape(constraint_targets) != (T, idx.shape[0]):
+        raise ValueError(
+            f"constraint_targets must have shape {(T, idx.shape[0])}, "
+            f"got {tuple(jnp.shape(constraint_targets))}"
+        )
+    return teacher, initial_state, idx, constraint_targets
+
+
+def _observe_constraints(states, idx, sigma_c, constraint_targets) -> jax.Array:
+    """The constraint targets observed on ``states[:, idx]``; returns the squared scales."""
+    scale2 = jnp.square(jnp.broadcast_to(jnp.asarray(sigma_c), (idx.shape[0],)))
+    numpyro.sample(
+        "constraints",
+        dist.Normal(states[:, idx], jnp.sqrt(scale2)).to_event(2),
+        obs=constraint_targets,
+    )
+    return scale2
+
+
+def _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth):
+    """The optional smoothness and final-pose likelihood terms (module docstring)."""
+    T, d_a = teacher.shape
     if sigma_smooth is not None:
         departure = actions - teacher
         # the departure before the first action: where the robot stands, against e_0

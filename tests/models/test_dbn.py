@@ -9,10 +9,17 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from numpyro import handlers
 
 from npimitate.inference.map import map_estimate
 from npimitate.inference.svi import elbo_trend, fit_plan_posterior, plan_inference_data
-from npimitate.models.dbn import planning_dbn, rollout_gain, rollout_mean, sample_paths
+from npimitate.models.dbn import (
+    planning_dbn,
+    rollout_gain,
+    rollout_mean,
+    sample_paths,
+    state_space_dbn,
+)
 from npimitate.models.pytree import pytree_dataclass
 
 T, D_S, D_A = 6, 4, 2
@@ -314,6 +321,62 @@ def test_sample_paths_with_zero_variance_equal_the_mean():
 def test_bad_teacher_shape_is_a_value_error():
     transition, s0, _ = _system()
     with pytest.raises(ValueError, match="teacher"):
-        from numpyro import handlers
-
         handlers.seed(planning_dbn, 0)(jnp.zeros(T), jnp.asarray(s0), transition)
+
+
+def test_state_space_dbn_has_latent_actions_and_states_and_observed_constraints():
+    transition, s0, teacher = _system(var=0.01)
+    tr = handlers.trace(handlers.seed(state_space_dbn, 0)).get_trace(
+        jnp.asarray(teacher), jnp.asarray(s0), transition, sigma_final=0.1, sigma_smooth=0.1
+    )
+    latent = {n: s["value"].shape for n, s in tr.items()
+              if s["type"] == "sample" and not s["is_observed"]}  # fmt: skip
+    observed = {n for n, s in tr.items() if s["type"] == "sample" and s["is_observed"]}
+    assert latent == {"actions": (T, D_A), "states": (T, D_S)}
+    assert observed == {"constraints", "final_pose", "smoothness"}
+    assert tr["constraints"]["value"].shape == (T, 2)
+
+
+def test_state_space_dbn_map_is_the_joint_least_squares_solution():
+    """Linear transition, constant variance: the joint MAP of (actions, states) solves the normal
+    equations of imitation, transition and constraint residuals."""
+    var, sigma_e, sigma_c = 0.05, 0.5, 0.2
+    transition, s0, teacher = _system(var=var)
+    A, B = np.asarray(transition.A), np.asarray(transition.B)
+    na, ns = T * D_A, T * D_S
+    rows, targets, weights = [], [], []
+
+    def residual(row, target, weight):
+        rows.append(row), targets.append(target), weights.append(weight)
+
+    for t in range(T):
+        for i in range(D_A):  # a_t ~ N(e_t, sigma_e^2)
+            row = np.zeros(na + ns)
+            row[t * D_A + i] = 1.0
+            residual(row, teacher[t, i], 1 / sigma_e**2)
+        for i in range(D_S):  # s_t - (I + A) s_{t-1} - B a_t ~ N(0, var + floor)
+            row = np.zeros(na + ns)
+            row[na + t * D_S + i] = 1.0
+            row[t * D_A : (t + 1) * D_A] = -B[i]
+            step = np.eye(D_S)[i] + A[i]
+            target = 0.0
+            if t == 0:
+                target = step @ s0
+            else:
+                row[na + (t - 1) * D_S : na + t * D_S] -= step
+            residual(row, target, 1 / (var + 1e-6))
+        for i in (2, 3):  # constraints observed at zero
+            row = np.zeros(na + ns)
+            row[na + t * D_S + i] = 1.0
+            residual(row, 0.0, 1 / sigma_c**2)
+    J, c, w = np.array(rows), np.array(targets), np.array(weights)
+    x = np.linalg.solve(J.T @ (w[:, None] * J), J.T @ (w * c))
+
+    fit = map_estimate(
+        state_space_dbn, jax.random.PRNGKey(0), jnp.asarray(teacher), jnp.asarray(s0),
+        transition, restarts=2, num_steps=10000,
+        optimizer=optax.adam(optax.exponential_decay(0.05, 10000, 1e-3)),
+        sigma_e=sigma_e, sigma_c=sigma_c,
+    )  # fmt: skip
+    np.testing.assert_allclose(fit.params["actions"], x[:na].reshape(T, D_A), atol=1e-4)
+    np.testing.assert_allclose(fit.params["states"], x[na:].reshape(T, D_S), atol=1e-4)
