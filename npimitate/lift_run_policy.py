@@ -61,13 +61,8 @@ class PolicyStages:
         write_json(
             self.folder / "policy" / "policy_map.json",
             {
-                "kernel": config.kernel,
-                "inputs": config.policy_inputs,
+                **self._described(policy),
                 "state": state_names(config.policy_inputs, config.latent_dim),
-                "prior_mean": policy.prior_mean,
-                "noise": config.policy_noise,
-                "noise_variance": noise_variances(policy),
-                "noise_selection": self._noise_selection,
                 "restarts_agree": bool(policy.restarts_agree),
                 "evidence": {k: v.tolist() for k, v in policy.evidence().items()},
                 "optimisation": [r.to_dict() for r in policy.restarts],
@@ -84,6 +79,15 @@ class PolicyStages:
             f"({holdout['n_test']} held-out steps); MAP restarts agree: {policy.restarts_agree}"
         )
         return policy, linear, holdout
+
+    def _described(self, policy) -> dict:
+        """``policy_description`` of the fitted policy with this run's settings."""
+        config = self.config
+        return policy_description(
+            policy, trained_on_kg=config.train_masses_kg, kernel=config.kernel,
+            inputs=config.policy_inputs, mean=config.policy_mean, noise=config.policy_noise,
+            noise_selection=self._noise_selection,
+        )  # fmt: skip
 
     def nuts(self, histories: list[History], key, policy) -> dict | None:
         """NUTS over the policy's hyperparameters; writes ``policy_nuts.nc`` and returns its
@@ -134,11 +138,7 @@ class PolicyStages:
             evaluation_dataset(sweeps).to_netcdf(str(tmp), engine="h5netcdf")
         open_loop, heavier = sweeps.open_loop_record(), sweeps.heavier_record()
         policy_run = {
-            **policy_description(
-                policy, trained_on_kg=config.train_masses_kg, kernel=config.kernel,
-                inputs=config.policy_inputs, mean=config.policy_mean, noise=config.policy_noise,
-                noise_selection=self._noise_selection,
-            ),
+            **self._described(policy),
             "entropy_threshold_nats": float(controller.entropy_threshold),
             **sweeps.policy_record(),
         }
