@@ -207,6 +207,13 @@ def main(
         _per_call_us(policy.jax_call, state, 2100),
         _per_call_us(lambda s: _sklearn_predict(sk, s[None]), state, 350),
     )
+    # The machine's floor, timed beside the query: one pass over a dense K^-1 for n = 440 in
+    # float64 (a matrix-vector product), the least any exact variance can read. The query's
+    # ratio to it is what compares across days of this shared machine.
+    k_inv, k_vec, k_out = rng.random((440, 440)), rng.random(440), np.empty(440)
+    floor_us, _ = _per_call_us(lambda v: np.matmul(k_inv, v, out=k_out), k_vec, 7000)
+    result["floor_us"] = floor_us
+    result["query_over_floor"] = q_np / floor_us
     result["query_us"] = {
         "npimitate": min(q_np, q_jax),
         "npimitate_numpy": q_np,

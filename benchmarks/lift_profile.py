@@ -15,7 +15,8 @@ cache on for a second run in the same user environment.
 Stages: ``teacher`` (loading, retargeting and the latent fit), ``holding map``, ``plan M kg:
 explore|fit|plan|execute|posterior`` per planned mass, ``policy`` (MAP fits and the closed-loop
 selection), ``nuts``, ``sweeps`` (open and closed loop), ``comparison and robustness``,
-``figures`` (with the filmstrip), and ``other`` (histories, writing files).
+``calibration`` (the posterior draws' and the perturbed lifts' rollouts), ``figures`` (with the
+filmstrip), and ``other`` (histories, writing files).
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ def stage_of(label: str) -> str:
     for prefix, stage in (("teacher", "teacher"), ("holding", "holding map"),
                           ("GP policy (type-II", "policy"), ("GP policy (NUTS", "nuts"),
                           ("open-loop", "sweeps"), ("closed-loop", "sweeps"),
-                          ("robustness", "comparison and robustness"), ("figures", "figures")):
+                          ("robustness", "comparison and robustness"),
+                          ("calibration", "calibration"), ("figures", "figures")):
         if label.startswith(prefix):
             return stage
     return "other"

@@ -6,7 +6,8 @@
 The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``npimitate lift
 --seed N``), ``paper_state/seedN.json`` (``evaluation.json`` of ``npimitate evaluate --inputs
 posture+cop`` on that run's plans), ``single/NAME.json`` (one ``lift`` each) and
-``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md).
+``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md)
+and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration).
 A table sits in a document between the lines ``<!-- table:NAME -->`` and
 ``<!-- /table:NAME -->``.
 """
@@ -150,7 +151,24 @@ def _fmt_range(value) -> str:
     return "none" if value is None else f"{value[0]:g}-{value[1]:g}"
 
 
-TABLES = {"default": default_table, "single": single_table}
+def calibration_table() -> str:
+    """Per mass, the predicted probability of a completed lift against the measured rate, with
+    the Brier score, of each ``lift`` in ``calibration/``."""
+    rows = []
+    for name, r in _load("calibration").items():
+        cal = r["calibration"]
+        cells = " | ".join(
+            f"{p:.2f} / {m:.2f}"
+            for p, m in zip(cal["predicted_probability"], cal["measured_rate"], strict=True)
+        )
+        rows.append(f"| {name} | {cells} | {cal['brier']:.3f} |")
+        masses = cal["masses_kg"]
+    head = ("| run | " + " | ".join(f"{m:g} kg" for m in masses) + " | Brier score |\n|"
+            + "---|" * (len(masses) + 2))  # fmt: skip
+    return head + "\n" + "\n".join(rows)
+
+
+TABLES = {"default": default_table, "single": single_table, "calibration": calibration_table}
 
 
 def render(text: str) -> str:

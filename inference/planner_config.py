@@ -61,6 +61,9 @@ class PlannerConfig:
             put a jump between neighbouring steps that the servos could not follow and a policy
             learned from the plan could not reproduce; the objective is the DBN's, unchanged.
             ``None``: every a_t is searched freely.
+        plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
+            MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
+            quarter of the run).
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan. The
             width needs many constant-size Adam steps to settle: on seed 0, 300 steps left the
             two starts' widths a factor 2.5 apart for the full 0.5 kg plan, 3000 brought them
@@ -105,6 +108,7 @@ class PlannerConfig:
     map_steps: int = 200
     map_learning_rate: float = 0.002
     plan_basis_steps: float | None = 6.0
+    plan_posterior: bool = True
     posterior_rank: int = 4
     posterior_steps: int = 3000
     posterior_draws: int = 100
@@ -162,7 +166,7 @@ class PlannerConfig:
         override single settings (e.g. ``dynamics_kernel="matern52"``)."""
         settings = dict(
             max_trials=6, explore_rollouts=4, train_size=400, inducing_size=48, hyper_size=150,
-            dynamics_steps=80, map_restarts=1,
+            dynamics_steps=80, map_restarts=1, plan_posterior=False,
             posterior_steps=1000, posterior_draws=40, predictive_paths=32, time_limit_s=None,
         )  # fmt: skip
         return cls(**{**settings, **overrides})

@@ -249,7 +249,7 @@ def plan_for_mass(
     if last is not None:
         plan = last.actions
     posterior = None
-    if stable and dynamics is not None:
+    if stable and dynamics is not None and config.plan_posterior:
         callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
         key, post_key = jax.random.split(key)
         posterior = fit_plan_posterior(

@@ -17,6 +17,7 @@ from npimitate.inference.policy_gp import (
     Standardizer,
     check_policy_data,
     condition_jitted,
+    residual_actions,
 )
 from npimitate.models.gp import (
     condition_traced,
@@ -56,23 +57,39 @@ class GPPolicyPosterior:
         """Number of posterior draws (all chains)."""
         return int(next(iter(self.samples.values())).shape[0])
 
-    def policy_from_draw(self, draw: int) -> GPPolicyFit:
+    def policy_from_draw(self, draw: int, states=None, actions=None) -> GPPolicyFit:
         """The GP policy with the hyperparameters of posterior draw ``draw`` (chains flattened).
 
-        The returned ``GPPolicyFit`` is conditioned on the training data like a MAP fit, so it
-        runs wherever one does (``RuntimePolicy``, ``PolicyController``): rolling out policies
-        drawn this way estimates the posterior probability that a lift succeeds. Its
-        ``restarts`` is empty (nothing was optimised).
+        The returned ``GPPolicyFit`` is conditioned on training data like a MAP fit, so it runs
+        wherever one does (``RuntimePolicy``, ``PolicyController``): rolling out policies drawn
+        this way estimates the posterior probability that a lift succeeds. By default it is
+        conditioned on the steps NUTS saw; ``states (n, d_s)`` and ``actions (n, d_a)`` (raw, as
+        given to ``sample_gp_policy``) condition it on others instead, e.g. every training step
+        of the MAP fit where NUTS saw a thinned subset. Its ``restarts`` is empty (nothing was
+        optimised).
         """
         if not 0 <= draw < self.num_draws:
             raise IndexError(f"draw must be in [0, {self.num_draws}); got {draw}")
+        if (states is None) != (actions is None):
+            raise ValueError("policy_from_draw: give both states and actions, or neither")
+        if states is None:
+            X, Y = self.states, self.actions
+        else:
+            S, A = check_policy_data(states, actions)
+            if S.shape[1] != self.states.shape[1] or A.shape[1] != self.actions.shape[1]:
+                raise ValueError(
+                    f"policy_from_draw: expected states (n, {self.states.shape[1]}) and actions "
+                    f"(n, {self.actions.shape[1]}), got {S.shape} and {A.shape}"
+                )
+            X = self.state_scaler.forward(S)
+            Y = self.action_scaler.forward(residual_actions(S, A, self.prior_mean))
         hypers, posts = [], []
-        X = jnp.asarray(self.states)
-        for j in range(self.actions.shape[1]):
+        X = jnp.asarray(X)
+        for j in range(Y.shape[1]):
             params = {k: np.asarray(v) for k, v in _draw_params(self, j, draw).items()}
             noise = params.get("noise_variance", self.noise_prior)
             kernel = fill_kernel(self.kernel_prior, params)
-            y = jnp.asarray(self.actions[:, j])
+            y = jnp.asarray(Y[:, j])
             posts.append(condition_jitted(kernel, float(noise), X, y, self.jitter))
             hypers.append(params)
         return GPPolicyFit(

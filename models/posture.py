@@ -15,8 +15,10 @@ shrinkage).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
@@ -115,6 +117,23 @@ class LatentSpace:
     def decode(self, z):
         """Like :meth:`decode_unclipped`, clipped to the joint limits: ``(..., d) -> (..., D)``."""
         return jnp.clip(self.decode_unclipped(z), self.lower, self.upper)
+
+    @functools.cached_property
+    def _compiled(self):
+        # this space's arrays enter as constants: the compiled programs give the eager methods'
+        # numbers bit for bit (tests/models/test_posture.py)
+        return jax.jit(self.encode), jax.jit(self.decode)
+
+    def encode_one(self, q) -> np.ndarray:
+        """:meth:`encode` of one posture ``q (D,)`` as a NumPy ``(d,)``, by a program compiled
+        once per space: the control loop's call, one dispatch where the eager method makes
+        one per operation (about 5x faster)."""
+        return np.asarray(self._compiled[0](q), dtype=float)
+
+    def decode_one(self, z) -> np.ndarray:
+        """:meth:`decode` of one latent point ``z (d,)`` as a NumPy ``(D,)``, compiled like
+        :meth:`encode_one`."""
+        return np.asarray(self._compiled[1](z), dtype=float)
 
 
 def latent_space_from_loadings(

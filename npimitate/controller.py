@@ -134,7 +134,7 @@ class PolicyController:
         self._cop = cop
         if self._load is None and self._robot_weight_n is not None:
             self._load = float(foot_load(obs.pressures, self._robot_weight_n))
-        posture = np.asarray(self.latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
+        posture = self.latent_space.encode_one(np.asarray(obs.joint_angles, dtype=float))
         parts = []
         for feature in self.features:
             if feature == "posture":
@@ -162,7 +162,7 @@ class PolicyController:
         self._postures.append(posture)
         self._actions.append(action)
         self._gated.append(bool(unsure))
-        return np.asarray(self.latent_space.decode(action), dtype=float)
+        return self.latent_space.decode_one(action)
 
     @property
     def actions(self) -> np.ndarray:

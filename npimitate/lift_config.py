@@ -81,6 +81,11 @@ class LiftExperimentConfig:
             the latent actions, by the policy closed loop and by that mass's plan open loop, the
             same perturbations for both (``npimitate.perturbation``); 0 skips them.
         perturbation_scale: the perturbations' size, in teacher-path standard deviations.
+        calibration_masses_kg: masses of the calibration (``npimitate.calibration``): at each,
+            the share of ``calibration_draws`` NUTS draws whose policy completes the lift,
+            against the share of ``calibration_runs`` perturbed lifts the MAP policy completes
+            (latent-action offsets of ``perturbation_scale`` and start-posture offsets of
+            ``start_sigma_rad`` per joint); ``calibration_draws`` 0 (or no NUTS) skips it.
         filmstrip: render the paper's figure 7.
         servo: the robot's joint servos (``sim.robot.ServoProfile``): ``COMPLIANT`` (default,
             as modelled in ``hoap2.xml``) or ``RIGID`` (the paper's simulator), from
@@ -115,6 +120,10 @@ class LiftExperimentConfig:
     holding_grid: int = 7
     perturbed_runs: int = 20
     perturbation_scale: float = 0.1
+    calibration_masses_kg: tuple[float, ...] = QUICK_SWEEP_KG
+    calibration_draws: int = 8
+    calibration_runs: int = 20
+    start_sigma_rad: float = 0.02
     filmstrip: bool = True
     servo: ServoProfile = COMPLIANT
     retargeting: dict = dataclasses.field(default_factory=dict)
@@ -122,7 +131,7 @@ class LiftExperimentConfig:
     def __post_init__(self):
         if not self.train_masses_kg:
             raise ValueError("train_masses_kg: expected at least one mass")
-        for name in ("train_masses_kg", "sweep_masses_kg"):
+        for name in ("train_masses_kg", "sweep_masses_kg", "calibration_masses_kg"):
             for m in getattr(self, name):
                 if not np.isfinite(m) or m < 0:
                     raise ValueError(f"{name}: expected finite masses >= 0 kg, got {m!r}")
@@ -136,9 +145,19 @@ class LiftExperimentConfig:
         if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
             # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
             raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
-        runs = self.perturbed_runs
-        if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
-            raise ValueError(f"perturbed_runs: expected an integer >= 0, got {runs!r}")
+        for name in ("perturbed_runs", "calibration_draws", "calibration_runs"):
+            count = getattr(self, name)
+            if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+                raise ValueError(f"{name}: expected an integer >= 0, got {count!r}")
+        if self.calibration_draws and not (self.calibration_runs and self.calibration_masses_kg):
+            raise ValueError(
+                "calibration_runs, calibration_masses_kg: a calibration (calibration_draws > 0) "
+                "needs at least one perturbed run and one mass"
+            )
+        if not (np.isfinite(self.start_sigma_rad) and self.start_sigma_rad >= 0):
+            raise ValueError(
+                f"start_sigma_rad: expected a number >= 0, got {self.start_sigma_rad!r}"
+            )
         if not (np.isfinite(self.perturbation_scale) and self.perturbation_scale > 0):
             raise ValueError(
                 f"perturbation_scale: expected a number > 0, got {self.perturbation_scale!r}"
@@ -188,7 +207,7 @@ class LiftExperimentConfig:
         other = False
         for field in dataclasses.fields(self):
             value, default = getattr(self, field.name), getattr(base, field.name)
-            if field.name == "sweep_masses_kg":
+            if field.name in ("sweep_masses_kg", "calibration_masses_kg"):
                 value, default = tuple(value), tuple(default)
             if value == default:
                 continue
@@ -216,6 +235,9 @@ class LiftExperimentConfig:
             probe_limit=False,
             holding_grid=5,
             perturbed_runs=4,
+            calibration_masses_kg=(0.0, 0.5, 1.0),
+            calibration_draws=3,
+            calibration_runs=3,
         )
         settings.update(overrides)
         return cls(**settings)

@@ -2,7 +2,7 @@
 
 Artifacts in the run folder (all written atomically; nothing pickled):
 
-- ``report.json`` (schema ``npimitate.lift/3``, see ``npimitate.report``), ``report.md``;
+- ``report.json`` (schema ``npimitate.lift/4``, see ``npimitate.report``), ``report.md``;
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
@@ -109,6 +109,7 @@ class LiftRun(PolicyStages, RunFigures):
         comparison = self.compare(latent, plans, nominal, policy, controller)
         probe = self.probe_limit(policy_run, teacher, latent, plans) if config.probe_limit else None
         robustness = self.robustness(latent, teacher, heaviest, controller)
+        calibration = self.calibration(latent, teacher, nominal, policy, controller, histories)
 
         report = {
             "schema": SCHEMA,
@@ -145,6 +146,7 @@ class LiftRun(PolicyStages, RunFigures):
             "policy_vs_plan": comparison,
             "limit_probe": probe,
             "robustness": robustness,
+            "calibration": calibration,
             "posterior_checks": {
                 "policy_nuts": nuts_checks,
                 "plans": [plan_posterior_checks(m, r.posterior) for m, r in plans.items()],
@@ -156,7 +158,9 @@ class LiftRun(PolicyStages, RunFigures):
             "seconds_total": float(time.perf_counter() - started),
             "versions": versions(),
         }
-        self.figures_of_run(demo, latent, teacher, plans, histories, policy, controller)
+        self.figures_of_run(
+            demo, latent, teacher, plans, histories, policy, controller, calibration
+        )
         write_json(self.folder / "report.json", report)
         command = config.command_line()
         date = datetime.date.today().isoformat()

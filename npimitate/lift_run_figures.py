@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from npimitate.evaluation import open_loop_sweep
+from npimitate.figures.calibration import plot_calibration
 from npimitate.figures.holding import plot_holding_map
 from npimitate.figures.latent import plot_latent_path
 from npimitate.figures.planning import plot_planning_trials
@@ -32,8 +33,10 @@ class RunFigures:
         plt.close(fig)
         self.figures[caption] = f"figures/{name}"
 
-    def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller) -> None:
-        """The paper's figures 2-7 redrawn from this run."""
+    def figures_of_run(self, demo, latent, teacher, plans, histories, policy, controller,
+                       calibration: dict | None = None) -> None:  # fmt: skip
+        """The paper's figures 2-7 redrawn from this run, its holding maps and its calibration
+        (``calibration``: ``report.json``'s record, None: no figure)."""
         config = self.config
         self._step("figures", 0, 6)
         executed = np.vstack([plans[config.train_masses_kg[0]].history_states[:, :2]])
@@ -111,6 +114,10 @@ class RunFigures:
             fig = plot_holding_map(self._holding, teacher)
             self._save_figure("Robot's limit: holding maps near the lift's key poses",
                               "holding_map.png", fig)  # fmt: skip
+        if calibration is not None:
+            fig = plot_calibration(calibration)
+            self._save_figure("Calibration: predicted against measured lift success",
+                              "calibration.png", fig)  # fmt: skip
         self._step("figures", 6, 6)
 
     def filmstrip(self, latent, plans, nominal) -> None:

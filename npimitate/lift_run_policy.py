@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from npimitate.calibration import calibrate
 from npimitate.datasets import evaluation_dataset
 from npimitate.evaluation import policy_vs_plan
 from npimitate.histories import History, stack_histories, state_names
@@ -90,9 +91,11 @@ class PolicyStages:
         )  # fmt: skip
 
     def nuts(self, histories: list[History], key, policy) -> dict | None:
-        """NUTS over the policy's hyperparameters; writes ``policy_nuts.nc`` and returns its
-        ArviZ checks (``posterior_checks``), or None where NUTS is switched off."""
+        """NUTS over the policy's hyperparameters; writes ``policy_nuts.nc``, keeps the posterior
+        for the calibration and returns its ArviZ checks (``posterior_checks``), or None where
+        NUTS is switched off."""
         config = self.config
+        self._nuts_posterior = None
         if config.nuts_samples <= 0:
             return None
         self._step("GP policy (NUTS over hyperparameters)", 0, 1)
@@ -115,6 +118,7 @@ class PolicyStages:
         )  # the order of the length scales' last dimension
         with atomic_path(self.folder / "policy" / "policy_nuts.nc") as tmp:
             posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")
+        self._nuts_posterior = posterior
         checks = posterior_checks(posterior.idata)
         verdict = "passes" if checks["passes"] else "fails: " + "; ".join(checks["failures"])
         self.log(f"policy NUTS posterior {verdict}")
@@ -182,4 +186,40 @@ class PolicyStages:
             f"{record['plan_completed']}"
         )
         self._step(f"robustness: {runs} perturbed runs at {heaviest.mass_kg:g} kg", 1, 1)
+        return record
+
+    def calibration(self, latent, teacher, nominal, policy, controller, histories) -> dict | None:
+        """Per calibration mass, the share of NUTS draws whose policy completes the lift against
+        the rate the MAP policy completes under perturbations, and the Brier score
+        (``npimitate.calibration``); None without NUTS or with the calibration switched off."""
+        config = self.config
+        if self._nuts_posterior is None or not config.calibration_draws:
+            return None
+        train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
+
+        def controller_of(fit):
+            return policy_controller(
+                latent, fit, histories, nominal.plan, margin=config.entropy_margin,
+                threshold=config.entropy_threshold,
+            )  # fmt: skip
+
+        result = calibrate(
+            controller, controller_of, self._nuts_posterior, train_s, train_a,
+            config.calibration_masses_kg, latent, teacher, draws=config.calibration_draws,
+            runs=config.calibration_runs, scale=config.perturbation_scale,
+            start_sigma_rad=config.start_sigma_rad, seed=config.seed, servo=config.servo,
+            progress=self._step,
+        )  # fmt: skip
+        record = result.record()
+        self.log(
+            "calibration: predicted / measured lift rate "
+            + ", ".join(
+                f"{m:g} kg {p:.2f}/{r:.2f}"
+                for m, p, r in zip(
+                    record["masses_kg"], record["predicted_probability"], record["measured_rate"],
+                    strict=True,
+                )
+            )
+            + f"; Brier score {record['brier']:.3f}"
+        )
         return record

@@ -48,7 +48,7 @@ class PerturbedController:
         self.controller(obs)
         t = min(len(self.controller.actions) - 1, len(self.offsets) - 1)
         action = self.controller.actions[-1] + self.offsets[t]
-        return np.asarray(self.controller.latent_space.decode(action), dtype=float)
+        return self.controller.latent_space.decode_one(action)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -55,3 +55,28 @@ def posterior_lines(report: dict) -> list[str]:
                      "—" if ratio is None else f"{ratio:.2f}", verdict]  # fmt: skip
         lines.append(f"| {plan['mass_kg']:.2f} kg | " + " | ".join(cells) + " |")
     return lines
+
+
+def calibration_lines(report: dict) -> list[str]:
+    """report.md's section on the calibration (``npimitate.calibration``; nothing without one)."""
+    calibration = report.get("calibration")
+    if not calibration:
+        return []
+    lines = [
+        "",
+        "## How sure the policy is, per mass",
+        "",
+        f"Predicted: the share of {len(calibration['draws'])} NUTS draws of the policy's "
+        f"hyperparameters whose policy completes the lift. Measured: the share of "
+        f"{calibration['runs']} perturbed lifts the MAP policy completes (latent-action offsets "
+        f"of {calibration['scale']:g} teacher-path standard deviations, start posture offsets of "
+        f"{calibration['start_sigma_rad']:g} rad per joint). Brier score "
+        f"{calibration['brier']:.3f} (0 is perfect; a constant 0.5 scores 0.25).",
+        "",
+        "| mass (kg) | predicted | measured |",
+        "|---|---|---|",
+    ]
+    for m, p, r in zip(calibration["masses_kg"], calibration["predicted_probability"],
+                       calibration["measured_rate"], strict=True):  # fmt: skip
+        lines.append(f"| {m:g} | {p:.2f} | {r:.2f} |")
+    return lines

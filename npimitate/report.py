@@ -1,8 +1,9 @@
 """The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
 
-``report.json`` carries the schema ``npimitate.lift/3``; its keys are read by tests and users
-(``/3`` adds ``posterior_checks`` to ``/2``, which added ``robustness`` and the servo profile's
-``robot.servo_profile`` and ``robot.servo_interpolate`` to ``/1``):
+``report.json`` carries the schema ``npimitate.lift/4``; its keys are read by tests and users
+(``/4`` adds ``calibration`` to ``/3``, which added ``posterior_checks`` to ``/2``, which added
+``robustness`` and the servo profile's ``robot.servo_profile`` and ``robot.servo_interpolate`` to
+``/1``):
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
@@ -17,6 +18,8 @@
                     history_blend {plan, policy, open_loop[, open_loop_heavier]} or null},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
     robustness {mass_kg, scale, runs, policy_completed, plan_completed, policy, plan} or null,
+    calibration {masses_kg, predicted_probability, measured_rate, brier, draws, runs, scale,
+                 start_sigma_rad, predicted, measured} or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
@@ -34,6 +37,10 @@ hyperparameters, r-hat, bulk and tail ESS, divergences and PSIS-LOO's Pareto k, 
 the checks it fails; for each plan's low-rank SVI posterior, the ELBO's levelling and the
 agreement of two fits from different starting widths (``inference.svi.fit_plan_posterior``).
 ``passes`` is false for a posterior that fails a check (null: not checked); report.md marks it.
+
+``calibration`` puts the NUTS posterior to use (``npimitate.calibration``): per mass, the share of
+posterior draws whose policy completes the lift, against the share of perturbed lifts the MAP
+policy completes, and the Brier score of the one against the other.
 
 ``plans[].attempts`` counts the planning runs of the mass (``LiftExperimentConfig.plan_attempts``:
 a plan that does not lift is planned again); ``trials`` are the kept run's, ``seconds`` every
@@ -65,21 +72,15 @@ whatever the mass shows about the same blend at every mass.
 
 ``policy.history_separation`` is how far apart the lightest and heaviest training histories lie:
 the RMS latent-posture distance between them over the motion (``npimitate.evaluation.
-history_separation``; null with one training mass). Histories far apart make a working policy
-rarer: of the 22 CMU runs of the README's table that record it, the policy covered 0-1.0 kg on 13
-of the 17 with them less than 0.78 latent units apart, and on 1 of the 5 (seed 0, 0.80) with them
-further apart.
+history_separation``; null with one training mass).
 
 ``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
 policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest
 history (about 0); where the comparison plan lies near it too, the open loop's COP is close to
-the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not closer").
+the plan's whatever the policy does (docs/results.md, "Where it differs from the paper").
 
 ``open_loop_heavier`` sweeps the heaviest training plan open loop, as ``open_loop`` does the
-0 kg plan (null with one training mass): the baseline that senses nothing. On the CMU clip it
-lifts every mass from 0 to its own on 24 runs of 25 (docs/results.md, "Blends of the two
-training plans"), so there a policy's range from 0 kg is no test of generalisation on its own;
-following the plan for the mass is.
+0 kg plan (null with one training mass): the baseline that senses nothing.
 
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """
@@ -91,9 +92,9 @@ from typing import Any
 
 import numpy as np
 
-from npimitate.posterior_report import posterior_lines
+from npimitate.posterior_report import calibration_lines, posterior_lines
 
-SCHEMA = "npimitate.lift/3"
+SCHEMA = "npimitate.lift/4"
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
 PAPER = {
@@ -370,7 +371,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         cells += [policy.get(m, "—"), share]
         lines.append("| " + " | ".join(cells) + " |")
     lines += limit_lines(report)
-    lines += posterior_lines(report)
+    lines += posterior_lines(report) + calibration_lines(report)
     if figures:
         lines += ["", "## Figures", ""]
         inputs = report["policy"].get("inputs", "posture+cop")

@@ -44,7 +44,10 @@ from npimitate.demonstration import DEFAULT_DEMO
     help="Run folder (default runs/plan-<mass>kg).",
 )  # fmt: skip
 @click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
-@click.option("--quick", is_flag=True, help="Small planner settings (PlannerConfig.quick()).")
+@click.option(
+    "--quick", is_flag=True,
+    help="Small planner settings (PlannerConfig.quick(), with the plan posterior).",
+)  # fmt: skip
 @click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
 @click.option(
     "--plan-attempts", type=click.IntRange(1, 10), default=1, show_default=True,
@@ -81,7 +84,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     require_demo_source(demo)
     servo = servo_from_options(servo)
     retargeting = retargeting_from_options(balance_limit, max_joint_speed)
-    config = PlannerConfig.quick() if quick else PlannerConfig()
+    config = PlannerConfig.quick(plan_posterior=True) if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
     out = out or Path(f"runs/plan-{mass:g}kg")

@@ -12,8 +12,8 @@ from npimitate.cli import main
 
 REPORT_KEYS = {
     "schema", "demo", "latent", "plans", "open_loop", "open_loop_heavier", "policy", "holdout_mse",
-    "policy_vs_plan", "limit_probe", "robustness", "posterior_checks", "robot_limit", "robot",
-    "config", "seed", "seconds_total", "versions",
+    "policy_vs_plan", "limit_probe", "robustness", "calibration", "posterior_checks", "robot_limit",
+    "robot", "config", "seed", "seconds_total", "versions",
 }  # fmt: skip
 
 
@@ -28,7 +28,7 @@ def report(tmp_path_factory):
 def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
-    assert data["schema"] == "npimitate.lift/3"
+    assert data["schema"] == "npimitate.lift/4"
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
@@ -46,8 +46,9 @@ def test_report_has_the_contract_keys(report):
         # holds the mass: one run if the plan kept lifts or nothing can end the lift, else all
         holdable = held.get(plan["mass_kg"], 1.0) > 0
         assert plan["attempts"] == (2 if not plan["completes_lift"] and holdable else 1)
-        # every stable plan's posterior is fitted from two starting widths and checked
-        if plan["stable"]:
+        # with the plan posterior on, every stable plan's is fitted from two starting widths
+        # and checked; --quick fits none
+        if plan["stable"] and data["config"]["planner"]["plan_posterior"]:
             assert isinstance(plan["posterior_converged"], bool)
         else:
             assert plan["posterior_converged"] is None
@@ -59,6 +60,20 @@ def test_report_has_the_contract_keys(report):
     assert {"r_hat_max", "ess_bulk_min", "ess_tail_min", "divergences", "loo"} <= set(nuts)
     assert nuts["passes"] == (nuts["failures"] == [])
     assert set(nuts["loo"]) == {f"a{j}.y" for j in range(2)}
+    # the calibration: a probability and a rate per mass, scored against each other
+    cal, config = data["calibration"], data["config"]
+    assert cal["masses_kg"] == config["calibration_masses_kg"]
+    assert len(cal["draws"]) == config["calibration_draws"]
+    assert cal["runs"] == config["calibration_runs"] == len(cal["measured"])
+    for name in ("predicted_probability", "measured_rate"):
+        assert all(0.0 <= v <= 1.0 for v in cal[name]) and len(cal[name]) == len(cal["masses_kg"])
+    measured = [sum(run[i] for run in cal["measured"]) / cal["runs"]
+                for i in range(len(cal["masses_kg"]))]
+    assert cal["measured_rate"] == pytest.approx(measured)
+    squared = [(p - y) ** 2 for run in cal["measured"]
+               for p, y in zip(cal["predicted_probability"], run, strict=True)]  # fmt: skip
+    assert cal["brier"] == pytest.approx(sum(squared) / len(squared))
+    assert (out / "figures" / "calibration.png").is_file()
     # where the closed-loop posture lay between the lightest and heaviest training histories
     policy = data["policy"]
     blends = dict(zip(policy["masses_kg"], policy["history_blend"], strict=True))

@@ -125,7 +125,7 @@ def test_unreadable_plan_json_names_the_file(tmp_path):
 def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
     demonstration = load_demonstration("synthetic", balance_limit=None, speed_limit=0.5)
     report = {
-        "schema": "npimitate.lift/3",
+        "schema": "npimitate.lift/4",
         "demo": {"source": "synthetic", "balance": demonstration.balance_record(),
                  "pace": demonstration.pace_record()},
         "seed": 4,

@@ -27,7 +27,7 @@ from npimitate.plan_io import read_history, read_trials, write_planning_result
 TINY = dataclasses.replace(
     PlannerConfig.quick(), max_trials=2, explore_rollouts=2, train_size=200, hyper_size=100,
     inducing_size=32, dynamics_steps=30, map_steps=60, posterior_steps=30, posterior_draws=10,
-    predictive_paths=8, posterior_check_scale=5.0,
+    predictive_paths=8, posterior_check_scale=5.0, plan_posterior=True,
 )  # fmt: skip
 
 

@@ -230,6 +230,19 @@ def test_a_posterior_draw_is_a_runnable_policy(rng):
     assert not np.allclose(other, var)
     with pytest.raises(IndexError, match=r"\[0, 10\)"):
         post.policy_from_draw(10)
+    # Conditioned on the very steps NUTS saw, given raw, a draw is the same policy.
+    again = post.policy_from_draw(0, X, Y).predict(states)
+    np.testing.assert_allclose(again[0], mean, atol=1e-9)
+    np.testing.assert_allclose(again[1], var, atol=1e-9)
+    # Conditioned on more steps, its variance shrinks nowhere less than zero: a GP's posterior
+    # variance falls with every added input, whatever the targets.
+    X2, Y2 = draw_gp(rng, 80)
+    denser = post.policy_from_draw(0, np.vstack([X, X2]), np.vstack([Y, Y2])).predict(states)
+    assert np.all(denser[1] <= var + 1e-12) and np.any(denser[1] < 0.9 * var)
+    with pytest.raises(ValueError, match="both states and actions"):
+        post.policy_from_draw(0, X, None)
+    with pytest.raises(ValueError, match="expected states"):
+        post.policy_from_draw(0, X[:, :1], Y)
 
 
 def test_evidence_equals_sklearn_and_leave_one_out_refits(rng):

@@ -85,6 +85,16 @@ def test_encode_decode(demo_q, fitted):
     assert fitted.decode(jnp.zeros((3, 4, 2))).shape == (3, 4, 25)
 
 
+def test_compiled_one_at_a_time_calls_give_the_eager_numbers_bit_for_bit(demo_q, fitted):
+    # the control loop's encode_one / decode_one must not change a closed loop by one ulp
+    rng = np.random.default_rng(0)
+    for q in np.vstack([demo_q[::7], demo_q[0] + 0.3 * rng.normal(size=(200, demo_q.shape[1]))]):
+        assert np.array_equal(fitted.encode_one(q), np.asarray(fitted.encode(q)))
+    for z in 2.0 * rng.normal(size=(300, fitted.latent_dim)):
+        assert np.array_equal(fitted.decode_one(z), np.asarray(fitted.decode(z)))
+    assert fitted.encode_one(demo_q[0]).dtype == np.float64
+
+
 def test_decode_clips_to_joint_limits(fitted):
     far = fitted.decode(jnp.array([40.0, -40.0]))
     assert np.all(far >= JOINT_LIMITS[:, 0]) and np.all(far <= JOINT_LIMITS[:, 1])
