@@ -161,10 +161,11 @@ def calibration_table() -> str:
             f"{p:.2f} / {m:.2f}"
             for p, m in zip(cal["predicted_probability"], cal["measured_rate"], strict=True)
         )
-        rows.append(f"| {name} | {cells} | {cal['brier']:.3f} |")
+        rows.append(f"| {name} | {cells} | {cal['brier']:.3f} | {cal['brier_unperturbed']:.3f} |")
         masses = cal["masses_kg"]
-    head = ("| run | " + " | ".join(f"{m:g} kg" for m in masses) + " | Brier score |\n|"
-            + "---|" * (len(masses) + 2))  # fmt: skip
+    head = ("| run | " + " | ".join(f"{m:g} kg" for m in masses)
+            + " | Brier score | Brier score of one unperturbed try |\n|"
+            + "---|" * (len(masses) + 3))  # fmt: skip
     return head + "\n" + "\n".join(rows)
 
 

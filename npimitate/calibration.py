@@ -14,7 +14,9 @@ and an offset of every joint of the start posture, normal with ``start_sigma_rad
 gets the same perturbations.
 
 **Brier score.** The mean over masses and runs of (predicted - outcome)^2, with outcome 1 for a
-completed lift. 0 is perfect; the constant forecast 0.5 scores 0.25.
+completed lift. 0 is perfect; the constant forecast 0.5 scores 0.25. Beside it stands the score
+of the forecast a single try gives: the MAP policy's own unperturbed outcome at the mass (1 if it
+lifted, else 0). A posterior worth its draws scores below that.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class Calibration:
         masses_kg: the masses, in order.
         predicted: ``(draws, masses)`` whether each posterior draw's policy completed the lift.
         measured: ``(runs, masses)`` whether the MAP policy completed each perturbed lift.
+        unperturbed: ``(masses,)`` whether the MAP policy completed the lift unperturbed.
         draws: the NUTS draws used (indices into the flattened chains).
         scale, start_sigma_rad: the perturbations' sizes.
     """
@@ -52,6 +55,7 @@ class Calibration:
     masses_kg: list[float]
     predicted: np.ndarray
     measured: np.ndarray
+    unperturbed: np.ndarray
     draws: list[int]
     scale: float
     start_sigma_rad: float
@@ -71,6 +75,11 @@ class Calibration:
         """Mean over masses and perturbed runs of (predicted probability - outcome)^2."""
         return brier_score(self.predicted_probability, self.measured)
 
+    @property
+    def brier_unperturbed(self) -> float:
+        """The Brier score of the MAP policy's unperturbed outcome taken as the forecast."""
+        return brier_score(self.unperturbed.astype(float), self.measured)
+
     def record(self) -> dict:
         """JSON-ready: per mass the prediction and the measured rate, the Brier score, and every
         draw's and run's outcome."""
@@ -79,6 +88,8 @@ class Calibration:
             "predicted_probability": [float(p) for p in self.predicted_probability],
             "measured_rate": [float(r) for r in self.measured_rate],
             "brier": self.brier,
+            "unperturbed": [bool(v) for v in self.unperturbed],
+            "brier_unperturbed": self.brier_unperturbed,
             "draws": [int(d) for d in self.draws],
             "runs": int(self.measured.shape[0]),
             "scale": float(self.scale),
@@ -173,5 +184,7 @@ def calibrate(controller, controller_of: Callable, posterior, states, actions,
         controller, masses_kg, latent_space, teacher, runs=runs, scale=scale,
         start_sigma_rad=start_sigma_rad, seed=seed, servo=servo, progress=progress,
     )  # fmt: skip
-    return Calibration([float(m) for m in masses_kg], predicted, measured, chosen, float(scale),
-                       float(start_sigma_rad))  # fmt: skip
+    plain = policy_sweep(controller, np.asarray(masses_kg, dtype=float), len(teacher), servo=servo)
+    unperturbed = np.array(completed_lifts(plain[0], latent_space, teacher), dtype=bool)
+    return Calibration([float(m) for m in masses_kg], predicted, measured, unperturbed, chosen,
+                       float(scale), float(start_sigma_rad))  # fmt: skip

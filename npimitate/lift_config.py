@@ -16,6 +16,7 @@ from npimitate.policy_choice import (
     DEFAULT_POLICY_MEAN,
     DEFAULT_POLICY_NOISE,
     ENTROPY_MARGIN_NATS,
+    POLICY_NOISE_GRID,
     check_policy_mean,
     check_policy_noise,
 )
@@ -223,11 +224,15 @@ class LiftExperimentConfig:
 
     @classmethod
     def quick(cls, **overrides) -> LiftExperimentConfig:
-        """A small configuration for tests and notebooks (a few minutes on 2 cores)."""
+        """A small configuration for tests, notebooks and ``--quick`` (a few minutes on 2 cores):
+        a small planner without plan posteriors, coarse sweeps, short NUTS, a small calibration,
+        and the policy's noise held at the largest of ``POLICY_NOISE_GRID``."""
         settings = dict(
             sweep_masses_kg=QUICK_SWEEP_KG,
             planner=PlannerConfig.quick(),
             policy_restarts=2,
+            # the noise that "select" tries first, held: no closed-loop selection over the grid
+            policy_noise=max(POLICY_NOISE_GRID),
             nuts_chains=2,
             nuts_warmup=100,
             nuts_samples=100,

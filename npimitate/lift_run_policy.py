@@ -220,6 +220,7 @@ class PolicyStages:
                     strict=True,
                 )
             )
-            + f"; Brier score {record['brier']:.3f}"
+            + f"; Brier score {record['brier']:.3f} (the MAP policy's unperturbed outcome as the "
+            f"forecast: {record['brier_unperturbed']:.3f})"
         )
         return record

@@ -71,12 +71,15 @@ def calibration_lines(report: dict) -> list[str]:
         f"{calibration['runs']} perturbed lifts the MAP policy completes (latent-action offsets "
         f"of {calibration['scale']:g} teacher-path standard deviations, start posture offsets of "
         f"{calibration['start_sigma_rad']:g} rad per joint). Brier score "
-        f"{calibration['brier']:.3f} (0 is perfect; a constant 0.5 scores 0.25).",
+        f"{calibration['brier']:.3f} (0 is perfect; a constant 0.5 scores 0.25; the MAP "
+        f"policy's unperturbed outcome taken as the forecast scores "
+        f"{calibration['brier_unperturbed']:.3f}).",
         "",
-        "| mass (kg) | predicted | measured |",
-        "|---|---|---|",
+        "| mass (kg) | predicted | measured | MAP policy unperturbed |",
+        "|---|---|---|---|",
     ]
-    for m, p, r in zip(calibration["masses_kg"], calibration["predicted_probability"],
-                       calibration["measured_rate"], strict=True):  # fmt: skip
-        lines.append(f"| {m:g} | {p:.2f} | {r:.2f} |")
+    for m, p, r, one in zip(calibration["masses_kg"], calibration["predicted_probability"],
+                            calibration["measured_rate"], calibration["unperturbed"],
+                            strict=True):  # fmt: skip
+        lines.append(f"| {m:g} | {p:.2f} | {r:.2f} | {'lifts' if one else 'fails'} |")
     return lines

@@ -18,8 +18,9 @@
                     history_blend {plan, policy, open_loop[, open_loop_heavier]} or null},
     limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
     robustness {mass_kg, scale, runs, policy_completed, plan_completed, policy, plan} or null,
-    calibration {masses_kg, predicted_probability, measured_rate, brier, draws, runs, scale,
-                 start_sigma_rad, predicted, measured} or null,
+    calibration {masses_kg, predicted_probability, measured_rate, brier, unperturbed,
+                 brier_unperturbed, draws, runs, scale, start_sigma_rad, predicted, measured}
+        or null,
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,

@@ -21,6 +21,8 @@ def plot_calibration(record: dict):
     ax_mass.plot(masses, predicted, "o-", label=f"predicted ({len(record['draws'])} NUTS draws)")
     ax_mass.errorbar(masses, measured, yerr=se, fmt="s--", capsize=3,
                      label=f"measured ({runs} perturbed runs)")  # fmt: skip
+    ax_mass.plot(masses, np.asarray(record["unperturbed"], dtype=float), "kx", ms=7,
+                 label="MAP policy, unperturbed")  # fmt: skip
     ax_mass.set(xlabel="object mass (kg)", ylabel="P(lift completed)", ylim=(-0.05, 1.05))
     ax_mass.legend(fontsize=8, loc="lower left")
     ax_rel.plot([0, 1], [0, 1], color="0.6", lw=1, label="calibrated")
@@ -28,7 +30,8 @@ def plot_calibration(record: dict):
     for m, p, r in zip(masses, predicted, measured, strict=True):
         ax_rel.annotate(f"{m:g}", (p, r), textcoords="offset points", xytext=(4, 4), fontsize=7)
     ax_rel.set(xlabel="predicted", ylabel="measured", xlim=(-0.05, 1.05), ylim=(-0.05, 1.05),
-               title=f"Brier score {record['brier']:.3f}")  # fmt: skip
+               title=f"Brier score {record['brier']:.3f} "
+                     f"(one unperturbed try: {record['brier_unperturbed']:.3f})")  # fmt: skip
     ax_rel.set_aspect("equal")
     ax_rel.legend(fontsize=8, loc="upper left")
     fig.tight_layout()

@@ -33,12 +33,15 @@ def test_thinned_draws_spread_over_the_chains():
 def test_record_carries_rates_and_brier():
     predicted = np.array([[1, 1, 0], [1, 0, 0]], dtype=bool)
     measured = np.array([[1, 1, 0], [1, 1, 1], [1, 0, 0], [1, 1, 0]], dtype=bool)
-    cal = Calibration([0.0, 0.5, 1.0], predicted, measured, [0, 9], 0.1, 0.02)
+    unperturbed = np.array([True, True, False])
+    cal = Calibration([0.0, 0.5, 1.0], predicted, measured, unperturbed, [0, 9], 0.1, 0.02)
     record = cal.record()
     assert record["predicted_probability"] == [1.0, 0.5, 0.0]
     assert record["measured_rate"] == [1.0, 0.75, 0.25]
     assert record["brier"] == pytest.approx(brier_score([1.0, 0.5, 0.0], measured))
     assert record["runs"] == 4 and record["draws"] == [0, 9]
+    # one try's forecast: 1, 1, 0 against rates 1, 0.75, 0.25
+    assert record["brier_unperturbed"] == pytest.approx((0 + 0.25 + 0.25) / 3)
 
 
 def test_start_offsets_have_the_asked_spread():

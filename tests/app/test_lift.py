@@ -73,6 +73,9 @@ def test_report_has_the_contract_keys(report):
     squared = [(p - y) ** 2 for run in cal["measured"]
                for p, y in zip(cal["predicted_probability"], run, strict=True)]  # fmt: skip
     assert cal["brier"] == pytest.approx(sum(squared) / len(squared))
+    one_try = [(float(p) - y) ** 2 for run in cal["measured"]
+               for p, y in zip(cal["unperturbed"], run, strict=True)]  # fmt: skip
+    assert cal["brier_unperturbed"] == pytest.approx(sum(one_try) / len(one_try))
     assert (out / "figures" / "calibration.png").is_file()
     # where the closed-loop posture lay between the lightest and heaviest training histories
     policy = data["policy"]
