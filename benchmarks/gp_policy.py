@@ -4,7 +4,7 @@
         [--skip-sparse] [--plan RUN/plans/0p00kg --plan RUN/plans/0p50kg]
 
 With ``--plan`` folders (written by ``npimitate plan`` or ``npimitate lift``) the histories are
-the planner's, with the lift experiment's default policy state (z1, z2, cop, phase); without,
+the planner's, with the state (z1, z2, cop, phase); without,
 two synthetic histories (masses 0 and 1 kg, T = 219 steps, state (z1, z2, cop) -> action = next
 latent posture, n = 438) stand in. Every 5th step is held out.
 Both libraries fit one GP per action dimension (ARD squared exponential + white noise), each with
@@ -13,7 +13,9 @@ its own default search: npimitate ``--restarts`` starts then length-scale hops, 
 fits, each with its own seed (both marginal likelihoods are multimodal on planner histories, so
 the optimum a fit reaches can depend on it); ``holdout_mse_by_seed`` has every seed's. Writes
 the fit and query times side by side, plus extras (batch throughput, the JAX single-state path,
-sklearn with one start, the sparse hold-out curve).
+sklearn with one start, the sparse hold-out curve) and the machine's floor for the query: one
+product with a dense 440 x 440 float64 matrix, timed in the same run (``floor_us``,
+``query_over_floor``), so that query times from different days of a shared machine compare.
 """
 
 from __future__ import annotations
