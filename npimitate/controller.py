@@ -149,6 +149,11 @@ class PolicyController:
         return state, posture
 
     def __call__(self, obs: Observation) -> np.ndarray:
+        return self.latent_space.decode_one(self.act(obs))
+
+    def act(self, obs: Observation) -> np.ndarray:
+        """The latent action ``(d_a,)`` for ``obs``, recorded as ``__call__`` records it, not yet
+        decoded into joint targets (``PerturbedController`` offsets it first)."""
         t = min(len(self._actions), len(self.nominal_actions) - 1)
         state, posture = self._observe(obs)
         if self.gate is None:
@@ -162,7 +167,12 @@ class PolicyController:
         self._postures.append(posture)
         self._actions.append(action)
         self._gated.append(bool(unsure))
-        return self.latent_space.decode_one(action)
+        return action
+
+    @property
+    def steps(self) -> int:
+        """Actions taken so far in this episode."""
+        return len(self._actions)
 
     @property
     def actions(self) -> np.ndarray:

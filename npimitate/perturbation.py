@@ -45,10 +45,9 @@ class PerturbedController:
         self.controller, self.offsets = controller, np.asarray(offsets, dtype=float)
 
     def __call__(self, obs) -> np.ndarray:
-        self.controller(obs)
-        t = min(len(self.controller.actions) - 1, len(self.offsets) - 1)
-        action = self.controller.actions[-1] + self.offsets[t]
-        return self.controller.latent_space.decode_one(action)
+        action = self.controller.act(obs)
+        t = min(self.controller.steps - 1, len(self.offsets) - 1)
+        return self.controller.latent_space.decode_one(action + self.offsets[t])
 
 
 @dataclasses.dataclass(frozen=True)
