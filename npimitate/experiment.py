@@ -16,7 +16,8 @@ names for a reader who wants the whole experiment at hand:
 - ``npimitate.policy_choice``: the policy's noise and prior mean, its fit and its controller;
 - ``npimitate.evaluation``: the mass sweeps and the comparison with a plan;
 - ``npimitate.models.kernels``: the policy's kernels by name;
-- ``npimitate.lift_run``: the whole run and its folder.
+- ``npimitate.lift_result``: the whole run in memory, ``run_lift``, and its ``LiftResult``;
+- ``npimitate.run_writer``: the run folder written from it, ``run_lift_experiment``.
 
 Nothing in the package imports this module; it imports from those.
 """
@@ -67,7 +68,7 @@ from npimitate.lift_criterion import (
     lift_test,
     plan_completes_lift,
 )
-from npimitate.lift_run import run_lift_experiment
+from npimitate.lift_result import LiftResult, run_lift
 from npimitate.models.kernels import KERNELS, kernel_prior, parse_kernel_names
 from npimitate.planning_runs import PlanningRun, plan_masses, plan_until_lift
 from npimitate.policy_choice import (
@@ -92,6 +93,7 @@ from npimitate.policy_choice import (
     prior_means_of,
     select_policy_noise,
 )
+from npimitate.run_writer import run_lift_experiment, write_lift_result
 from npimitate.teacher import Teacher, load_teacher
 
 __all__ = [
@@ -121,5 +123,5 @@ __all__ = [
     "history_separation", "mean_history_blend", "open_loop_sweep", "policy_sweep",
     "policy_vs_plan",
     # the whole run
-    "run_lift_experiment",
+    "LiftResult", "run_lift", "run_lift_experiment", "write_lift_result",
 ]  # fmt: skip

@@ -96,9 +96,9 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     from rich.console import Console
 
     from npimitate.demonstration import require_demo_source
-    from npimitate.lift_run import run_lift_experiment
     from npimitate.progress import Progress
     from npimitate.report import summary_table
+    from npimitate.run_writer import run_lift_experiment
     from npimitate.runfolder import check_run_target
 
     require_demo_source(config.demo)

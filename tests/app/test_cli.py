@@ -26,14 +26,14 @@ def test_unknown_option_is_one_line_and_status_2():
 
 def test_no_stable_plan_is_one_line_and_status_1(tmp_path, monkeypatch, capsys):
     """A training mass without a stable plan ends the run as an outcome, not a traceback."""
-    from npimitate import lift_run
+    from npimitate import run_writer
     from npimitate.cli import main
     from npimitate.errors import NoStablePlanError
 
     def no_plan(config, out, **kwargs):
         raise NoStablePlanError(f"no stable plan for the training mass 5.0 kg; trials in {out}")
 
-    monkeypatch.setattr(lift_run, "run_lift_experiment", no_plan)
+    monkeypatch.setattr(run_writer, "run_lift_experiment", no_plan)
     assert main(["lift", "--train-masses", "0,5", "--out", str(tmp_path / "run")]) == 1
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("npimitate: no stable plan")

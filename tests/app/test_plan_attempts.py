@@ -8,18 +8,21 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
 
 import numpy as np
 import pytest
 
-from npimitate import lift_run, planning_runs
+from npimitate import planning_runs
 from npimitate.experiment import LiftExperimentConfig
 from npimitate.holding import HoldingMap
+from npimitate.lift_stages import HoldingStage, plan_stage, probe_stage
+from npimitate.run_writer import write_plans
 
 
 @dataclasses.dataclass
 class Outcome:
-    """What the stand-in planner returns: only the fields ``LiftRun.plan`` reads."""
+    """What the stand-in planner returns: only the fields ``plan_stage`` reads."""
 
     mass_kg: float
     stable: bool
@@ -62,24 +65,26 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
     monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
-    run = lift_run.LiftRun(config, tmp_path / "run", log=lambda message: None)
-    run._demonstration = Demonstration()
-    run._holding = holding
-    result = run.plan(1.0, np.zeros((5, 2)), None, index=1)
+    run = types.SimpleNamespace(config=config, written={}, seeds=seeds,
+                                teacher=types.SimpleNamespace(demo=Demonstration()))  # fmt: skip
+    planned = plan_stage(config, 1.0, np.zeros((5, 2)), None, 1, holding=holding,
+                         log=lambda message: None)  # fmt: skip
+    write_plans(tmp_path / "run", {1.0: planned}, run.teacher, config)
     summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
     run.written = {str(folder): seed for folder, seed in written.items()}
-    return result, seeds, summary, run
+    return planned, seeds, summary, run
 
 
 def test_a_plan_that_does_not_lift_is_planned_again_with_a_fresh_seed(monkeypatch, tmp_path):
-    result, seeds, summary, run = plan_with(
+    planned, seeds, summary, run = plan_with(
         monkeypatch, tmp_path, [(True, False), (True, True)], attempts=2
     )
     assert seeds == [3 + 2000, 3 + 2100]  # the run's seed + 1000 (index + 1) + 100 attempt
+    result = planned.result
     assert result.seed == 3 + 2100 and result.lifts  # the lifting plan is kept
     assert summary["planning_seed"] == 3 + 2100 and summary["attempts"] == 2
-    assert run._completes[1.0] is True
-    assert run._attempts[1.0] == (2, 4.0)  # both attempts' seconds
+    assert planned.completes_lift is True
+    assert len(planned.runs) == 2 and planned.seconds == 4.0  # both attempts' seconds
     # the attempt not kept is a plan folder of its own, with its seed and the attempt count
     assert run.written == {"1p00kg": 3 + 2100, "1p00kg/attempt-1": 3 + 2000}
     first = json.loads((tmp_path / "run/plans/1p00kg/attempt-1/plan.json").read_text())
@@ -95,16 +100,17 @@ def test_a_plan_that_lifts_at_once_is_planned_once(monkeypatch, tmp_path):
 
 def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
     outcomes = [(False, False), (True, False), (True, False)]
-    result, seeds, summary, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=3)
+    planned, seeds, summary, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=3)
     assert len(seeds) == 3 and summary["attempts"] == 3
+    result = planned.result
     assert result.seed == seeds[1] and result.stable and not result.lifts
-    assert run._completes[1.0] is False
+    assert planned.completes_lift is False
     assert sorted(run.written) == ["1p00kg", "1p00kg/attempt-1", "1p00kg/attempt-3"]
 
 
 def test_one_attempt_plans_once_even_without_a_lift(monkeypatch, tmp_path):
-    result, seeds, _, _ = plan_with(monkeypatch, tmp_path, [(True, False)], attempts=1)
-    assert seeds == [3 + 2000] and not result.lifts
+    planned, seeds, _, _ = plan_with(monkeypatch, tmp_path, [(True, False)], attempts=1)
+    assert seeds == [3 + 2000] and not planned.result.lifts
 
 
 def holding_at_offer(held_kg):
@@ -112,7 +118,8 @@ def holding_at_offer(held_kg):
     masses 0, 0.5 and 1.0 kg."""
     masses = np.array([0.0, 0.5, 1.0])
     held = np.isin(masses, held_kg)[None]
-    return {"offering": HoldingMap(np.zeros((1, 2)), masses, held, np.zeros(2), 0.5, 90)}
+    maps = {"offering": HoldingMap(np.zeros((1, 2)), masses, held, np.zeros(2), 0.5, 90)}
+    return HoldingStage(maps, {})
 
 
 def test_a_mass_no_posture_holds_at_the_offer_is_planned_once(monkeypatch, tmp_path):
@@ -129,7 +136,7 @@ def test_a_mass_no_posture_holds_at_the_offer_is_planned_once(monkeypatch, tmp_p
 
 
 def test_holding_map_holds_answers_only_for_masses_tried():
-    offer = holding_at_offer([0.5])["offering"]
+    offer = holding_at_offer([0.5]).maps["offering"]
     assert offer.holds(0.5) is True and offer.holds(1.0) is False and offer.holds(0.7) is None
 
 
@@ -139,33 +146,31 @@ def test_plan_attempts_out_of_range_is_refused(attempts):
         LiftExperimentConfig(plan_attempts=attempts)
 
 
-def test_the_limit_probe_reuses_a_plan_the_run_made_and_leaves_its_folder(monkeypatch, tmp_path):
+def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     """Where the policy fails at its own training mass, the probe's mass is that mass: the
-    training plan answers, and nothing is planned or written over its folder."""
+    training plan answers, and nothing is planned again."""
     outcomes = [(True, True), (True, False)]  # the training plan's, then a probe's
-    _, seeds, before, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=1)
-    trained = Outcome(1.0, True, True, seeds[0])
+    trained, seeds, _, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=1)
     policy_run = {"stable_range_kg": [0.0, 0.9], "masses_kg": [0.0, 0.5, 0.9, 1.0, 1.1]}
-    probe = run.probe_limit(policy_run, np.zeros((5, 2)), None, {0.0: None, 1.0: trained})
-    assert probe == {"mass_kg": 1.0, "stable_plan_exists": True, "plan_completes_lift": True,
-                     "verdict": "policy's limit", "planned": False}  # fmt: skip
-    assert seeds == [3 + 2000]  # no planning run beyond the training plan's
-    after = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
-    assert after == before and run.written == {"1p00kg": 3 + 2000}
-    # a mass the run has not planned is planned for the probe, in a folder of its own
-    probe = run.probe_limit({**policy_run, "stable_range_kg": [0.0, 1.0]}, np.zeros((5, 2)),
-                            None, {0.0: None, 1.0: trained})  # fmt: skip
-    assert probe["mass_kg"] == 1.1 and probe["planned"] is True
-    assert probe["verdict"].startswith("robot's limit")  # it stood without lifting
+    plans = {0.0: None, 1.0: trained}
+    teacher = np.zeros((5, 2))
+    probe = probe_stage(run.config, policy_run, teacher, None, plans, log=lambda message: None)
+    assert probe.record == {"mass_kg": 1.0, "stable_plan_exists": True,
+                            "plan_completes_lift": True, "verdict": "policy's limit",
+                            "planned": False}  # fmt: skip
+    assert probe.planned is None and seeds == [3 + 2000]  # no planning run beyond the training's
+    # a mass the run has not planned is planned for the probe
+    policy_run = {**policy_run, "stable_range_kg": [0.0, 1.0]}
+    probe = probe_stage(run.config, policy_run, teacher, None, plans, log=lambda message: None)
+    assert probe.record["mass_kg"] == 1.1 and probe.record["planned"] is True
+    assert probe.record["verdict"].startswith("robot's limit")  # it stood without lifting
+    assert probe.planned.mass_kg == 1.1
     assert seeds == [3 + 2000, 3 + 100 * 1000]  # the probe's planning seed: the run's + 100 000
-    assert (tmp_path / "run" / "plans" / "1p10kg" / "plan.json").exists()
 
 
 def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp_path):
     """``npimitate plan --plan-attempts 3``: the same attempt rule as ``lift``'s, from the
     command's own seed; the kept plan in ``--out``, the other runs in ``attempt-K``."""
-    import types
-
     from npimitate.cli import main
 
     seeds, outcomes = [], [(True, False), (True, True)]
