@@ -11,7 +11,12 @@ import numpy as np
 import numpyro.distributions as dist
 
 from npimitate.inference.svi import PlanPosterior
-from npimitate.models.dynamics import STATE_NAMES, SensorDynamics, dynamics_kernel
+from npimitate.models.dynamics import (
+    APPROXIMATIONS,
+    STATE_NAMES,
+    SensorDynamics,
+    dynamics_kernel,
+)
 
 # z (2) + cop + pitch rate; the constrained entries of the state.
 COP, PITCH_RATE = STATE_NAMES.index("cop"), STATE_NAMES.index("pitch_rate")
@@ -19,6 +24,10 @@ DYNAMICS_PRIOR_MEANS = ("zero", "linear")
 """Prior means of the sensor-dynamics GP (``PlannerConfig.dynamics_prior_mean``)."""
 # two-sided 90 % interval of a Gaussian
 _Z90 = 1.6448536269514722
+
+
+# The planning DBNs a plan can be the MAP of (``npimitate.inference.planning_steps.PLAN_MODELS``).
+PLAN_MODEL_NAMES: tuple[str, ...] = ("mean_rollout", "state_space")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +58,8 @@ class PlannerConfig:
         dynamics_prior_mean: the dynamics GP's prior mean, ``"zero"`` (the paper's) or
             ``"linear"``: an affine map of state and action fitted by least squares, which the GP
             corrects (``npimitate.models.dynamics.linear_prior_mean``).
+        dynamics_approximation: the dynamics GP's sparse approximation, ``"dtc"`` (the default),
+            ``"vfe"`` or ``"fitc"`` (``npimitate.models.dynamics.APPROXIMATIONS``).
         dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
             scale)`` of the LogNormal priors of its (standardised) length scales, signal
             variances and noise variances.
@@ -61,6 +72,10 @@ class PlannerConfig:
             put a jump between neighbouring steps that the servos could not follow and a policy
             learned from the plan could not reproduce; the objective is the DBN's, unchanged.
             ``None``: every a_t is searched freely.
+        plan_model: the planning DBN whose MAP is the plan: ``"mean_rollout"`` (the default,
+            ``npimitate.models.dbn.planning_dbn``: the dynamics' mean rolled forward, its variance
+            penalised) or ``"state_space"`` (``state_space_dbn``: the sensor states latent, drawn
+            from the dynamics' predictive distribution; the joint MAP of actions and states).
         plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
             MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
             quarter of the run).
@@ -94,6 +109,7 @@ class PlannerConfig:
     sigma_smooth: float | None = 0.05
     dynamics_kernel: str = "se"
     dynamics_prior_mean: str = "zero"
+    dynamics_approximation: str = "dtc"
     dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_noise_prior: tuple[float, float] = (-3.0, 1.5)
@@ -108,6 +124,7 @@ class PlannerConfig:
     map_steps: int = 200
     map_learning_rate: float = 0.002
     plan_basis_steps: float | None = 6.0
+    plan_model: str = "mean_rollout"
     plan_posterior: bool = True
     posterior_rank: int = 4
     posterior_steps: int = 3000
@@ -141,6 +158,16 @@ class PlannerConfig:
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
         dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
+        if self.plan_model not in PLAN_MODEL_NAMES:
+            raise ValueError(
+                f"PlannerConfig.plan_model must be one of {PLAN_MODEL_NAMES}, "
+                f"got {self.plan_model!r}"
+            )
+        if self.dynamics_approximation not in APPROXIMATIONS:
+            raise ValueError(
+                f"PlannerConfig.dynamics_approximation must be one of {APPROXIMATIONS}, "
+                f"got {self.dynamics_approximation!r}"
+            )
         if self.dynamics_prior_mean not in DYNAMICS_PRIOR_MEANS:
             raise ValueError(
                 f"PlannerConfig.dynamics_prior_mean must be one of {DYNAMICS_PRIOR_MEANS}, "
@@ -179,6 +206,7 @@ class PlannerConfig:
             "variance_prior": dist.LogNormal(*self.dynamics_variance_prior),
             "noise_prior": dist.LogNormal(*self.dynamics_noise_prior),
             "prior_mean": self.dynamics_prior_mean,
+            "approximation": self.dynamics_approximation,
         }
 
 

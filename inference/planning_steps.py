@@ -5,6 +5,7 @@ the MAP plan of the planning DBN (eq. 3) and the model's prediction for it."""
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -15,8 +16,14 @@ import optax
 from numpyro import handlers
 
 from npimitate.inference.map import map_estimate
-from npimitate.inference.planner_config import COP, DYNAMICS_PRIOR_MEANS, PITCH_RATE, PlannerConfig
-from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths
+from npimitate.inference.planner_config import (
+    COP,
+    DYNAMICS_PRIOR_MEANS,
+    PITCH_RATE,
+    PLAN_MODEL_NAMES,
+    PlannerConfig,
+)
+from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths, state_space_dbn
 from npimitate.models.dynamics import (
     SensorDynamics,
     affine_mean,
@@ -86,13 +93,19 @@ class TransitionPool:
 # -- the steps of the loop ------------------------------------------------------------------------
 
 
+# The planning DBNs by ``PlannerConfig.plan_model``.
+PLAN_MODELS: dict[str, Callable] = dict(
+    zip(PLAN_MODEL_NAMES, (planning_dbn, state_space_dbn), strict=True)
+)
+
+
 @functools.cache
 def _adam(learning_rate: float) -> optax.GradientTransformation:
     # map_estimate caches its compiled program per optimiser object: reuse one per step size
     return optax.adam(learning_rate)
 
 
-_condition = jax.jit(condition_sensor_dynamics, static_argnames="kernel")
+_condition = jax.jit(condition_sensor_dynamics, static_argnames=("kernel", "approximation"))
 _linear_mean = jax.jit(linear_prior_mean)
 
 
@@ -109,13 +122,15 @@ def fit_sensor_dynamics(
     init_values: dict | None = None,
     kernel: str = "se",
     prior_mean: str = "zero",
+    approximation: str = "dtc",
     **priors,
 ) -> tuple[SensorDynamics, dict]:
     """MAP hyperparameters of the sparse GP on ``inputs (n, d_x)``, ``deltas (n, d_s)``; condition.
 
     The hyperparameters are fitted on the first ``hyper_size`` rows (default all; pass shuffled
     data), with the inducing inputs drawn among them; the model is conditioned on all ``n`` rows.
-    ``kernel`` and ``priors`` (``lengthscale_prior``, ``variance_prior``, ``noise_prior``) go to
+    ``kernel``, ``approximation`` (``"dtc"``, ``"vfe"`` or ``"fitc"``) and ``priors``
+    (``lengthscale_prior``, ``variance_prior``, ``noise_prior``) go to
     ``sensor_dynamics_model``. ``prior_mean``: ``"zero"`` or ``"linear"``
     (``npimitate.models.dynamics.linear_prior_mean``, fitted on all rows; the hyperparameters are
     then fitted to what it leaves). Returns the conditioned model and the MAP hyperparameters (for
@@ -153,13 +168,14 @@ def fit_sensor_dynamics(
         optimizer=_adam(float(learning_rate)),
         init_values=init_values,
         kernel=kernel,
+        approximation=approximation,
         **priors,
     )
     hyper = {k: jnp.asarray(fit.params[k]) for k in ("variance", "lengthscale", "noise")}
     dynamics = _condition(
         jnp.asarray(inputs), jnp.asarray(deltas), jnp.asarray(inducing_index), **hyper,
         x_mean=x_mean, x_scale=x_scale, y_mean=y_mean, y_scale=y_scale,
-        mean_weights=mean_weights, kernel=kernel,
+        mean_weights=mean_weights, kernel=kernel, approximation=approximation,
     )  # fmt: skip
     return dynamics, hyper
 
@@ -190,8 +206,11 @@ def plan_basis(steps: int, spacing: float) -> np.ndarray:
     return bumps / bumps.sum(axis=1, keepdims=True)
 
 
-def smooth_plan_dbn(teacher, initial_state, transition, *, basis, **dbn_kwargs) -> None:
-    """``planning_dbn`` searched over smooth plans: ``actions = teacher + basis @ weights``.
+def smooth_plan_dbn(
+    teacher, initial_state, transition, *, basis, dbn: Callable = planning_dbn, **dbn_kwargs
+) -> None:
+    """A planning DBN (``dbn``: ``planning_dbn`` or ``state_space_dbn``) searched over smooth
+    plans: ``actions = teacher + basis @ weights``.
 
     The log joint is the planning DBN's at those actions, nothing added: the site
     ``departure_weights (K, d_a)`` carries no prior of its own (its placeholder Normal, which
@@ -206,32 +225,49 @@ def smooth_plan_dbn(teacher, initial_state, transition, *, basis, **dbn_kwargs) 
     actions = teacher + basis @ weights
     numpyro.deterministic("plan", actions)
     with handlers.condition(data={"actions": actions}):
-        planning_dbn(teacher, initial_state, transition, **dbn_kwargs)
+        dbn(teacher, initial_state, transition, **dbn_kwargs)
 
 
 def infer_plan(
     teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan, teacher_std
 ) -> np.ndarray:
     """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan`` (projected onto
-    the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set)."""
+    the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set).
+
+    ``config.plan_model`` picks the DBN (``PLAN_MODELS``): ``"mean_rollout"`` rolls the learned
+    dynamics' mean forward (``planning_dbn``); ``"state_space"`` makes the sensor states latent
+    (``state_space_dbn``), and the MAP is the joint MAP of actions and states, the states started
+    at the mean rollout of the starting plan."""
     teacher = np.asarray(teacher, dtype=float)
+    dbn = PLAN_MODELS[config.plan_model]
     common = dict(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
         optimizer=_adam(float(config.map_learning_rate)),
         **dbn_kwargs(config, teacher_std),
     )
-    if config.plan_basis_steps is None:
+    s0 = jnp.asarray(initial_state)
+    basis = None
+    if config.plan_basis_steps is not None:
+        basis = plan_basis(len(teacher), config.plan_basis_steps)
+        start = np.linalg.lstsq(basis, np.asarray(init_plan) - teacher, rcond=None)[0]
+        init = {"departure_weights": jnp.asarray(start)}
+        start_plan = teacher + basis @ start
+    else:
+        init = {"actions": jnp.asarray(init_plan)}
+        start_plan = np.asarray(init_plan)
+    if dbn is state_space_dbn:
+        init["states"] = rollout_mean(dynamics, s0, jnp.asarray(start_plan))[0]
+    if basis is None:
         fit = map_estimate(
-            planning_dbn, rng_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
-            init_values={"actions": jnp.asarray(init_plan)}, **common,
-        )  # fmt: skip
+            dbn, rng_key, jnp.asarray(teacher), s0, dynamics, init_values=init, **common
+        )
         return np.asarray(fit.params["actions"])
-    basis = plan_basis(len(teacher), config.plan_basis_steps)
-    start = np.linalg.lstsq(basis, np.asarray(init_plan) - teacher, rcond=None)[0]
+    if dbn is not planning_dbn:
+        common["dbn"] = dbn
     fit = map_estimate(
-        smooth_plan_dbn, rng_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
-        basis=jnp.asarray(basis), init_values={"departure_weights": jnp.asarray(start)}, **common,
+        smooth_plan_dbn, rng_key, jnp.asarray(teacher), s0, dynamics,
+        basis=jnp.asarray(basis), init_values=init, **common,
     )  # fmt: skip
     return np.asarray(fit.deterministic["plan"])
 

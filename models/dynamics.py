@@ -7,11 +7,14 @@ change ``s_{t+1} - s_t`` from ``x = (s_t, a_t)``, one independent GP per state d
 stationary kernel: squared exponential by default (eq. 5), or a Matern kernel by name
 (``DYNAMICS_KERNELS``); the hyperparameter priors are arguments too.
 
-To keep every jitted function at one shape across planning trials the GP is a deterministic training
-conditional (DTC / projected process) approximation: a fixed number ``n`` of training pairs and a
-fixed number ``m`` of inducing inputs chosen among them. Its marginal likelihood costs ``O(n m^2)``
-and a prediction ``O(m^2)``, which is what makes rolling the model through 219 steps inside the
-planning DBN cheap.
+To keep every jitted function at one shape across planning trials the GP is a sparse approximation
+with a fixed number ``n`` of training pairs and a fixed number ``m`` of inducing inputs chosen among
+them (``APPROXIMATIONS``): the deterministic training conditional (DTC, projected process, the
+default), the variational free energy (VFE: DTC's predictions, its evidence less the trace of
+``K_nn - Q_nn`` over twice the noise, Titsias 2009) or the fully independent training conditional
+(FITC: the diagonal of ``K_nn - Q_nn`` added to the noise, Snelson & Ghahramani 2006). Each one's
+marginal likelihood costs ``O(n m^2)`` and a prediction ``O(m^2)``, which is what makes rolling the
+model through 219 steps inside the planning DBN cheap.
 
 Two pieces live here:
 
@@ -48,6 +51,9 @@ DYNAMICS_KERNELS = ARD_KERNELS
 # Relative jitter on the inducing kernel matrix; float64 keeps this small.
 _JITTER = 1e-6
 
+# The sparse approximations of the dynamics GP (the module docstring).
+APPROXIMATIONS: tuple[str, ...] = ("dtc", "vfe", "fitc")
+
 
 def _check_2d(name: str, array: jax.Array, columns: int | None = None) -> None:
     if array.ndim != 2 or (columns is not None and array.shape[1] != columns):
@@ -63,6 +69,13 @@ def dynamics_kernel(name: str):
         raise ValueError(
             f"kernel: expected one of {sorted(DYNAMICS_KERNELS)}, got {name!r}"
         ) from None
+
+
+def check_approximation(name: str) -> str:
+    """``name`` if it is one of ``APPROXIMATIONS``; else a ValueError naming the choices."""
+    if name not in APPROXIMATIONS:
+        raise ValueError(f"approximation: expected one of {APPROXIMATIONS}, got {name!r}")
+    return name
 
 
 def _kernel_matrices(variance, lengthscale, inputs, inducing, kernel_name="se"):
@@ -82,8 +95,9 @@ def sensor_dynamics_model(
     lengthscale_prior: dist.Distribution | None = None,
     variance_prior: dist.Distribution | None = None,
     noise_prior: dist.Distribution | None = None,
+    approximation: str = "dtc",
 ) -> None:
-    """DTC sparse-GP regression of standardised state changes on standardised ``(s_t, a_t)``.
+    """Sparse-GP regression of standardised state changes on standardised ``(s_t, a_t)``.
 
     Args:
         inputs: ``(n, d_x)`` standardised inputs ``x = (s_t, a_t)``.
@@ -95,6 +109,7 @@ def sensor_dynamics_model(
             default LogNormal(0, 1).
         variance_prior: prior of each output's signal variance sigma_f^2; default LogNormal(0, 1).
         noise_prior: prior of each output's noise variance sigma_n^2; default LogNormal(-3, 1.5).
+        approximation: ``"dtc"``, ``"vfe"`` or ``"fitc"`` (``APPROXIMATIONS``).
 
     Sites: ``lengthscale (d_s, d_x)``, ``variance (d_s,)``, ``noise (d_s,)``, ``deltas (n, d_s)``.
     """
@@ -110,6 +125,7 @@ def sensor_dynamics_model(
     if num_outputs is None:
         raise ValueError("num_outputs is required when deltas is None")
     dynamics_kernel(kernel)  # an unknown name fails here, before any tracing
+    check_approximation(approximation)
     d_x = inputs.shape[1]
     lengthscale_prior = lengthscale_prior or dist.LogNormal(0.0, 1.0)
     variance_prior = variance_prior or dist.LogNormal(0.0, 1.0)
@@ -129,7 +145,13 @@ def sensor_dynamics_model(
         return jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True).T
 
     cov_factor = jax.vmap(factor)(variance, lengthscale)  # (d_s, n, m)
+    # diag(K_nn - Q_nn): a stationary kernel's diagonal is its signal variance
+    residual = jnp.maximum(variance[:, None] - jnp.sum(cov_factor**2, axis=-1), 0.0)
     cov_diag = jnp.broadcast_to(noise[:, None], cov_factor.shape[:2])
+    if approximation == "fitc":
+        cov_diag = cov_diag + residual
+    elif approximation == "vfe":
+        numpyro.factor("vfe_trace", -0.5 * jnp.sum(jnp.sum(residual, axis=-1) / noise))
     observed = None if deltas is None else deltas.T
     numpyro.sample(
         "deltas",
@@ -141,7 +163,7 @@ def sensor_dynamics_model(
 @pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class SensorDynamics:
-    """A conditioned DTC GP forward model, called as ``transition(state, action)``.
+    """A conditioned sparse-GP forward model, called as ``transition(state, action)``.
 
     Attributes (``d_x = d_s + d_a``):
         inducing: ``(m, d_x)`` standardised inducing inputs.
@@ -229,8 +251,9 @@ def condition_sensor_dynamics(
     y_scale: jax.Array,
     mean_weights: jax.Array | None = None,
     kernel: str = "se",
+    approximation: str = "dtc",
 ) -> SensorDynamics:
-    """Condition the DTC GP on raw training pairs and return the forward model.
+    """Condition the sparse GP on raw training pairs and return the forward model.
 
     Args:
         inputs: ``(n, d_x)`` raw ``(s_t, a_t)``; deltas: ``(n, d_s)`` raw ``s_{t+1} - s_t``.
@@ -241,9 +264,12 @@ def condition_sensor_dynamics(
         mean_weights: ``(d_x + 1, d_s)`` affine prior mean (``linear_prior_mean``) in standardised
             units; the GP is conditioned on what it leaves. None: the zero prior mean.
         kernel: the kernel name the hyperparameters were fitted with.
+        approximation: the sparse approximation (``APPROXIMATIONS``); DTC and VFE predict alike,
+            FITC weighs each training pair by its own noise, ``noise + k(x, x) - Q(x, x)``.
     """
     _check_2d("inputs", inputs)
     _check_2d("deltas", deltas)
+    check_approximation(approximation)
     x = (inputs - x_mean) / x_scale
     if mean_weights is None:
         mean_weights = jnp.zeros((x.shape[1] + 1, deltas.shape[1]))
@@ -255,13 +281,20 @@ def condition_sensor_dynamics(
         k_mm, k_mn = _kernel_matrices(var, ls, x, z, kernel)
         chol = jnp.linalg.cholesky(k_mm)
         v = jax.scipy.linalg.solve_triangular(chol, k_mn, lower=True)  # (m, n)
-        b = jnp.eye(m) + (v @ v.T) / nz
+        if approximation == "fitc":  # each training pair's own noise
+            v_scaled = v / (nz + jnp.maximum(var - jnp.sum(v**2, axis=0), 0.0))
+            b = jnp.eye(m) + v_scaled @ v.T
+        else:
+            b = jnp.eye(m) + (v @ v.T) / nz
         chol_b = jnp.linalg.cholesky(b)
         b_inv = jax.scipy.linalg.cho_solve((chol_b, True), jnp.eye(m))
         chol_inv = jax.scipy.linalg.solve_triangular(chol, jnp.eye(m), lower=True)  # L^-1
         # Sigma = L^-T B^-1 L^-1 and K_mm^-1 = L^-T L^-1, so the gap is L^-T (I - B^-1) L^-1.
         gap = chol_inv.T @ (jnp.eye(m) - b_inv) @ chol_inv
-        weights = chol_inv.T @ (b_inv @ (v @ y_j)) / nz
+        if approximation == "fitc":
+            weights = chol_inv.T @ (b_inv @ (v_scaled @ y_j))
+        else:
+            weights = chol_inv.T @ (b_inv @ (v @ y_j)) / nz
         return weights, 0.5 * (gap + gap.T)
 
     weights, gap = jax.vmap(one_output)(variance, lengthscale, noise, y.T)

@@ -188,13 +188,16 @@ def test_plan_basis_is_a_smooth_partition_of_unity():
         plan_basis(219, 0.0)
 
 
-def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does():
-    """The smooth search changes which plans are searched, not how a plan is scored."""
+@pytest.mark.parametrize("model", ["mean_rollout", "state_space"])
+def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does(model):
+    """The smooth search changes which plans are searched, not how a plan is scored, for either
+    planning DBN."""
     import jax.numpy as jnp
     from numpyro.infer.util import log_density
 
-    from npimitate.models.dbn import planning_dbn
+    from npimitate.inference.planning_steps import PLAN_MODELS
 
+    dbn = PLAN_MODELS[model]
     rng = np.random.default_rng(0)
     T = 20
     teacher = jnp.asarray(np.cumsum(0.1 * rng.normal(size=(T, 2)), axis=0))
@@ -207,14 +210,58 @@ def test_smooth_plan_dbn_scores_a_plan_as_the_dbn_does():
     basis = jnp.asarray(plan_basis(T, 4.0))
     weights = jnp.asarray(rng.normal(size=(basis.shape[1], 2)))
     actions = teacher + basis @ weights
+    states = {} if model == "mean_rollout" else {"states": jnp.asarray(rng.normal(size=(T, 4)))}
     kwargs = dict(sigma_e=0.3, sigma_c=(0.05, 0.05), sigma_final=0.1, sigma_smooth=0.05)
     smooth, trace = log_density(
-        smooth_plan_dbn, (teacher, s0, transition), dict(basis=basis, **kwargs),
-        {"departure_weights": weights},
+        smooth_plan_dbn, (teacher, s0, transition), dict(basis=basis, dbn=dbn, **kwargs),
+        {"departure_weights": weights, **states},
     )  # fmt: skip
-    plain, _ = log_density(planning_dbn, (teacher, s0, transition), kwargs, {"actions": actions})
+    plain, _ = log_density(dbn, (teacher, s0, transition), kwargs, {"actions": actions, **states})
     assert float(smooth) == pytest.approx(float(plain), rel=1e-10)
     np.testing.assert_allclose(trace["plan"]["value"], actions)
+
+
+def test_the_state_space_plan_is_the_joint_map_of_actions_and_states():
+    """``plan_model="state_space"``: on a linear transition the plan is a smooth plan, and
+    ``state_space_dbn`` scores it (with its states at their mean rollout) above the teacher it
+    started from."""
+    import jax
+    import jax.numpy as jnp
+    from numpyro.infer.util import log_density
+
+    from npimitate.inference.planning_steps import infer_plan, plan_basis
+    from npimitate.models.dbn import rollout_mean, state_space_dbn
+
+    rng = np.random.default_rng(1)
+    T = 30
+    teacher = np.cumsum(0.1 * rng.normal(size=(T, 2)), axis=0)
+    s0 = np.zeros(4)
+    A, B = 0.2 * rng.normal(size=(4, 4)), 0.5 * rng.normal(size=(4, 2))
+
+    def transition(state, action):
+        return jnp.asarray(A) @ state + jnp.asarray(B) @ action, jnp.full(4, 1e-3)
+
+    config = PlannerConfig(plan_model="state_space", map_steps=300, map_learning_rate=0.01,
+                           map_restarts=1, plan_basis_steps=5.0)  # fmt: skip
+    teacher_std = teacher.std(0)
+    plan = infer_plan(teacher, s0, transition, jax.random.PRNGKey(0), config=config,
+                      init_plan=teacher, teacher_std=teacher_std)  # fmt: skip
+    assert plan.shape == (T, 2) and np.all(np.isfinite(plan))
+    basis = plan_basis(T, 5.0)
+    weights = np.linalg.lstsq(basis, plan - teacher, rcond=None)[0]
+    np.testing.assert_allclose(basis @ weights + teacher, plan, atol=1e-8)  # a smooth plan
+    from npimitate.inference.planning_steps import dbn_kwargs
+
+    kwargs = dbn_kwargs(config, teacher_std)
+
+    def joint(actions):
+        states = rollout_mean(transition, jnp.asarray(s0), jnp.asarray(actions))[0]
+        value, _ = log_density(state_space_dbn, (jnp.asarray(teacher), jnp.asarray(s0),
+                                                 transition), kwargs,
+                               {"actions": jnp.asarray(actions), "states": states})  # fmt: skip
+        return float(value)
+
+    assert joint(plan) > joint(teacher)
 
 
 def _rollout(actions, *, failed=False, fail_step=-1):

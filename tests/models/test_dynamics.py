@@ -125,3 +125,72 @@ def test_with_a_linear_prior_mean_the_model_extrapolates_the_linear_transition(r
     assert errors["linear"] < 0.05 * truth(far).std() < errors["zero"], errors
     with pytest.raises(ValueError, match="prior_mean"):
         fit_sensor_dynamics(X, Y, jax.random.PRNGKey(0), inducing_size=30, prior_mean="cubic")
+
+
+@pytest.mark.parametrize("approximation", ["vfe", "fitc"])
+def test_vfe_and_fitc_predict_as_the_sparse_gp_module_does(rng, approximation):
+    """With fewer inducing inputs than training pairs, each approximation's predictions are those
+    of ``models.sparse_gp`` (Titsias' VFE, Snelson and Ghahramani's FITC) for the same data."""
+    from npimitate.models.sparse_gp import condition_sparse
+
+    X, Y = _linear_data(rng, 40)
+    var, ls, noise = jnp.array([1.0, 0.5, 0.8, 1.2]), 1.5 * jnp.ones((4, 6)), 0.05 * jnp.ones(4)
+    inducing = np.arange(0, 40, 4)
+    model = condition_sensor_dynamics(
+        X, Y, jnp.asarray(inducing), variance=var, lengthscale=ls, noise=noise,
+        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
+        approximation=approximation,
+    )  # fmt: skip
+    Xs = rng.normal(size=(7, 6))
+    mean, latent_var = model.predict(Xs, include_noise=False)
+    for j in range(4):
+        k = DYNAMICS_KERNELS["se"](var[j], ls[j])
+        reference = condition_sparse(
+            k, noise[j], X, Y[:, j], X[inducing], method=approximation, jitter=1e-6 * var[j]
+        )
+        ref_mean, ref_var = reference.predict(Xs)
+        np.testing.assert_allclose(mean[:, j], ref_mean, atol=1e-6)
+        np.testing.assert_allclose(latent_var[:, j], ref_var, atol=1e-6)
+    dtc = condition_sensor_dynamics(
+        X, Y, jnp.asarray(inducing), variance=var, lengthscale=ls, noise=noise,
+        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
+    )  # fmt: skip
+    dtc_mean, _ = dtc.predict(Xs, include_noise=False)
+    if approximation == "vfe":  # VFE changes the evidence, not the predictions
+        np.testing.assert_allclose(mean, dtc_mean, atol=1e-10)
+    else:
+        assert not np.allclose(mean, dtc_mean, atol=1e-6)
+
+
+@pytest.mark.parametrize("approximation", ["vfe", "fitc"])
+def test_the_evidence_of_each_approximation_is_the_sparse_gp_modules(rng, approximation):
+    """The likelihood terms of ``sensor_dynamics_model`` (its ``deltas`` site and VFE's trace
+    factor) equal ``models.sparse_gp.sparse_log_likelihood`` summed over the outputs."""
+    from numpyro import handlers
+
+    from npimitate.models.dynamics import sensor_dynamics_model
+    from npimitate.models.sparse_gp import sparse_log_likelihood
+
+    X, Y = _linear_data(rng, 40)
+    inducing = X[::4]
+    params = {"variance": jnp.array([1.0, 0.5, 0.8, 1.2]), "noise": 0.05 * jnp.ones(4),
+              "lengthscale": 1.5 * jnp.ones((4, 6))}  # fmt: skip
+    model = handlers.substitute(sensor_dynamics_model, data=params)
+    trace = handlers.trace(handlers.seed(model, 0)).get_trace(
+        jnp.asarray(X), jnp.asarray(inducing), jnp.asarray(Y), approximation=approximation
+    )
+    terms = [name for name in ("deltas", "vfe_trace") if name in trace]
+    value = sum(float(trace[n]["fn"].log_prob(trace[n]["value"]).sum()) for n in terms)
+    expected = 0.0
+    for j in range(4):
+        var = params["variance"][j]
+        k = DYNAMICS_KERNELS["se"](var, params["lengthscale"][j])
+        expected += float(sparse_log_likelihood(
+            k, params["noise"][j], X, Y[:, j], inducing, method=approximation, jitter=1e-6 * var
+        ))  # fmt: skip
+    assert value == pytest.approx(expected, rel=1e-8)
+
+
+def test_an_unknown_approximation_is_named():
+    with pytest.raises(ValueError, match="dynamics_approximation"):
+        PlannerConfig(dynamics_approximation="sor")
