@@ -85,21 +85,27 @@ def fit_plan_posterior(
     init_scale: float = 0.01,
     num_draws: int = 100,
     check_scale: float | None = None,
+    guide: Callable = AutoLowRankMultivariateNormal,
     **kwargs,
 ) -> PlanPosterior:
-    """Fit ``AutoLowRankMultivariateNormal`` to ``model(*args, **kwargs)`` and draw from it.
+    """Fit an autoguide (``AutoLowRankMultivariateNormal`` by default) to
+    ``model(*args, **kwargs)`` by ``numpyro.infer.SVI`` and draw from it.
 
     Args:
         model: a NumPyro model, e.g. ``npimitate.models.dbn.planning_dbn``.
         rng_key: JAX PRNG key.
         init_values: site -> starting location of the guide (typically the MAP plan).
-        rank: rank of the covariance factor.
+        rank: rank of the covariance factor (``AutoLowRankMultivariateNormal`` only).
         num_steps, learning_rate: Adam steps and step size (a number or an optax schedule).
         init_scale: initial posterior standard deviation in the unconstrained space.
         num_draws: number of guide draws returned (with the model's deterministic sites).
         check_scale: fit a second time from ``check_scale * init_scale`` and compare the fitted
             widths (``diagnostics["sd_ratio_between_starts"]``, the median ratio of the marginal
             standard deviations). None: one fit.
+        guide: the autoguide class: ``AutoLowRankMultivariateNormal`` (a rank-``rank``
+            covariance) or another of ``numpyro.infer.autoguide`` built as
+            ``guide(model, init_loc_fn=..., init_scale=...)``, e.g. ``AutoNormal`` (independent
+            marginals).
 
     ``PlanPosterior.diagnostics``: ``elbo_level`` and ``elbo_change_se`` (``elbo_trend``),
     ``sd_over_init_scale``, and ``converged``: with ``check_scale``, both ELBOs levelled off and
@@ -121,7 +127,7 @@ def fit_plan_posterior(
     fit_key, draw_key = jax.random.split(rng_key)
     signature = CallSignature.of(args, kwargs)
     init_state, run_steps, draw_sites, svi = _compiled_fit(
-        model, rank, learning_rate, num_steps, num_draws, signature
+        model, guide, rank, learning_rate, num_steps, num_draws, signature
     )
     guide = svi.guide
 
@@ -174,7 +180,9 @@ def fit_plan_posterior(
 _COMPILED: dict[tuple, tuple] = {}
 
 
-def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: CallSignature):
+def _compiled_fit(
+    model, guide_class, rank, learning_rate, num_steps, num_draws, signature: CallSignature
+):
     """Jitted programs for ``fit_plan_posterior``, cached per (model, rank, step size, steps,
     draws, static arguments), so a second start and the plans of other masses (the same shapes)
     reuse them instead of compiling anew:
@@ -187,25 +195,27 @@ def _compiled_fit(model, rank, learning_rate, num_steps, num_draws, signature: C
     and the ``SVI`` whose guide they share. The guide's structure comes from the first call:
     a model whose latent supports depend on the values of array arguments is not supported.
     """
-    key = (model, rank, hashable(learning_rate), num_steps, num_draws, *signature.key())
+    key = (model, guide_class, rank, hashable(learning_rate), num_steps, num_draws,
+           *signature.key())  # fmt: skip
     hit = _COMPILED.get(key)
     if hit is not None:
         return hit[0]
     rebuild = signature.rebuilder()
     args, kwargs = rebuild(signature.dynamic)
-    guide = AutoLowRankMultivariateNormal(model, rank=rank)
+    low_rank = guide_class is AutoLowRankMultivariateNormal
+    guide = guide_class(model, rank=rank) if low_rank else guide_class(model)
     svi = SVI(model, guide, optax.adam(learning_rate), Trace_ELBO())
     svi.init(jax.random.PRNGKey(0), *args, **kwargs)  # sets the guide's structure up
-    scale_param = f"{guide.prefix}_scale"
-    latent_dim = guide.latent_dim
 
     @jax.jit
     def init_state(rng_key, init_values, init_scale, dynamic):
         args, kwargs = rebuild(dynamic)
-        start = AutoLowRankMultivariateNormal(
-            model, rank=rank, init_loc_fn=init_to_value(values=init_values)
-        )
-        widths = {scale_param: jnp.full(latent_dim, init_scale)}
+        located = init_to_value(values=init_values)
+        if low_rank:
+            start = guide_class(model, rank=rank, init_loc_fn=located)
+            widths = {f"{guide.prefix}_scale": jnp.full(guide.latent_dim, init_scale)}
+        else:
+            start, widths = guide_class(model, init_loc_fn=located, init_scale=init_scale), None
         start_svi = SVI(model, start, optax.adam(learning_rate), Trace_ELBO())
         return start_svi.init(rng_key, *args, init_params=widths, **kwargs)
 

@@ -203,6 +203,28 @@ def test_svi_posterior_recovers_the_exact_gaussian_posterior_of_a_linear_system(
     assert posterior.diagnostics["sd_over_init_scale"] > 10
 
 
+def test_an_autonormal_guide_finds_the_mean_field_widths_of_a_linear_system():
+    """The plan posterior's guide is an argument: ``AutoNormal`` on the linear system finds the
+    mean-field answer, known in closed form for a Gaussian posterior: the exact mean, and each
+    marginal's width ``1 / sqrt(precision_ii)``, narrower than the exact marginal's."""
+    from numpyro.infer.autoguide import AutoNormal
+
+    transition, s0, teacher = _system()
+    args = (jnp.asarray(teacher), jnp.asarray(s0), transition)
+    best, cov = _closed_form(transition, s0, teacher, 0.5, 0.04, covariance=True)
+    posterior = fit_plan_posterior(
+        planning_dbn, jax.random.PRNGKey(1), *args, init_values={"actions": jnp.asarray(best)},
+        guide=AutoNormal, num_steps=3000, learning_rate=0.01, init_scale=0.01, num_draws=2000,
+        sigma_e=0.5, sigma_c=0.2,
+    )  # fmt: skip
+    mean_field_sd = (1.0 / np.sqrt(np.diag(np.linalg.inv(cov)))).reshape(T, D_A)
+    ratio = posterior.draws["actions"].std(0) / mean_field_sd
+    assert 0.9 < np.median(ratio) < 1.1 and 0.8 < ratio.min() and ratio.max() < 1.2, ratio
+    exact_sd = np.sqrt(np.diag(cov)).reshape(T, D_A)
+    assert np.median(mean_field_sd / exact_sd) < 0.9  # the closed forms differ on this system
+    assert np.all(np.abs(posterior.mean["actions"] - best) < 0.3 * mean_field_sd)
+
+
 def test_posterior_check_flags_a_width_that_depends_on_the_start():
     transition, s0, teacher = _system()
     args = (jnp.asarray(teacher), jnp.asarray(s0), transition)
