@@ -39,11 +39,6 @@ class PlannerConfig:
         explore_rollouts: exploration rollouts around the current plan before each plan.
         explore_scale: perturbation std per latent dim, as a fraction of the teacher path's std.
         explore_correlation_steps: time correlation of perturbations (control steps).
-        explore_ramp_steps: the perturbations fade in over this many control steps from the
-            start, so no exploration rollout (and no plan started from one) jumps off the start
-            posture; 0 (the default): no ramp. 16 removes the jump of 0.13-0.30 latent units that
-            the plans of seed 0 make at their first step, but that run's policy then lifted
-            0-0.25 and 0.4-0.5 kg instead of 0-0.5 kg (docs/results.md), so it is not the default.
         train_size: fixed number of transitions the GP is conditioned on (subsampled / repeated).
         inducing_size: fixed number of inducing inputs of the sparse GP.
         hyper_size: the first ``hyper_size`` of the training set fit the hyperparameters (MAP
@@ -98,7 +93,6 @@ class PlannerConfig:
     # small, fast perturbations never reach.
     explore_scale: float = 0.5
     explore_correlation_steps: float = 60.0
-    explore_ramp_steps: float = 0.0
     train_size: int = 800
     inducing_size: int = 64
     hyper_size: int = 200
@@ -149,10 +143,6 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        if not self.explore_ramp_steps >= 0:
-            raise ValueError(
-                f"PlannerConfig.explore_ramp_steps must be >= 0, got {self.explore_ramp_steps!r}"
-            )
         for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale"):
             value = getattr(self, name)
             if value is not None and not value > 0:

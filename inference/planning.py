@@ -199,7 +199,6 @@ def plan_for_mass(
         explored = explore_around(
             best_actions(trials, teacher, plan), rng, config.explore_rollouts,
             config.explore_scale * teacher_std, correlation_steps=config.explore_correlation_steps,
-            ramp_steps=config.explore_ramp_steps,
         )  # fmt: skip
         result = rollout_latent_actions(
             latent_space, explored, mass, nthread=nthread, pose=pose, servo=servo
