@@ -6,6 +6,12 @@ none near the offering pose does, no plan can complete the lift. Run alone with
 ``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
 ``--servo rigid`` simulates the paper's servos.
 Also reports the teacher path executed open loop at the same mass, to show what planning buys.
+
+``--plan-model`` and ``--dynamics-approximation`` take comma-separated lists
+(``PlannerConfig.plan_model``: ``mean_rollout``, ``state_space``; ``dynamics_approximation``:
+``dtc``, ``vfe``, ``fitc``); every combination plans the same mass from the same seed in turn, in
+this one process, and ``variants`` reports each, so that the choices compare side by side. The
+first combination is the main result.
 """
 
 from __future__ import annotations
@@ -30,6 +36,13 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument("--figure", default=None, help="write figure 3 of the main plan here")
     parser.add_argument("--servo", choices=("compliant", "rigid"), default="compliant")
+    parser.add_argument("--unbalanced", action="store_true",
+                        help="retarget the recording without its balancing step "
+                             "(balance_limit=None): the planner must find the balance itself")
+    parser.add_argument("--plan-model", default="mean_rollout",
+                        help="comma-separated planning DBNs (PlannerConfig.plan_model)")
+    parser.add_argument("--dynamics-approximation", default="dtc",
+                        help="comma-separated sparse approximations of the dynamics GP")
     parser.add_argument(
         "--time-limit",
         type=float,
@@ -50,17 +63,36 @@ def main() -> None:
     npimitate.configure()
     servo = SERVO_PROFILES[args.servo]
     start = time.perf_counter()
-    loaded = load_teacher(args.demo, seed=args.seed)
+    retargeting = {"balance_limit": None} if args.unbalanced else {}
+    loaded = load_teacher(args.demo, seed=args.seed, **retargeting)
     latent, teacher = loaded.latent, loaded.path
     teacher_s = time.perf_counter() - start
     config = PlannerConfig.quick() if args.quick else PlannerConfig()
-    if args.time_limit is not None:
-        import dataclasses
+    import dataclasses
 
+    if args.time_limit is not None:
         config = dataclasses.replace(config, time_limit_s=args.time_limit or None)
-    result = plan_for_mass(
-        args.mass, teacher, latent, seed=args.seed, config=config,
-        accept=lift_test(latent, teacher), servo=servo,
+    variants, results = [], []
+    for model in args.plan_model.split(","):
+        for approximation in args.dynamics_approximation.split(","):
+            variant = dataclasses.replace(config, plan_model=model,
+                                          dynamics_approximation=approximation)  # fmt: skip
+            planned = plan_for_mass(
+                args.mass, teacher, latent, seed=args.seed, config=variant,
+                accept=lift_test(latent, teacher), servo=servo,
+            )  # fmt: skip
+            results.append(planned)
+            variants.append({
+                "plan_model": model, "dynamics_approximation": approximation,
+                **planned.metrics(),
+                "completes_lift": plan_completes_lift(planned, latent, teacher),
+                "posterior_converged": (None if planned.posterior is None
+                                        else planned.posterior.diagnostics["converged"]),
+            })  # fmt: skip
+            print(json.dumps(variants[-1]), flush=True)
+    result, config = results[0], dataclasses.replace(
+        config, plan_model=variants[0]["plan_model"],
+        dynamics_approximation=variants[0]["dynamics_approximation"],
     )  # fmt: skip
     open_loop = rollout_latent_actions(latent, teacher[None], args.mass, servo=servo)
     report = {
@@ -80,6 +112,8 @@ def main() -> None:
         },
     }
     report["demo"] = args.demo
+    report["unbalanced"] = bool(args.unbalanced)
+    report["variants"] = variants
     # can the robot hold this mass still near the lift's key poses at all? (npimitate.holding)
     from npimitate.holding import lift_pose_holding, robot_limit
 
