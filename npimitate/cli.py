@@ -16,6 +16,7 @@ import click
 
 from npimitate import __version__, configure
 from npimitate.errors import NoStablePlanError
+from npimitate.runtime import restart_with_fixed_hash_seed
 
 # Subcommand name -> "module:attribute" of its click command. Each subcommand lives in its own
 # module under npimitate/commands/ and is imported only when it runs, so `--help` stays fast.
@@ -90,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> None:
     """The ``npimitate`` console script: ``main``, its status the process's. An interrupted run
     leaves without the interpreter's teardown, where MuJoCo's rollout threads or XLA's thread
-    pools could still be unwinding (a segfault at exit is what an interrupt once gave)."""
+    pools could still be unwinding (a segfault at exit is what an interrupt once gave). It runs
+    under a fixed string hash seed, so that JAX's compilation cache is reused across runs
+    (``npimitate.runtime.restart_with_fixed_hash_seed``)."""
+    restart_with_fixed_hash_seed()
     code = main()
     if code == 130:
         sys.stdout.flush()

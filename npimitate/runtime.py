@@ -17,15 +17,26 @@ fresh process, 10 s for the same plan once compiled). JAX's persistent cache kee
 programs in ``cache_folder()`` between processes; ``NPIMITATE_JAX_CACHE=off`` switches it off,
 any other value is the folder to use. Compiled programs are the same programs, so results do not
 change.
+
+Why a fixed hash seed: NumPyro builds some of a traced program in the order of Python sets of
+site and field names (a distribution's fields, for one), and that order changes with the
+interpreter's string hash seed, which is random in every process. Each process would then trace
+a differently laid out program, and the persistent cache, keyed by the program, would miss for
+all of the large ones (a sensor-dynamics fit: 15 s in a second process with random seeds, 5 s
+with the same seed). ``restart_with_fixed_hash_seed()`` restarts the process once with
+``PYTHONHASHSEED=0`` where no seed is set; the command line does it first. A seed the user set is
+kept. Results do not depend on the seed (two runs with random seeds give the same report).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 _XLA_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 CACHE_VARIABLE = "NPIMITATE_JAX_CACHE"
+HASH_SEED_VARIABLE = "PYTHONHASHSEED"
 _configured: list[bool] = []
 
 
@@ -39,6 +50,21 @@ def cache_folder() -> Path | None:
         return Path(chosen).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "npimitate" / "jax"
+
+
+def restart_with_fixed_hash_seed() -> None:
+    """Re-execute this process, with the same interpreter and arguments, under
+    ``PYTHONHASHSEED=0``, unless a hash seed is set already (the module docstring). Call it first
+    thing in an entry point, before any work is done; where the process cannot be restarted it
+    carries on as it is (only the compilation cache's reuse across processes is lost)."""
+    argv = getattr(sys, "orig_argv", None)
+    if os.environ.get(HASH_SEED_VARIABLE) is not None or not argv or not sys.executable:
+        return
+    os.environ[HASH_SEED_VARIABLE] = "0"
+    try:
+        os.execv(sys.executable, [sys.executable, *argv[1:]])
+    except OSError:
+        del os.environ[HASH_SEED_VARIABLE]
 
 
 def configure(*, compilation_cache: bool = True) -> None:

@@ -6,6 +6,10 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# One string hash seed for every process started from here (pytest-xdist's workers, the
+# notebooks' kernels, the CLI's subprocesses), so that they reuse each other's compiled programs
+# (npimitate.runtime); the process that reads this file keeps its own.
+os.environ.setdefault("PYTHONHASHSEED", "0")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
