@@ -121,6 +121,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
+    from npimitate.runtime import restart_with_fixed_hash_seed
+
+    restart_with_fixed_hash_seed()  # as the command line does: the cache then serves a 2nd run
+
     import jax
 
     import npimitate
@@ -134,6 +138,7 @@ def main() -> None:
     result = {
         "benchmark": "lift_profile",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "hash_seed": os.environ.get("PYTHONHASHSEED"),
         "compilation_cache": str(cache_folder()) if cache_folder() else None,
         "demo": args.demo,
         "runs": {},
