@@ -25,15 +25,20 @@ def _linear_data(rng, n):
     return X, Y
 
 
+def _unscaled(X, Y, inducing, var, ls, noise, **options):
+    """``condition_sensor_dynamics`` on data already in standardised units."""
+    return condition_sensor_dynamics(
+        X, Y, jnp.asarray(inducing), variance=var, lengthscale=ls, noise=noise,
+        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
+        **options,
+    )  # fmt: skip
+
+
 @pytest.mark.parametrize("kernel", sorted(DYNAMICS_KERNELS))
 def test_dtc_with_all_points_inducing_is_the_exact_gp(rng, kernel):
     X, Y = _linear_data(rng, 40)
     var, ls, noise = jnp.array([1.0, 0.5, 0.8, 1.2]), 1.5 * jnp.ones((4, 6)), 0.01 * jnp.ones(4)
-    model = condition_sensor_dynamics(
-        X, Y, jnp.arange(40), variance=var, lengthscale=ls, noise=noise,
-        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
-        kernel=kernel,
-    )  # fmt: skip
+    model = _unscaled(X, Y, np.arange(40), var, ls, noise, kernel=kernel)
     Xs = rng.normal(size=(7, 6))
     mean, latent_var = model.predict(Xs, include_noise=False)
     for j in range(4):
@@ -136,11 +141,7 @@ def test_vfe_and_fitc_predict_as_the_sparse_gp_module_does(rng, approximation):
     X, Y = _linear_data(rng, 40)
     var, ls, noise = jnp.array([1.0, 0.5, 0.8, 1.2]), 1.5 * jnp.ones((4, 6)), 0.05 * jnp.ones(4)
     inducing = np.arange(0, 40, 4)
-    model = condition_sensor_dynamics(
-        X, Y, jnp.asarray(inducing), variance=var, lengthscale=ls, noise=noise,
-        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
-        approximation=approximation,
-    )  # fmt: skip
+    model = _unscaled(X, Y, inducing, var, ls, noise, approximation=approximation)
     Xs = rng.normal(size=(7, 6))
     mean, latent_var = model.predict(Xs, include_noise=False)
     for j in range(4):
@@ -151,11 +152,7 @@ def test_vfe_and_fitc_predict_as_the_sparse_gp_module_does(rng, approximation):
         ref_mean, ref_var = reference.predict(Xs)
         np.testing.assert_allclose(mean[:, j], ref_mean, atol=1e-6)
         np.testing.assert_allclose(latent_var[:, j], ref_var, atol=1e-6)
-    dtc = condition_sensor_dynamics(
-        X, Y, jnp.asarray(inducing), variance=var, lengthscale=ls, noise=noise,
-        x_mean=jnp.zeros(6), x_scale=jnp.ones(6), y_mean=jnp.zeros(4), y_scale=jnp.ones(4),
-    )  # fmt: skip
-    dtc_mean, _ = dtc.predict(Xs, include_noise=False)
+    dtc_mean, _ = _unscaled(X, Y, inducing, var, ls, noise).predict(Xs, include_noise=False)
     if approximation == "vfe":  # VFE changes the evidence, not the predictions
         np.testing.assert_allclose(mean, dtc_mean, atol=1e-10)
     else:
