@@ -39,9 +39,9 @@ def main() -> None:
     parser.add_argument("--unbalanced", action="store_true",
                         help="retarget the recording without its balancing step "
                              "(balance_limit=None): the planner must find the balance itself")
-    parser.add_argument("--plan-model", default="mean_rollout",
+    parser.add_argument("--plan-model", default="state_space",
                         help="comma-separated planning DBNs (PlannerConfig.plan_model)")
-    parser.add_argument("--dynamics-approximation", default="dtc",
+    parser.add_argument("--dynamics-approximation", default="vfe",
                         help="comma-separated sparse approximations of the dynamics GP")
     parser.add_argument(
         "--time-limit",
@@ -57,6 +57,7 @@ def main() -> None:
     from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
+    from npimitate.run_keys import RunKeys
     from npimitate.runfolder import write_json
     from npimitate.sim.robot import SERVO_PROFILES
 
@@ -78,8 +79,8 @@ def main() -> None:
             variant = dataclasses.replace(config, plan_model=model,
                                           dynamics_approximation=approximation)  # fmt: skip
             planned = plan_for_mass(
-                args.mass, teacher, latent, seed=args.seed, config=variant,
-                accept=lift_test(latent, teacher), servo=servo,
+                args.mass, teacher, latent, key=RunKeys.from_seed(args.seed).plan(0),
+                config=variant, accept=lift_test(latent, teacher), servo=servo,
             )  # fmt: skip
             results.append(planned)
             variants.append({
@@ -124,7 +125,10 @@ def main() -> None:
 
         save_planning_figure(trials_dataset(result), args.figure)
     if args.sweep:
-        zero = plan_for_mass(0.0, teacher, latent, seed=args.seed, config=config, servo=servo)
+        zero = plan_for_mass(
+            0.0, teacher, latent, key=RunKeys.from_seed(args.seed).plan(0), config=config,
+            servo=servo,
+        )
         masses = np.round(np.arange(0.0, 1.5001, 0.1), 1)
         from npimitate.sim.rollout import rollout
 

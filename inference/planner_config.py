@@ -53,8 +53,10 @@ class PlannerConfig:
         dynamics_prior_mean: the dynamics GP's prior mean, ``"zero"`` (the paper's) or
             ``"linear"``: an affine map of state and action fitted by least squares, which the GP
             corrects (``npimitate.models.dynamics.linear_prior_mean``).
-        dynamics_approximation: the dynamics GP's sparse approximation, ``"dtc"`` (the default),
-            ``"vfe"`` or ``"fitc"`` (``npimitate.models.dynamics.APPROXIMATIONS``).
+        dynamics_approximation: the dynamics GP's sparse approximation, ``"vfe"`` (the default:
+            with the state-space DBN it planned the 1.0 kg lift on more seeds, in fewer trials,
+            than DTC; docs/results.md), ``"dtc"`` or ``"fitc"``
+            (``npimitate.models.dynamics.APPROXIMATIONS``).
         dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
             scale)`` of the LogNormal priors of its (standardised) length scales, signal
             variances and noise variances.
@@ -67,10 +69,11 @@ class PlannerConfig:
             put a jump between neighbouring steps that the servos could not follow and a policy
             learned from the plan could not reproduce; the objective is the DBN's, unchanged.
             ``None``: every a_t is searched freely.
-        plan_model: the planning DBN whose MAP is the plan: ``"mean_rollout"`` (the default,
-            ``npimitate.models.dbn.planning_dbn``: the dynamics' mean rolled forward, its variance
-            penalised) or ``"state_space"`` (``state_space_dbn``: the sensor states latent, drawn
-            from the dynamics' predictive distribution; the joint MAP of actions and states).
+        plan_model: the planning DBN whose MAP is the plan: ``"state_space"`` (the default,
+            ``npimitate.models.dbn.state_space_dbn``: the sensor states latent, drawn from the
+            dynamics' predictive distribution; the joint MAP of actions and states) or
+            ``"mean_rollout"`` (``planning_dbn``: the dynamics' mean rolled forward, its variance
+            penalised; it planned the 1.0 kg lift on fewer seeds, docs/results.md).
         plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
             MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
             quarter of the run).
@@ -103,7 +106,7 @@ class PlannerConfig:
     sigma_smooth: float | None = 0.05
     dynamics_kernel: str = "se"
     dynamics_prior_mean: str = "zero"
-    dynamics_approximation: str = "dtc"
+    dynamics_approximation: str = "vfe"
     dynamics_lengthscale_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_variance_prior: tuple[float, float] = (0.0, 1.0)
     dynamics_noise_prior: tuple[float, float] = (-3.0, 1.5)
@@ -118,7 +121,7 @@ class PlannerConfig:
     map_steps: int = 200
     map_learning_rate: float = 0.002
     plan_basis_steps: float | None = 6.0
-    plan_model: str = "mean_rollout"
+    plan_model: str = "state_space"
     plan_posterior: bool = True
     posterior_rank: int = 4
     posterior_steps: int = 3000

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
+from npimitate.inference.keys import numpy_generator
 from npimitate.inference.planner_config import (
     COP,
     DYNAMICS_PRIOR_MEANS,
@@ -110,7 +111,7 @@ def plan_for_mass(
     teacher: np.ndarray,
     latent_space,
     *,
-    seed: int = 0,
+    key: jax.Array | None = None,
     config: PlannerConfig | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     nthread: int | None = None,
@@ -124,7 +125,8 @@ def plan_for_mass(
         mass: object mass in kg (the task parameter theta), >= 0.
         teacher: ``(T, d_a)`` teacher path e_{1:T} in the latent posture space.
         latent_space: ``npimitate.models.posture.LatentSpace`` (encode/decode).
-        seed: seeds exploration (NumPy) and inference (JAX); the same seed gives the same result.
+        key: the JAX PRNG key of exploration (through ``numpy_generator``) and inference
+            (default ``PRNGKey(0)``); the same key gives the same result.
         config: ``PlannerConfig`` (default ``PlannerConfig()``).
         progress: ``progress(step, done, total)`` (``npimitate.progress`` protocol); ``step``
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
@@ -151,8 +153,9 @@ def plan_for_mass(
         label = f"plan {mass:g} kg: trial {trial_number}/{config.max_trials} {stage} {detail}"
         callback(label.strip(), done, total)
 
-    rng = np.random.default_rng(seed)
-    key = jax.random.PRNGKey(seed)
+    key = jax.random.PRNGKey(0) if key is None else key
+    key, explore_key = jax.random.split(key)
+    rng = numpy_generator(explore_key)
     teacher_std = np.maximum(teacher.std(0), 1e-3)
     initial_state = initial_state_for(latent_space, mass, pose=pose, servo=servo)
 

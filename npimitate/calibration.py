@@ -24,19 +24,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 
+import jax
 import numpy as np
 
 from npimitate.evaluation import policy_sweep
+from npimitate.inference.keys import numpy_generator
 from npimitate.lift_criterion import completed_lifts
 from npimitate.perturbation import PerturbedController, action_offsets
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop
-
-CALIBRATION_STREAM = 11
-"""The entropy stream, beside a run's seed, of the calibration's perturbations:
-``default_rng([seed, 11])``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,14 +140,14 @@ def start_offsets(runs: int, sigma: float, rng: np.random.Generator) -> np.ndarr
 
 
 def measured_success(controller, masses_kg: Sequence[float], latent_space, teacher: np.ndarray,
-                     *, runs: int, scale: float, start_sigma_rad: float, seed: int,
+                     *, runs: int, scale: float, start_sigma_rad: float, key: jax.Array,
                      servo: ServoProfile = COMPLIANT,
                      progress: ProgressCallback = silent) -> np.ndarray:  # fmt: skip
     """``(runs, masses)``: whether ``controller`` completes the lift at each mass under each of
     ``runs`` perturbations (latent-action offsets of ``scale`` teacher-path standard deviations
-    and start-posture offsets of ``start_sigma_rad``, from ``default_rng([seed,
-    CALIBRATION_STREAM])``; the same at every mass)."""
-    rng = np.random.default_rng([seed, CALIBRATION_STREAM])
+    and start-posture offsets of ``start_sigma_rad``, from ``numpy_generator(key)``; the same at
+    every mass)."""
+    rng = numpy_generator(key)
     teacher = np.asarray(teacher, dtype=float)
     offsets = action_offsets(teacher, runs, scale, rng)
     starts = STAND_POSE[None, :] + start_offsets(runs, start_sigma_rad, rng)
@@ -169,7 +167,7 @@ def measured_success(controller, masses_kg: Sequence[float], latent_space, teach
 
 def calibrate(controller, controller_of: Callable, posterior, states, actions,
               masses_kg: Sequence[float], latent_space, teacher: np.ndarray, *, draws: int,
-              runs: int, scale: float, start_sigma_rad: float, seed: int,
+              runs: int, scale: float, start_sigma_rad: float, key: jax.Array,
               servo: ServoProfile = COMPLIANT,
               progress: ProgressCallback = silent) -> Calibration:  # fmt: skip
     """The ``Calibration`` of a MAP policy's ``controller`` against ``draws`` draws of its NUTS
@@ -182,7 +180,7 @@ def calibrate(controller, controller_of: Callable, posterior, states, actions,
     )  # fmt: skip
     measured = measured_success(
         controller, masses_kg, latent_space, teacher, runs=runs, scale=scale,
-        start_sigma_rad=start_sigma_rad, seed=seed, servo=servo, progress=progress,
+        start_sigma_rad=start_sigma_rad, key=key, servo=servo, progress=progress,
     )  # fmt: skip
     plain = policy_sweep(controller, np.asarray(masses_kg, dtype=float), len(teacher), servo=servo)
     unperturbed = np.array(completed_lifts(plain[0], latent_space, teacher), dtype=bool)

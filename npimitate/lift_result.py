@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import jax
 import numpy as np
 
 from npimitate.errors import NoStablePlanError
@@ -19,6 +18,7 @@ from npimitate.evaluation import ComparisonRuns
 from npimitate.histories import History, history_from_plan
 from npimitate.lift_config import LiftExperimentConfig
 from npimitate.lift_stages import (
+    PROBE_INDEX,
     HoldingStage,
     LimitProbe,
     PlannedMass,
@@ -41,6 +41,7 @@ from npimitate.policy_stages import (
 from npimitate.posterior_report import plan_posterior_checks
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report import SCHEMA, versions
+from npimitate.run_keys import RunKeys
 from npimitate.teacher import Teacher, load_teacher
 
 
@@ -137,15 +138,14 @@ def run_lift(
         TrainingPlanError: a training mass has no stable plan within the planner's budget.
     """
     started = time.perf_counter()
-    # NUTS draws from the third of three keys of the run's seed
-    _, _, nuts_key = jax.random.split(jax.random.PRNGKey(config.seed), 3)
+    keys = RunKeys.from_seed(config.seed)
     teacher = teacher_stage(config, progress=progress, log=log)
     latent, path = teacher.latent, teacher.path
     holding = holding_stage(config, latent, path, progress=progress, log=log)
     plans = {}
     for i, m in enumerate(planned_masses(config)):
         plans[m] = plan_stage(
-            config, m, path, latent, i, holding=holding, progress=progress, log=log
+            config, m, path, latent, keys.plan(i), holding=holding, progress=progress, log=log
         )
     for m in config.train_masses_kg:
         if not plans[m].result.stable:
@@ -161,8 +161,8 @@ def run_lift(
         for m in config.train_masses_kg
     ]
     staged = dict(progress=progress, log=log)
-    fit = fit_policy_stage(config, histories, latent, path, **staged)
-    nuts = nuts_stage(config, histories, nuts_key, fit, **staged)
+    fit = fit_policy_stage(config, histories, latent, path, keys.policy, **staged)
+    nuts = nuts_stage(config, histories, keys.nuts, fit, **staged)
     nominal = plans[config.train_masses_kg[0]]
     heaviest = plans[max(config.train_masses_kg)]
     evaluation = evaluation_stage(config, latent, nominal, fit, histories, **staged)
@@ -170,11 +170,13 @@ def run_lift(
     comparison, comparison_runs = comparison_stage(config, latent, plans, nominal, controller)
     probe = None
     if config.probe_limit:
-        probe = probe_stage(config, evaluation.policy, path, latent, plans, holding=holding,
-                            **staged)  # fmt: skip
-    robustness = robustness_stage(config, latent, path, heaviest, controller, **staged)
+        probe = probe_stage(config, evaluation.policy, path, latent, plans,
+                            keys.plan(PROBE_INDEX), holding=holding, **staged)  # fmt: skip
+    robustness = robustness_stage(
+        config, latent, path, heaviest, controller, keys.perturbations, **staged
+    )
     calibration = calibration_stage(
-        config, latent, path, nominal, controller, histories, nuts, **staged
+        config, latent, path, nominal, controller, histories, nuts, keys.calibration, **staged
     )
     return LiftResult(
         config, teacher, holding, plans, histories, fit, nuts, evaluation, comparison,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
 from npimitate.holding import HoldingMap, holding_record, lift_pose_holding
@@ -14,7 +15,7 @@ from npimitate.lift_config import LiftExperimentConfig
 from npimitate.planning_runs import PlanningRun, plan_until_lift
 from npimitate.progress import ProgressCallback, silent
 
-# The probe's planning seed: the run's seed plus 1000 (PROBE_INDEX + 1), far from the masses'.
+# The limit probe's planning key is ``RunKeys.plan(PROBE_INDEX)``, apart from the masses'.
 PROBE_INDEX = 99
 
 
@@ -122,13 +123,12 @@ class PlannedMass:
 
 
 def plan_stage(
-    config: LiftExperimentConfig, mass: float, teacher: np.ndarray, latent, index: int, *,
+    config: LiftExperimentConfig, mass: float, teacher: np.ndarray, latent, key: jax.Array, *,
     holding: HoldingStage | None = None, progress: ProgressCallback = silent, log=print,
 ) -> PlannedMass:  # fmt: skip
-    """Plan ``mass``, the run's ``index``-th planned mass, from planning seed
-    ``config.seed + 1000 (index + 1)`` with ``config.plan_attempts`` attempts; a mass that no
-    posture near the offering pose holds still (``holding``) is planned once: no plan of it can
-    end the lift."""
+    """Plan ``mass`` from the planning ``key`` (``RunKeys.plan``) with ``config.plan_attempts``
+    attempts; a mass that no posture near the offering pose holds still (``holding``) is planned
+    once: no plan of it can end the lift."""
     attempts = config.plan_attempts
     held = None if holding is None else holding.maps["offering"].holds(mass)
     if attempts > 1 and held is False:
@@ -138,7 +138,7 @@ def plan_stage(
             "the offering pose holds it still (holding map)"
         )
     runs, kept = plan_until_lift(
-        mass, teacher, latent, seed=config.seed + 1000 * (index + 1), attempts=attempts,
+        mass, teacher, latent, key=key, attempts=attempts,
         config=config.planner, progress=progress, log=log, servo=config.servo,
     )  # fmt: skip
     planned = PlannedMass(float(mass), tuple(runs), kept)
@@ -167,7 +167,7 @@ class LimitProbe:
 
 def probe_stage(
     config: LiftExperimentConfig, policy_run: dict, teacher: np.ndarray, latent,
-    plans: dict[float, PlannedMass], *, holding: HoldingStage | None = None,
+    plans: dict[float, PlannedMass], key: jax.Array, *, holding: HoldingStage | None = None,
     progress: ProgressCallback = silent, log=print,
 ) -> LimitProbe | None:  # fmt: skip
     """Plan at the first swept mass above the policy's stable range: whose limit is it?
@@ -175,7 +175,7 @@ def probe_stage(
     Where the run has planned that mass already (a training mass the policy fails at, or the
     comparison mass), its plan answers and nothing is planned again: planning it again would
     replace the plan the run trained on or compared with. The record's ``planned`` says which it
-    was."""
+    was. ``key``: the planning key of a mass planned here (``RunKeys.plan(PROBE_INDEX)``)."""
     rng = policy_run["stable_range_kg"]
     if rng is None:
         return None
@@ -189,7 +189,7 @@ def probe_stage(
         answer = plans[known[0]]
     else:
         answer = planned = plan_stage(
-            config, mass, teacher, latent, PROBE_INDEX, holding=holding, progress=progress,
+            config, mass, teacher, latent, key, holding=holding, progress=progress,
             log=log,
         )
     # a plan that stands without doing the lift is no lift the policy failed to find

@@ -4,26 +4,26 @@ closed-loop policy and to a plan run open loop, counting the runs that still com
 A perturbation is a smooth random offset of every latent action (``explore_around`` of a zero
 path: ``scale`` times the teacher path's standard deviation per latent dimension, correlated over
 ``CORRELATION_STEPS`` control steps, fading in over ``RAMP_STEPS``), drawn from a NumPy
-generator seeded by the caller. The policy acts on what its sensors show after the offset; the
-plan cannot. Both get the same offsets, so the comparison is paired.
+generator seeded by the caller's key (``numpy_generator``). The policy acts on what its sensors
+show after the offset; the plan cannot. Both get the same offsets, so the comparison is paired.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
 from npimitate.controller import PolicyController
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
+from npimitate.inference.keys import numpy_generator
 from npimitate.lift_criterion import completed_lifts
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop
 
 CORRELATION_STEPS = 30.0
 RAMP_STEPS = 20.0
-PERTURBATION_STREAM = 7
-"""The entropy stream, beside a run's seed, of its perturbations: ``default_rng([seed, 7])``."""
 
 
 def action_offsets(teacher: np.ndarray, runs: int, scale: float,
@@ -75,12 +75,12 @@ class Robustness:
 
 def perturbed_lifts(latent_space, teacher: np.ndarray, controller: PolicyController,
                     plan_actions: np.ndarray, mass_kg: float, *, runs: int, scale: float,
-                    seed: int, servo: ServoProfile = COMPLIANT) -> Robustness:  # fmt: skip
+                    key: jax.Array, servo: ServoProfile = COMPLIANT) -> Robustness:  # fmt: skip
     """Run the policy closed loop and ``plan_actions (T, d_a)`` open loop at ``mass_kg`` with each
-    of ``runs`` offsets (``action_offsets``, drawn from ``default_rng([seed,
-    PERTURBATION_STREAM])``, so every command draws the same ones for a seed) added to their
-    latent actions; which runs complete the lift."""
-    rng = np.random.default_rng([seed, PERTURBATION_STREAM])
+    of ``runs`` offsets (``action_offsets``, drawn from ``numpy_generator(key)``; the commands
+    pass ``RunKeys.perturbations``, so every command draws the same ones for a seed) added to
+    their latent actions; which runs complete the lift."""
+    rng = numpy_generator(key)
     offsets = action_offsets(teacher, runs, scale, rng)
     plan_actions = np.asarray(plan_actions, dtype=float)
     steps = len(plan_actions)

@@ -141,9 +141,9 @@ def write_planning_result(folder: str | os.PathLike, result) -> dict[str, Path]:
 def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: dict) -> None:
     """Write one plan folder, as ``npimitate plan`` and each of ``lift``'s ``plans/`` hold it:
     the planning result's files (``write_planning_result``) and ``plan.json``, its metrics with
-    whether it did the lift, its planning seed, the planning runs made for its mass
-    (``attempts``) and ``origin`` (``npimitate.provenance.plan_origin_record``: what the plan was
-    made from, so that ``npimitate evaluate`` can rebuild it).
+    whether it did the lift, its attempt (``PlanningRun.attempt``), the planning runs made for
+    its mass (``attempts``) and ``origin`` (``npimitate.provenance.plan_origin_record``: what the
+    plan was made from, so that ``npimitate evaluate`` can rebuild it).
 
     Args:
         folder: created if missing.
@@ -155,7 +155,7 @@ def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: 
     write_json(
         folder / SUMMARY_FILE,
         {**run.result.metrics(), "completes_lift": run.completes_lift, **origin,
-         "planning_seed": run.planning_seed, "attempts": attempts,
+         "attempt": run.attempt, "attempts": attempts,
          "reason": run.result.reason},
     )  # fmt: skip
 

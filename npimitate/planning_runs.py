@@ -1,5 +1,5 @@
 """Planning runs of the lift: each mass planned (``plan_for_mass``) until a plan does the
-demonstrated lift or the attempts are spent, each attempt from the teacher with a planning seed of
+demonstrated lift or the attempts are spent, each attempt from the teacher with a planning key of
 its own."""
 
 from __future__ import annotations
@@ -7,44 +7,48 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
+import jax
 import numpy as np
 
 from npimitate.inference.planner_config import PlannerConfig, PlanningResult
 from npimitate.inference.planning import plan_for_mass
 from npimitate.lift_criterion import lift_test, plan_completes_lift
 from npimitate.progress import ProgressCallback, silent
+from npimitate.run_keys import RunKeys
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.teacher import Teacher
 
 
 @dataclasses.dataclass(frozen=True)
 class PlanningRun:
-    """One planning run of a mass (``plan_until_lift``): its result, its planning seed, and
-    whether its plan does the demonstrated lift (``plan_completes_lift``)."""
+    """One planning run of a mass (``plan_until_lift``): its result, its attempt (0, 1, ...:
+    the planning key ``fold_in(key, attempt)``), and whether its plan does the demonstrated
+    lift (``plan_completes_lift``)."""
 
     result: PlanningResult
-    planning_seed: int
+    attempt: int
     completes_lift: bool
 
 
 def plan_until_lift(
-    mass: float, teacher_path: np.ndarray, latent_space, *, seed: int, attempts: int = 1,
+    mass: float, teacher_path: np.ndarray, latent_space, *, key: jax.Array, attempts: int = 1,
     config: PlannerConfig | None = None, progress: ProgressCallback = silent, log=None,
     servo: ServoProfile = COMPLIANT,
 ) -> tuple[list[PlanningRun], int]:  # fmt: skip
     """Plan ``mass`` (``plan_for_mass`` with the lift test as ``accept``) until a plan does the
-    lift or ``attempts`` runs are spent, each from the teacher, run k with planning seed
-    ``seed + 100 k`` (``LiftExperimentConfig.plan_attempts``). Returns the runs and the index of
+    lift or ``attempts`` runs are spent, each from the teacher, run k with the planning key
+    ``fold_in(key, k)`` (``LiftExperimentConfig.plan_attempts``). Returns the runs and the index of
     the one kept: the first that lifts, else the first that stood, else the first. ``log``
     (a ``str -> None``) hears of each run planned again."""
     runs, kept = [], None
     for attempt in range(attempts):
         result = plan_for_mass(
-            float(mass), teacher_path, latent_space, seed=seed + 100 * attempt, config=config,
+            float(mass), teacher_path, latent_space, key=jax.random.fold_in(key, attempt),
+            config=config,
             progress=progress, accept=lift_test(latent_space, teacher_path), servo=servo,
         )  # fmt: skip
         lifts = plan_completes_lift(result, latent_space, teacher_path)
-        runs.append(PlanningRun(result, seed + 100 * attempt, lifts))
+        runs.append(PlanningRun(result, attempt, lifts))
         if kept is None or (result.stable and not runs[kept].result.stable):
             kept = attempt
         if lifts:
@@ -68,12 +72,13 @@ def plan_masses(
     servo: ServoProfile = COMPLIANT,
 ) -> dict[float, PlanningResult]:
     """Plan for each mass (section II-C) as ``npimitate lift`` does (``plan_until_lift``, mass i
-    from planning seed ``seed + 1000 (i + 1)``; ``lift`` uses 2 ``attempts``); returns mass ->
-    the ``PlanningResult`` kept."""
+    from the planning key ``RunKeys.from_seed(seed).plan(i)``; ``lift`` uses 2 ``attempts``);
+    returns mass -> the ``PlanningResult`` kept."""
+    keys = RunKeys.from_seed(seed)
     plans = {}
     for i, m in enumerate(masses_kg):
         runs, kept = plan_until_lift(
-            m, teacher.path, teacher.latent, seed=seed + 1000 * (i + 1), attempts=attempts,
+            m, teacher.path, teacher.latent, key=keys.plan(i), attempts=attempts,
             config=config, progress=progress, servo=servo,
         )  # fmt: skip
         plans[float(m)] = runs[kept].result

@@ -137,7 +137,7 @@ def choose_policy(prior_means: Sequence[str], grid: Sequence[float], lifts,
 
 
 def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
-                        kernel: str = "se", seed: int = 0, restarts: int = 2,
+                        kernel: str = "se", key: jax.Array | None = None, restarts: int = 2,
                         holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
                         grid: Sequence[float] = POLICY_NOISE_GRID,
                         prior_means: Sequence[str] = ("zero",),
@@ -159,7 +159,7 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
 
     def lifts(prior_mean, noise):
         fits[prior_mean, noise] = fit_policies(
-            histories, kernel=kernel, seed=seed, restarts=restarts,
+            histories, kernel=kernel, key=key, restarts=restarts,
             holdout_every=holdout_every, noise=noise, prior_mean=prior_mean,
         )  # fmt: skip
         controller = policy_controller(
@@ -181,7 +181,7 @@ def fit_policy_as_configured(latent_space, teacher: np.ndarray, histories: Seque
                              **settings):  # fmt: skip
     """The GP policy of a ``policy_noise`` and ``policy_mean`` choice: selected closed loop at
     the training masses (``select_policy_noise``) where either is ``"select"``, else fitted
-    (``fit_policies``). ``settings``: ``kernel``, ``seed``, ``restarts``, ``holdout_every`` and,
+    (``fit_policies``). ``settings``: ``kernel``, ``key``, ``restarts``, ``holdout_every`` and,
     for a selection, ``margin`` and ``servo``. A ``"select"`` of the prior mean leaves out
     ``"posture"`` where the histories' states hold no posture (``starts_with_posture``).
 
@@ -215,7 +215,7 @@ def fit_policies(
     histories: Sequence[History],
     *,
     kernel: str = "se",
-    seed: int = 0,
+    key: jax.Array | None = None,
     restarts: int = 2,
     holdout_every: int = 5,
     noise: float | str = POLICY_NOISE_VARIANCE,
@@ -237,7 +237,7 @@ def fit_policies(
         )
     train_s, train_a, test_s, test_a = stack_histories(histories, holdout_every)
     gp = fit_gp_policy(
-        train_s, train_a, rng_key=jax.random.PRNGKey(seed),
+        train_s, train_a, rng_key=jax.random.PRNGKey(0) if key is None else key,
         kernel_prior=kernel_prior(kernel, train_s.shape[1]), restarts=restarts,
         noise_prior=noise_prior(noise), prior_mean=prior_mean,
     )  # fmt: skip

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
 from npimitate.calibration import calibrate
@@ -49,13 +50,14 @@ class PolicyFit:
 
 
 def fit_policy_stage(
-    config: LiftExperimentConfig, histories: list[History], latent, teacher: np.ndarray, *,
-    progress: ProgressCallback = silent, log=print,
+    config: LiftExperimentConfig, histories: list[History], latent, teacher: np.ndarray,
+    key: jax.Array, *, progress: ProgressCallback = silent, log=print,
 ) -> PolicyFit:  # fmt: skip
-    """The GP policy of ``config`` (kernel, noise, prior mean) and the linear baseline."""
+    """The GP policy of ``config`` (kernel, noise, prior mean) and the linear baseline; ``key``
+    draws the fit's restarts (``RunKeys.policy``)."""
     progress("GP policy (type-II MAP)", 0, 1)
     settings = dict(
-        kernel=config.kernel, seed=config.seed, restarts=config.policy_restarts,
+        kernel=config.kernel, key=key, restarts=config.policy_restarts,
         holdout_every=config.holdout_every, servo=config.servo,
     )  # fmt: skip
     (policy, linear, holdout), tried = fit_policy_as_configured(
@@ -193,11 +195,13 @@ def comparison_stage(
 
 def robustness_stage(
     config: LiftExperimentConfig, latent, teacher: np.ndarray, heaviest: PlannedMass,
-    controller: PolicyController, *, progress: ProgressCallback = silent, log=print,
+    controller: PolicyController, key: jax.Array, *, progress: ProgressCallback = silent,
+    log=print,
 ) -> dict | None:  # fmt: skip
     """The heaviest training mass under ``config.perturbed_runs`` small perturbations of the
-    latent actions: lifts completed by the policy closed loop and by the plan open loop
-    (``npimitate.perturbation``); None with no perturbed runs."""
+    latent actions, drawn from ``key`` (``RunKeys.perturbations``): lifts completed by the
+    policy closed loop and by the plan open loop (``npimitate.perturbation``); None with no
+    perturbed runs."""
     runs = config.perturbed_runs
     if not runs:
         return None
@@ -205,7 +209,7 @@ def robustness_stage(
     progress(label, 0, 1)
     result = perturbed_lifts(
         latent, teacher, controller, heaviest.result.plan, heaviest.mass_kg, runs=runs,
-        scale=config.perturbation_scale, seed=config.seed, servo=config.servo,
+        scale=config.perturbation_scale, key=key, servo=config.servo,
     )  # fmt: skip
     record = result.record()
     log(
@@ -219,12 +223,13 @@ def robustness_stage(
 
 def calibration_stage(
     config: LiftExperimentConfig, latent, teacher: np.ndarray, nominal: PlannedMass,
-    controller: PolicyController, histories: list[History], nuts: NutsStage | None, *,
-    progress: ProgressCallback = silent, log=print,
+    controller: PolicyController, histories: list[History], nuts: NutsStage | None,
+    key: jax.Array, *, progress: ProgressCallback = silent, log=print,
 ) -> dict | None:  # fmt: skip
     """Per calibration mass, the share of NUTS draws whose policy completes the lift against the
     rate the MAP policy completes under perturbations, and the Brier score
-    (``npimitate.calibration``); None without NUTS or with the calibration switched off."""
+    (``npimitate.calibration``), its perturbations drawn from ``key`` (``RunKeys.calibration``);
+    None without NUTS or with the calibration switched off."""
     if nuts is None or not config.calibration_draws:
         return None
     train_s, train_a, _, _ = stack_histories(histories, config.holdout_every)
@@ -234,7 +239,7 @@ def calibration_stage(
         nuts.posterior, train_s, train_a, config.calibration_masses_kg, latent, teacher,
         draws=config.calibration_draws, runs=config.calibration_runs,
         scale=config.perturbation_scale, start_sigma_rad=config.start_sigma_rad,
-        seed=config.seed, servo=config.servo, progress=progress,
+        key=key, servo=config.servo, progress=progress,
     )  # fmt: skip
     record = result.record()
     rates = zip(

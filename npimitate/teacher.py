@@ -9,7 +9,9 @@ import jax
 import numpy as np
 
 from npimitate.demonstration import DEFAULT_DEMO, load_demonstration
+from npimitate.inference.keys import numpy_seed
 from npimitate.inference.posture_fit import fit_latent_space
+from npimitate.run_keys import RunKeys
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,10 +30,10 @@ def load_teacher(
 
     ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
     (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
-    pacing; the commands use the defaults."""
-    demonstration = load_demonstration(demo, seed=seed, **retargeting)
-    latent = fit_latent_space(
-        demonstration.joint_angles, latent_dim, rng_key=jax.random.PRNGKey(seed)
-    )
+    pacing; the commands use the defaults. ``seed``: the run's seed; the teacher draws from its
+    stage key (``RunKeys.teacher``): a synthetic demonstration's jitter, then the latent fit."""
+    jitter_key, latent_key = jax.random.split(RunKeys.from_seed(seed).teacher)
+    demonstration = load_demonstration(demo, seed=numpy_seed(jitter_key), **retargeting)
+    latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=latent_key)
     path = np.asarray(latent.encode(demonstration.joint_angles), dtype=float)
     return Teacher(demonstration, latent, path)

@@ -47,6 +47,7 @@ def main() -> None:
         predictive_bias,
         predictive_coverage,
     )
+    from npimitate.run_keys import RunKeys
     from npimitate.runfolder import write_json
 
     start = time.perf_counter()
@@ -55,7 +56,10 @@ def main() -> None:
     trials = []
     for seed in (int(s) for s in floats(args.seeds)):
         for mass in floats(args.masses):
-            result = plan_for_mass(mass, teacher.path, teacher.latent, seed=seed, config=config)
+            result = plan_for_mass(
+                mass, teacher.path, teacher.latent, key=RunKeys.from_seed(seed).plan(0),
+                config=config,
+            )
             plans = [t for t in result.trials if t.kind == "plan"]
             for place, trial in enumerate(plans, start=1):
                 trials.append(

@@ -67,10 +67,7 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
     retargeting = retargeting_from_options(balance_limit, max_joint_speed)
     require_demo_source(source)
     with open_run_folder(out, force=force) as run:
-        import jax
-
         from npimitate.datasets import latent_dataset
-        from npimitate.demonstration import load_demonstration
         from npimitate.figures.latent import (
             key_frames,
             plot_filmstrip,
@@ -78,18 +75,14 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
             plot_rendered_filmstrip,
             save_figure,
         )
-        from npimitate.inference.posture_fit import fit_latent_space
         from npimitate.progress import Progress
+        from npimitate.teacher import load_teacher
 
         with Progress() as progress:
-            progress.callback("teacher: retargeting, pacing and balancing", 0, 2)
-            demonstration = load_demonstration(source, seed=seed, **retargeting)
-            progress.callback("teacher: latent posture space", 1, 2)
-            latent = fit_latent_space(
-                demonstration.joint_angles, latent_dim, rng_key=jax.random.key(seed)
-            )
-            progress.callback("teacher: latent posture space", 2, 2)
-        z = latent.encode(demonstration.joint_angles)
+            progress.callback("teacher: retargeting and latent posture space", 0, 1)
+            teacher = load_teacher(source, latent_dim=latent_dim, seed=seed, **retargeting)
+            progress.callback("teacher: retargeting and latent posture space", 1, 1)
+        demonstration, latent, z = teacher.demo, teacher.latent, teacher.path
         with atomic_path(run / "latent_path.nc") as tmp:
             latent_dataset(demonstration, latent, z).to_netcdf(tmp, engine="h5netcdf")
         frames = key_frames(demonstration.frames)

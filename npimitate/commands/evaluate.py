@@ -162,13 +162,15 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         policy_controller,
         policy_description,
     )
+    from npimitate.run_keys import RunKeys
     from npimitate.sweeps import run_sweeps
     from npimitate.teacher import load_teacher
 
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
+    keys = RunKeys.from_seed(seed)  # the keys lift draws from for this seed
     (gp, _, holdout), selection = fit_policy_as_configured(
         teacher.latent, teacher.path, histories, noise=policy_noise, policy_mean=policy_mean,
-        kernel=kernel, seed=seed, servo=servo,
+        kernel=kernel, key=keys.policy, servo=servo,
     )  # fmt: skip
     nominal = histories[0].actions
     controller = policy_controller(teacher.latent, gp, histories, nominal)
@@ -202,8 +204,8 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
 
         result["robustness"] = perturbed_lifts(
             teacher.latent, teacher.path, controller, heaviest.actions, heaviest.mass_kg,
-            runs=perturbed_runs, scale=LiftExperimentConfig.perturbation_scale, seed=seed,
-            servo=servo,
+            runs=perturbed_runs, scale=LiftExperimentConfig.perturbation_scale,
+            key=keys.perturbations,            servo=servo,
         ).record()  # fmt: skip
     if comparison is not None:
         heavier = heaviest.actions if sweeps.heavier is not None else None

@@ -99,6 +99,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
     """
     from npimitate.policy_choice import fit_policies, noise_variances
+    from npimitate.run_keys import RunKeys
     from npimitate.runfolder import open_run_folder, write_json
 
     if policy_noise == "select":
@@ -109,7 +110,8 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
     histories = load_histories(plans, latent_dim=2, inputs=inputs)
     with open_run_folder(out, force=force) as folder:
         gp, _, holdout = fit_policies(
-            histories, kernel=kernel, seed=seed, restarts=restarts, noise=policy_noise,
+            histories, kernel=kernel, key=RunKeys.from_seed(seed).policy, restarts=restarts,
+            noise=policy_noise,
             prior_mean=policy_mean,
         )  # fmt: skip
         summary = {

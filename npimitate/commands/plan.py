@@ -13,7 +13,7 @@ the demonstrated lift (``npimitate.lift_criterion.lift_completed``) rather than,
 With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again from the
 teacher with a fresh seed, as ``lift`` does (``npimitate.planning_runs.plan_until_lift``); the plan
 kept is in ``--out``, each other planning run in ``--out/attempt-K`` (K counts from 1), and
-``plan.json`` records ``planning_seed`` and ``attempts``.
+``plan.json`` records ``attempt`` (the one kept, from 0) and ``attempts``.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from npimitate.demonstration import DEFAULT_DEMO
 @click.option(
     "--plan-attempts", type=click.IntRange(1, 10), default=1, show_default=True,
     help="Planning runs: a plan that does not do the lift within the trial budget is planned "
-    "again from the teacher with a fresh seed (seed + 100 k), as lift's --plan-attempts.",
+    "again from the teacher with a fresh planning key, as lift's --plan-attempts.",
 )  # fmt: skip
 @servo_options
 @retargeting_options
@@ -76,6 +76,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.planning_runs import plan_until_lift
     from npimitate.progress import Progress
     from npimitate.provenance import plan_origin_record
+    from npimitate.run_keys import RunKeys
     from npimitate.runfolder import open_run_folder
     from npimitate.teacher import load_teacher
 
@@ -95,7 +96,8 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
             demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
             progress.callback("teacher: latent posture space", 1, 1)
             runs, kept = plan_until_lift(
-                mass, teacher, latent, seed=seed, attempts=plan_attempts, config=config,
+                mass, teacher, latent, key=RunKeys.from_seed(seed).plan(0), attempts=plan_attempts,
+                config=config,
                 progress=progress.callback, log=progress.log, servo=servo,
             )  # fmt: skip
             origin = plan_origin_record(demonstration, demo=demo, seed=seed, servo=servo)

@@ -1,8 +1,9 @@
 """``lift``'s planning attempts: a mass whose plan does not do the lift within the planner's budget
-is planned again from the teacher with a fresh seed; which plan is kept, and what is recorded.
+is planned again from the teacher with a fresh planning key; which plan is kept, and what is
+recorded.
 
 The planner is replaced by a stand-in that returns prescribed outcomes, so these tests check the
-run's bookkeeping (seeds tried, plan kept, ``plan.json``), not planning itself."""
+run's bookkeeping (keys tried, plan kept, ``plan.json``), not planning itself."""
 
 from __future__ import annotations
 
@@ -10,14 +11,25 @@ import dataclasses
 import json
 import types
 
+import jax
 import numpy as np
 import pytest
 
 from npimitate import planning_runs
 from npimitate.experiment import LiftExperimentConfig
 from npimitate.holding import HoldingMap
-from npimitate.lift_stages import HoldingStage, plan_stage, probe_stage
+from npimitate.lift_stages import PROBE_INDEX, HoldingStage, plan_stage, probe_stage
+from npimitate.run_keys import RunKeys
 from npimitate.run_writer import write_plans
+
+
+def key_id(key) -> tuple:
+    return tuple(int(v) for v in jax.random.key_data(key))
+
+
+def planning_key(seed: int, index: int, attempt: int) -> tuple:
+    """The key of the ``attempt``-th planning run of the ``index``-th mass of a run's ``seed``."""
+    return key_id(jax.random.fold_in(RunKeys.from_seed(seed).plan(index), attempt))
 
 
 @dataclasses.dataclass
@@ -27,7 +39,7 @@ class Outcome:
     mass_kg: float
     stable: bool
     lifts: bool
-    seed: int
+    key: tuple
     plan_trials: int = 10
     seconds: float = 2.0
     reason: str = "stable, not accepted"
@@ -46,19 +58,19 @@ class Demonstration:
 
 def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     """Plan 1.0 kg (mass index 1) in a fresh run whose planner yields ``outcomes`` in turn, as
-    ``(stable, lifts)`` pairs; returns the kept result, the planning seeds and ``plan.json``."""
+    ``(stable, lifts)`` pairs; returns the kept result, the planning keys and ``plan.json``."""
     seeds = []
 
-    def planner(mass, teacher, latent, *, seed, config, progress, accept, servo):
+    def planner(mass, teacher, latent, *, key, config, progress, accept, servo):
         stable, lifts = outcomes[len(seeds)]
-        seeds.append(seed)
-        return Outcome(mass, stable, lifts, seed)
+        seeds.append(key_id(key))
+        return Outcome(mass, stable, lifts, key_id(key))
 
     monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
-    written = {}  # plan folder -> the planning seed of the result written there
+    written = {}  # plan folder -> the planning key of the result written there
 
     def write(folder, result):
-        written[folder.relative_to(tmp_path / "run" / "plans")] = result.seed
+        written[folder.relative_to(tmp_path / "run" / "plans")] = result.key
         return {}
 
     monkeypatch.setattr("npimitate.plan_io.write_planning_result", write)
@@ -67,7 +79,8 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = types.SimpleNamespace(config=config, written={}, seeds=seeds,
                                 teacher=types.SimpleNamespace(demo=Demonstration()))  # fmt: skip
-    planned = plan_stage(config, 1.0, np.zeros((5, 2)), None, 1, holding=holding,
+    planned = plan_stage(config, 1.0, np.zeros((5, 2)), None, RunKeys.from_seed(seed).plan(1),
+                         holding=holding,
                          log=lambda message: None)  # fmt: skip
     write_plans(tmp_path / "run", {1.0: planned}, run.teacher, config)
     summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
@@ -79,23 +92,26 @@ def test_a_plan_that_does_not_lift_is_planned_again_with_a_fresh_seed(monkeypatc
     planned, seeds, summary, run = plan_with(
         monkeypatch, tmp_path, [(True, False), (True, True)], attempts=2
     )
-    assert seeds == [3 + 2000, 3 + 2100]  # the run's seed + 1000 (index + 1) + 100 attempt
+    assert seeds == [planning_key(3, 1, 0), planning_key(3, 1, 1)]  # a fresh key per attempt
     result = planned.result
-    assert result.seed == 3 + 2100 and result.lifts  # the lifting plan is kept
-    assert summary["planning_seed"] == 3 + 2100 and summary["attempts"] == 2
+    assert result.key == planning_key(3, 1, 1) and result.lifts  # the lifting plan is kept
+    assert summary["attempt"] == 1 and summary["attempts"] == 2
     assert planned.completes_lift is True
     assert len(planned.runs) == 2 and planned.seconds == 4.0  # both attempts' seconds
-    # the attempt not kept is a plan folder of its own, with its seed and the attempt count
-    assert run.written == {"1p00kg": 3 + 2100, "1p00kg/attempt-1": 3 + 2000}
+    # the attempt not kept is a plan folder of its own, with its attempt and the attempt count
+    assert run.written == {
+        "1p00kg": planning_key(3, 1, 1),
+        "1p00kg/attempt-1": planning_key(3, 1, 0),
+    }
     first = json.loads((tmp_path / "run/plans/1p00kg/attempt-1/plan.json").read_text())
-    assert first["planning_seed"] == 3 + 2000 and first["completes_lift"] is False
+    assert first["attempt"] == 0 and first["completes_lift"] is False
     assert first["attempts"] == 2
 
 
 def test_a_plan_that_lifts_at_once_is_planned_once(monkeypatch, tmp_path):
     _, seeds, summary, run = plan_with(monkeypatch, tmp_path, [(True, True)], attempts=3)
-    assert seeds == [3 + 2000] and summary["attempts"] == 1
-    assert run.written == {"1p00kg": 3 + 2000}
+    assert seeds == [planning_key(3, 1, 0)] and summary["attempts"] == 1
+    assert run.written == {"1p00kg": planning_key(3, 1, 0)}
 
 
 def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
@@ -103,14 +119,14 @@ def test_without_a_lift_the_first_stable_plan_is_kept(monkeypatch, tmp_path):
     planned, seeds, summary, run = plan_with(monkeypatch, tmp_path, outcomes, attempts=3)
     assert len(seeds) == 3 and summary["attempts"] == 3
     result = planned.result
-    assert result.seed == seeds[1] and result.stable and not result.lifts
+    assert result.key == seeds[1] and result.stable and not result.lifts
     assert planned.completes_lift is False
     assert sorted(run.written) == ["1p00kg", "1p00kg/attempt-1", "1p00kg/attempt-3"]
 
 
 def test_one_attempt_plans_once_even_without_a_lift(monkeypatch, tmp_path):
     planned, seeds, _, _ = plan_with(monkeypatch, tmp_path, [(True, False)], attempts=1)
-    assert seeds == [3 + 2000] and not planned.result.lifts
+    assert seeds == [planning_key(3, 1, 0)] and not planned.result.lifts
 
 
 def holding_at_offer(held_kg):
@@ -127,12 +143,12 @@ def test_a_mass_no_posture_holds_at_the_offer_is_planned_once(monkeypatch, tmp_p
     _, seeds, summary, _ = plan_with(
         monkeypatch, tmp_path, outcomes, attempts=2, holding=holding_at_offer([0.0, 0.5])
     )
-    assert seeds == [3 + 2000] and summary["attempts"] == 1
+    assert seeds == [planning_key(3, 1, 0)] and summary["attempts"] == 1
     # held there: planned again as usual
     _, seeds, summary, _ = plan_with(
         monkeypatch, tmp_path / "held", outcomes, attempts=2, holding=holding_at_offer([1.0])
     )
-    assert seeds == [3 + 2000, 3 + 2100] and summary["attempts"] == 2
+    assert seeds == [planning_key(3, 1, 0), planning_key(3, 1, 1)] and summary["attempts"] == 2
 
 
 def test_holding_map_holds_answers_only_for_masses_tried():
@@ -154,31 +170,39 @@ def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     policy_run = {"stable_range_kg": [0.0, 0.9], "masses_kg": [0.0, 0.5, 0.9, 1.0, 1.1]}
     plans = {0.0: None, 1.0: trained}
     teacher = np.zeros((5, 2))
-    probe = probe_stage(run.config, policy_run, teacher, None, plans, log=lambda message: None)
+    probe_key = RunKeys.from_seed(3).plan(PROBE_INDEX)
+    probe = probe_stage(
+        run.config, policy_run, teacher, None, plans, probe_key, log=lambda message: None
+    )
     assert probe.record == {"mass_kg": 1.0, "stable_plan_exists": True,
                             "plan_completes_lift": True, "verdict": "policy's limit",
                             "planned": False}  # fmt: skip
-    assert probe.planned is None and seeds == [3 + 2000]  # no planning run beyond the training's
+    assert probe.planned is None and seeds == [
+        planning_key(3, 1, 0)
+    ]  # no planning run beyond the training's
     # a mass the run has not planned is planned for the probe
     policy_run = {**policy_run, "stable_range_kg": [0.0, 1.0]}
-    probe = probe_stage(run.config, policy_run, teacher, None, plans, log=lambda message: None)
+    probe = probe_stage(
+        run.config, policy_run, teacher, None, plans, probe_key, log=lambda message: None
+    )
     assert probe.record["mass_kg"] == 1.1 and probe.record["planned"] is True
     assert probe.record["verdict"].startswith("robot's limit")  # it stood without lifting
     assert probe.planned.mass_kg == 1.1
-    assert seeds == [3 + 2000, 3 + 100 * 1000]  # the probe's planning seed: the run's + 100 000
+    assert seeds == [planning_key(3, 1, 0), planning_key(3, PROBE_INDEX, 0)]  # the probe's key
 
 
 def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp_path):
     """``npimitate plan --plan-attempts 3``: the same attempt rule as ``lift``'s, from the
-    command's own seed; the kept plan in ``--out``, the other runs in ``attempt-K``."""
+    command's own seed (the planning keys of a run's first mass); the kept plan in ``--out``, the
+    other runs in ``attempt-K``."""
     from npimitate.cli import main
 
     seeds, outcomes = [], [(True, False), (True, True)]
 
-    def planner(mass, teacher, latent, *, seed, config, progress, accept, servo):
+    def planner(mass, teacher, latent, *, key, config, progress, accept, servo):
         stable, lifts = outcomes[len(seeds)]
-        seeds.append(seed)
-        return Outcome(mass, stable, lifts, seed)
+        seeds.append(key_id(key))
+        return Outcome(mass, stable, lifts, key_id(key))
 
     teacher = types.SimpleNamespace(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
     monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
@@ -192,10 +216,10 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
     args = ["plan", "--mass", "1.0", "--seed", "7", "--demo", "synthetic", "--plan-attempts", "3",
             "--out", str(out)]  # fmt: skip
     assert main(args) == 0
-    assert seeds == [7, 107]  # stops at the first run that lifts
+    assert seeds == [planning_key(7, 0, 0), planning_key(7, 0, 1)]  # stops at the first lift
     kept = json.loads((out / "plan.json").read_text())
-    assert kept["planning_seed"] == 107 and kept["completes_lift"] is True
+    assert kept["attempt"] == 1 and kept["completes_lift"] is True
     assert kept["attempts"] == 2 and kept["demo"] == "synthetic"
     first = json.loads((out / "attempt-1" / "plan.json").read_text())
-    assert first["planning_seed"] == 7 and first["completes_lift"] is False
+    assert first["attempt"] == 0 and first["completes_lift"] is False
     assert not (out / "attempt-2").exists()

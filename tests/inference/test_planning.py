@@ -42,7 +42,7 @@ def teacher():
 def test_loop_terminates_records_every_trial_and_round_trips(teacher, tmp_path):
     path, latent = teacher
     events = []
-    result = plan_for_mass(0.0, path, latent, seed=0, config=TINY,
+    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), config=TINY,
                            progress=lambda *e: events.append(e))  # fmt: skip
     assert 1 <= result.plan_trials <= TINY.max_trials
     kinds = [t.kind for t in result.trials]
@@ -76,7 +76,8 @@ def test_the_same_seed_gives_the_same_plan_bit_for_bit_and_another_seed_does_not
     path, latent = teacher
     config = dataclasses.replace(TINY, max_trials=1)
     first, again, other = (
-        plan_for_mass(0.0, path, latent, seed=seed, config=config) for seed in (3, 3, 4)
+        plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(seed), config=config)
+        for seed in (3, 3, 4)
     )
     np.testing.assert_array_equal(first.plan, again.plan)
     np.testing.assert_array_equal(first.history_states, again.history_states)
@@ -95,7 +96,7 @@ def test_a_plan_that_stands_but_fails_the_accept_test_does_not_end_the_search(te
         seen.append(trial.index)
         return False
 
-    result = plan_for_mass(0.0, path, latent, seed=0, config=TINY, accept=reject)
+    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), config=TINY, accept=reject)
     standing = [t for t in result.trials if t.kind == "plan" and not t.failed]
     assert result.plan_trials == TINY.max_trials  # nothing was accepted, so the budget is spent
     assert seen == [t.index for t in standing]  # asked about every plan that stood, no other
@@ -128,7 +129,7 @@ def test_final_plan_trial_is_the_last_standing_plan_when_stable():
 def test_impossible_mass_gives_no_stable_plan_in_bounded_time(teacher):
     path, latent = teacher
     config = dataclasses.replace(TINY, max_trials=2, time_limit_s=120.0)
-    result = plan_for_mass(5.0, path, latent, seed=1, config=config)
+    result = plan_for_mass(5.0, path, latent, key=jax.random.PRNGKey(1), config=config)
     assert not result.stable
     assert result.reason in ("trial budget spent", "time limit")
     assert result.plan_trials <= 2 and result.posterior is None
