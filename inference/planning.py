@@ -45,6 +45,7 @@ from npimitate.inference.planner_config import (
     predictive_coverage,
 )
 from npimitate.inference.planning_steps import (
+    PLAN_MODELS,
     TransitionPool,
     dbn_kwargs,
     fit_sensor_dynamics,
@@ -57,7 +58,7 @@ from npimitate.inference.planning_steps import (
     valid_steps,
 )
 from npimitate.inference.svi import fit_plan_posterior
-from npimitate.models.dbn import planning_dbn, rollout_gain
+from npimitate.models.dbn import rollout_gain, rollout_mean, state_space_dbn
 from npimitate.models.dynamics import STATE_NAMES
 from npimitate.sim.lift_task import LiftTask
 from npimitate.sim.robot import COMPLIANT, ServoProfile
@@ -254,9 +255,14 @@ def plan_for_mass(
     if stable and dynamics is not None and config.plan_posterior:
         callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
         key, post_key = jax.random.split(key)
+        dbn = PLAN_MODELS[config.plan_model]  # the posterior of the DBN whose MAP is the plan
+        at_plan = {"actions": jnp.asarray(plan)}
+        if dbn is state_space_dbn:  # its states start at the plan's mean rollout
+            s0 = jnp.asarray(initial_state)
+            at_plan["states"] = rollout_mean(dynamics, s0, at_plan["actions"])[0]
         posterior = fit_plan_posterior(
-            planning_dbn, post_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
-            init_values={"actions": jnp.asarray(plan)}, rank=config.posterior_rank,
+            dbn, post_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
+            init_values=at_plan, rank=config.posterior_rank,
             num_steps=config.posterior_steps, num_draws=config.posterior_draws,
             check_scale=config.posterior_check_scale, **dbn_kwargs(config, teacher_std),
         )  # fmt: skip

@@ -245,7 +245,8 @@ def _trend(losses: np.ndarray) -> dict:
 def plan_inference_data(posterior: PlanPosterior, *, observed: dict | None = None):
     """ArviZ ``InferenceData`` from guide draws (ArviZ has no SVI converter).
 
-    Groups: ``posterior`` (one chain of guide draws: ``actions``, ``state_mean``, ...),
+    Groups: ``posterior`` (one chain of guide draws: ``actions``, and ``state_mean`` or the
+    state-space DBN's ``states``, ...),
     ``sample_stats`` holding the negative-ELBO trace as ``loss`` over ``step`` (its attributes:
     ``PlanPosterior.diagnostics``, booleans as 0/1), and optionally ``observed_data``.
     """
@@ -260,6 +261,7 @@ def plan_inference_data(posterior: PlanPosterior, *, observed: dict | None = Non
     dims = {
         "actions": ["time", "latent_dim"],
         "state_mean": ["time", "state"],
+        "states": ["time", "state"],  # the state-space DBN's latent states
         "state_step_var": ["time", "state"],
     }
     idata = az.from_dict(posterior=posterior_vars, observed_data=observed or None, dims=dims)

@@ -20,7 +20,7 @@ REPORT_KEYS = {
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("lift") / "run"
-    argv = ["lift", "--quick", "--demo", "synthetic", "--no-filmstrip", "--out", str(out)]
+    argv = ["lift", "--quick", "--no-filmstrip", "--out", str(out)]  # the default demonstration
     assert main(argv) == 0
     return json.loads((out / "report.json").read_text()), out
 
@@ -29,7 +29,7 @@ def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
     assert data["schema"] == "npimitate.lift/4"
-    assert set(data["demo"]) >= {"source", "frames", "synthetic"} and data["demo"]["synthetic"]
+    assert set(data["demo"]) >= {"source", "frames", "synthetic"} and not data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
         "trained_on_kg", "kernel", "mean", "prior_mean", "noise", "noise_variance", "masses_kg",
@@ -124,7 +124,7 @@ def test_report_has_the_contract_keys(report):
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("plans/*/plan.json"))]
     assert len(summaries) == len(list(out.glob("plans/*/plan.nc"))) >= 2
     for summary in summaries:
-        assert summary["demo"] == "synthetic" and summary["seed"] == data["seed"]
+        assert summary["demo"] == data["config"]["demo"] and summary["seed"] == data["seed"]
         assert summary["robot"] == data["robot"]
         assert summary["balance"] == data["demo"]["balance"]
         assert summary["pace"] == data["demo"]["pace"]
