@@ -57,7 +57,7 @@ from npimitate.inference.planning_steps import (
     transitions,
     valid_steps,
 )
-from npimitate.inference.svi import fit_plan_posterior
+from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
 from npimitate.models.dbn import rollout_gain, rollout_mean, state_space_dbn
 from npimitate.models.dynamics import STATE_NAMES
 from npimitate.sim.lift_task import LiftTask
@@ -251,33 +251,48 @@ def plan_for_mass(
     last = final_plan_trial(trials, stable)
     if last is not None:
         plan = last.actions
-    posterior = None
-    if stable and dynamics is not None and config.plan_posterior:
-        callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
-        key, post_key = jax.random.split(key)
-        dbn = PLAN_MODELS[config.plan_model]  # the posterior of the DBN whose MAP is the plan
-        at_plan = {"actions": jnp.asarray(plan)}
-        if dbn is state_space_dbn:  # its states start at the plan's mean rollout
-            s0 = jnp.asarray(initial_state)
-            at_plan["states"] = rollout_mean(dynamics, s0, at_plan["actions"])[0]
-        posterior = fit_plan_posterior(
-            dbn, post_key, jnp.asarray(teacher), jnp.asarray(initial_state), dynamics,
-            init_values=at_plan, rank=config.posterior_rank,
-            num_steps=config.posterior_steps, num_draws=config.posterior_draws,
-            check_scale=config.posterior_check_scale, **dbn_kwargs(config, teacher_std),
-        )  # fmt: skip
-        gain = np.asarray(rollout_gain(dynamics, jnp.asarray(initial_state), jnp.asarray(plan)))
-        posterior = dataclasses.replace(
-            posterior,
-            diagnostics={**posterior.diagnostics,
-                         "model_gain_log10": float(np.sum(np.log10(gain)))},
-        )  # fmt: skip
-    seconds = time.perf_counter() - start
-    callback(f"plan {mass:g} kg: {reason}", total, total)
-    return PlanningResult(
+    result = PlanningResult(
         mass_kg=float(mass), stable=stable, reason=reason,
         plan=plan,
         history_states=nan_like if last is None else last.states,
         teacher=teacher, initial_state=initial_state, trials=tuple(trials), dynamics=dynamics,
-        posterior=posterior, seconds=seconds, config=config,
+        posterior=None, seconds=0.0, config=config,
     )  # fmt: skip
+    posterior = None
+    if stable and dynamics is not None and config.plan_posterior:
+        callback(f"plan {mass:g} kg: plan posterior (low-rank SVI)", total - 1, total)
+        posterior = plan_posterior(result, jax.random.split(key)[1])
+    callback(f"plan {mass:g} kg: {reason}", total, total)
+    return dataclasses.replace(
+        result, posterior=posterior, seconds=time.perf_counter() - start
+    )
+
+
+def plan_posterior(result: PlanningResult, key: jax.Array, **settings) -> PlanPosterior:
+    """The posterior over a stable ``result``'s plan: ``fit_plan_posterior`` of the planning DBN
+    whose MAP the plan is (``result.config.plan_model``), on the result's last dynamics, started
+    at the plan (and, for the state-space DBN, at the plan's mean rollout). ``settings`` override
+    ``fit_plan_posterior``'s arguments from the config (``rank``, ``num_steps``, ``num_draws``,
+    ``check_scale``, ``guide``...). The diagnostics add ``model_gain_log10``
+    (``rollout_gain``)."""
+    config, dynamics = result.config, result.dynamics
+    if dynamics is None:
+        raise ValueError("plan_posterior: the result has no fitted dynamics (nothing was planned)")
+    teacher = jnp.asarray(result.teacher)
+    s0, plan = jnp.asarray(result.initial_state), jnp.asarray(result.plan)
+    dbn = PLAN_MODELS[config.plan_model]
+    at_plan = {"actions": plan}
+    if dbn is state_space_dbn:
+        at_plan["states"] = rollout_mean(dynamics, s0, plan)[0]
+    teacher_std = np.maximum(np.asarray(result.teacher).std(0), 1e-3)
+    arguments = dict(
+        init_values=at_plan, rank=config.posterior_rank, num_steps=config.posterior_steps,
+        num_draws=config.posterior_draws, check_scale=config.posterior_check_scale,
+    )  # fmt: skip
+    posterior = fit_plan_posterior(
+        dbn, key, teacher, s0, dynamics, **{**arguments, **settings},
+        **dbn_kwargs(config, teacher_std),
+    )  # fmt: skip
+    gain = np.asarray(rollout_gain(dynamics, s0, plan))
+    diagnostics = {**posterior.diagnostics, "model_gain_log10": float(np.sum(np.log10(gain)))}
+    return dataclasses.replace(posterior, diagnostics=diagnostics)
