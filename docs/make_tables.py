@@ -86,16 +86,31 @@ def _state_column(records: dict[str, dict]) -> dict[str, str]:
     }
 
 
+def _stopped(record: dict) -> bool:
+    """The record is a run's manifest: the run stopped before it learned a policy."""
+    return record.get("status") == "failed"
+
+
 def default_table() -> str:
-    """The paper's four results over the seeds, for the default policy and the paper's state."""
-    runs, paper = _load("default"), _load("paper_state")
+    """The paper's four results over the seeds, for the default policy and the paper's state.
+
+    A seed whose run stopped before a policy (its record is the run's manifest) counts in the
+    plans' row and is named in the first; the policy's rows are over the runs that completed.
+    """
+    seeds, paper = _load("default"), _load("paper_state")
+    runs = {name: r for name, r in seeds.items() if not _stopped(r)}
+    stopped = [f"{name.removeprefix('seed')} ({r['error']})" for name, r in seeds.items()
+               if _stopped(r)]  # fmt: skip
     n = len(runs)
     open_loop = [r["open_loop"]["max_stable_mass_kg"] for r in runs.values()]
     fails = sum(m is not None and m < 1.0 for m in open_loop)
-    plans = sum(all(p["completes_lift"] for p in r["plans"]) for r in runs.values())
+    plans = sum(all(p["completes_lift"] for p in r["plans"]) for r in seeds.values())
     default, state = _state_column(runs), _state_column(paper)
     seconds = [r["seconds_total"] for r in runs.values()]
     rows = [
+        ("runs that learn a policy (the rows below are over these)", "",
+         f"{n} of {len(seeds)}" + (f"; stopped: seed {'; seed '.join(stopped)}" if stopped else ""),
+         "same plans"),
         ("the open-loop 0 kg plan fails below 1.0 kg", "fails above 0.4 kg",
          f"{fails} of {n} (lifts to {_span(open_loop, '.1f')} kg)", "same plans"),
         ("the policy lifts every mass 0-1.0 kg", "0-1.2 kg", default["lifts"], state["lifts"]),
@@ -104,7 +119,8 @@ def default_table() -> str:
          "match closely", default["cop"], state["cop"]),
         ("1.0 kg lifts completed under small action perturbations", "not reported",
          default["robust"], state["robust"]),
-        ("training plans (0, 0.5, 1.0 kg) that complete the lift", "all", f"{plans} of {n}",
+        ("training plans (0, 0.5, 1.0 kg) that complete the lift", "all",
+         f"{plans} of {len(seeds)}",
          "same plans"),
         ("heaviest mass a posture near the final pose holds still", "1.2 kg",
          f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg "
@@ -115,7 +131,7 @@ def default_table() -> str:
          _span(seconds, ".0f"), ""),
     ]  # fmt: skip
     head = ("| result | paper | default policy (cop+load+phase), seeds 0-"
-            f"{n - 1} | paper's state (posture+cop), same plans |\n|---|---|---|---|")  # fmt: skip
+            f"{len(seeds) - 1} | paper's state (posture+cop), same plans |\n|---|---|---|---|")  # fmt: skip
     return head + "\n" + "\n".join(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows)
 
 

@@ -23,7 +23,8 @@ The MAP of ``actions`` under this model is eq. 3, ``argmax_a P(a_{1:T} | e_{1:T}
 
 ``state_space_dbn`` is the same network with the states as latent sample sites drawn from the
 transition's predictive distribution, the constraints observed on them (its MAP is the joint MAP
-of actions and states); ``planning_dbn``, the mean rollout, is the one the planner runs.
+of actions and states). The planner runs either (``PlannerConfig.plan_model``); the state-space
+network is its default.
 
 ``transition`` is any callable pytree ``(state (d_s,), action (d_a,)) -> (delta_mean (d_s,),
 delta_var (d_s,))`` such as ``npimitate.models.dynamics.SensorDynamics``.

@@ -104,7 +104,7 @@ class LiftExperimentConfig:
     compare_mass_kg: float = DEFAULT_COMPARE_KG
     sweep_masses_kg: tuple[float, ...] = FULL_SWEEP_KG
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
-    plan_attempts: int = 2
+    plan_attempts: int = 3
     kernel: str = "se"
     policy_restarts: int = 2
     policy_noise: float | str = DEFAULT_POLICY_NOISE
