@@ -131,7 +131,8 @@ def default_table() -> str:
          _span(seconds, ".0f"), ""),
     ]  # fmt: skip
     head = ("| result | paper | default policy (cop+load+phase), seeds 0-"
-            f"{len(seeds) - 1} | paper's state (posture+cop), same plans |\n|---|---|---|---|")  # fmt: skip
+            f"{len(seeds) - 1} | paper's state (posture+cop), same plans |"
+            "\n|---|---|---|---|")  # fmt: skip
     return head + "\n" + "\n".join(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows)
 
 

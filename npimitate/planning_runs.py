@@ -72,8 +72,8 @@ def plan_masses(
     servo: ServoProfile = COMPLIANT,
 ) -> dict[float, PlanningResult]:
     """Plan for each mass (section II-C) as ``npimitate lift`` does (``plan_until_lift``, mass i
-    from the planning key ``RunKeys.from_seed(seed).plan(i)``; ``lift`` uses ``LiftExperimentConfig.plan_attempts``);
-    returns mass -> the ``PlanningResult`` kept."""
+    from the planning key ``RunKeys.from_seed(seed).plan(i)``, ``lift`` with
+    ``LiftExperimentConfig.plan_attempts`` attempts); returns mass -> the ``PlanningResult`` kept."""
     keys = RunKeys.from_seed(seed)
     plans = {}
     for i, m in enumerate(masses_kg):
