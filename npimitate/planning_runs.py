@@ -73,7 +73,8 @@ def plan_masses(
 ) -> dict[float, PlanningResult]:
     """Plan for each mass (section II-C) as ``npimitate lift`` does (``plan_until_lift``, mass i
     from the planning key ``RunKeys.from_seed(seed).plan(i)``, ``lift`` with
-    ``LiftExperimentConfig.plan_attempts`` attempts); returns mass -> the kept ``PlanningResult``."""
+    ``LiftExperimentConfig.plan_attempts`` attempts); returns mass -> the kept
+    ``PlanningResult``."""
     keys = RunKeys.from_seed(seed)
     plans = {}
     for i, m in enumerate(masses_kg):
