@@ -45,7 +45,8 @@ def test_report_has_the_contract_keys(report):
         # planned again only when a run did not lift and some posture near the offering pose
         # holds the mass: one run if the plan kept lifts or nothing can end the lift, else all
         holdable = held.get(plan["mass_kg"], 1.0) > 0
-        assert plan["attempts"] == (2 if not plan["completes_lift"] and holdable else 1)
+        again = not plan["completes_lift"] and holdable
+        assert plan["attempts"] == (data["config"]["plan_attempts"] if again else 1)
         # with the plan posterior on, every stable plan's is fitted from two starting widths
         # and checked; --quick fits none
         if plan["stable"] and data["config"]["planner"]["plan_posterior"]:
@@ -128,7 +129,7 @@ def test_report_has_the_contract_keys(report):
         assert summary["robot"] == data["robot"]
         assert summary["balance"] == data["demo"]["balance"]
         assert summary["pace"] == data["demo"]["pace"]
-        assert summary["attempts"] in (1, 2)
+        assert summary["attempts"] in (1, data["config"]["plan_attempts"])
 
 
 def test_evaluation_holds_the_traces_of_every_sweep(report):
