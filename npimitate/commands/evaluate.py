@@ -205,7 +205,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         result["robustness"] = perturbed_lifts(
             teacher.latent, teacher.path, controller, heaviest.actions, heaviest.mass_kg,
             runs=perturbed_runs, scale=LiftExperimentConfig.perturbation_scale,
-            key=keys.perturbations,            servo=servo,
+            key=keys.perturbations, servo=servo,
         ).record()  # fmt: skip
     if comparison is not None:
         heavier = heaviest.actions if sweeps.heavier is not None else None
