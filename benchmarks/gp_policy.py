@@ -145,7 +145,7 @@ def main(
     if plans:
         from npimitate.commands.fit_policy import load_histories
 
-        histories = load_histories(plans, latent_dim=2, phase=True)
+        histories = load_histories(plans, phase=True)
         S = np.vstack([h.states for h in histories])
         A = np.vstack([h.actions for h in histories])
     else:

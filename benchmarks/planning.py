@@ -39,6 +39,9 @@ def main() -> None:
     parser.add_argument("--unbalanced", action="store_true",
                         help="retarget the recording without its balancing step "
                              "(balance_limit=None): the planner must find the balance itself")
+    parser.add_argument("--lean-axis", action="store_true",
+                        help="give the planner's latent space the lean of the legs "
+                             "(load_teacher(lean_axis=True))")
     parser.add_argument("--plan-model", default="state_space",
                         help="comma-separated planning DBNs (PlannerConfig.plan_model)")
     parser.add_argument("--dynamics-approximation", default="vfe",
@@ -65,6 +68,8 @@ def main() -> None:
     servo = SERVO_PROFILES[args.servo]
     start = time.perf_counter()
     retargeting = {"balance_limit": None} if args.unbalanced else {}
+    if args.lean_axis:
+        retargeting["lean_axis"] = True
     loaded = load_teacher(args.demo, seed=args.seed, **retargeting)
     latent, teacher = loaded.latent, loaded.path
     teacher_s = time.perf_counter() - start
@@ -114,6 +119,7 @@ def main() -> None:
     }
     report["demo"] = args.demo
     report["unbalanced"] = bool(args.unbalanced)
+    report["lean_axis"] = bool(args.lean_axis)
     report["variants"] = variants
     # can the robot hold this mass still near the lift's key poses at all? (npimitate.holding)
     from npimitate.holding import lift_pose_holding, robot_limit

@@ -7,7 +7,8 @@ The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``
 --seed N``), ``paper_state/seedN.json`` (``evaluation.json`` of ``npimitate evaluate --inputs
 posture+cop`` on that run's plans), ``single/NAME.json`` (one ``lift`` each) and
 ``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md)
-and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration).
+and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration) and
+``planner_balance/NAME.json`` (``python studies/planner_balance.py``, rows of seeds).
 A table sits in a document between the lines ``<!-- table:NAME -->`` and
 ``<!-- /table:NAME -->``.
 """
@@ -186,7 +187,49 @@ def calibration_table() -> str:
     return head + "\n" + "\n".join(rows)
 
 
-TABLES = {"default": default_table, "single": single_table, "calibration": calibration_table}
+MODE_LABELS = {
+    "retargeted": "balanced by the retargeting (the default), no lean",
+    "lean": "unbalanced, the planner's lean axis",
+}
+
+
+def planner_balance_table() -> str:
+    """Per mode of ``studies/planner_balance.py``: the seeds whose 0 kg and 1.0 kg plans do the
+    lift within one planning run, their trials, and the lifting 0 kg plans' open-loop ranges."""
+    rows = [r for record in _load("planner_balance").values() for r in record["rows"]]
+    lines = []
+    for mode, label in MODE_LABELS.items():
+        mine = [r for r in rows if r["mode"] == mode]
+        seeds = sorted({r["seed"] for r in mine})
+        if not seeds:
+            continue
+        by = {(r["seed"], r["mass_kg"]): r for r in mine}
+        lifts = {key: r["completes_lift"] for key, r in by.items()}
+
+        def trials(mass, by=by, seeds=seeds):
+            return ", ".join(str(by[(s, mass)]["trials"]) for s in seeds if (s, mass) in by)
+
+        light = sum(bool(lifts.get((s, 0.0))) for s in seeds)
+        heavy = sum(bool(lifts.get((s, 1.0))) for s in seeds)
+        both = sum(bool(lifts.get((s, 0.0)) and lifts.get((s, 1.0))) for s in seeds)
+        ranges = [by[(s, 0.0)]["open_loop_range_kg"] for s in seeds if lifts.get((s, 0.0))]
+        leans = [by[(s, m)]["max_lean_rad"] for s in seeds for m in (0.0, 1.0)
+                 if lifts.get((s, m)) and by[(s, m)]["max_lean_rad"] is not None]  # fmt: skip
+        lines.append(
+            f"| {label} | {light} of {len(seeds)} | {heavy} of {len(seeds)} "
+            f"| {both} of {len(seeds)} "
+            f"| {trials(0.0)} | {trials(1.0)} "
+            f"| {'none' if not ranges else _span(ranges, 'g') + ' kg'} "
+            f"| {_span(leans, '.2f') if leans else '-'} |"
+        )
+    head = ("| planner | 0 kg plans that lift | 1.0 kg plans that lift | both | trials, 0 kg "
+            "(10: budget spent) | trials, 1.0 kg | the lifting 0 kg plans lift open loop "
+            "from 0 kg to | largest lean of a lifting plan (rad) |\n|" + "---|" * 8)
+    return head + "\n" + "\n".join(lines)
+
+
+TABLES = {"default": default_table, "single": single_table, "calibration": calibration_table,
+          "planner_balance": planner_balance_table}  # fmt: skip
 
 
 def render(text: str) -> str:

@@ -61,9 +61,12 @@ class CallSignature:
         )
 
     def key(self) -> tuple:
-        """The static part of a cache key: structure, which leaves are traced, static values.
-        Shapes need not be in it: ``jax.jit`` compiles once per shape by itself."""
-        return (self.treedef, self.dyn_mask, tuple(hashable(s) for s in self.static))
+        """The static part of a cache key: structure, which leaves are traced, static values,
+        and the traced leaves' shapes and dtypes: ``jax.jit`` would compile once per shape by
+        itself, but what is built beside the program (an autoguide's structure, taken from its
+        first call) holds the shapes it was built for."""
+        shapes = tuple((tuple(d.shape), str(d.dtype)) for d in self.dynamic)
+        return (self.treedef, self.dyn_mask, tuple(hashable(s) for s in self.static), shapes)
 
     def rebuilder(self) -> Callable[[Sequence], tuple[tuple, dict]]:
         """``dynamic leaves -> (args, kwargs)``, with this signature's static leaves."""

@@ -21,7 +21,7 @@ def smooth_perturbations(
     steps: int,
     scale: float | np.ndarray,
     *,
-    correlation_steps: float = 12.0,
+    correlation_steps: float | np.ndarray = 12.0,
     bound: float | np.ndarray | None = None,
 ) -> np.ndarray:
     """Smooth, time-correlated, bounded perturbations, shape ``(num, steps, d)``.
@@ -31,7 +31,8 @@ def smooth_perturbations(
         num: number of perturbed sequences.
         steps: T, the number of control steps.
         scale: marginal standard deviation per dimension, ``(d,)`` (or a scalar for ``d = 1``).
-        correlation_steps: width (standard deviation, in steps) of the Gaussian smoothing kernel.
+        correlation_steps: width (standard deviation, in steps) of the Gaussian smoothing kernel,
+            a scalar or one per dimension ``(d,)``.
         bound: largest absolute perturbation per dimension, ``(d,)`` or scalar;
             default ``3 * scale``.
     """
@@ -40,20 +41,24 @@ def smooth_perturbations(
         raise ValueError(f"scale must be non-negative with shape (d,), got {scale!r}")
     if num < 1 or steps < 1:
         raise ValueError(f"num and steps must be >= 1, got num={num}, steps={steps}")
-    if correlation_steps <= 0:
+    width = np.broadcast_to(np.asarray(correlation_steps, dtype=float), scale.shape)
+    if np.any(width <= 0):
         raise ValueError(f"correlation_steps must be > 0, got {correlation_steps}")
     bound = 3.0 * scale if bound is None else np.broadcast_to(np.asarray(bound, float), scale.shape)
     if np.any(bound <= 0):
         raise ValueError(f"bound must be > 0, got {bound!r}")
     d = scale.shape[0]
-    half = int(np.ceil(3 * correlation_steps))
+    half = int(np.ceil(3 * width.max()))
     lags = np.arange(-half, half + 1)
-    kernel = np.exp(-0.5 * (lags / correlation_steps) ** 2)
-    kernel /= np.sqrt(np.sum(kernel**2))  # unit marginal variance after filtering white noise
+    kernels = np.exp(-0.5 * (lags[None, :] / width[:, None]) ** 2)
+    # unit marginal variance after filtering white noise
+    kernels /= np.sqrt(np.sum(kernels**2, axis=1, keepdims=True))
     white = rng.standard_normal((num, steps + 2 * half, d))
     smooth = np.stack(
         [
-            np.stack([np.convolve(white[i, :, j], kernel, mode="valid") for j in range(d)], -1)
+            np.stack(
+                [np.convolve(white[i, :, j], kernels[j], mode="valid") for j in range(d)], -1
+            )
             for i in range(num)
         ]
     )
@@ -67,28 +72,30 @@ def explore_around(
     num: int,
     scale: float | np.ndarray,
     *,
-    correlation_steps: float = 12.0,
+    correlation_steps: float | np.ndarray = 12.0,
     bound: float | np.ndarray | None = None,
-    ramp_steps: float = 0.0,
+    ramp_steps: float | np.ndarray = 0.0,
 ) -> np.ndarray:
     """Perturbed copies of ``plan: (T, d_a)``, shape ``(num, T, d_a)``.
 
     ``ramp_steps``: the perturbations fade in from zero over this many control steps (a smooth
     step), so every copy starts where the plan starts instead of jumping off the start posture
-    at its first step; 0: no ramp.
+    at its first step; a scalar or one per dimension ``(d_a,)``; 0: no ramp.
     """
     plan = np.asarray(plan, dtype=float)
     if plan.ndim != 2:
         raise ValueError(f"plan must have shape (T, d_a), got {plan.shape}")
-    if not ramp_steps >= 0:
+    ramp = np.broadcast_to(np.asarray(ramp_steps, dtype=float), plan.shape[1:])
+    if not np.all(ramp >= 0):
         raise ValueError(f"ramp_steps must be >= 0, got {ramp_steps!r}")
     scale = np.broadcast_to(np.asarray(scale, float), plan.shape[1:])
     perturbations = smooth_perturbations(
         rng, num, plan.shape[0], scale, correlation_steps=correlation_steps, bound=bound
     )
-    if ramp_steps > 0:
-        u = np.minimum(np.arange(plan.shape[0]) / ramp_steps, 1.0)
-        perturbations = perturbations * (u * u * (3.0 - 2.0 * u))[None, :, None]
+    if np.any(ramp > 0):
+        steps = np.arange(plan.shape[0], dtype=float)[:, None]
+        u = np.where(ramp > 0, np.minimum(steps / np.where(ramp > 0, ramp, 1.0), 1.0), 1.0)
+        perturbations = perturbations * (u * u * (3.0 - 2.0 * u))[None]
     return plan[None] + perturbations
 
 

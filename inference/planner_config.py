@@ -13,13 +13,12 @@ import numpyro.distributions as dist
 from npimitate.inference.svi import PlanPosterior
 from npimitate.models.dynamics import (
     APPROXIMATIONS,
-    STATE_NAMES,
     SensorDynamics,
     dynamics_kernel,
 )
 
-# z (2) + cop + pitch rate; the constrained entries of the state.
-COP, PITCH_RATE = STATE_NAMES.index("cop"), STATE_NAMES.index("pitch_rate")
+# The state is (z_1 .. z_d, cop, pitch rate): the constrained entries are its last two.
+COP, PITCH_RATE = -2, -1
 DYNAMICS_PRIOR_MEANS = ("zero", "linear")
 """Prior means of the sensor-dynamics GP (``PlannerConfig.dynamics_prior_mean``)."""
 # two-sided 90 % interval of a Gaussian
@@ -32,7 +31,8 @@ PLAN_MODEL_NAMES: tuple[str, ...] = ("mean_rollout", "state_space")
 
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
-    """Settings of ``plan_for_mass``; latent scales are fractions of the teacher path's std.
+    """Settings of ``plan_for_mass``; latent scales are fractions of the teacher path's std
+    (``latent_scales``).
 
     Attributes:
         max_trials: budget of executed plans.
@@ -44,6 +44,15 @@ class PlannerConfig:
         hyper_size: the first ``hyper_size`` of the training set fit the hyperparameters (MAP
             cost grows as ``hyper_size * inducing_size^2`` per step).
         sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
+        lean_scale: the latent scale, in place of the teacher path's std, of an axis the teacher
+            path holds still: the lean of the legs (``npimitate.teacher.load_teacher(lean_axis=
+            True)``), in radians. The imitation prior on the lean is ``sigma_e * lean_scale``,
+            the exploration's ``explore_scale * lean_scale``.
+        lean_correlation_steps: time correlation of the exploration's perturbations of the
+            lean (control steps).
+        lean_ramp_steps: the exploration's lean fades in from the plan's over this many control
+            steps (``explore_around``'s ramp): legs that jump to a lean at the start tip the
+            feet; 0: no ramp.
         sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
         sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
         sigma_smooth: smoothness objective, per-step change of the plan's departure from the
@@ -100,6 +109,12 @@ class PlannerConfig:
     inducing_size: int = 64
     hyper_size: int = 200
     sigma_e: float = 0.3
+    # The lean the recorded clip needs: about 0.15-0.2 rad held through the whole motion at 0 kg
+    # (docs/results.md, "Can the planner balance the recording itself"). It is explored as a slow
+    # offset of the whole motion that fades in over the demonstration's lead-in.
+    lean_scale: float = 0.4
+    lean_correlation_steps: float = 200.0
+    lean_ramp_steps: float = 16.0
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
@@ -141,11 +156,17 @@ class PlannerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"PlannerConfig.{name} must be an integer >= 1, got {value!r}")
-        positive = ("explore_scale", "explore_correlation_steps", "sigma_e", "sigma_cop",
-                    "sigma_gyro", "dynamics_learning_rate", "map_learning_rate")  # fmt: skip
+        positive = ("explore_scale", "explore_correlation_steps", "sigma_e", "lean_scale",
+                    "lean_correlation_steps",
+                    "sigma_cop", "sigma_gyro", "dynamics_learning_rate",
+                    "map_learning_rate")  # fmt: skip
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not self.lean_ramp_steps >= 0:
+            raise ValueError(
+                f"PlannerConfig.lean_ramp_steps must be >= 0, got {self.lean_ramp_steps!r}"
+            )
         for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale"):
             value = getattr(self, name)
             if value is not None and not value > 0:
@@ -296,6 +317,19 @@ def _predicted_and_observed(trial: TrialRecord, index: int):
     if steps == 0 or not np.all(np.isfinite(mean)):
         return None
     return trial.states[:steps, index], mean, np.sqrt(trial.predicted_var[:steps, index])
+
+
+def latent_scales(teacher: np.ndarray, config: PlannerConfig) -> np.ndarray:
+    """``(d_a,)`` the planner's latent scale per dimension of ``teacher (T, d_a)``: the teacher
+    path's std (at least 1e-3), or ``config.lean_scale`` along an axis it holds still."""
+    std = np.asarray(teacher, dtype=float).std(0)
+    return np.where(std == 0.0, config.lean_scale, np.maximum(std, 1e-3))
+
+
+def posture_dims(teacher: np.ndarray) -> int:
+    """How many leading dimensions of ``teacher (T, d_a)`` it moves along: its posture; the
+    axes it holds still (an added lean) come after them."""
+    return int(np.count_nonzero(np.asarray(teacher, dtype=float).std(0) != 0.0))
 
 
 def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:

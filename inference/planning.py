@@ -41,6 +41,7 @@ from npimitate.inference.planner_config import (
     PlanningResult,
     TrialRecord,
     final_plan_trial,
+    latent_scales,
     predictive_bias,
     predictive_coverage,
 )
@@ -59,7 +60,6 @@ from npimitate.inference.planning_steps import (
 )
 from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
 from npimitate.models.dbn import rollout_gain, rollout_mean, state_space_dbn
-from npimitate.models.dynamics import STATE_NAMES
 from npimitate.sim.lift_task import LiftTask
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 
@@ -157,12 +157,16 @@ def plan_for_mass(
     key = jax.random.PRNGKey(0) if key is None else key
     key, explore_key = jax.random.split(key)
     rng = numpy_generator(explore_key)
-    teacher_std = np.maximum(teacher.std(0), 1e-3)
+    scale = latent_scales(teacher, config)
+    still = teacher.std(0) == 0.0  # the axes the teacher holds still: a lean
+    correlation = np.where(
+        still, config.lean_correlation_steps, config.explore_correlation_steps
+    )
     initial_state = initial_state_for(latent_space, mass, pose=pose, servo=servo)
 
     pool = TransitionPool()
     trials: list[TrialRecord] = []
-    nan_like = np.full((teacher.shape[0], len(STATE_NAMES)), np.nan)
+    nan_like = np.full((teacher.shape[0], len(initial_state)), np.nan)
 
     def record(kind, actions, result, row, predicted=(nan_like, nan_like)):
         states = observed_states(latent_space, result, row)
@@ -202,7 +206,8 @@ def plan_for_mass(
         report(trial_number, "explore", f"({config.explore_rollouts} rollouts)")
         explored = explore_around(
             best_actions(trials, teacher, plan), rng, config.explore_rollouts,
-            config.explore_scale * teacher_std, correlation_steps=config.explore_correlation_steps,
+            config.explore_scale * scale, correlation_steps=correlation,
+            ramp_steps=np.where(still, config.lean_ramp_steps, 0.0),
         )  # fmt: skip
         result = rollout_latent_actions(
             latent_space, explored, mass, nthread=nthread, pose=pose, servo=servo
@@ -236,7 +241,6 @@ def plan_for_mass(
         plan = infer_plan(
             teacher, initial_state, dynamics, plan_key, config=config,
             init_plan=best_actions(trials, teacher, plan),
-            teacher_std=teacher_std,
         )  # fmt: skip
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)
 
@@ -284,14 +288,13 @@ def plan_posterior(result: PlanningResult, key: jax.Array, **settings) -> PlanPo
     at_plan = {"actions": plan}
     if dbn is state_space_dbn:
         at_plan["states"] = rollout_mean(dynamics, s0, plan)[0]
-    teacher_std = np.maximum(np.asarray(result.teacher).std(0), 1e-3)
     arguments = dict(
         init_values=at_plan, rank=config.posterior_rank, num_steps=config.posterior_steps,
         num_draws=config.posterior_draws, check_scale=config.posterior_check_scale,
     )  # fmt: skip
     posterior = fit_plan_posterior(
         dbn, key, teacher, s0, dynamics, **{**arguments, **settings},
-        **dbn_kwargs(config, teacher_std),
+        **dbn_kwargs(config, result.teacher),
     )  # fmt: skip
     gain = np.asarray(rollout_gain(dynamics, s0, plan))
     diagnostics = {**posterior.diagnostics, "model_gain_log10": float(np.sum(np.log10(gain)))}

@@ -22,6 +22,8 @@ from npimitate.inference.planner_config import (
     PITCH_RATE,
     PLAN_MODEL_NAMES,
     PlannerConfig,
+    latent_scales,
+    posture_dims,
 )
 from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths, state_space_dbn
 from npimitate.models.dynamics import (
@@ -180,16 +182,20 @@ def fit_sensor_dynamics(
     return dynamics, hyper
 
 
-def dbn_kwargs(config: PlannerConfig, teacher_std: np.ndarray) -> dict:
-    """Keyword arguments of ``planning_dbn`` for a configuration (latent scales made absolute)."""
-    final = None if config.sigma_final is None else config.sigma_final * teacher_std
-    smooth = None if config.sigma_smooth is None else config.sigma_smooth * teacher_std
+def dbn_kwargs(config: PlannerConfig, teacher: np.ndarray) -> dict:
+    """Keyword arguments of ``planning_dbn`` for a configuration and a teacher path ``(T, d_a)``:
+    the latent scales made absolute (``latent_scales``), the final-pose objective on the
+    posture the teacher moves along (``posture_dims``)."""
+    scale = latent_scales(teacher, config)
+    final = None if config.sigma_final is None else config.sigma_final * scale
+    smooth = None if config.sigma_smooth is None else config.sigma_smooth * scale
     return {
-        "sigma_e": jnp.asarray(config.sigma_e * teacher_std),
+        "sigma_e": jnp.asarray(config.sigma_e * scale),
         "sigma_c": jnp.asarray([config.sigma_cop, config.sigma_gyro]),
         "constrained": (COP, PITCH_RATE),
         "sigma_final": None if final is None else jnp.asarray(final),
         "sigma_smooth": None if smooth is None else jnp.asarray(smooth),
+        "final_dims": posture_dims(teacher),
     }
 
 
@@ -229,7 +235,7 @@ def smooth_plan_dbn(
 
 
 def infer_plan(
-    teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan, teacher_std
+    teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan
 ) -> np.ndarray:
     """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan`` (projected onto
     the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set).
@@ -244,7 +250,7 @@ def infer_plan(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
         optimizer=_adam(float(config.map_learning_rate)),
-        **dbn_kwargs(config, teacher_std),
+        **dbn_kwargs(config, teacher),
     )
     s0 = jnp.asarray(initial_state)
     basis = None

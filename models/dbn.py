@@ -40,8 +40,8 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.contrib.control_flow import scan
 
-# Indices of (cop, pitch_rate) in the state (z1, z2, cop, pitch_rate).
-DEFAULT_CONSTRAINED = (2, 3)
+# Indices of (cop, pitch_rate) in the state (z_1 .. z_d, cop, pitch_rate): its last two.
+DEFAULT_CONSTRAINED = (-2, -1)
 
 
 def rollout_mean(transition: Callable, initial_state: jax.Array, actions: jax.Array):
@@ -95,6 +95,7 @@ def planning_dbn(
     constraint_targets: jax.Array | None = None,
     sigma_final: float | None = None,
     sigma_smooth: float | jax.Array | None = None,
+    final_dims: int | None = None,
     use_model_variance: bool = True,
 ) -> None:
     """The planning DBN: sites ``actions (T, d_a)``, ``constraints (T, k)``, ``final_pose``.
@@ -111,6 +112,9 @@ def planning_dbn(
         sigma_final: scale of the extra objective "final posture near e_T"; ``None`` leaves it out.
         sigma_smooth: per-step scale of changes in the plan's departure from the teacher, scalar
             or ``(d_a,)``; ``None`` leaves the smoothness objective out.
+        final_dims: the leading latent coordinates the final-pose objective observes (default
+            all ``d_a``); an axis the teacher holds still, such as an added lean, is no part of
+            the pose it ends in.
         use_model_variance: penalise the transition's predictive variance on the constrained
             sensors (the expected constraint log-likelihood), so plans stay where the model knows.
 
@@ -132,7 +136,9 @@ def planning_dbn(
         # scale instead would reward uncertainty wherever the predicted COP is off target, and the
         # MAP plan would run off the explored region, where the model is wrong.)
         numpyro.factor("model_uncertainty", -0.5 * jnp.sum(step_var[:, idx] / scale2))
-    _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth)
+    _extra_objectives(
+        actions, states, teacher, initial_state, sigma_final, sigma_smooth, final_dims
+    )
 
 
 def state_space_dbn(
@@ -146,6 +152,7 @@ def state_space_dbn(
     constraint_targets: jax.Array | None = None,
     sigma_final: float | None = None,
     sigma_smooth: float | jax.Array | None = None,
+    final_dims: int | None = None,
     min_step_var: float = 1e-6,
 ) -> None:
     """The planning DBN with the sensor states as latent variables: sites ``actions (T, d_a)``,
@@ -173,7 +180,9 @@ def state_space_dbn(
 
     _, states = scan(step, initial_state, actions)
     _observe_constraints(states, idx, sigma_c, constraint_targets)
-    _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth)
+    _extra_objectives(
+        actions, states, teacher, initial_state, sigma_final, sigma_smooth, final_dims
+    )
 
 
 def _checked_inputs(teacher, initial_state, constrained, constraint_targets):
@@ -206,7 +215,9 @@ def _observe_constraints(states, idx, sigma_c, constraint_targets) -> jax.Array:
     return scale2
 
 
-def _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigma_smooth):
+def _extra_objectives(
+    actions, states, teacher, initial_state, sigma_final, sigma_smooth, final_dims=None
+):
     """The optional smoothness and final-pose likelihood terms (module docstring)."""
     T, d_a = teacher.shape
     if sigma_smooth is not None:
@@ -219,10 +230,12 @@ def _extra_objectives(actions, states, teacher, initial_state, sigma_final, sigm
             obs=jnp.zeros((T, d_a)),
         )
     if sigma_final is not None:
+        k = d_a if final_dims is None else int(final_dims)
+        scale = jnp.broadcast_to(jnp.asarray(sigma_final), (d_a,))[:k]
         numpyro.sample(
             "final_pose",
-            dist.Normal(states[-1, :d_a], sigma_final).to_event(1),
-            obs=teacher[-1],
+            dist.Normal(states[-1, :k], scale).to_event(1),
+            obs=teacher[-1, :k],
         )
 
 

@@ -2,10 +2,11 @@
 
 The planner of the paper learns how its sensors respond to its actions instead of using a physics
 model. The state is ``s = (z1, z2, cop, pitch_rate)`` (latent posture from the joint encoders, plus
-the dynamics sensors) and the action ``a`` is the 2-D latent target posture. The model predicts the
-change ``s_{t+1} - s_t`` from ``x = (s_t, a_t)``, one independent GP per state dimension with an ARD
-stationary kernel: squared exponential by default (eq. 5), or a Matern kernel by name
-(``DYNAMICS_KERNELS``); the hyperparameter priors are arguments too.
+the dynamics sensors; ``state_names`` where the latent space has more dimensions) and the action
+``a`` is the latent target posture. The model predicts the change ``s_{t+1} - s_t`` from
+``x = (s_t, a_t)``, one independent GP per state dimension with an ARD stationary kernel: squared
+exponential by default (eq. 5), or a Matern kernel by name (``DYNAMICS_KERNELS``); the
+hyperparameter priors are arguments too.
 
 To keep every jitted function at one shape across planning trials the GP is a sparse approximation
 with a fixed number ``n`` of training pairs and a fixed number ``m`` of inducing inputs chosen among
@@ -43,7 +44,14 @@ import numpyro.distributions as dist
 from npimitate.models.kernels import ARD_KERNELS
 from npimitate.models.pytree import pytree_dataclass
 
-STATE_NAMES: tuple[str, ...] = ("z1", "z2", "cop", "pitch_rate")
+
+def state_names(latent_dim: int = 2) -> tuple[str, ...]:
+    """The state's entries in order: ``z1 .. z<latent_dim>``, then ``cop`` and ``pitch_rate``."""
+    return tuple(f"z{i + 1}" for i in range(latent_dim)) + ("cop", "pitch_rate")
+
+
+STATE_NAMES: tuple[str, ...] = state_names(2)
+"""The paper's state: two latent posture coordinates and the dynamics sensors."""
 
 # Kernels of the dynamics GP by name: each is built as ``cls(variance, lengthscale)`` (ARD).
 DYNAMICS_KERNELS = ARD_KERNELS

@@ -15,6 +15,7 @@ shrinkage).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -81,6 +82,11 @@ class LatentSpace:
         noise_variance: sigma^2, the PPCA residual variance per joint (rad^2).
         explained_variance: ``(d,)`` fraction of the total joint-angle variance along each axis.
         lower, upper: ``(D,)`` joint limits used by :meth:`decode`.
+        encoder: ``(d, D)`` the map of :meth:`encode`, ``pinv(components)``, where
+            :meth:`with_axis` added an axis that is not orthogonal to the others; None: the
+            components' transpose.
+        added_axes: how many of the last axes :meth:`with_axis` added (static). The leading
+            ``posture_dim`` axes are the principal ones, along which the teacher moves.
     """
 
     mean: jnp.ndarray
@@ -89,6 +95,8 @@ class LatentSpace:
     explained_variance: jnp.ndarray
     lower: jnp.ndarray
     upper: jnp.ndarray
+    encoder: jnp.ndarray | None = None
+    added_axes: int = dataclasses.field(default=0, metadata={"static": True})
 
     @property
     def latent_dim(self) -> int:
@@ -98,15 +106,45 @@ class LatentSpace:
     def n_joints(self) -> int:
         return int(self.components.shape[0])
 
+    @property
+    def posture_dim(self) -> int:
+        """The number of principal axes: the latent dimensions less the added ones."""
+        return self.latent_dim - self.added_axes
+
+    def with_axis(self, axis) -> LatentSpace:
+        """This space with ``axis (D,)`` appended as a further latent dimension.
+
+        The axis keeps its own direction and units (one unit of its coordinate moves the joints
+        by ``axis``), so it need not be orthogonal to the principal axes: :meth:`encode` becomes
+        the least-squares coordinates ``pinv(components) (q - mu)``, which give the principal
+        coordinates of a posture and, apart, how far it moved along the axis. Its explained
+        variance is recorded as 0: a teacher path in this space holds the added coordinate at 0.
+        """
+        axis = jnp.asarray(axis, dtype=jnp.float64)
+        self._check(axis, self.n_joints, "axis")
+        components = jnp.concatenate([self.components, axis[:, None]], axis=1)
+        if np.linalg.matrix_rank(np.asarray(components)) < components.shape[1]:
+            raise ValueError("axis: lies in the span of the latent axes; it adds no dimension")
+        return dataclasses.replace(
+            self,
+            components=components,
+            explained_variance=jnp.append(self.explained_variance, 0.0),
+            encoder=jnp.linalg.pinv(components),
+            added_axes=self.added_axes + 1,
+        )
+
     def _check(self, x, size: int, argument: str) -> None:
         if x.shape[-1:] != (size,):
             raise ValueError(f"{argument}: expected shape (..., {size}), got {tuple(x.shape)}")
 
     def encode(self, q):
-        """Latent coordinates ``z (..., d)`` of postures ``q (..., D)``: ``C^T (q - mu)``."""
+        """Latent coordinates ``z (..., d)`` of postures ``q (..., D)``: ``C^T (q - mu)``, or
+        ``encoder (q - mu)`` where an axis was added (:meth:`with_axis`)."""
         q = jnp.asarray(q)
         self._check(q, self.n_joints, "q")
-        return (q - self.mean) @ self.components
+        if self.encoder is None:
+            return (q - self.mean) @ self.components
+        return (q - self.mean) @ self.encoder.T
 
     def decode_unclipped(self, z):
         """Postures ``q (..., D) = mu + C z`` of latent points ``z (..., d)`` (JAX-traceable)."""

@@ -193,9 +193,12 @@ def check_motion(joint_angles: np.ndarray, source: str) -> None:
         )
 
 
-def check_retargeting(balance_limit=None, speed_limit=None) -> None:
+def check_retargeting(balance_limit=None, speed_limit=None, lean_axis=False) -> None:
     """Raise ``ValueError`` naming the option unless ``balance_limit`` is None or strictly
-    between -1 and 1 and ``speed_limit`` is None or a finite speed > 0 rad/s."""
+    between -1 and 1, ``speed_limit`` is None or a finite speed > 0 rad/s, and ``lean_axis``
+    (the planner's lean, ``npimitate.teacher.load_teacher``) is a bool."""
+    if not isinstance(lean_axis, bool):
+        raise ValueError(f"lean_axis: expected true or false, got {lean_axis!r}")
     if balance_limit is not None and not (
         isinstance(balance_limit, int | float) and -1.0 < balance_limit < 1.0
     ):
@@ -213,11 +216,13 @@ def check_retargeting(balance_limit=None, speed_limit=None) -> None:
 
 def retargeting_from_records(balance: dict | None, pace: dict | None) -> dict:
     """``load_demonstration`` options from a result file's ``balance`` and ``pace`` records
-    (``Demonstration.balance_record``, ``pace_record``); an absent record leaves its option out
-    (the default)."""
+    (``Teacher.balance_record``, ``Demonstration.pace_record``); an absent record leaves its
+    option out (the default)."""
     options = {}
     if balance is not None:
         options["balance_limit"] = balance["limit"]
+        if "lean_axis" in balance:
+            options["lean_axis"] = bool(balance["lean_axis"])
     if pace is not None:
         options["speed_limit"] = pace["speed_limit_rad_s"]
     return options

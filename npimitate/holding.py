@@ -12,6 +12,10 @@ fails (``FailureBounds``).
 
 Holding still is necessary for ending a lift there, not sufficient: the motion must also get there
 without falling, which is what the planner searches for.
+
+Where the latent space has the lean of the legs as an added axis (``LatentSpace.with_axis``), each
+posture of the disc is tried at each lean of ``HOLDING_LEANS_RAD``: the lift test reads the
+posture, and the robot may end it leaning back.
 """
 
 from __future__ import annotations
@@ -28,6 +32,9 @@ from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
 HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
+HOLDING_LEANS_RAD = (0.0, 0.1, 0.2, 0.3)
+"""The leans of the legs each disc posture is tried at, where the latent space has a lean axis:
+up to the largest lean that balancing the recorded pick-up clip needs (0.24 rad), and beyond."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,7 +45,8 @@ class HoldingMap:
         points: ``(N, d)`` latent postures tried.
         masses_kg: ``(M,)`` object masses tried, ascending.
         held: ``(N, M)`` whether posture n held mass m still for ``hold_steps``.
-        centre: ``(d,)`` the disc's centre (the offering pose); radius: its radius.
+        centre: the disc's centre (the offering pose) in the posture coordinates; radius: its
+            radius.
         hold_steps: control steps each posture was held.
     """
 
@@ -157,12 +165,23 @@ def lift_pose_holding(
 ) -> dict[str, HoldingMap]:  # fmt: skip
     """``holding_map`` over the lift test's discs around the teacher's ``"deepest"`` and
     ``"offering"`` postures (``npimitate.lift_criterion.lift_key_poses``; radius ``tolerance`` times
-    the teacher path's spread, as ``lift_completed``)."""
+    the teacher path's spread, as ``lift_completed``), each posture at each of
+    ``HOLDING_LEANS_RAD`` where the space has a lean axis."""
+    k = latent_space.posture_dim
+    teacher = np.asarray(teacher, dtype=float)[:, :k]
     radius = lift_radius(teacher, tolerance)
+
+    def points(centre):
+        disc = disc_grid(centre, radius, per_axis)
+        if latent_space.added_axes == 0:
+            return disc
+        leans = np.repeat(np.asarray(HOLDING_LEANS_RAD), len(disc))
+        return np.column_stack([np.tile(disc, (len(HOLDING_LEANS_RAD), 1)), leans])
+
     return {
         name: holding_map(
             latent_space,
-            disc_grid(centre, radius, per_axis),
+            points(centre),
             masses_kg,
             centre=centre,
             radius=radius,

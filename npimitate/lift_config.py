@@ -91,10 +91,10 @@ class LiftExperimentConfig:
         servo: the robot's joint servos (``sim.robot.ServoProfile``): ``COMPLIANT`` (default,
             as modelled in ``hoap2.xml``) or ``RIGID`` (the paper's simulator), from
             ``SERVO_PROFILES``; ``docs/robot.md``. Reported as ``report.json["robot"]``.
-        retargeting: ``npimitate.demonstration.load_demonstration`` options
-            (``balance_limit``, ``speed_limit``; a value None switches the rule off); empty: the
-            demonstration's defaults. Recorded as ``report.json["demo"]`` ``balance`` and
-            ``pace``.
+        retargeting: ``npimitate.teacher.load_teacher`` options: ``balance_limit`` and
+            ``speed_limit`` of the demonstration (a value None switches the rule off) and
+            ``lean_axis`` (the planner's lean of the legs); empty: their defaults. Recorded as
+            ``report.json["demo"]`` ``balance`` and ``pace``.
     """
 
     demo: str = DEFAULT_DEMO
@@ -175,10 +175,10 @@ class LiftExperimentConfig:
             )
         if not isinstance(self.servo, ServoProfile):
             raise TypeError(f"servo: expected a ServoProfile, got {type(self.servo).__name__}")
-        unknown = set(self.retargeting) - {"balance_limit", "speed_limit"}
+        unknown = set(self.retargeting) - {"balance_limit", "speed_limit", "lean_axis"}
         if unknown:
             raise ValueError(
-                f"retargeting: expected the options balance_limit and speed_limit, got "
+                f"retargeting: expected the options balance_limit, speed_limit and lean_axis, got "
                 f"{sorted(unknown)}"
             )
         check_retargeting(**self.retargeting)

@@ -30,8 +30,12 @@ def lift_gap(
     """How far a run ``joint_angles (T, 25)`` is from doing the lift, in units of the lift test's
     radius: the larger of its closest approach to the teacher's deepest posture and its final
     distance from the offering posture. Below 1 the run did the lift (``lift_completed``); NaN
-    where the run's postures hold NaN (a simulation that diverged), which is no lift either."""
-    z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)
+    where the run's postures hold NaN (a simulation that diverged), which is no lift either.
+    Only the principal axes count (``LatentSpace.posture_dim``): an added lean of the legs is
+    how the robot balances, not part of the demonstrated posture."""
+    k = latent_space.posture_dim
+    z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)[:, :k]
+    teacher = np.asarray(teacher, dtype=float)[:, :k]
     radius = lift_radius(teacher, tolerance)
     poses = lift_key_poses(teacher)
     to_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1))

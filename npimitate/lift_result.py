@@ -97,7 +97,7 @@ class LiftResult:
                 "source": str(demo.source),
                 "frames": int(demo.frames),
                 "synthetic": bool(demo.synthetic),
-                "balance": demo.balance_record(),
+                "balance": self.teacher.balance_record(),
                 "pace": demo.pace_record(),
             },
             "latent": {
@@ -156,7 +156,7 @@ def run_lift(
             )  # fmt: skip
     histories = [
         history_from_plan(
-            plans[m].result, config.latent_dim, inputs=config.policy_inputs, servo=config.servo
+            plans[m].result, latent.latent_dim, inputs=config.policy_inputs, servo=config.servo
         )
         for m in config.train_masses_kg
     ]

@@ -24,6 +24,7 @@ import numpy as np
 import xarray as xr
 
 from npimitate.inference.svi import plan_inference_data
+from npimitate.models.dynamics import state_names
 from npimitate.runfolder import atomic_path, write_json
 
 
@@ -41,9 +42,6 @@ PLAN_FILE = "plan.nc"
 TRIALS_FILE = "trials.nc"
 POSTERIOR_FILE = "plan_posterior.nc"
 SUMMARY_FILE = "plan.json"
-STATE_NAMES = ("z1", "z2", "cop", "pitch_rate")
-
-
 def _write(dataset: xr.Dataset, path: Path) -> Path:
     with atomic_path(path) as tmp:
         dataset.to_netcdf(tmp, engine="h5netcdf")
@@ -57,7 +55,7 @@ def plan_dataset(result) -> xr.Dataset:
     coords = {
         "time": np.arange(result.plan.shape[0]),
         "latent_dim": [f"z{i + 1}" for i in range(d_a)],
-        "state": list(STATE_NAMES),
+        "state": list(state_names(d_a)),
     }
     return xr.Dataset(
         {
@@ -107,7 +105,7 @@ def trials_dataset(result) -> xr.Dataset:
             "trial": np.arange(len(trials)),
             "time": np.arange(trials[0].actions.shape[0]),
             "latent_dim": [f"z{i + 1}" for i in range(d_a)],
-            "state": list(STATE_NAMES),
+            "state": list(state_names(d_a)),
         },
         attrs={"mass_kg": float(result.mass_kg)},
     )

@@ -116,7 +116,7 @@ def nuts_stage(
         num_warmup=config.nuts_warmup, num_samples=config.nuts_samples,
     )  # fmt: skip
     posterior.idata.posterior.attrs["policy_state"] = ", ".join(
-        state_names(config.policy_inputs, config.latent_dim)
+        state_names(config.policy_inputs, histories[0].actions.shape[1])
     )  # the order of the length scales' last dimension
     checks = posterior_checks(posterior.idata)
     verdict = "passes" if checks["passes"] else "fails: " + "; ".join(checks["failures"])

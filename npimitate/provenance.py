@@ -22,15 +22,16 @@ from npimitate.plan_io import SUMMARY_FILE, lift_plan_folder
 from npimitate.sim.robot import ServoProfile
 
 
-def plan_origin_record(demonstration, *, demo: str, seed: int, servo) -> dict:
+def plan_origin_record(teacher, *, demo: str, seed: int, servo) -> dict:
     """The ``plan.json`` keys that say what a plan was made from: ``demo`` (as given), ``seed``
-    (of the latent space), ``balance`` and ``pace`` (the demonstration's retargeting records) and
-    ``robot`` (the ``servo`` profile simulated)."""
+    (of the latent space), ``balance`` and ``pace`` (the ``npimitate.teacher.Teacher``'s
+    balancing and the demonstration's pace records) and ``robot`` (the ``servo`` profile
+    simulated)."""
     return {
         "demo": str(demo),
         "seed": int(seed),
-        "balance": demonstration.balance_record(),
-        "pace": demonstration.pace_record(),
+        "balance": teacher.balance_record(),
+        "pace": teacher.demo.pace_record(),
         "robot": servo.as_dict(),
     }
 

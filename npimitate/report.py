@@ -299,12 +299,19 @@ def _pace_line(pace: dict | None) -> str:
 
 
 def _balance_line(balance: dict | None) -> str:
-    if not balance or balance["limit"] is None or balance["frames"] == 0:
+    if not balance:
         return ""
+    planner = (
+        " The planner's latent space has the lean of the legs about the ankles as a third axis, "
+        "so the planner may balance the motion itself." if balance.get("lean_axis") else ""
+    )
+    if balance["limit"] is None or balance["frames"] == 0:
+        return planner
     return (
         f" Balanced for this robot: {balance['frames']} frames' legs turned back (at most "
         f"{balance['max_lean_rad']:.3f} rad) so that the static centre of mass at 0 kg lies at "
         f"most at {balance['limit']:g} on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)."
+        + planner
     )
 
 

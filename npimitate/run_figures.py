@@ -103,8 +103,8 @@ def draw_run_figures(
         "plan": {
             "z1": plan_m.history_states[:, 0],
             "action_z1": plan_m.plan[:, 0],
-            "pitch_rate": plan_m.history_states[:, 3],
-            "cop": plan_m.history_states[:, 2],
+            "pitch_rate": plan_m.history_states[:, -1],
+            "cop": plan_m.history_states[:, -2],
         },
         "policy": trace(runs_at_m.policy, runs_at_m.policy_actions),
     }

@@ -54,7 +54,7 @@ def write_teacher(folder: Path, teacher: Teacher) -> None:
             "latent_dim": int(latent.latent_dim),
             "explained_variance": [float(v) for v in latent.explained_variance],
             "clipped_joints": list(demo.clipped_joints),
-            "balance": demo.balance_record(),
+            "balance": teacher.balance_record(),
             "pace": demo.pace_record(),
         },
     )
@@ -66,7 +66,7 @@ def write_plans(folder: Path, plans: dict[float, PlannedMass], teacher: Teacher,
                 config: LiftExperimentConfig) -> None:  # fmt: skip
     """A plan folder per planned mass (``plans/<mass>kg/``, which ``npimitate evaluate`` reads),
     and one per planning run not kept (``attempt-<n>/``)."""
-    origin = plan_origin_record(teacher.demo, demo=config.demo, seed=config.seed,
+    origin = plan_origin_record(teacher, demo=config.demo, seed=config.seed,
                                 servo=config.servo)  # fmt: skip
     for mass, planned in plans.items():
         target = lift_plan_folder(folder, mass)
@@ -87,7 +87,7 @@ def write_policy(folder: Path, result: LiftResult) -> None:
         folder / "policy" / "policy_map.json",
         {
             **fit.description(config),
-            "state": state_names(config.policy_inputs, config.latent_dim),
+            "state": state_names(config.policy_inputs, result.teacher.latent.latent_dim),
             "restarts_agree": bool(policy.restarts_agree),
             "evidence": {k: v.tolist() for k, v in policy.evidence().items()},
             "optimisation": [r.to_dict() for r in policy.restarts],

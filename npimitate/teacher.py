@@ -12,6 +12,7 @@ from npimitate.demonstration import DEFAULT_DEMO, load_demonstration
 from npimitate.inference.keys import numpy_seed
 from npimitate.inference.posture_fit import fit_latent_space
 from npimitate.run_keys import RunKeys
+from npimitate.sim import balance
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,18 +23,31 @@ class Teacher:
     latent: object
     path: np.ndarray
 
+    def balance_record(self) -> dict:
+        """How the lift is balanced, for result files: the demonstration's balancing
+        (``Demonstration.balance_record``) and ``lean_axis``, whether the planner may lean the
+        legs back itself (``load_teacher``)."""
+        return {**self.demo.balance_record(), "lean_axis": self.latent.added_axes > 0}
+
 
 def load_teacher(
-    demo: str = DEFAULT_DEMO, *, latent_dim: int = 2, seed: int = 0, **retargeting
+    demo: str = DEFAULT_DEMO, *, latent_dim: int = 2, seed: int = 0, lean_axis: bool = False,
+    **retargeting,
 ) -> Teacher:
     """Load (and retarget) a demonstration and fit its latent posture space (section II-B).
 
     ``retargeting``: passed to :func:`npimitate.demonstration.load_demonstration`
     (``balance_limit``, ``speed_limit``), to try the demonstration without its balancing or
     pacing; the commands use the defaults. ``seed``: the run's seed; the teacher draws from its
-    stage key (``RunKeys.teacher``): a synthetic demonstration's jitter, then the latent fit."""
+    stage key (``RunKeys.teacher``): a synthetic demonstration's jitter, then the latent fit.
+    ``lean_axis``: add the lean of the legs about the ankles (``npimitate.sim.balance.lean_axis``)
+    to the latent space as its last dimension, for the planner to balance with; the teacher path
+    holds it at 0 (no lean), its other coordinates are the principal ones."""
     jitter_key, latent_key = jax.random.split(RunKeys.from_seed(seed).teacher)
     demonstration = load_demonstration(demo, seed=numpy_seed(jitter_key), **retargeting)
     latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=latent_key)
     path = np.asarray(latent.encode(demonstration.joint_angles), dtype=float)
+    if lean_axis:
+        latent = latent.with_axis(balance.lean_axis())
+        path = np.column_stack([path, np.zeros(len(path))])
     return Teacher(demonstration, latent, path)

@@ -33,6 +33,17 @@ _WAIST = JOINT_INDEX["waist_pitch"]
 _BISECTIONS = 40
 
 
+def lean_axis() -> np.ndarray:
+    """``(25,)`` the lean of :func:`lean_legs_back` as a direction in joint space, per radian:
+    the ankle pitches -1, the hip pitches +1. Added to a latent posture space
+    (``LatentSpace.with_axis``), it lets the planner lean the legs back itself; it is
+    :func:`lean_legs_back` wherever the hips are inside their limits."""
+    axis = np.zeros(N_JOINTS)
+    axis[list(_ANKLES)] = -1.0
+    axis[list(_HIPS)] = 1.0
+    return axis
+
+
 class SupportGeometry:
     """Evaluates where a posture's static centre of mass falls over the feet, on one model."""
 

@@ -1,5 +1,5 @@
-"""What the study scripts of ``benchmarks/`` share (``policy_selection.py``, ``plan_blends.py``,
-...): each is run as ``python benchmarks/NAME.py``, so this folder is on their import path."""
+"""What the study scripts of ``studies/`` share (``policy_selection.py``, ``planner_balance.py``,
+...): each is run as ``python studies/NAME.py``, so this folder is on their import path."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """How good is ``lift``'s choice of GP policy, and how robust are the policies it chooses from?
 
-    python benchmarks/policy_selection.py --run RUN [--run RUN2 ...] --out FILE.json
+    python studies/policy_selection.py --run RUN [--run RUN2 ...] --out FILE.json
         [--masses 0,0.1,...,1.2] [--perturbed-runs 4] [--scales 0.1,0.2] [--kernels se]
         [--inputs posture+cop+phase]
 
@@ -94,7 +94,7 @@ def main() -> None:
             parser.error(f"--masses must hold the training masses of {run}; missing {missing}")
         teacher = ex.load_teacher(origin["demo"], seed=origin["seed"], **origin["retargeting"])
         latent, path = teacher.latent, teacher.path
-        histories = load_histories(origin["plan_folders"], latent_dim=2, inputs=inputs)
+        histories = load_histories(origin["plan_folders"], inputs=inputs)
         prior_means = ex.prior_means_for("select", histories)
         steps = len(histories[0].actions)
         offsets = {  # the same perturbations for every candidate and for the plans

@@ -1,4 +1,4 @@
-"""Benchmark: how well the learned sensor dynamics predict the plans they choose.
+"""Study: how well the learned sensor dynamics predict the plans they choose.
 
 Plans for each ``--masses`` x ``--seeds`` from the synthetic demonstration and scores every executed
 plan (not only the final one) against the model's Monte Carlo prediction for it: the share of
@@ -11,7 +11,7 @@ A calibrated model covers about 90 % with no bias. A positive bias means the exe
 further towards the toes than the model that chose them predicted: the plan is the MAP of the
 model's own prediction, so the model's errors are selected in the plan's favour.
 
-``python benchmarks/predictive_check.py --out ppc.json [--quick] [--masses 0,0.25,0.5]
+``python studies/predictive_check.py --out ppc.json [--quick] [--masses 0,0.25,0.5]
 [--seeds 0,1]``.
 """
 

@@ -60,11 +60,11 @@ from npimitate.runfolder import atomic_path, open_run_folder, write_json
 )
 @retargeting_options
 def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool,
-         balance_limit, max_joint_speed) -> None:  # fmt: skip
+         balance_limit, max_joint_speed, lean_axis) -> None:  # fmt: skip
     """Import and retarget a demonstration and fit its latent posture space."""
     from npimitate.demonstration import require_demo_source
 
-    retargeting = retargeting_from_options(balance_limit, max_joint_speed)
+    retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
     require_demo_source(source)
     with open_run_folder(out, force=force) as run:
         from npimitate.datasets import latent_dataset
@@ -125,10 +125,10 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
             "synthetic": demonstration.synthetic,
             "frames": demonstration.frames,
             "duration_s": demonstration.duration_s,
-            "latent_dim": latent_dim,
+            "latent_dim": int(latent.latent_dim),
             "explained_variance": [float(v) for v in latent.explained_variance],
             "clipped_joints": list(demonstration.clipped_joints),
-            "balance": demonstration.balance_record(),
+            "balance": teacher.balance_record(),
             "pace": demonstration.pace_record(),
         }
         write_json(run / "demo.json", summary)

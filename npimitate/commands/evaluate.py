@@ -61,7 +61,7 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
     from npimitate.demonstration import require_demo_source
     from npimitate.runfolder import atomic_path, open_run_folder, write_json
     sweep = list(sweep)
-    histories = load_histories(plans, latent_dim=2, inputs=inputs)
+    histories = load_histories(plans, inputs=inputs)
     origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
     comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
     demo = recorded_or_given("--demo", demo, origin.demo, DEFAULT_DEMO)
@@ -191,7 +191,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         "teacher": {
             "demo": str(demo),
             "seed": int(seed),
-            "balance": teacher.demo.balance_record(),
+            "balance": teacher.balance_record(),
             "pace": teacher.demo.pace_record(),
         },
         "robot": servo.as_dict(),

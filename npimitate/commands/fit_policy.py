@@ -13,8 +13,7 @@ from npimitate.models.kernels import KERNELS
 from npimitate.policy_choice import POLICY_NOISE_VARIANCE
 
 
-def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
-                   inputs: str | None = None):  # fmt: skip
+def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = None):
     """``History`` objects from folders written by ``npimitate plan`` or ``lift`` (their
     ``plan.nc``); ``phase`` appends the motion's phase to the states, ``inputs`` (a
     ``POLICY_INPUTS`` choice) sets their columns (``history_from_arrays``).
@@ -39,7 +38,7 @@ def load_histories(plan_folders, latent_dim: int, *, phase: bool = False,
                 ds["plan"].values,
                 ds["history_states"].values,
                 ds["initial_state"].values,
-                latent_dim,
+                ds["plan"].shape[1],  # the latent dimensions the plan acts in
                 phase=phase,
                 inputs=inputs,
                 servo=servo,
@@ -107,7 +106,7 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
             "'select' runs the policy on the robot; use `npimitate evaluate` or `lift`",
             param_hint="--policy-noise",
         )
-    histories = load_histories(plans, latent_dim=2, inputs=inputs)
+    histories = load_histories(plans, inputs=inputs)
     with open_run_folder(out, force=force) as folder:
         gp, _, holdout = fit_policies(
             histories, kernel=kernel, key=RunKeys.from_seed(seed).policy, restarts=restarts,

@@ -124,8 +124,15 @@ def _limit_or_none(ctx, param, text: str | None):
 
 
 def retargeting_options(command):
-    """``--balance-limit`` and ``--max-joint-speed``: the retargeting rules of
-    ``npimitate.demonstration`` (default: its own); read them with ``retargeting_from_options``."""
+    """``--balance-limit``, ``--max-joint-speed`` and ``--lean-axis/--no-lean-axis``: the
+    retargeting rules of ``npimitate.demonstration`` and the planner's lean
+    (``npimitate.teacher.load_teacher``), default their own; read them with
+    ``retargeting_from_options``."""
+    command = click.option(
+        "--lean-axis/--no-lean-axis", "lean_axis", default=None,
+        help="Give the planner's latent space the lean of the legs about the ankles, so that the "
+        "planner balances the motion (default: npimitate.teacher.load_teacher's).",
+    )(command)  # fmt: skip
     command = click.option(
         "--max-joint-speed", default=None, callback=_limit_or_none,
         help="Slow the demonstration down until no joint moves faster (rad/s), or 'none' to play "
@@ -138,12 +145,13 @@ def retargeting_options(command):
     )(command)  # fmt: skip
 
 
-def retargeting_from_options(balance_limit, max_joint_speed) -> dict:
-    """``load_demonstration`` options from ``--balance-limit/--max-joint-speed``: only those
-    given, each checked (``npimitate.demonstration.check_retargeting``)."""
+def retargeting_from_options(balance_limit, max_joint_speed, lean_axis=None) -> dict:
+    """``load_teacher`` options from ``--balance-limit/--max-joint-speed/--lean-axis``: only
+    those given, each checked (``npimitate.demonstration.check_retargeting``)."""
     from npimitate.demonstration import check_retargeting
 
-    given = {"balance_limit": balance_limit, "speed_limit": max_joint_speed}
+    given = {"balance_limit": balance_limit, "speed_limit": max_joint_speed,
+             "lean_axis": lean_axis}  # fmt: skip
     options = {k: (None if v is _OFF else v) for k, v in given.items() if v is not None}
     try:
         check_retargeting(**options)

@@ -58,7 +58,7 @@ from npimitate.demonstration import DEFAULT_DEMO
 @retargeting_options
 def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
          max_trials: int | None, plan_attempts: int, servo: str, balance_limit,
-         max_joint_speed) -> None:  # fmt: skip
+         max_joint_speed, lean_axis) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
@@ -84,7 +84,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
     require_demo_source(demo)
     servo = servo_from_options(servo)
-    retargeting = retargeting_from_options(balance_limit, max_joint_speed)
+    retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
     config = PlannerConfig.quick(plan_posterior=True) if quick else PlannerConfig()
     if max_trials is not None:
         config = dataclasses.replace(config, max_trials=max_trials)
@@ -93,14 +93,14 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
         with Progress() as progress:
             progress.callback("teacher: latent posture space", 0, 1)
             loaded = load_teacher(demo, seed=seed, **retargeting)
-            demonstration, latent, teacher = loaded.demo, loaded.latent, loaded.path
+            latent, teacher = loaded.latent, loaded.path
             progress.callback("teacher: latent posture space", 1, 1)
             runs, kept = plan_until_lift(
                 mass, teacher, latent, key=RunKeys.from_seed(seed).plan(0), attempts=plan_attempts,
                 config=config,
                 progress=progress.callback, log=progress.log, servo=servo,
             )  # fmt: skip
-            origin = plan_origin_record(demonstration, demo=demo, seed=seed, servo=servo)
+            origin = plan_origin_record(loaded, demo=demo, seed=seed, servo=servo)
             for number, run in enumerate(runs, start=1):
                 if number != kept + 1:  # a planning run not kept is a plan folder of its own
                     write_plan_folder(folder / f"attempt-{number}", run, attempts=len(runs),

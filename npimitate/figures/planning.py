@@ -17,8 +17,8 @@ from npimitate.runfolder import atomic_path
 
 _Z90 = 1.6448536269514722
 _SIGNALS = (
-    ("pitch_rate", 3, "pitch-rate gyro (rad/s)"),
-    ("cop", 2, "front-back COP\n(-1 heel, +1 toe)"),
+    ("pitch_rate", -1, "pitch-rate gyro (rad/s)"),
+    ("cop", -2, "front-back COP\n(-1 heel, +1 toe)"),
 )
 
 

@@ -133,7 +133,9 @@ def test_demo_retargeting_rules_can_be_switched_off(mocap_dir, tmp_path):
     argv = ["demo", "--demo", str(path), "--balance-limit", "none", "--max-joint-speed", "none"]
     assert main(argv + ["--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
-    assert summary["balance"] == {"limit": None, "frames": 0, "max_lean_rad": 0.0}
+    assert summary["balance"] == {
+        "limit": None, "frames": 0, "max_lean_rad": 0.0, "lean_axis": False
+    }
     assert summary["pace"] == {"speed_limit_rad_s": None, "time_scale": 1.0}
     raw = load_demonstration(path, balance_limit=None, speed_limit=None)
     assert summary["frames"] == raw.frames < 0.5 * load_demonstration(path).frames
@@ -154,6 +156,14 @@ def test_bad_retargeting_rule_is_a_one_line_error(command, option, value, tmp_pa
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and option in err and value in err, err
     assert not out.exists()
+
+
+def test_demo_with_a_lean_axis_records_it_and_its_third_dimension(tmp_path):
+    out = tmp_path / "run"
+    assert main(["demo", "--demo", "synthetic", "--lean-axis", "--out", str(out)]) == 0
+    summary = json.loads((out / "demo.json").read_text())
+    assert summary["balance"]["lean_axis"] is True and summary["latent_dim"] == 3
+    assert summary["explained_variance"][2] == 0.0
 
 
 def test_demo_malformed_file_names_file_and_line(tmp_path, capsys):

@@ -63,12 +63,28 @@ def test_the_offering_pose_holds_no_load_but_not_1p5_kg_and_the_squat_holds_both
     assert offering.points.shape == (5, 2)
     np.testing.assert_array_equal(offering.masses_kg, [0.0, 1.5])
     assert offering.held[:, 0].all() and not offering.held[:, 1].any()
-    assert deepest.held[2].all()  # the disc's centre: the teacher's deepest posture itself
+    # near the squat's bottom every posture holds no load, and some hold 1.5 kg as well
+    assert deepest.held[:, 0].all() and deepest.held[:, 1].any()
     np.testing.assert_allclose(offering.centre, teacher.path[-1])
     assert offering.radius == pytest.approx(0.5 * np.linalg.norm(teacher.path.std(0)))
     summary = robot_limit(maps)
     assert summary["max_held_kg"] == 0.0 and summary["poses"]["deepest"]["max_held_kg"] == 1.5
     assert summary["masses_kg"] == [0.0, 1.5]
+
+
+@pytest.mark.slow
+def test_with_a_lean_axis_each_disc_posture_is_tried_at_each_lean(teacher):
+    from npimitate.experiment import load_teacher
+    from npimitate.holding import HOLDING_LEANS_RAD
+
+    leaning = load_teacher("synthetic", seed=0, lean_axis=True)
+    offering = lift_pose_holding(leaning.latent, leaning.path, [0.0], per_axis=3)["offering"]
+    leans = len(HOLDING_LEANS_RAD)
+    assert offering.points.shape == (5 * leans, 3)
+    np.testing.assert_array_equal(offering.points[::5, 2], HOLDING_LEANS_RAD)
+    plain = lift_pose_holding(teacher.latent, teacher.path, [0.0], per_axis=3)["offering"]
+    np.testing.assert_array_equal(offering.points[:5, :2], plain.points)
+    np.testing.assert_array_equal(offering.held[:5], plain.held)  # no lean: the same postures
 
 
 def test_holding_map_refuses_points_of_the_wrong_shape(teacher):
@@ -85,7 +101,8 @@ def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, ca
     from npimitate.cli import main
 
     out = tmp_path / "hold"
-    assert main(["hold-map", "--masses", "0,1.5", "--grid", "3", "--out", str(out)]) == 0
+    argv = ["hold-map", "--demo", "synthetic", "--masses", "0,1.5", "--grid", "3"]
+    assert main([*argv, "--out", str(out)]) == 0
     data = json.loads((out / "holding_map.json").read_text())
     assert data["robot_limit"]["max_held_kg"] == 0.0  # as the test above, through the command
     assert set(data["postures"]) == {"deepest", "offering"}

@@ -115,3 +115,16 @@ def test_history_separation_is_the_rms_posture_distance_of_the_extreme_masses():
         np.sqrt(0.5), abs=1e-12
     )
     assert history_separation([light, History(0.0, states + offset, actions)], 2) is None
+
+
+def test_a_lean_of_the_legs_is_no_part_of_the_lift():
+    leaning = load_teacher("synthetic", seed=0, lean_axis=True)
+    path, latent = leaning.path, leaning.latent
+    assert latent.posture_dim == 2 and np.all(path[:, 2] == 0.0)
+    leaned = path.copy()
+    leaned[:, 2] = 0.3  # the legs turned back 0.3 rad at every step, the posture the teacher's
+    as_run = np.asarray(latent.decode_unclipped(leaned))
+    assert lift_completed(as_run, latent, path)
+    assert lift_gap(as_run, latent, path) == pytest.approx(
+        lift_gap(np.asarray(latent.decode_unclipped(path)), latent, path), abs=1e-9
+    )

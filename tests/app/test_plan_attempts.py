@@ -56,6 +56,11 @@ class Demonstration:
         return None
 
 
+class Teacher(types.SimpleNamespace):
+    def balance_record(self):
+        return None
+
+
 def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     """Plan 1.0 kg (mass index 1) in a fresh run whose planner yields ``outcomes`` in turn, as
     ``(stable, lifts)`` pairs; returns the kept result, the planning keys and ``plan.json``."""
@@ -78,7 +83,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = types.SimpleNamespace(config=config, written={}, seeds=seeds,
-                                teacher=types.SimpleNamespace(demo=Demonstration()))  # fmt: skip
+                                teacher=Teacher(demo=Demonstration()))  # fmt: skip
     planned = plan_stage(config, 1.0, np.zeros((5, 2)), None, RunKeys.from_seed(seed).plan(1),
                          holding=holding,
                          log=lambda message: None)  # fmt: skip
@@ -204,7 +209,7 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
         seeds.append(key_id(key))
         return Outcome(mass, stable, lifts, key_id(key))
 
-    teacher = types.SimpleNamespace(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
+    teacher = Teacher(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
     monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
     monkeypatch.setattr("npimitate.teacher.load_teacher", lambda demo, seed, **rules: teacher)
     monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)

@@ -456,7 +456,7 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     plan, steps = plan_folder
     origin = plan_origin(plan)  # the teacher the plan was made with
     teacher = load_teacher(origin.demo, seed=origin.seed, **origin.retargeting_options)
-    histories = load_histories([plan], latent_dim=2, phase=True)
+    histories = load_histories([plan], phase=True)
     gp, _, _ = fit_policies(histories, noise=0.01)
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)
     states = read_plan(plan)["history_states"].values

@@ -18,6 +18,7 @@ from npimitate.provenance import (
     same_demo,
 )
 from npimitate.sim.robot import ServoProfile
+from npimitate.teacher import load_teacher
 
 
 def write_origin(folder, **changes):
@@ -35,10 +36,11 @@ def write_origin(folder, **changes):
     return folder
 
 
-def test_record_round_trips_to_the_options_that_rebuild_the_demonstration(tmp_path):
-    demonstration = load_demonstration("synthetic", balance_limit=0.1, speed_limit=0.5)
+def test_record_round_trips_to_the_options_that_rebuild_the_teacher(tmp_path):
+    options = {"balance_limit": 0.1, "speed_limit": 0.5, "lean_axis": True}
+    teacher = load_teacher("synthetic", seed=3, **options)
     record = plan_origin_record(
-        demonstration, demo="synthetic", seed=3, servo=ServoProfile(kp=150.0, kv=5.0)
+        teacher, demo="synthetic", seed=3, servo=ServoProfile(kp=150.0, kv=5.0)
     )
     folder = tmp_path / "plan"
     folder.mkdir()
@@ -46,10 +48,11 @@ def test_record_round_trips_to_the_options_that_rebuild_the_demonstration(tmp_pa
     origin = plan_origin(folder)
     assert origin.demo == "synthetic" and origin.seed == 3
     assert origin.servo == ServoProfile(kp=150.0, kv=5.0)
-    assert origin.retargeting_options == {"balance_limit": 0.1, "speed_limit": 0.5}
-    rebuilt = load_demonstration("synthetic", **origin.retargeting_options)
-    assert rebuilt.frames == demonstration.frames > 219  # paced to 0.5 rad/s: slower
-    assert (rebuilt.joint_angles == demonstration.joint_angles).all()
+    assert origin.retargeting_options == options
+    rebuilt = load_teacher("synthetic", seed=3, **origin.retargeting_options)
+    assert rebuilt.demo.frames == teacher.demo.frames > 219  # paced to 0.5 rad/s: slower
+    assert (rebuilt.demo.joint_angles == teacher.demo.joint_angles).all()
+    assert rebuilt.latent.added_axes == 1 and (rebuilt.path == teacher.path).all()
 
 
 def test_a_folder_without_plan_json_is_refused(tmp_path):

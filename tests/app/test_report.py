@@ -226,6 +226,7 @@ def test_report_md_command_points_to_the_configuration_for_other_settings():
     ("retargeting", "words"),
     [({"balance_limit": 1.0}, ["balance_limit", "-1", "1"]),
      ({"speed_limit": 0.0}, ["speed_limit", "> 0"]),
+     ({"lean_axis": 1}, ["lean_axis", "true or false"]),
      ({"lean": 0.1}, ["retargeting", "lean"])],
 )  # fmt: skip
 def test_bad_retargeting_in_the_config_names_it(retargeting, words):

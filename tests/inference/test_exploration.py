@@ -48,3 +48,21 @@ def test_explore_around_fades_the_perturbations_in_from_the_start():
     assert np.abs(free[:, 0] - plan[0]).mean() > 0.05  # without it, the first step jumps
     with pytest.raises(ValueError, match="ramp_steps"):
         explore_around(plan, np.random.default_rng(0), 2, 0.1, ramp_steps=-1)
+
+
+def test_each_dimension_has_its_own_correlation_and_ramp():
+    rng = np.random.default_rng(4)
+    a = smooth_perturbations(rng, 200, 300, np.array([0.1, 0.1]), correlation_steps=[5.0, 100.0])
+
+    def lag(k, j):
+        return np.corrcoef(a[:, :-k, j].ravel(), a[:, k:, j].ravel())[0, 1]
+
+    # a Gaussian filter of width w correlates steps k apart by exp(-k^2 / (4 w^2))
+    assert lag(10, 0) == pytest.approx(np.exp(-100 / 100), abs=0.05)
+    assert lag(10, 1) == pytest.approx(np.exp(-100 / 40000), abs=0.02)
+    plan = np.zeros((40, 2))
+    ramped = explore_around(plan, np.random.default_rng(0), 50, 0.1, ramp_steps=[0.0, 16.0])
+    free = explore_around(plan, np.random.default_rng(0), 50, 0.1)
+    np.testing.assert_array_equal(ramped[:, :, 0], free[:, :, 0])  # no ramp on the first
+    np.testing.assert_array_equal(ramped[:, 0, 1], 0.0)  # the second starts on the plan
+    np.testing.assert_array_equal(ramped[:, 16:, 1], free[:, 16:, 1])

@@ -244,16 +244,15 @@ def test_the_state_space_plan_is_the_joint_map_of_actions_and_states():
 
     config = PlannerConfig(plan_model="state_space", map_steps=300, map_learning_rate=0.01,
                            map_restarts=1, plan_basis_steps=5.0)  # fmt: skip
-    teacher_std = teacher.std(0)
     plan = infer_plan(teacher, s0, transition, jax.random.PRNGKey(0), config=config,
-                      init_plan=teacher, teacher_std=teacher_std)  # fmt: skip
+                      init_plan=teacher)  # fmt: skip
     assert plan.shape == (T, 2) and np.all(np.isfinite(plan))
     basis = plan_basis(T, 5.0)
     weights = np.linalg.lstsq(basis, plan - teacher, rcond=None)[0]
     np.testing.assert_allclose(basis @ weights + teacher, plan, atol=1e-8)  # a smooth plan
     from npimitate.inference.planning_steps import dbn_kwargs
 
-    kwargs = dbn_kwargs(config, teacher_std)
+    kwargs = dbn_kwargs(config, teacher)
 
     def joint(actions):
         states = rollout_mean(transition, jnp.asarray(s0), jnp.asarray(actions))[0]
@@ -288,3 +287,17 @@ def test_best_actions_prefers_surviving_then_nearest_the_teacher():
     assert best([fell, far]) == 0.5  # a fall is worse than standing, however near the teacher
     assert best([fell, fell_later]) == 0.7  # of falls, the one that stayed up longest
     assert best([]) == 0.0  # nothing tried yet: the fallback
+
+
+def test_an_axis_the_teacher_holds_still_takes_the_lean_scale():
+    from npimitate.inference.planner_config import latent_scales, posture_dims
+    from npimitate.inference.planning_steps import dbn_kwargs
+
+    rng = np.random.default_rng(2)
+    teacher = np.column_stack([rng.normal(0.0, [2.0, 0.5], size=(50, 2)), np.zeros(50)])
+    config = PlannerConfig(lean_scale=0.25)
+    np.testing.assert_allclose(latent_scales(teacher, config), [*teacher[:, :2].std(0), 0.25])
+    assert posture_dims(teacher) == 2
+    kwargs = dbn_kwargs(config, teacher)
+    np.testing.assert_allclose(kwargs["sigma_e"], config.sigma_e * latent_scales(teacher, config))
+    assert kwargs["final_dims"] == 2 and kwargs["constrained"] == (-2, -1)

@@ -256,6 +256,9 @@ def test_posterior_fits_reuse_one_compiled_program_and_match_a_fresh_one():
                                   init_scale=scale, **kwargs)  # fmt: skip
 
     fit(teacher, 0.01)
+    # a shorter path is another shape: its own guide, not the first one's (which would not fit)
+    shorter = fit(teacher[:-3], 0.01)
+    assert shorter.mean["actions"].shape == teacher[:-3].shape
     n_compiled = len(svi_module._COMPILED)
     # another teacher path (new data, same shapes) and another starting width: no new program
     other = teacher + 0.3
@@ -402,3 +405,13 @@ def test_state_space_dbn_map_is_the_joint_least_squares_solution():
     )  # fmt: skip
     np.testing.assert_allclose(fit.params["actions"], x[:na].reshape(T, D_A), atol=1e-4)
     np.testing.assert_allclose(fit.params["states"], x[na:].reshape(T, D_S), atol=1e-4)
+
+
+def test_final_pose_objective_observes_only_the_leading_final_dims():
+    transition, s0, teacher = _system()
+    trace = handlers.trace(handlers.seed(planning_dbn, 0)).get_trace(
+        jnp.asarray(teacher), jnp.asarray(s0), transition, sigma_final=0.1, final_dims=1
+    )
+    site = trace["final_pose"]
+    np.testing.assert_array_equal(site["value"], teacher[-1, :1])
+    assert site["fn"].event_shape == (1,)

@@ -125,3 +125,23 @@ def test_model_samples_have_the_stated_shapes():
     assert trace["mu"]["value"].shape == (25,)
     assert trace["q"]["value"].shape == (7, 25)
     assert trace["sigma"]["value"] > 0
+
+
+def test_an_added_axis_keeps_its_own_coordinate(demo_q, fitted):
+    axis = np.zeros(25)
+    axis[[3, 9]], axis[[5, 11]] = -1.0, 1.0  # any direction off the principal plane
+    space = fitted.with_axis(axis)
+    assert (space.latent_dim, space.posture_dim, space.added_axes) == (3, 2, 1)
+    z = np.asarray(fitted.encode(demo_q[::20]))
+    # a principal posture moved along the axis by b: coordinates (z, b), whatever the overlap
+    b = np.linspace(-0.2, 0.3, len(z))
+    moved = np.asarray(fitted.decode_unclipped(z)) + b[:, None] * axis
+    np.testing.assert_allclose(space.encode(moved), np.column_stack([z, b]), atol=1e-10)
+    np.testing.assert_allclose(space.decode_unclipped(np.column_stack([z, b])), moved, atol=1e-12)
+    np.testing.assert_allclose(space.explained_variance[:2], fitted.explained_variance)
+    assert float(space.explained_variance[2]) == 0.0
+
+
+def test_an_axis_in_the_principal_plane_is_refused(fitted):
+    with pytest.raises(ValueError, match="axis: lies in the span"):
+        fitted.with_axis(np.asarray(fitted.components) @ np.array([1.0, -2.0]))
