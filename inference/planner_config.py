@@ -319,17 +319,23 @@ def _predicted_and_observed(trial: TrialRecord, index: int):
     return trial.states[:steps, index], mean, np.sqrt(trial.predicted_var[:steps, index])
 
 
+def still_axes(teacher: np.ndarray) -> np.ndarray:
+    """``(d_a,)`` bool: the latent axes the teacher path ``(T, d_a)`` holds still, as it holds an
+    added lean of the legs at 0 (``npimitate.teacher.load_teacher(lean_axis=True)``)."""
+    return np.asarray(teacher, dtype=float).std(0) == 0.0
+
+
 def latent_scales(teacher: np.ndarray, config: PlannerConfig) -> np.ndarray:
     """``(d_a,)`` the planner's latent scale per dimension of ``teacher (T, d_a)``: the teacher
     path's std (at least 1e-3), or ``config.lean_scale`` along an axis it holds still."""
     std = np.asarray(teacher, dtype=float).std(0)
-    return np.where(std == 0.0, config.lean_scale, np.maximum(std, 1e-3))
+    return np.where(still_axes(teacher), config.lean_scale, np.maximum(std, 1e-3))
 
 
 def posture_dims(teacher: np.ndarray) -> int:
     """How many leading dimensions of ``teacher (T, d_a)`` it moves along: its posture; the
     axes it holds still (an added lean) come after them."""
-    return int(np.count_nonzero(np.asarray(teacher, dtype=float).std(0) != 0.0))
+    return int(np.count_nonzero(~still_axes(teacher)))
 
 
 def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:

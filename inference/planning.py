@@ -44,6 +44,7 @@ from npimitate.inference.planner_config import (
     latent_scales,
     predictive_bias,
     predictive_coverage,
+    still_axes,
 )
 from npimitate.inference.planning_steps import (
     PLAN_MODELS,
@@ -158,7 +159,7 @@ def plan_for_mass(
     key, explore_key = jax.random.split(key)
     rng = numpy_generator(explore_key)
     scale = latent_scales(teacher, config)
-    still = teacher.std(0) == 0.0  # the axes the teacher holds still: a lean
+    still = still_axes(teacher)  # a lean: explored slowly, faded in
     correlation = np.where(
         still, config.lean_correlation_steps, config.explore_correlation_steps
     )
