@@ -8,7 +8,8 @@ The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``
 posture+cop`` on that run's plans), ``single/NAME.json`` (one ``lift`` each) and
 ``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md)
 and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration) and
-``planner_balance/NAME.json`` (``python studies/planner_balance.py``, rows of seeds).
+``planner_balance/NAME.json`` (``python studies/planner_balance.py``, rows of seeds) and
+``planning/seedN.json`` (``python benchmarks/planning.py --seed N`` over planning models).
 A table sits in a document between the lines ``<!-- table:NAME -->`` and
 ``<!-- /table:NAME -->``.
 """
@@ -228,8 +229,34 @@ def planner_balance_table() -> str:
     return head + "\n" + "\n".join(lines)
 
 
-TABLES = {"default": default_table, "single": single_table, "calibration": calibration_table,
-          "planner_balance": planner_balance_table}  # fmt: skip
+def planning_table() -> str:
+    """Per planning DBN and dynamics approximation of ``benchmarks/planning.py``: the seeds whose
+    1.0 kg plan does the lift, the trials per seed, and seed 0's seconds and latent RMSE."""
+    records = _load("planning")
+    seeds = sorted(int(name.removeprefix("seed")) for name in records)
+    variants = {}
+    for seed in seeds:
+        for v in records[f"seed{seed}"]["variants"]:
+            variants.setdefault((v["plan_model"], v["dynamics_approximation"]), {})[seed] = v
+    names = {"mean_rollout": "mean rollout", "state_space": "state space"}
+    lines = []
+    for (model, approximation), by_seed in variants.items():
+        lifted = sum(v["completes_lift"] for v in by_seed.values())
+        first = by_seed.get(0)
+        alone = ("" if first is None else
+                 f"{first['seconds']:.0f} s, {first['latent_rmse_to_teacher']:.3f}")  # fmt: skip
+        lines.append(
+            f"| {names[model]} / {approximation.upper()} | {lifted} of {len(by_seed)} "
+            f"| {', '.join(str(by_seed[s]['trials']) for s in sorted(by_seed))} | {alone} |"
+        )
+    head = ("| planning DBN / dynamics approximation | 1.0 kg plans that do the lift | trials per "
+            "seed (10: budget spent) | seed 0 alone: s, latent RMSE to the teacher |\n|"
+            + "---|" * 4)  # fmt: skip
+    return head + "\n" + "\n".join(lines)
+
+
+TABLES = {"default": default_table, "planning": planning_table, "single": single_table,
+          "calibration": calibration_table, "planner_balance": planner_balance_table}  # fmt: skip
 
 
 def render(text: str) -> str:

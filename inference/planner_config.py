@@ -63,8 +63,8 @@ class PlannerConfig:
             ``"linear"``: an affine map of state and action fitted by least squares, which the GP
             corrects (``npimitate.models.dynamics.linear_prior_mean``).
         dynamics_approximation: the dynamics GP's sparse approximation, ``"vfe"`` (the default:
-            with the state-space DBN it planned the 1.0 kg lift on more seeds, in fewer trials,
-            than DTC; docs/results.md), ``"dtc"`` or ``"fitc"``
+            with either DBN it planned the 1.0 kg lift on more seeds than DTC and FITC;
+            docs/results.md), ``"dtc"`` or ``"fitc"``
             (``npimitate.models.dynamics.APPROXIMATIONS``).
         dynamics_lengthscale_prior, dynamics_variance_prior, dynamics_noise_prior: ``(loc,
             scale)`` of the LogNormal priors of its (standardised) length scales, signal
@@ -82,7 +82,8 @@ class PlannerConfig:
             ``npimitate.models.dbn.state_space_dbn``: the sensor states latent, drawn from the
             dynamics' predictive distribution; the joint MAP of actions and states) or
             ``"mean_rollout"`` (``planning_dbn``: the dynamics' mean rolled forward, its variance
-            penalised; it planned the 1.0 kg lift on fewer seeds, docs/results.md).
+            penalised; with VFE it planned the 1.0 kg lift on 5 of 5 seeds where the state-space
+            DBN did on 3 of 5, its plans further from the teacher, docs/results.md).
         plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
             MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
             quarter of the run).
