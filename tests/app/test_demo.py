@@ -158,12 +158,18 @@ def test_bad_retargeting_rule_is_a_one_line_error(command, option, value, tmp_pa
     assert not out.exists()
 
 
-def test_demo_with_a_lean_axis_records_it_and_its_third_dimension(tmp_path):
-    out = tmp_path / "run"
-    assert main(["demo", "--demo", "synthetic", "--lean-axis", "--out", str(out)]) == 0
-    summary = json.loads((out / "demo.json").read_text())
-    assert summary["balance"]["lean_axis"] is True and summary["latent_dim"] == 3
-    assert summary["explained_variance"][2] == 0.0
+@pytest.mark.parametrize(("flag", "given"), [(["--lean-axis"], True), (["--no-lean-axis"], False),
+                                             ([], None)])  # fmt: skip
+def test_the_lean_axis_options_reach_the_teacher(flag, given, monkeypatch, tmp_path):
+    seen = {}
+
+    def load_teacher(source, **options):
+        seen.update(options)
+        raise ValueError("stop here")
+
+    monkeypatch.setattr("npimitate.teacher.load_teacher", load_teacher)
+    assert main(["demo", "--demo", "synthetic", *flag, "--out", str(tmp_path / "run")]) == 2
+    assert seen.get("lean_axis") is given  # not given: load_teacher's own default
 
 
 def test_demo_malformed_file_names_file_and_line(tmp_path, capsys):

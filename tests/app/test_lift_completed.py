@@ -121,6 +121,7 @@ def test_a_lean_of_the_legs_is_no_part_of_the_lift():
     leaning = load_teacher("synthetic", seed=0, lean_axis=True)
     path, latent = leaning.path, leaning.latent
     assert latent.posture_dim == 2 and np.all(path[:, 2] == 0.0)
+    assert leaning.balance_record()["lean_axis"] is True
     leaned = path.copy()
     leaned[:, 2] = 0.3  # the legs turned back 0.3 rad at every step, the posture the teacher's
     as_run = np.asarray(latent.decode_unclipped(leaned))

@@ -146,3 +146,16 @@ def test_svi_autodelta_recovers_the_kalman_smoother(rng):
     )  # fmt: skip
     states = np.concatenate([res.params["s0"][None], res.params["s"]])
     np.testing.assert_allclose(states, rts_smoother(actions, observations), atol=1e-4)
+
+
+def test_call_signatures_of_other_shapes_key_other_programs():
+    # what is built beside a compiled program (an autoguide's structure) holds its shapes
+    from npimitate.inference.compiled import CallSignature
+
+    def key(*args, **kwargs):
+        return CallSignature.of(args, kwargs).key()
+
+    assert key(np.zeros((4, 2)), 3) == key(np.ones((4, 2)), 3)  # new values, same program
+    assert key(np.zeros((4, 2)), 3) != key(np.zeros((5, 2)), 3)
+    assert key(np.zeros((4, 2)), 3) != key(np.zeros((4, 3)), 3)
+    assert key(np.zeros((4, 2)), 3) != key(np.zeros((4, 2)), 4)

@@ -256,9 +256,6 @@ def test_posterior_fits_reuse_one_compiled_program_and_match_a_fresh_one():
                                   init_scale=scale, **kwargs)  # fmt: skip
 
     fit(teacher, 0.01)
-    # a shorter path is another shape: its own guide, not the first one's (which would not fit)
-    shorter = fit(teacher[:-3], 0.01)
-    assert shorter.mean["actions"].shape == teacher[:-3].shape
     n_compiled = len(svi_module._COMPILED)
     # another teacher path (new data, same shapes) and another starting width: no new program
     other = teacher + 0.3
