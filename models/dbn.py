@@ -38,7 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
-from numpyro.contrib.control_flow import scan
+
+from npimitate.models.state_path import TransitionPath
 
 # Indices of (cop, pitch_rate) in the state (z_1 .. z_d, cop, pitch_rate): its last two.
 DEFAULT_CONSTRAINED = (-2, -1)
@@ -159,8 +160,8 @@ def state_space_dbn(
     ``states (T, d_s)``, ``constraints (T, k)``, ``final_pose``, ``smoothness``.
 
     Each state is drawn from the learned transition's predictive distribution,
-    ``s_{t+1} ~ N(s_t + f(s_t, a_t), diag(v(s_t, a_t) + min_step_var))`` (under
-    ``numpyro.contrib.control_flow.scan``, so ``states`` is one site of ``T`` steps), and the
+    ``s_{t+1} ~ N(s_t + f(s_t, a_t), diag(v(s_t, a_t) + min_step_var))``: ``states`` is one site
+    of ``T`` steps, a ``TransitionPath`` (drawn step by step, scored at every step at once), and the
     constraint targets are observed on the states themselves: the model's uncertainty enters as
     transition noise, where ``planning_dbn`` rolls the mean forward and penalises the variance.
     The MAP is the joint MAP of the actions and the states. Arguments as ``planning_dbn``;
@@ -171,14 +172,9 @@ def state_space_dbn(
         teacher, initial_state, constrained, constraint_targets
     )
     actions = numpyro.sample("actions", dist.Normal(teacher, sigma_e).to_event(2))
-
-    def step(state, action):
-        delta, var = transition(state, action)
-        scale = jnp.sqrt(var + min_step_var)
-        nxt = numpyro.sample("states", dist.Normal(state + delta, scale).to_event(1))
-        return nxt, nxt
-
-    _, states = scan(step, initial_state, actions)
+    states = numpyro.sample(
+        "states", TransitionPath(initial_state, actions, transition, min_step_var)
+    )
     _observe_constraints(states, idx, sigma_c, constraint_targets)
     _extra_objectives(
         actions, states, teacher, initial_state, sigma_final, sigma_smooth, final_dims
@@ -258,15 +254,4 @@ def sample_paths(
         ``(num_paths, T, d_s)`` sampled states after each action.
     """
 
-    def one_path(key):
-        noise = jax.random.normal(key, (actions.shape[0], initial_state.shape[0]))
-
-        def step(state, inputs):
-            action, eps = inputs
-            delta, var = transition(state, action)
-            nxt = state + delta + jnp.sqrt(var) * eps
-            return nxt, nxt
-
-        return jax.lax.scan(step, initial_state, (actions, noise))[1]
-
-    return jax.vmap(one_path)(jax.random.split(rng_key, num_paths))
+    return TransitionPath(initial_state, actions, transition).sample(rng_key, (num_paths,))

@@ -213,7 +213,7 @@ class SensorDynamics:
         def one_output(var, ls, noise, w, gap):
             k_xm = dynamics_kernel(self.kernel)(var, ls)(x, self.inducing)  # (k, m)
             mean = k_xm @ w
-            latent = var - jnp.einsum("km,mn,kn->k", k_xm, gap, k_xm)
+            latent = var - jnp.sum((k_xm @ gap) * k_xm, axis=1)
             latent = jnp.maximum(latent, 0.0)
             return mean, latent + (noise if include_noise else 0.0)
 
