@@ -64,7 +64,8 @@ def test_draws_have_the_linear_gaussian_mean_and_covariance():
     def constant(state, action):
         return jnp.asarray(A) @ state + jnp.asarray(B) @ action, jnp.full(D_S, var)
 
-    draws = np.asarray(TransitionPath(s0, actions, constant).sample(jax.random.PRNGKey(0), (20000,)))
+    path = TransitionPath(s0, actions, constant)
+    draws = np.asarray(path.sample(jax.random.PRNGKey(0), (20000,)))
     assert draws.shape == (20000, T, D_S)
     mean, cov, step = s0, np.zeros((D_S, D_S)), np.eye(D_S) + A
     for t in range(T):
