@@ -135,11 +135,17 @@ def main() -> None:
     npimitate.configure()
     jax.monitoring.register_event_duration_secs_listener(_on_compile)
     kinds = [args.only] if args.only else ["quick", "default"]
+    folder = cache_folder()
     result = {
         "benchmark": "lift_profile",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
         "hash_seed": os.environ.get("PYTHONHASHSEED"),
-        "compilation_cache": str(cache_folder()) if cache_folder() else None,
+        # whether the persistent cache was on and how many programs it held at the start (0: a
+        # fresh cache); never its path, which belongs to this machine
+        "compilation_cache": None if folder is None else {
+            "programs_at_start": sum(1 for p in folder.iterdir() if p.is_file())
+            if folder.is_dir() else 0
+        },
         "demo": args.demo,
         "runs": {},
     }
