@@ -1,6 +1,6 @@
 """Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the shipped recording.
 
-Target on a 2-core machine: <= 10 trials and <= 2 min for 1.0 kg. The report's ``holding`` says
+Target on a 2-core machine: <= 10 trials and <= 60 s for 1.0 kg. The report's ``holding`` says
 whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where
 none near the offering pose does, no plan can complete the lift. Run alone with
 ``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
@@ -110,7 +110,7 @@ def main() -> None:
         **result.metrics(),
         "completes_lift": plan_completes_lift(result, latent, teacher),
         "target_trials": 10,
-        "target_seconds": 120.0,
+        "target_seconds": 60.0,
         "teacher_open_loop": {
             "failed": bool(open_loop.failed[0]),
             "fail_step": int(open_loop.fail_step[0]),

@@ -72,9 +72,11 @@ def _state_column(records: dict[str, dict]) -> dict[str, str]:
     robust = [r["robustness"] for r in records.values()]
     gp_better = sum(r["holdout_mse"]["gp"] < r["holdout_mse"]["linear"] for r in records.values())
     at_least = sum(r["policy_completed"] >= r["plan_completed"] for r in robust)
+    reach = [_range_to(r) for r in records.values()]
+    reach = (f"to {_span(reach, '.1f')} kg" if any(m is not None for m in reach)
+             else "none lifts 0 kg")  # fmt: skip
     return {
-        "lifts": f"{sum(map(_lifts_to_1kg, records.values()))} of {n} "
-        f"(to {_span([_range_to(r) for r in records.values()], '.1f')} kg)",
+        "lifts": f"{sum(map(_lifts_to_1kg, records.values()))} of {n} ({reach})",
         "mse": f"{gp_better} of {n} "
         f"(GP {_span([r['holdout_mse']['gp'] for r in records.values()], '.1e')}, "
         f"linear {_span([r['holdout_mse']['linear'] for r in records.values()], '.2f')})",

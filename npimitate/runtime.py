@@ -12,8 +12,9 @@ concurrency-optimised scheduler, a second trigger of the same hang, is off too. 
 ``XLA_FLAGS`` are kept. The flags change floating-point results, and the planner amplifies such
 differences, so every entry point must see the same ones.
 
-Why the cache: most of a planning trial's first run is compilation (a quick 0 kg plan: 54 s in a
-fresh process, 10 s for the same plan once compiled). JAX's persistent cache keeps the compiled
+Why the cache: most of a planning trial's first run is compilation (the quick 0 kg plan of
+``lift --quick``: 35 s with an empty cache, 10 s with the programs cached,
+``docs/runs/profile/``). JAX's persistent cache keeps the compiled
 programs in ``cache_folder()`` between processes; ``NPIMITATE_JAX_CACHE=off`` switches it off,
 any other value is the folder to use. Compiled programs are the same programs, so results do not
 change.
