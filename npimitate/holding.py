@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from npimitate.lift_criterion import LIFT_TOLERANCE, lift_key_poses, lift_radius
+from npimitate.lift_criterion import LIFT_TOLERANCE, lift_key_poses, lift_radius, posture_axes
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import CONTROL_DT
 from npimitate.sim.robot import COMPLIANT, ServoProfile
@@ -167,8 +167,7 @@ def lift_pose_holding(
     ``"offering"`` postures (``npimitate.lift_criterion.lift_key_poses``; radius ``tolerance`` times
     the teacher path's spread, as ``lift_completed``), each posture at each of
     ``HOLDING_LEANS_RAD`` where the space has a lean axis."""
-    k = latent_space.posture_dim
-    teacher = np.asarray(teacher, dtype=float)[:, :k]
+    teacher = posture_axes(teacher, latent_space)
     radius = lift_radius(teacher, tolerance)
 
     def points(centre):

@@ -33,14 +33,19 @@ def lift_gap(
     where the run's postures hold NaN (a simulation that diverged), which is no lift either.
     Only the principal axes count (``LatentSpace.posture_dim``): an added lean of the legs is
     how the robot balances, not part of the demonstrated posture."""
-    k = latent_space.posture_dim
-    z = np.asarray(latent_space.encode(np.asarray(joint_angles)), dtype=float)[:, :k]
-    teacher = np.asarray(teacher, dtype=float)[:, :k]
+    z = posture_axes(latent_space.encode(np.asarray(joint_angles)), latent_space)
+    teacher = posture_axes(teacher, latent_space)
     radius = lift_radius(teacher, tolerance)
     poses = lift_key_poses(teacher)
     to_bottom = np.min(np.linalg.norm(z - poses["deepest"], axis=1))
     to_end = np.linalg.norm(z[-1] - poses["offering"])
     return float(np.maximum(to_bottom, to_end) / radius)  # NaN propagates, unlike max()
+
+
+def posture_axes(path, latent_space) -> np.ndarray:
+    """The principal-axis coordinates ``(T, posture_dim)`` of a latent ``path (T, d)``, without
+    an added lean axis (``LatentSpace.posture_dim``): what the lift test reads."""
+    return np.asarray(path, dtype=float)[:, : latent_space.posture_dim]
 
 
 def lift_key_poses(teacher: np.ndarray) -> dict[str, np.ndarray]:
