@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from npimitate.inference.joint_targets import joint_targets
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
@@ -103,7 +104,8 @@ def rollout_latent_actions(
     latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None,
     servo: ServoProfile = COMPLIANT,
 ):
-    """Decode latent actions ``(B, T, d_a)`` to joint targets and roll them out at one mass.
+    """Decode latent actions ``(B, T, d_a)`` to joint targets (``joint_targets``: the lead-in out
+    of the start pose blended in) and roll them out at one mass.
 
     ``pose``: start pose ``(25,)`` (default the simulator's standing pose); ``servo``: the
     robot's ``ServoProfile`` (default ``COMPLIANT``).
@@ -113,6 +115,6 @@ def rollout_latent_actions(
     actions = np.asarray(actions, dtype=float)
     if actions.ndim != 3:
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")
-    targets = np.asarray(latent_space.decode(actions), dtype=float)
+    targets = joint_targets(latent_space, actions, pose)
     masses = np.full(actions.shape[0], float(mass))
     return rollout(targets, masses, nthread=nthread, pose=pose, servo=servo)

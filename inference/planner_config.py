@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 import numpyro.distributions as dist
 
+from npimitate.inference.balance import BalanceEstimate, BalanceSettings
 from npimitate.inference.svi import PlanPosterior
 from npimitate.models.dynamics import (
     APPROXIMATIONS,
@@ -50,9 +51,15 @@ class PlannerConfig:
             the exploration's ``explore_scale * lean_scale``.
         lean_correlation_steps: time correlation of the exploration's perturbations of the
             lean (control steps).
-        lean_ramp_steps: the exploration's lean fades in from the plan's over this many control
-            steps (``explore_around``'s ramp): legs that jump to a lean at the start tip the
-            feet; 0: no ramp.
+        lean_ramp_steps: the exploration's perturbations of the lean fade in over this many
+            control steps (``explore_around``'s ramp): legs that jump to a lean at the start tip
+            the feet; 0: no ramp.
+        balance_phases: with a lean axis, the planner first learns where the robot balances
+            (``npimitate.inference.balance.learn_balance``): it holds this many postures of the
+            teacher path at each of ``balance_leans`` and reads the COP each settles to; the
+            lean that brings it to mid-foot is the prior mean of the plan's lean. 0: no holds
+            (the lean prior is 0, the teacher's own posture).
+        balance_leans: the leans of the legs the holds try (rad).
         sigma_cop, sigma_gyro: constraint likelihood scales on COP and pitch rate (rad/s).
         sigma_final: extra objective "final pose near e_T" (fraction of teacher std); None: off.
         sigma_smooth: smoothness objective, per-step change of the plan's departure from the
@@ -110,12 +117,14 @@ class PlannerConfig:
     inducing_size: int = 64
     hyper_size: int = 200
     sigma_e: float = 0.3
-    # The lean the recorded clip needs: about 0.15-0.2 rad held through the whole motion at 0 kg
-    # (docs/results.md, "Can the planner balance the recording itself"). It is explored as a slow
-    # offset of the whole motion that fades in over the demonstration's lead-in.
-    lean_scale: float = 0.4
+    # The static holds find the lean's prior mean; the planner refines it within about 0.1 rad
+    # (the holds measure the static COP moving by about half the support per 0.1 rad of lean),
+    # explored as a slow offset of the whole motion that fades in over the lead-in.
+    lean_scale: float = 0.1
     lean_correlation_steps: float = 200.0
     lean_ramp_steps: float = 16.0
+    balance_phases: int = 12
+    balance_leans: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
     sigma_cop: float = 0.02
     sigma_gyro: float = 0.05
     sigma_final: float | None = 0.05
@@ -164,6 +173,13 @@ class PlannerConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.balance_phases:
+            self.balance_settings()  # names what is wrong
+        elif self.balance_phases != 0:
+            raise ValueError(
+                f"PlannerConfig.balance_phases must be 0 or an integer >= 2, "
+                f"got {self.balance_phases!r}"
+            )
         if not self.lean_ramp_steps >= 0:
             raise ValueError(
                 f"PlannerConfig.lean_ramp_steps must be >= 0, got {self.lean_ramp_steps!r}"
@@ -213,6 +229,16 @@ class PlannerConfig:
         )  # fmt: skip
         return cls(**{**settings, **overrides})
 
+    def balance_settings(self) -> BalanceSettings | None:
+        """The static holds' ``BalanceSettings``, or None where ``balance_phases`` is 0."""
+        if not self.balance_phases:
+            return None
+        try:
+            return BalanceSettings(phases=self.balance_phases, leans=tuple(self.balance_leans))
+        except (TypeError, ValueError) as error:
+            message = str(error).replace("BalanceSettings.", "PlannerConfig.balance_")
+            raise ValueError(message) from None
+
     def dynamics_priors(self) -> dict:
         """The dynamics GP's ``kernel`` and prior keyword arguments of ``sensor_dynamics_model``."""
         return {
@@ -260,6 +286,8 @@ class PlanningResult:
         trials: every rollout in order; ``plan_trials`` counts executed plans.
         dynamics: the last fitted ``SensorDynamics``; posterior: ``PlanPosterior`` or None.
         seconds: wall time.
+        lean_dims: how many of the last latent axes are a lean of the legs (``lean_axes``).
+        balance: the static holds' ``BalanceEstimate`` (the lean prior), or None.
     """
 
     mass_kg: float
@@ -274,6 +302,8 @@ class PlanningResult:
     posterior: PlanPosterior | None
     seconds: float
     config: PlannerConfig
+    lean_dims: int = 0
+    balance: BalanceEstimate | None = None
 
     @property
     def plan_trials(self) -> int:
@@ -298,6 +328,7 @@ class PlanningResult:
             "stable": bool(self.stable),
             "trials": int(self.plan_trials),
             "exploration_rollouts": int(sum(t.kind == "explore" for t in self.trials)),
+            "balance_holds": 0 if self.balance is None else self.balance.holds,
             "seconds": float(self.seconds),
             "latent_rmse_to_teacher": rmse,
             "mean_abs_cop": float(np.mean(np.abs(observed[:, COP]))),
@@ -307,6 +338,19 @@ class PlanningResult:
             # the low-rank SVI posterior: has its ELBO levelled off, and how ill-conditioned is
             # it (log10 of the learned model's amplification of a state error over the plan)
             "posterior": None if self.posterior is None else dict(self.posterior.diagnostics),
+            "lean": self.lean_record(),
+        }
+
+    def lean_record(self) -> dict | None:
+        """The lean of the legs: the prior the static holds gave (``BalanceEstimate.record``)
+        beside the plan's own lean (the posterior mode), in rad; None without a lean axis."""
+        if not self.lean_dims:
+            return None
+        lean = np.asarray(self.plan, dtype=float)[:, -1]
+        return {
+            "prior": None if self.balance is None else self.balance.record(),
+            "prior_scale_rad": float(self.config.sigma_e * self.config.lean_scale),
+            "plan_lean_rad": {"mean": float(lean.mean()), "max": float(lean.max())},
         }
 
 
@@ -320,23 +364,27 @@ def _predicted_and_observed(trial: TrialRecord, index: int):
     return trial.states[:steps, index], mean, np.sqrt(trial.predicted_var[:steps, index])
 
 
-def still_axes(teacher: np.ndarray) -> np.ndarray:
-    """``(d_a,)`` bool: the latent axes the teacher path ``(T, d_a)`` holds still, as it holds an
-    added lean of the legs at 0 (``npimitate.teacher.load_teacher(lean_axis=True)``)."""
-    return np.asarray(teacher, dtype=float).std(0) == 0.0
+def lean_axes(teacher: np.ndarray, lean_dims: int = 0) -> np.ndarray:
+    """``(d_a,)`` bool: the lean axes of ``teacher (T, d_a)``, its last ``lean_dims`` (the axes a
+    latent space added, ``LatentSpace.added_axes``); the leading ones are its posture."""
+    d_a = np.asarray(teacher).shape[-1]
+    if not isinstance(lean_dims, int | np.integer) or not 0 <= lean_dims < d_a:
+        raise ValueError(f"lean_dims: expected an integer in [0, {d_a}), got {lean_dims!r}")
+    return np.arange(d_a) >= d_a - lean_dims
 
 
-def latent_scales(teacher: np.ndarray, config: PlannerConfig) -> np.ndarray:
+def latent_scales(teacher: np.ndarray, config: PlannerConfig, lean_dims: int = 0) -> np.ndarray:
     """``(d_a,)`` the planner's latent scale per dimension of ``teacher (T, d_a)``: the teacher
-    path's std (at least 1e-3), or ``config.lean_scale`` along an axis it holds still."""
+    path's std (at least 1e-3) along its posture axes, ``config.lean_scale`` along its
+    ``lean_dims`` lean axes."""
     std = np.asarray(teacher, dtype=float).std(0)
-    return np.where(still_axes(teacher), config.lean_scale, np.maximum(std, 1e-3))
+    return np.where(lean_axes(teacher, lean_dims), config.lean_scale, np.maximum(std, 1e-3))
 
 
-def posture_dims(teacher: np.ndarray) -> int:
-    """How many leading dimensions of ``teacher (T, d_a)`` it moves along: its posture; the
-    axes it holds still (an added lean) come after them."""
-    return int(np.count_nonzero(~still_axes(teacher)))
+def posture_dims(teacher: np.ndarray, lean_dims: int = 0) -> int:
+    """How many leading dimensions of ``teacher (T, d_a)`` are its posture: all but the
+    ``lean_dims`` lean axes after them."""
+    return int(np.count_nonzero(~lean_axes(teacher, lean_dims)))
 
 
 def predictive_coverage(trial: TrialRecord, index: int = COP) -> float:

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from npimitate.inference.balance import BalanceEstimate, learn_balance, with_lean
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.keys import numpy_generator
 from npimitate.inference.planner_config import (
@@ -42,9 +43,9 @@ from npimitate.inference.planner_config import (
     TrialRecord,
     final_plan_trial,
     latent_scales,
+    lean_axes,
     predictive_bias,
     predictive_coverage,
-    still_axes,
 )
 from npimitate.inference.planning_steps import (
     PLAN_MODELS,
@@ -120,6 +121,7 @@ def plan_for_mass(
     pose: np.ndarray | None = None,
     accept: Callable[[TrialRecord], bool] | None = None,
     servo: ServoProfile = COMPLIANT,
+    balance: BalanceEstimate | None = None,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
@@ -139,6 +141,11 @@ def plan_for_mass(
             "it did the demonstrated lift" (``npimitate.lift_criterion.lift_test``); ``None``:
             standing is enough. When no plan passes it within the budget, the result is the
             last plan that stood (``stable``, reason "stable, not accepted").
+        balance: where the latent space has a lean axis (``LatentSpace.added_axes``), the lean
+            prior: a ``BalanceEstimate`` learned before (``learn_balance`` at this mass, which
+            ``plan_until_lift`` shares between its planning runs), or None to learn it here from
+            ``config.balance_phases`` static holds (none: the teacher's own lean). The teacher
+            path's lean coordinate becomes its ``lean_path``, the prior mean of the plan's lean.
     """
     config = config or PlannerConfig()
     teacher = np.asarray(teacher, dtype=float)
@@ -157,9 +164,20 @@ def plan_for_mass(
 
     key = jax.random.PRNGKey(0) if key is None else key
     key, explore_key = jax.random.split(key)
+    lean_dims = int(latent_space.added_axes)
+    if lean_dims and balance is None and config.balance_phases:
+        callback(f"plan {mass:g} kg: learning where the robot balances "
+                 f"({config.balance_settings().holds} static holds)", 0, total)  # fmt: skip
+        balance = learn_balance(
+            latent_space, teacher, mass, key=jax.random.fold_in(explore_key, 1),
+            settings=config.balance_settings(),
+            nthread=nthread, pose=pose, servo=servo,
+        )  # fmt: skip
+    if lean_dims and balance is not None:
+        teacher = with_lean(teacher, balance)
     rng = numpy_generator(explore_key)
-    scale = latent_scales(teacher, config)
-    still = still_axes(teacher)  # a lean: explored slowly, faded in
+    scale = latent_scales(teacher, config, lean_dims)
+    still = lean_axes(teacher, lean_dims)  # a lean: explored slowly, faded in
     correlation = np.where(
         still, config.lean_correlation_steps, config.explore_correlation_steps
     )
@@ -241,7 +259,7 @@ def plan_for_mass(
         report(trial_number, "plan")
         plan = infer_plan(
             teacher, initial_state, dynamics, plan_key, config=config,
-            init_plan=best_actions(trials, teacher, plan),
+            init_plan=best_actions(trials, teacher, plan), lean_dims=lean_dims,
         )  # fmt: skip
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)
 
@@ -261,7 +279,7 @@ def plan_for_mass(
         plan=plan,
         history_states=nan_like if last is None else last.states,
         teacher=teacher, initial_state=initial_state, trials=tuple(trials), dynamics=dynamics,
-        posterior=None, seconds=0.0, config=config,
+        posterior=None, seconds=0.0, config=config, lean_dims=lean_dims, balance=balance,
     )  # fmt: skip
     posterior = None
     if stable and dynamics is not None and config.plan_posterior:
@@ -295,7 +313,7 @@ def plan_posterior(result: PlanningResult, key: jax.Array, **settings) -> PlanPo
     )  # fmt: skip
     posterior = fit_plan_posterior(
         dbn, key, teacher, s0, dynamics, **{**arguments, **settings},
-        **dbn_kwargs(config, result.teacher),
+        **dbn_kwargs(config, result.teacher, result.lean_dims),
     )  # fmt: skip
     gain = np.asarray(rollout_gain(dynamics, s0, plan))
     diagnostics = {**posterior.diagnostics, "model_gain_log10": float(np.sum(np.log10(gain)))}

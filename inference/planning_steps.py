@@ -182,11 +182,11 @@ def fit_sensor_dynamics(
     return dynamics, hyper
 
 
-def dbn_kwargs(config: PlannerConfig, teacher: np.ndarray) -> dict:
-    """Keyword arguments of ``planning_dbn`` for a configuration and a teacher path ``(T, d_a)``:
-    the latent scales made absolute (``latent_scales``), the final-pose objective on the
-    posture the teacher moves along (``posture_dims``)."""
-    scale = latent_scales(teacher, config)
+def dbn_kwargs(config: PlannerConfig, teacher: np.ndarray, lean_dims: int = 0) -> dict:
+    """Keyword arguments of ``planning_dbn`` for a configuration and a teacher path ``(T, d_a)``
+    whose last ``lean_dims`` axes are a lean: the latent scales made absolute
+    (``latent_scales``), the final-pose objective on the posture axes (``posture_dims``)."""
+    scale = latent_scales(teacher, config, lean_dims)
     final = None if config.sigma_final is None else config.sigma_final * scale
     smooth = None if config.sigma_smooth is None else config.sigma_smooth * scale
     return {
@@ -195,7 +195,7 @@ def dbn_kwargs(config: PlannerConfig, teacher: np.ndarray) -> dict:
         "constrained": (COP, PITCH_RATE),
         "sigma_final": None if final is None else jnp.asarray(final),
         "sigma_smooth": None if smooth is None else jnp.asarray(smooth),
-        "final_dims": posture_dims(teacher),
+        "final_dims": posture_dims(teacher, lean_dims),
     }
 
 
@@ -235,7 +235,8 @@ def smooth_plan_dbn(
 
 
 def infer_plan(
-    teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan
+    teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan,
+    lean_dims: int = 0,
 ) -> np.ndarray:
     """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan`` (projected onto
     the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set).
@@ -243,14 +244,15 @@ def infer_plan(
     ``config.plan_model`` picks the DBN (``PLAN_MODELS``): ``"mean_rollout"`` rolls the learned
     dynamics' mean forward (``planning_dbn``); ``"state_space"`` makes the sensor states latent
     (``state_space_dbn``), and the MAP is the joint MAP of actions and states, the states started
-    at the mean rollout of the starting plan."""
+    at the mean rollout of the starting plan. ``lean_dims``: the teacher's last axes that are a
+    lean (``dbn_kwargs``)."""
     teacher = np.asarray(teacher, dtype=float)
     dbn = PLAN_MODELS[config.plan_model]
     common = dict(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
         optimizer=_adam(float(config.map_learning_rate)),
-        **dbn_kwargs(config, teacher),
+        **dbn_kwargs(config, teacher, lean_dims),
     )
     s0 = jnp.asarray(initial_state)
     basis = None

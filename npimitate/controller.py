@@ -22,9 +22,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from npimitate.inference.joint_targets import joint_target_at
 from npimitate.inference.runtime_policy import EntropyGate
 from npimitate.sim.lift_task import Observation
-from npimitate.sim.robot import robot_weight_n
 from npimitate.sim.sensors import foot_load
 
 FEATURES = ("posture", "cop", "load", "phase")
@@ -55,6 +55,9 @@ class PolicyController:
         features: the state's inputs in order, from ``FEATURES``; ``None``: the posture and the
             COP, then the phase with ``phase_steps`` (the paper's state, and with the phase).
             ``"load"`` is the load on the feet at the episode's first observation, held.
+        rest_force_n: with the load feature, the total force (N) the robot's feet sensed
+            standing at rest with nothing held (``npimitate.histories.rest_foot_force``): the
+            load is the first observation's foot force relative to it.
 
     The controller is stateful (it counts time steps for the fallback): call ``reset()`` before
     each episode. After an episode, ``actions (t, d_a)``, ``states (t, d_s)`` and ``gated (t,)``
@@ -71,6 +74,7 @@ class PolicyController:
         cop_filter: float | None = None,
         phase_steps: int | None = None,
         features: tuple[str, ...] | None = None,
+        rest_force_n: float | None = None,
     ):
         nominal_actions = np.asarray(nominal_actions, dtype=float)
         if nominal_actions.ndim != 2:
@@ -100,7 +104,15 @@ class PolicyController:
                 f"features {list(features)} with phase_steps {phase_steps!r}"
             )
         self.features = features
-        self._robot_weight_n = robot_weight_n() if "load" in features else None
+        if ("load" in features) != (rest_force_n is not None):
+            raise ValueError(
+                f"rest_force_n: the load feature needs the force the feet sensed at rest, and "
+                f"only it uses it; got features {list(features)} with rest_force_n "
+                f"{rest_force_n!r}"
+            )
+        if rest_force_n is not None and not rest_force_n > 0:
+            raise ValueError(f"rest_force_n: expected a force > 0 N, got {rest_force_n!r}")
+        self.rest_force_n = rest_force_n
         self.reset()
 
     @property
@@ -116,6 +128,7 @@ class PolicyController:
         self._actions: list[np.ndarray] = []
         self._states: list[np.ndarray] = []
         self._gated: list[bool] = []
+        self._first_target: np.ndarray | None = None
 
     def state_of(self, obs: Observation) -> np.ndarray:
         """Policy state ``(state_dim,)``, ``features`` in order (default: latent posture,
@@ -132,8 +145,8 @@ class PolicyController:
             previous = cop if self._cop is None else self._cop
             cop = self.cop_filter * cop + (1.0 - self.cop_filter) * previous
         self._cop = cop
-        if self._load is None and self._robot_weight_n is not None:
-            self._load = float(foot_load(obs.pressures, self._robot_weight_n))
+        if self._load is None and self.rest_force_n is not None:
+            self._load = float(foot_load(obs.pressures, self.rest_force_n))
         posture = self.latent_space.encode_one(np.asarray(obs.joint_angles, dtype=float))
         parts = []
         for feature in self.features:
@@ -149,7 +162,17 @@ class PolicyController:
         return state, posture
 
     def __call__(self, obs: Observation) -> np.ndarray:
-        return self.latent_space.decode_one(self.act(obs))
+        return self.targets(self.act(obs))
+
+    def targets(self, action: np.ndarray) -> np.ndarray:
+        """Joint targets ``(25,)`` of the latent ``action`` taken at the current step (the last
+        ``act``), the episode's lead-in out of the standing pose blended in
+        (``npimitate.inference.joint_targets``), as an open-loop rollout of the same actions."""
+        decoded = np.asarray(self.latent_space.decode_one(action), dtype=float)
+        t = max(len(self._actions) - 1, 0)
+        if t == 0:
+            self._first_target = decoded
+        return joint_target_at(decoded, self._first_target, t)
 
     def act(self, obs: Observation) -> np.ndarray:
         """The latent action ``(d_a,)`` for ``obs``, recorded as ``__call__`` records it, not yet

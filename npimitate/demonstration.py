@@ -14,14 +14,15 @@ synthetic lift is generated to start there; a recording starts wherever the pers
 path is preceded by a ``LEAD_IN_S`` minimum-jerk move from the standing pose into its first frame
 (the robot would otherwise jump into it in one control step and fall).
 
-A recording is of a person, whose proportions are not the robot's: the same segment directions can
-put the robot's centre of mass beyond its toes where the person's was over the feet (the CMU
-pick-up clip: 91 % of the way to the toe pads at 0 kg, placed rigidly on the floor). Recordings are
-therefore balanced (:func:`npimitate.sim.balance.balance_postures`): where a retargeted posture's
-static centre of mass at 0 kg lies more than ``RECORDING_BALANCE_LIMIT`` over the feet (-1 heel
-pads .. +1 toe pads), its legs are turned back about the ankles just enough, the chest keeping
-its orientation, as a person shifts the hips back. The synthetic lift is generated for this robot
-(its postures stay within 0.17) and is used as generated; ``balance_limit`` sets either.
+The correspondence is kinematic: joint angles only, no masses and no centre of mass. A person's
+proportions are not the robot's, so the same segment directions can put the robot's weight over
+its toes where the person's was over the feet (the CMU pick-up clip tips the robot within ten
+control steps as retargeted). Making the imitated motion stable is the planner's job, from what
+the robot's feet sense (:mod:`npimitate.inference.balance`). A centre-of-mass correction computed
+from the simulator's model (:func:`npimitate.sim.balance.balance_postures`) remains as a named
+comparison, ``balance_limit``: where a posture's static centre of mass at 0 kg lies more than
+that over the feet (-1 heel pads .. +1 toe pads, ``COM_BALANCE_LIMIT`` in the docs' comparison),
+its legs are turned back about the ankles just enough. The default run never uses it.
 
 A person also moves faster than this robot's servos can follow with torque to spare: the servos
 are rated 5 rad/s, and at speed their velocity gain uses up torque (2 N m s/rad of a 9 N m
@@ -54,12 +55,11 @@ PICK_UP_FILE = "cmu-115-01-pick-up-box-bend-waist.bvh"
 DEFAULT_DEMO = PICK_UP
 LEAD_IN_S = 0.5
 """Seconds of the move from the standing pose into a recording's first frame."""
-RECORDING_BALANCE_LIMIT = 0.0
-"""Bound on a recording's static centre of mass at 0 kg over the feet (-1 heels .. +1 toes): the
-middle of the feet, where a person standing keeps it."""
+COM_BALANCE_LIMIT = 0.0
+"""The centre-of-mass comparison's bound on a posture's static centre of mass at 0 kg over the
+feet (-1 heels .. +1 toes): the middle of the feet (``balance_limit``; off by default)."""
 MAX_JOINT_SPEED = 2.5
 """Fastest joint speed (rad/s) a demonstration may ask of the robot; faster ones are slowed."""
-_DEFAULT = object()
 
 
 @dataclass(frozen=True)
@@ -256,17 +256,17 @@ def load_demonstration(
     source: str | os.PathLike = DEFAULT_DEMO,
     *,
     seed: int = 0,
-    balance_limit=_DEFAULT,
+    balance_limit: float | None = None,
     speed_limit: float | None = MAX_JOINT_SPEED,
 ) -> Demonstration:
     """Load the demonstration ``source``: ``"pick-up"`` (the shipped recording), ``"synthetic"``
     (deterministic in ``seed``; 219 frames = 7.008 s) or the path of a BVH file (``seed`` unused
     for recordings; a recording is preceded by ``LEAD_IN_S`` of lead-in from the standing pose).
 
-    ``balance_limit``: balance the retargeted postures to this bound (a float in (-1, 1)), or
-    None for none; by default recordings are balanced to ``RECORDING_BALANCE_LIMIT`` and the
-    synthetic lift is not. ``speed_limit``: slow the motion down until no joint moves faster
-    (rad/s; None: as demonstrated).
+    ``balance_limit``: the centre-of-mass comparison (it reads the simulator's masses): balance
+    the retargeted postures to this bound (a float in (-1, 1), ``COM_BALANCE_LIMIT`` in the
+    docs); None (the default): kinematics only. ``speed_limit``: slow the motion down until no
+    joint moves faster (rad/s; None: as demonstrated).
 
     Raises:
         FileNotFoundError: the file does not exist.
@@ -275,17 +275,16 @@ def load_demonstration(
         ValueError: ``balance_limit`` is not strictly between -1 and 1, or ``speed_limit`` is
             not a positive speed.
     """
-    check_retargeting(None if balance_limit is _DEFAULT else balance_limit, speed_limit)
+    check_retargeting(balance_limit, speed_limit)
     path = demo_file(source)
     if path is None:
         motion = synthetic_lift(seed)
-        limit = None if balance_limit is _DEFAULT else balance_limit
         return _from_retargeted(
-            SYNTHETIC, True, retarget(motion), motion.parents, 0, limit, speed_limit
+            SYNTHETIC, True, retarget(motion), motion.parents, 0, balance_limit, speed_limit
         )
     motion = read_bvh(path)
     frames = int(round(LEAD_IN_S / CONTROL_DT))
-    limit = RECORDING_BALANCE_LIMIT if balance_limit is _DEFAULT else balance_limit
     return _from_retargeted(
-        os.fspath(source), False, retarget(motion), motion.parents, frames, limit, speed_limit
+        os.fspath(source), False, retarget(motion), motion.parents, frames, balance_limit,
+        speed_limit,
     )

@@ -12,6 +12,7 @@ import numpy as np
 
 from npimitate.controller import PolicyController
 from npimitate.histories import History
+from npimitate.inference.joint_targets import joint_targets
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop, rollout
 
@@ -20,7 +21,7 @@ def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float], 
                     servo: ServoProfile = COMPLIANT):  # fmt: skip
     """Execute one latent plan ``(T, d_a)`` open loop at each mass on the robot with ``servo``;
     returns a ``RolloutResult``."""
-    targets = np.asarray(latent_space.decode(np.asarray(plan)), dtype=float)
+    targets = joint_targets(latent_space, plan)
     masses = np.asarray(masses_kg, dtype=float)
     return rollout(
         np.broadcast_to(targets, (len(masses),) + targets.shape).copy(), masses, servo=servo

@@ -14,8 +14,8 @@ from npimitate.controller import motion_phase
 from npimitate.inference.planner_config import PlanningResult
 from npimitate.inference.policy_gp import holdout_split
 from npimitate.sim.lift_task import LiftTask
-from npimitate.sim.robot import COMPLIANT, ServoProfile, robot_weight_n
-from npimitate.sim.sensors import foot_load
+from npimitate.sim.robot import COMPLIANT, ServoProfile
+from npimitate.sim.sensors import foot_load, total_foot_force
 
 POLICY_INPUTS: tuple[str, ...] = ("posture+cop", "posture+cop+phase", "cop+load+phase")
 """The GP policy's state, its features joined by ``+`` (``policy_features``). The paper's is the
@@ -64,17 +64,28 @@ def uses_phase(policy_inputs: str) -> bool:
     return "phase" in policy_features(policy_inputs)
 
 
+def rest_foot_force(servo: ServoProfile = COMPLIANT) -> float:
+    """The total force (N) the robot's feet sense standing at rest in the start pose with nothing
+    held, read at a reset of the robot with ``servo``: the reference of the load feature."""
+    return _rest_foot_force(servo)
+
+
+@functools.lru_cache(maxsize=4)
+def _rest_foot_force(servo: ServoProfile) -> float:
+    return float(total_foot_force(LiftTask(servo=servo).reset(0.0).pressures))
+
+
 def start_load(mass_kg: float, servo: ServoProfile = COMPLIANT) -> float:
-    """The load the feet feel at the reset observation holding ``mass_kg`` (``foot_load``) on the
-    robot with ``servo``: what the ``load`` feature of a policy state holds through an episode
-    at that mass."""
+    """The load the feet feel at the reset observation holding ``mass_kg`` (``foot_load``
+    against ``rest_foot_force``) on the robot with ``servo``: what the ``load`` feature of a
+    policy state holds through an episode at that mass."""
     return _start_load(float(mass_kg), servo)
 
 
 @functools.lru_cache(maxsize=256)
 def _start_load(mass_kg: float, servo: ServoProfile) -> float:
-    task = LiftTask(servo=servo)
-    return float(foot_load(task.reset(mass_kg).pressures, robot_weight_n(task.model)))
+    pressures = LiftTask(servo=servo).reset(mass_kg).pressures
+    return float(foot_load(pressures, rest_foot_force(servo)))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -114,6 +114,11 @@ class PlannedMass:
             "completes_lift": self.completes_lift,
             "trials": int(result.plan_trials),  # of the attempt kept
             "attempts": len(self.runs),
+            "exploration_rollouts": int(sum(t.kind == "explore" for t in result.trials)),
+            # the static holds that learned where the robot balances (once per mass), and the
+            # lean they gave as the plan's prior beside the plan's own
+            "balance_holds": 0 if result.balance is None else result.balance.holds,
+            "lean": result.lean_record(),
             "seconds": self.seconds,
             # the low-rank SVI posterior's checks (inference.svi.fit_plan_posterior)
             "posterior_converged": (  # None: no posterior, or not checked

@@ -29,12 +29,16 @@ RAMP_STEPS = 20.0
 def action_offsets(teacher: np.ndarray, runs: int, scale: float,
                    rng: np.random.Generator) -> np.ndarray:  # fmt: skip
     """``runs`` smooth offsets ``(runs, T, d_a)`` of latent actions for the teacher path
-    ``(T, d_a)``: ``scale`` times its standard deviation per latent dimension."""
+    ``(T, d_a)``: ``scale`` times its standard deviation per latent dimension; an axis the
+    teacher path holds still (the lean of the legs) is not offset."""
     teacher = np.asarray(teacher, dtype=float)
-    return explore_around(
-        np.zeros_like(teacher), rng, runs, scale * teacher.std(0),
+    moves = teacher.std(0) > 0
+    offsets = np.zeros((runs,) + teacher.shape)
+    offsets[..., moves] = explore_around(
+        np.zeros_like(teacher[:, moves]), rng, runs, scale * teacher.std(0)[moves],
         correlation_steps=CORRELATION_STEPS, ramp_steps=RAMP_STEPS,
     )  # fmt: skip
+    return offsets
 
 
 class PerturbedController:
@@ -47,7 +51,7 @@ class PerturbedController:
     def __call__(self, obs) -> np.ndarray:
         action = self.controller.act(obs)
         t = min(self.controller.steps - 1, len(self.offsets) - 1)
-        return self.controller.latent_space.decode_one(action + self.offsets[t])
+        return self.controller.targets(action + self.offsets[t])
 
 
 @dataclasses.dataclass(frozen=True)

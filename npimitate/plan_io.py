@@ -107,7 +107,12 @@ def trials_dataset(result) -> xr.Dataset:
             "latent_dim": [f"z{i + 1}" for i in range(d_a)],
             "state": list(state_names(d_a)),
         },
-        attrs={"mass_kg": float(result.mass_kg)},
+        attrs={
+            "mass_kg": float(result.mass_kg),
+            # the static holds that learned the lean prior (``inference.balance``) before these
+            "balance_holds": 0 if result.balance is None else result.balance.holds,
+            "balance_tipped": 0 if result.balance is None else result.balance.tipped,
+        },
     )
 
 

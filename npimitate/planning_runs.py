@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
+from npimitate.inference.balance import learn_balance
 from npimitate.inference.planner_config import PlannerConfig, PlanningResult
 from npimitate.inference.planning import plan_for_mass
 from npimitate.lift_criterion import lift_test, plan_completes_lift
@@ -39,12 +40,25 @@ def plan_until_lift(
     lift or ``attempts`` runs are spent, each from the teacher, run k with the planning key
     ``fold_in(key, k)`` (``LiftExperimentConfig.plan_attempts``). Returns the runs and the index of
     the one kept: the first that lifts, else the first that stood, else the first. ``log``
-    (a ``str -> None``) hears of each run planned again."""
+    (a ``str -> None``) hears of each run planned again.
+
+    Where the latent space has a lean axis, the robot first learns where it balances at this mass
+    (``learn_balance``, from the key ``fold_in(key, attempts)``), once: every run plans with that
+    lean prior."""
+    config = config or PlannerConfig()
+    balance = None
+    if latent_space.added_axes and config.balance_phases:
+        progress(f"plan {mass:g} kg: learning where the robot balances "
+                 f"({config.balance_settings().holds} static holds)", 0, 1)  # fmt: skip
+        balance = learn_balance(
+            latent_space, teacher_path, float(mass), key=jax.random.fold_in(key, attempts),
+            settings=config.balance_settings(), servo=servo,
+        )  # fmt: skip
     runs, kept = [], None
     for attempt in range(attempts):
         result = plan_for_mass(
             float(mass), teacher_path, latent_space, key=jax.random.fold_in(key, attempt),
-            config=config,
+            config=config, balance=balance,
             progress=progress, accept=lift_test(latent_space, teacher_path), servo=servo,
         )  # fmt: skip
         lifts = plan_completes_lift(result, latent_space, teacher_path)

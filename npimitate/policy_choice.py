@@ -16,6 +16,7 @@ from npimitate.histories import (
     COP_FILTER,
     History,
     policy_features,
+    rest_foot_force,
     stack_histories,
     starts_with_posture,
 )
@@ -164,7 +165,7 @@ def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[H
         )  # fmt: skip
         controller = policy_controller(
             latent_space, fits[prior_mean, noise][0], histories, histories[0].actions,
-            margin=margin,
+            margin=margin, servo=servo,
         )  # fmt: skip
         result, *_ = policy_sweep(controller, masses, steps, servo=servo)
         return completed_lifts(result, latent_space, teacher)
@@ -292,13 +293,14 @@ def policy_description(
 
 
 def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
-                      margin=ENTROPY_MARGIN_NATS,
-                      threshold=None) -> PolicyController:  # fmt: skip
+                      margin=ENTROPY_MARGIN_NATS, threshold=None,
+                      servo: ServoProfile = COMPLIANT) -> PolicyController:  # fmt: skip
     """The closed-loop controller of a fitted GP policy, with its entropy gate.
 
     The threshold (nats) defaults to the largest predictive entropy on the histories' own states
     plus ``margin``: the policy acts wherever it is about as sure as on its training data, and
-    falls back to ``nominal_actions (T, d_a)`` elsewhere.
+    falls back to ``nominal_actions (T, d_a)`` elsewhere. A policy that reads the load is given
+    the force the feet of the robot with ``servo`` sensed at rest (``rest_foot_force``).
     """
     runtime = RuntimePolicy(gp_fit)
     if threshold is None:
@@ -308,4 +310,5 @@ def policy_controller(latent_space, gp_fit, histories, nominal_actions, *,
     return PolicyController(
         latent_space, runtime, nominal_actions, threshold, cop_filter=COP_FILTER,
         phase_steps=len(nominal_actions) if "phase" in features else None, features=features,
+        rest_force_n=rest_foot_force(servo) if "load" in features else None,
     )  # fmt: skip

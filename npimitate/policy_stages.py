@@ -131,7 +131,7 @@ def run_controller(
     """The closed-loop controller of a fitted policy with the run's entropy gate."""
     return policy_controller(
         latent, fit_policy, histories, nominal_plan, margin=config.entropy_margin,
-        threshold=config.entropy_threshold,
+        threshold=config.entropy_threshold, servo=config.servo,
     )  # fmt: skip
 
 

@@ -52,14 +52,14 @@ def draw_run_figures(
     histories, controller = result.histories, result.evaluation.controller
     out = FigureWriter(folder)
     progress("figures", 0, 6)
-    executed = np.vstack([plans[config.train_masses_kg[0]].history_states[:, :2]])
+    executed = np.vstack([plans[config.train_masses_kg[0]].history_states[:, : latent.latent_dim]])
     fig = plot_latent_path(
         executed, latent, dt=result.teacher.demo.dt,
         title="State history of the 0 kg plan in latent space",
     )  # fmt: skip
     out.save("Fig. 2: latent posture space", "fig2_latent_path.png", fig)
     for m in config.train_masses_kg:
-        fig = plot_planning_trials(trials_dataset(plans[m]), title=f"Planning trials at {m:g} kg")
+        fig = plot_planning_trials(trials_dataset(plans[m]))
         out.save(f"Fig. 3: planning trials at {m:g} kg", f"fig3_planning_{mass_tag(m)}kg.png", fig)
     progress("figures", 2, 6)
     runtime = RuntimePolicy(result.fit.policy)

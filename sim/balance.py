@@ -1,4 +1,6 @@
-"""Static balance of a posture: where the robot's centre of mass falls over its feet, and the
+"""The centre-of-mass comparison (``balance_limit``; never in the default run, which learns its
+balance from the feet's sensors, ``npimitate.inference.balance``). Static balance of a posture:
+where the robot's centre of mass falls over its feet, and the
 lean that brings a retargeted posture's centre of mass back over them.
 
 A person and this robot have different proportions (the robot's trunk and arms are a larger share
@@ -31,17 +33,6 @@ _ANKLES = (JOINT_INDEX["l_ankle_pitch"], JOINT_INDEX["r_ankle_pitch"])
 _HIPS = (JOINT_INDEX["l_hip_pitch"], JOINT_INDEX["r_hip_pitch"])
 _WAIST = JOINT_INDEX["waist_pitch"]
 _BISECTIONS = 40
-
-
-def lean_axis() -> np.ndarray:
-    """``(25,)`` the lean of :func:`lean_legs_back` as a direction in joint space, per radian:
-    the ankle pitches -1, the hip pitches +1. Added to a latent posture space
-    (``LatentSpace.with_axis``), it lets the planner lean the legs back itself; it is
-    :func:`lean_legs_back` wherever the hips are inside their limits."""
-    axis = np.zeros(N_JOINTS)
-    axis[list(_ANKLES)] = -1.0
-    axis[list(_HIPS)] = 1.0
-    return axis
 
 
 class SupportGeometry:

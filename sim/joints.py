@@ -73,3 +73,15 @@ def clip_to_limits(q: np.ndarray) -> np.ndarray:
 
 
 assert N_JOINTS == 25
+
+
+def lean_axis() -> np.ndarray:
+    """``(25,)`` the lean of the legs about the ankles as a direction in joint space, per radian:
+    the ankle pitches -1, the hip pitches +1 (the legs turn back as one rigid pair, the trunk
+    keeps its angle to the world). Added to a latent posture space (``LatentSpace.with_axis``),
+    it lets the planner lean the legs back to balance a motion (``npimitate.inference.balance``)."""
+    axis = np.zeros(N_JOINTS)
+    for side in "lr":
+        axis[JOINT_INDEX[f"{side}_ankle_pitch"]] = -1.0
+        axis[JOINT_INDEX[f"{side}_hip_pitch"]] = 1.0
+    return axis

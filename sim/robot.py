@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from importlib import resources
 
 import mujoco
@@ -206,15 +205,3 @@ def robot_mass(model: mujoco.MjModel) -> float:
     body = model.body(OBJECT_BODY).id
     return float(model.body_subtreemass[model.body(ROBOT_ROOT_BODY).id] - model.body_mass[body])
 
-
-def robot_weight_n(model: mujoco.MjModel | None = None) -> float:
-    """The robot's own weight (N) under the model's gravity, excluding the held object
-    (``model`` default: ``hoap2.xml``); what the feet carry standing still with nothing held."""
-    if model is None:
-        return _default_robot_weight_n()
-    return robot_mass(model) * float(np.linalg.norm(model.opt.gravity))
-
-
-@lru_cache(maxsize=1)
-def _default_robot_weight_n() -> float:
-    return robot_weight_n(_compile())

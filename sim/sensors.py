@@ -98,21 +98,26 @@ def center_of_pressure(pressures: np.ndarray) -> np.ndarray:
     return np.where(total > MIN_TOTAL_FORCE, diff / safe, 0.0)
 
 
-def foot_load(pressures: np.ndarray, robot_weight_n: float) -> np.ndarray:
-    """The load on the feet: total sole force over the robot's own weight, minus one,
-    ``(..., 8) -> (...)``.
-
-    Standing still it is the held mass over the robot's mass (0 empty-handed); the motion's own
-    accelerations move it too (by 0.1-0.14 during the CMU lift), which is why a policy reads it
-    once, at rest (``npimitate.histories.POLICY_INPUTS``).
-    """
+def total_foot_force(pressures: np.ndarray) -> np.ndarray:
+    """The total force (N) of the eight foot pressure sensors, ``(..., 8) -> (...)``, summed in a
+    fixed order (so that a batch row equals the same reading taken alone)."""
     pressures = np.asarray(pressures, dtype=np.float64)
     if pressures.shape[-1] != len(PRESSURE_SENSORS):
         raise ValueError(f"pressures: expected shape (..., 8), got {pressures.shape}")
-    if not robot_weight_n > 0:
-        raise ValueError(f"robot_weight_n: expected a weight > 0 N, got {robot_weight_n!r}")
     total = ((pressures[..., 0] + pressures[..., 1]) + pressures[..., 2]) + pressures[..., 3]
-    total = total + (
+    return total + (
         ((pressures[..., 4] + pressures[..., 5]) + pressures[..., 6]) + pressures[..., 7]
     )
-    return total / robot_weight_n - 1.0
+
+
+def foot_load(pressures: np.ndarray, rest_force_n: float) -> np.ndarray:
+    """The load on the feet: the total sole force over ``rest_force_n``, the force the feet
+    sensed standing at rest with nothing held, minus one, ``(..., 8) -> (...)``.
+
+    Standing still it is about the held mass over the robot's mass (0 empty-handed); the
+    motion's own accelerations move it too (by 0.1-0.14 during the CMU lift), which is why a
+    policy reads it once, at rest (``npimitate.histories.POLICY_INPUTS``).
+    """
+    if not rest_force_n > 0:
+        raise ValueError(f"rest_force_n: expected a force > 0 N, got {rest_force_n!r}")
+    return total_foot_force(pressures) / rest_force_n - 1.0

@@ -173,7 +173,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         kernel=kernel, key=keys.policy, servo=servo,
     )  # fmt: skip
     nominal = histories[0].actions
-    controller = policy_controller(teacher.latent, gp, histories, nominal)
+    controller = policy_controller(teacher.latent, gp, histories, nominal, servo=servo)
     sweeps = run_sweeps(teacher.latent, teacher.path, controller, histories, sweep, servo=servo)
     result = {
         "masses_kg": sweeps.masses_kg,

@@ -74,7 +74,11 @@ def plot_planning_trials(trials, *, dt: float = 0.032, title: str | None = None)
         axes[0].plot([], [], color="0.75", label="exploration")[0],
     ]
     axes[0].legend(handles=handles, fontsize=8, loc="upper left")
-    fig.suptitle(title or f"Planning trials at {float(trials.attrs.get('mass_kg', np.nan)):g} kg")
+    holds = int(trials.attrs.get("balance_holds", 0))
+    after = (f", after {holds} static holds ({int(trials.attrs.get('balance_tipped', 0))} "
+             "tipped) that learned the lean" if holds else "")  # fmt: skip
+    mass = float(trials.attrs.get("mass_kg", np.nan))
+    fig.suptitle(title or f"Planning trials at {mass:g} kg{after}")
     return fig
 
 

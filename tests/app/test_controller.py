@@ -37,8 +37,14 @@ def test_confident_policy_is_decoded_and_unsure_policy_falls_back_to_the_plan(la
     q = np.asarray(STAND_POSE)
     first = controller(observation(q, cop=0.25))
     second = controller(observation(q))
-    np.testing.assert_allclose(first, latent.decode(np.array([0.1, 0.2])))
-    np.testing.assert_allclose(second, latent.decode(nominal[1]))  # unsure: the plan's step 2
+    # the episode's first target is the standing pose; the lead-in blends out of it over 16
+    # steps: at step 1 the weight is 1 - smoothstep(1/16)
+    decoded_first = np.asarray(latent.decode(np.array([0.1, 0.2])))
+    np.testing.assert_allclose(first, STAND_POSE)
+    weight = 1.0 - (3.0 / 16**2 - 2.0 / 16**3)
+    np.testing.assert_allclose(  # unsure: the plan's step 2
+        second, np.asarray(latent.decode(nominal[1])) + weight * (STAND_POSE - decoded_first)
+    )
     np.testing.assert_array_equal(controller.gated, [False, True])
     np.testing.assert_allclose(controller.states[0], [*latent.encode(q), 0.25])
     controller.reset()
@@ -94,13 +100,11 @@ def test_gate_threshold_is_the_largest_joint_entropy_plus_the_margin():
 
 
 def test_load_feature_is_read_at_the_first_observation_and_held(latent):
-    from npimitate.sim.robot import robot_weight_n
-
     nominal = np.zeros((4, 2))
-    weight = robot_weight_n()
+    weight = 68.0  # the force the feet sensed at rest, N
     controller = PolicyController(
         latent, lambda s: (np.zeros(2), np.full(2, 1e-4)), nominal, phase_steps=4,
-        features=("cop", "load", "phase"),
+        features=("cop", "load", "phase"), rest_force_n=weight,
     )  # fmt: skip
     assert controller.state_dim == 3
     q = np.asarray(STAND_POSE)
@@ -126,10 +130,15 @@ def test_features_must_be_known_distinct_and_match_the_phase_steps(latent):
         PolicyController(latent, policy, nominal, features=("cop", "phase"))
     with pytest.raises(ValueError, match="phase_steps"):
         PolicyController(latent, policy, nominal, phase_steps=4, features=("posture", "cop"))
+    with pytest.raises(ValueError, match="rest_force_n"):
+        PolicyController(latent, policy, nominal, features=("cop", "load"))
+    with pytest.raises(ValueError, match="rest_force_n"):
+        PolicyController(latent, policy, nominal, features=("cop",), rest_force_n=60.0)
 
 
 def test_history_load_column_is_what_the_controller_reads_at_the_reset():
     from npimitate.experiment import History, history_from_arrays, start_load
+    from npimitate.histories import rest_foot_force
     from npimitate.sim.lift_task import LiftTask
     from npimitate.sim.robot import robot_mass
 
@@ -138,8 +147,10 @@ def test_history_load_column_is_what_the_controller_reads_at_the_reset():
     h = history_from_arrays(0.5, plan, observed, np.full(4, -1.0), 2, inputs="cop+load+phase")
     assert h.states.shape == (5, 3) and h.policy_inputs == "cop+load+phase"
     task = LiftTask()
-    # standing still at the reset, the feet carry the robot and the object: load = m / M
+    # standing still at the reset, the feet carry the robot and the object: load = m / M (the
+    # test reads the model's mass to check what the robot sensed)
     assert start_load(0.5) == pytest.approx(0.5 / robot_mass(task.model), rel=2e-3)
+    assert rest_foot_force() == pytest.approx(robot_mass(task.model) * 9.81, rel=2e-3)
     assert start_load(0.0) == pytest.approx(0.0, abs=1e-3)
     np.testing.assert_allclose(h.states[:, 1], start_load(0.5))
     np.testing.assert_allclose(h.states[:, 2], [0, 0.25, 0.5, 0.75, 1.0])
