@@ -22,11 +22,15 @@ from npimitate.policy_choice import (
 )
 from npimitate.sim.robot import COMPLIANT, SERVO_PROFILES, ServoProfile
 
-# The paper's masses: train on 0 and 1.0 kg, compare at 0.5 kg, sweep 0 to 1.5 kg.
+# The paper's masses: train on 0 and 1.0 kg, compare at 0.5 kg. The sweeps go past what the
+# robot holds (the holding map: no posture near the offering pose holds 2.0 kg still), so that a
+# range ends where the robot fails, not where the sweep ends.
 DEFAULT_TRAIN_KG: tuple[float, ...] = (0.0, 1.0)
 DEFAULT_COMPARE_KG: float = 0.5
-FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 1.501, 0.1), 3))
-QUICK_SWEEP_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 2.501, 0.1), 3))
+QUICK_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.arange(0.0, 2.501, 0.25))
+CALIBRATION_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+BASELINE_PERTURBED_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +91,11 @@ class LiftExperimentConfig:
             against the share of ``calibration_runs`` perturbed lifts the MAP policy completes
             (latent-action offsets of ``perturbation_scale`` and start-posture offsets of
             ``start_sigma_rad`` per joint); ``calibration_draws`` 0 (or no NUTS) skips it.
+        baseline_masses_kg, baseline_runs: every controller of ``npimitate.baselines``
+            (the plans open loop, the nearest plan by sensed load, the linear policy, the GP with
+            its COP frozen, the GP policy) runs ``baseline_runs`` perturbed lifts at each of
+            these masses, with the perturbations of the calibration (``perturbation_scale``,
+            ``start_sigma_rad``), the same for every controller; 0 runs: unperturbed only.
         filmstrip: render the paper's figure 7.
         servo: the robot's joint servos (``sim.robot.ServoProfile``): ``COMPLIANT`` (default,
             as modelled in ``hoap2.xml``) or ``RIGID`` (the paper's simulator), from
@@ -121,10 +130,12 @@ class LiftExperimentConfig:
     holding_grid: int = 7
     perturbed_runs: int = 20
     perturbation_scale: float = 0.1
-    calibration_masses_kg: tuple[float, ...] = QUICK_SWEEP_KG
+    calibration_masses_kg: tuple[float, ...] = CALIBRATION_KG
     calibration_draws: int = 8
     calibration_runs: int = 20
     start_sigma_rad: float = 0.02
+    baseline_masses_kg: tuple[float, ...] = BASELINE_PERTURBED_KG
+    baseline_runs: int = 10
     filmstrip: bool = True
     servo: ServoProfile = COMPLIANT
     retargeting: dict = dataclasses.field(default_factory=dict)
@@ -132,7 +143,8 @@ class LiftExperimentConfig:
     def __post_init__(self):
         if not self.train_masses_kg:
             raise ValueError("train_masses_kg: expected at least one mass")
-        for name in ("train_masses_kg", "sweep_masses_kg", "calibration_masses_kg"):
+        for name in ("train_masses_kg", "sweep_masses_kg", "calibration_masses_kg",
+                     "baseline_masses_kg"):  # fmt: skip
             for m in getattr(self, name):
                 if not np.isfinite(m) or m < 0:
                     raise ValueError(f"{name}: expected finite masses >= 0 kg, got {m!r}")
@@ -146,7 +158,7 @@ class LiftExperimentConfig:
         if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
             # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
             raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
-        for name in ("perturbed_runs", "calibration_draws", "calibration_runs"):
+        for name in ("perturbed_runs", "calibration_draws", "calibration_runs", "baseline_runs"):
             count = getattr(self, name)
             if not isinstance(count, int) or isinstance(count, bool) or count < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {count!r}")
@@ -208,7 +220,7 @@ class LiftExperimentConfig:
         other = False
         for field in dataclasses.fields(self):
             value, default = getattr(self, field.name), getattr(base, field.name)
-            if field.name in ("sweep_masses_kg", "calibration_masses_kg"):
+            if field.name in ("sweep_masses_kg", "calibration_masses_kg", "baseline_masses_kg"):
                 value, default = tuple(value), tuple(default)
             if value == default:
                 continue
@@ -243,6 +255,8 @@ class LiftExperimentConfig:
             calibration_masses_kg=(0.0, 0.5, 1.0),
             calibration_draws=3,
             calibration_runs=3,
+            baseline_masses_kg=(0.0, 0.5, 1.0, 1.5),
+            baseline_runs=4,
         )
         settings.update(overrides)
         return cls(**settings)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import jax
 import numpy as np
 
 from npimitate.errors import NoStablePlanError
@@ -31,6 +32,7 @@ from npimitate.policy_stages import (
     Evaluation,
     NutsStage,
     PolicyFit,
+    baselines_stage,
     calibration_stage,
     comparison_stage,
     evaluation_stage,
@@ -72,6 +74,7 @@ class LiftResult:
     probe: LimitProbe | None
     robustness: dict | None
     calibration: dict | None
+    baselines: dict
     seconds: float
 
     @property
@@ -113,6 +116,7 @@ class LiftResult:
             "limit_probe": None if self.probe is None else self.probe.record,
             "robustness": self.robustness,
             "calibration": self.calibration,
+            "baselines": self.baselines,
             "posterior_checks": {
                 "policy_nuts": None if self.nuts is None else self.nuts.checks,
                 "plans": [
@@ -178,9 +182,14 @@ def run_lift(
     calibration = calibration_stage(
         config, latent, path, nominal, controller, histories, nuts, keys.calibration, **staged
     )
+    # the perturbations of every baseline: a key of their own, folded from the robustness key
+    baselines = baselines_stage(
+        config, latent, path, evaluation, fit, histories,
+        jax.random.fold_in(keys.perturbations, 1), **staged,
+    )  # fmt: skip
     return LiftResult(
         config, teacher, holding, plans, histories, fit, nuts, evaluation, comparison,
-        comparison_runs, probe, robustness, calibration, time.perf_counter() - started,
+        comparison_runs, probe, robustness, calibration, baselines, time.perf_counter() - started,
     )  # fmt: skip
 
 
@@ -198,6 +207,7 @@ def teacher_stage(
         f"teacher: {demo.source} ({demo.frames} frames"
         + (", synthetic" if demo.synthetic else "")
         + f"), {100 * float(np.sum(latent.explained_variance)):.1f} % variance in "
-        f"{latent.latent_dim} latent dims"
+        f"{latent.posture_dim} latent dims"
+        + (" (and the lean of the legs)" if latent.added_axes else "")
     )
     return teacher

@@ -47,7 +47,7 @@ def plan_until_lift(
     lean prior."""
     config = config or PlannerConfig()
     balance = None
-    if latent_space.added_axes and config.balance_phases:
+    if getattr(latent_space, "added_axes", 0) and config.balance_phases:
         progress(f"plan {mass:g} kg: learning where the robot balances "
                  f"({config.balance_settings().holds} static holds)", 0, 1)  # fmt: skip
         balance = learn_balance(

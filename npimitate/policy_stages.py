@@ -10,6 +10,7 @@ import dataclasses
 import jax
 import numpy as np
 
+from npimitate.baselines import baseline_controllers, run_baselines
 from npimitate.calibration import calibrate
 from npimitate.controller import PolicyController
 from npimitate.evaluation import ComparisonRuns, policy_vs_plan
@@ -218,6 +219,40 @@ def robustness_stage(
         f"{record['plan_completed']}"
     )
     progress(label, 1, 1)
+    return record
+
+
+def baselines_stage(
+    config: LiftExperimentConfig, latent, teacher: np.ndarray, evaluation: Evaluation,
+    fit: PolicyFit, histories: list[History], key: jax.Array, *,
+    progress: ProgressCallback = silent, log=print,
+) -> dict:  # fmt: skip
+    """Every controller the policy must beat (``npimitate.baselines``), unperturbed over the
+    sweep and under ``config.baseline_runs`` perturbations at ``config.baseline_masses_kg``,
+    drawn from ``key``; the evaluation's sweeps serve the rows they already ran."""
+    controllers = baseline_controllers(
+        latent, histories, evaluation.controller, fit.linear, servo=config.servo
+    )
+    sweeps = evaluation.sweeps
+    known = {"lightest_plan": sweeps.open_loop_lifted, "gp_policy": sweeps.policy_lifted}
+    if sweeps.heavier_lifted is not None:
+        known["heaviest_plan"] = sweeps.heavier_lifted
+    runs = run_baselines(
+        controllers, sweeps.masses_kg, config.baseline_masses_kg, latent, teacher,
+        runs=config.baseline_runs, scale=config.perturbation_scale,
+        start_sigma_rad=config.start_sigma_rad, key=key, steps=len(teacher),
+        trained_on_kg=config.train_masses_kg, known=known, servo=config.servo,
+        progress=progress,
+    )  # fmt: skip
+    record = runs.record()
+    rows = record["controllers"]
+    log(
+        "baselines, heaviest lifted unperturbed / perturbed lifts completed: "
+        + ", ".join(
+            f"{name} {row['max_stable_mass_kg']} kg / {row['perturbed_total']}"
+            for name, row in rows.items()
+        )
+    )
     return record
 
 

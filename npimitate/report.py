@@ -1,12 +1,16 @@
 """The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
 
-``report.json`` carries the schema ``npimitate.lift/4``; its keys are read by tests and users
-(``/4`` adds ``calibration`` to ``/3``, which added ``posterior_checks`` to ``/2``, which added
-``robustness`` and the servo profile's ``robot.servo_profile`` and ``robot.servo_interpolate`` to
-``/1``):
+``report.json`` carries the schema ``npimitate.lift/5``; its keys are read by tests and users
+(``/5`` adds ``baselines`` and the plans' ``exploration_rollouts``, ``balance_holds`` and
+``lean`` to ``/4``, which added ``calibration`` to ``/3``, which added ``posterior_checks`` to
+``/2``, which added ``robustness`` and the servo profile's ``robot.servo_profile`` and
+``robot.servo_interpolate`` to ``/1``):
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
-    plans [{mass_kg, stable, completes_lift, trials, attempts, seconds, posterior_converged}],
+    plans [{mass_kg, stable, completes_lift, trials, attempts, exploration_rollouts,
+            balance_holds, lean {prior {holds, tipped, frames, leans_rad, knot_lean_rad,
+            prior_lean_rad, cop_per_rad, ...}, prior_scale_rad, plan_lean_rad} or null, seconds,
+            posterior_converged}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
     open_loop_heavier {plan_mass_kg, masses_kg, stable, max_stable_mass_kg} or null,
     policy {trained_on_kg, kernel, mean, prior_mean, noise, noise_variance, noise_selection,
@@ -21,6 +25,9 @@
     calibration {masses_kg, predicted_probability, measured_rate, brier, unperturbed,
                  brier_unperturbed, draws, runs, scale, start_sigma_rad, predicted, measured}
         or null,
+    baselines {masses_kg, perturbed_masses_kg, perturbed_runs, scale, start_sigma_rad,
+               controllers {name: {stable, max_stable_mass_kg, stable_range_kg, censored,
+                                   perturbed_completed, perturbed_total}}},
     robot_limit {max_held_kg, hold_s, masses_kg,
                  poses {deepest|offering: {centre, radius, postures, share_held, max_held_kg}}}
         or null,
@@ -83,6 +90,16 @@ the plan's whatever the policy does (docs/results.md, "Where it differs from the
 ``open_loop_heavier`` sweeps the heaviest training plan open loop, as ``open_loop`` does the
 0 kg plan (null with one training mass): the baseline that senses nothing.
 
+``baselines`` runs every controller the policy must beat the same way (``npimitate.baselines``:
+the lightest and the heaviest training plans open loop, the nearest plan by the load sensed at
+the start, the linear policy closed loop, the GP with its COP input frozen to the nearest
+history's, and the GP policy): unperturbed over the sweep (``censored``: the run of lifts
+reaches the sweep's top) and under the same perturbations at a few masses.
+
+``plans[].lean`` is the lean of the legs the planner learned from static holds
+(``npimitate.inference.balance``): the holds, the lean at which each held posture's COP was at
+mid-foot (the prior mean of the plan's lean), the prior's scale, and the plan's own lean.
+
 The paper's figures (Grimes & Rao 2008, section IV) are quoted beside the measured ones.
 """
 
@@ -93,9 +110,10 @@ from typing import Any
 
 import numpy as np
 
+from npimitate.baseline_report import baseline_lines
 from npimitate.posterior_report import calibration_lines, posterior_lines
 
-SCHEMA = "npimitate.lift/4"
+SCHEMA = "npimitate.lift/5"
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
 PAPER = {
@@ -302,16 +320,17 @@ def _balance_line(balance: dict | None) -> str:
     if not balance:
         return ""
     planner = (
-        " The planner's latent space has the lean of the legs about the ankles as a third axis, "
-        "so the planner may balance the motion itself." if balance.get("lean_axis") else ""
+        " The planner's latent space has the lean of the legs about the ankles as a further "
+        "axis; the robot learns the lean that balances the motion from static holds (the COP "
+        "its feet sense), and the plan infers it." if balance.get("lean_axis") else ""
     )
     if balance["limit"] is None or balance["frames"] == 0:
         return planner
     return (
-        f" Balanced for this robot: {balance['frames']} frames' legs turned back (at most "
-        f"{balance['max_lean_rad']:.3f} rad) so that the static centre of mass at 0 kg lies at "
-        f"most at {balance['limit']:g} on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)."
-        + planner
+        f" Balanced by the centre-of-mass comparison (it reads the simulator's masses): "
+        f"{balance['frames']} frames' legs turned back (at most {balance['max_lean_rad']:.3f} "
+        f"rad) so that the static centre of mass at 0 kg lies at most at {balance['limit']:g} "
+        f"on the feet (-1 heel pads, 0 mid-foot, +1 toe pads)." + planner
     )
 
 
@@ -379,6 +398,7 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
         cells += [policy.get(m, "—"), share]
         lines.append("| " + " | ".join(cells) + " |")
     lines += limit_lines(report)
+    lines += baseline_lines(report)
     lines += posterior_lines(report) + calibration_lines(report)
     if figures:
         lines += ["", "## Figures", ""]

@@ -125,8 +125,12 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
             "synthetic": demonstration.synthetic,
             "frames": demonstration.frames,
             "duration_s": demonstration.duration_s,
-            "latent_dim": int(latent.latent_dim),
-            "explained_variance": [float(v) for v in latent.explained_variance],
+            # the principal axes (--latent-dim); the lean of the legs, where added, is the
+            # latent space's last axis (latent_path.nc) and explains no variance
+            "latent_dim": int(latent.posture_dim),
+            "explained_variance": [
+                float(v) for v in latent.explained_variance[: latent.posture_dim]
+            ],
             "clipped_joints": list(demonstration.clipped_joints),
             "balance": teacher.balance_record(),
             "pace": demonstration.pace_record(),

@@ -9,9 +9,9 @@ import pytest
 
 from npimitate.cli import main
 from npimitate.demonstration import (
+    COM_BALANCE_LIMIT,
     LEAD_IN_S,
     MAX_JOINT_SPEED,
-    RECORDING_BALANCE_LIMIT,
     load_demonstration,
 )
 from npimitate.sim.balance import static_support_positions
@@ -68,19 +68,21 @@ def test_load_file_demonstration(mocap_dir):
     assert d.dropped_tpose
     np.testing.assert_array_equal(d.joint_angles[0], STAND_POSE)
     np.testing.assert_array_equal(d.human_positions[0], d.human_positions[d.lead_in_frames])
-    # balanced for the robot: the bend put its centre of mass 91 % of the way to the toe pads
+    # kinematics only by default: the bend puts the robot's centre of mass 91 % of the way to
+    # the toe pads (the test reads the simulator's masses to check it)
     recorded = slice(d.lead_in_frames, None)
-    raw = load_demonstration(str(path), balance_limit=None)
-    assert raw.balance_lean is None
-    assert static_support_positions(raw.joint_angles[recorded]).max() > 0.8
-    assert d.balance_limit == RECORDING_BALANCE_LIMIT and d.balanced_frames > 0
-    assert (d.balance_lean[: d.lead_in_frames] == 0).all() and d.balance_lean.max() < 0.3
-    after = static_support_positions(d.joint_angles[recorded])
-    assert after.max() <= RECORDING_BALANCE_LIMIT + 1e-6
+    assert d.balance_limit is None and d.balance_lean is None and d.balanced_frames == 0
+    assert static_support_positions(d.joint_angles[recorded]).max() > 0.8
+    # the centre-of-mass comparison leans the legs back until it is at mid-foot
+    com = load_demonstration(str(path), balance_limit=COM_BALANCE_LIMIT)
+    assert com.balance_limit == COM_BALANCE_LIMIT and com.balanced_frames > 0
+    assert (com.balance_lean[: com.lead_in_frames] == 0).all() and com.balance_lean.max() < 0.3
+    after = static_support_positions(com.joint_angles[recorded])
+    assert after.max() <= COM_BALANCE_LIMIT + 1e-6
     # recorded frames that needed no lean are the raw ones, bit for bit (the lead-in moves into
     # the first recorded frame, which may have been leaned)
-    kept = (d.balance_lean == 0) & (np.arange(d.frames) >= d.lead_in_frames)
-    np.testing.assert_array_equal(d.joint_angles[kept], raw.joint_angles[kept])
+    kept = (com.balance_lean == 0) & (np.arange(com.frames) >= com.lead_in_frames)
+    np.testing.assert_array_equal(com.joint_angles[kept], d.joint_angles[kept])
 
 
 def test_demo_synthetic_writes_the_run_folder(tmp_path, capsys):
@@ -93,8 +95,9 @@ def test_demo_synthetic_writes_the_run_folder(tmp_path, capsys):
     assert len(summary["explained_variance"]) == 2 and sum(summary["explained_variance"]) > 0.95
     xr = pytest.importorskip("xarray")
     with xr.open_dataset(out / "latent_path.nc", engine="h5netcdf") as ds:
-        assert ds["z"].shape == (EPISODE_STEPS, 2)
-        assert ds["components"].shape == (25, 2)
+        # the two principal axes and the lean of the legs
+        assert ds["z"].shape == (EPISODE_STEPS, 3)
+        assert ds["components"].shape == (25, 3)
         assert ds.attrs["synthetic"] == 1
         z = ds["z"].values
     # The lift's shape in latent space: it leaves the start, is farthest from it mid-way (the
@@ -121,9 +124,10 @@ def test_demo_pick_up_clip(mocap_dir, tmp_path):
     assert summary["pace"]["speed_limit_rad_s"] == MAX_JOINT_SPEED
     assert 2.0 < summary["pace"]["time_scale"] < 3.0
     assert 0.5 < sum(summary["explained_variance"]) <= 1.0
-    balance = summary["balance"]
-    assert balance["limit"] == RECORDING_BALANCE_LIMIT and balance["frames"] > 0
-    assert 0.0 < balance["max_lean_rad"] < 0.3
+    # kinematics only: the planner learns the lean along its lean axis
+    assert summary["balance"] == {
+        "limit": None, "frames": 0, "max_lean_rad": 0.0, "lean_axis": True
+    }
 
 
 @pytest.mark.mocap
@@ -134,7 +138,7 @@ def test_demo_retargeting_rules_can_be_switched_off(mocap_dir, tmp_path):
     assert main(argv + ["--out", str(out)]) == 0
     summary = json.loads((out / "demo.json").read_text())
     assert summary["balance"] == {
-        "limit": None, "frames": 0, "max_lean_rad": 0.0, "lean_axis": False
+        "limit": None, "frames": 0, "max_lean_rad": 0.0, "lean_axis": True
     }
     assert summary["pace"] == {"speed_limit_rad_s": None, "time_scale": 1.0}
     raw = load_demonstration(path, balance_limit=None, speed_limit=None)

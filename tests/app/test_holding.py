@@ -50,7 +50,7 @@ def test_summaries_of_a_known_map():
 def teacher():
     from npimitate.experiment import load_teacher
 
-    return load_teacher("synthetic", seed=0)
+    return load_teacher("synthetic", seed=0, lean_axis=False)
 
 
 @pytest.mark.slow

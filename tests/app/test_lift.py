@@ -28,7 +28,7 @@ def report(tmp_path_factory):
 def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
-    assert data["schema"] == "npimitate.lift/4"
+    assert data["schema"] == "npimitate.lift/5"
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and not data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {
@@ -165,7 +165,8 @@ def test_policy_record_holds_the_fits_evidence(report):
     evidence = record["evidence"]
     assert set(evidence) == {"log_marginal_likelihood", "loo_log_density"}
     for values in evidence.values():
-        assert len(values) == len(record["hyperparameters"]) == 2  # one per latent action
+        # one per latent action: the two posture axes and the lean of the legs
+        assert len(values) == len(record["hyperparameters"]) == 3
         assert all(math.isfinite(v) for v in values)
 
 

@@ -11,7 +11,7 @@ from npimitate.sim.lift_task import STAND_POSE
 
 @pytest.fixture(scope="module")
 def teacher():
-    return load_teacher("synthetic", seed=0)
+    return load_teacher("synthetic", seed=0, lean_axis=False)
 
 
 def decoded(teacher, path):

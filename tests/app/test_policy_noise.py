@@ -108,7 +108,7 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
     histories = [histories[0], histories[1], histories[1], histories[0]]
     swept, nominals = [], []
 
-    def fake_controller(latent, gp, hist, nominal, margin):
+    def fake_controller(latent, gp, hist, nominal, margin, servo):
         nominals.append(nominal)
         return object()
 

@@ -289,15 +289,22 @@ def test_best_actions_prefers_surviving_then_nearest_the_teacher():
     assert best([]) == 0.0  # nothing tried yet: the fallback
 
 
-def test_an_axis_the_teacher_holds_still_takes_the_lean_scale():
-    from npimitate.inference.planner_config import latent_scales, posture_dims
+def test_the_lean_axes_take_the_lean_scale():
+    from npimitate.inference.planner_config import latent_scales, lean_axes, posture_dims
     from npimitate.inference.planning_steps import dbn_kwargs
 
     rng = np.random.default_rng(2)
-    teacher = np.column_stack([rng.normal(0.0, [2.0, 0.5], size=(50, 2)), np.zeros(50)])
+    # the lean axis moves (the learned lean prior); it is a lean by position, not by stillness
+    teacher = np.column_stack([rng.normal(0.0, [2.0, 0.5], size=(50, 2)), rng.normal(0.2, 0.05,
+                                                                                        50)])
     config = PlannerConfig(lean_scale=0.25)
-    np.testing.assert_allclose(latent_scales(teacher, config), [*teacher[:, :2].std(0), 0.25])
-    assert posture_dims(teacher) == 2
-    kwargs = dbn_kwargs(config, teacher)
-    np.testing.assert_allclose(kwargs["sigma_e"], config.sigma_e * latent_scales(teacher, config))
+    np.testing.assert_array_equal(lean_axes(teacher, 1), [False, False, True])
+    np.testing.assert_allclose(latent_scales(teacher, config, 1), [*teacher[:, :2].std(0), 0.25])
+    np.testing.assert_allclose(latent_scales(teacher, config), teacher.std(0))
+    assert posture_dims(teacher, 1) == 2 and posture_dims(teacher) == 3
+    kwargs = dbn_kwargs(config, teacher, 1)
+    np.testing.assert_allclose(kwargs["sigma_e"],
+                               config.sigma_e * latent_scales(teacher, config, 1))  # fmt: skip
     assert kwargs["final_dims"] == 2 and kwargs["constrained"] == (-2, -1)
+    with pytest.raises(ValueError, match="lean_dims"):
+        lean_axes(teacher, 3)
