@@ -4,8 +4,10 @@
     python docs/make_tables.py --check  # exit 1 if a document's table differs from the records
 
 The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``npimitate lift
---seed N``), ``paper_state/seedN.json`` (``evaluation.json`` of ``npimitate evaluate --inputs
-posture+cop`` on that run's plans), ``single/NAME.json`` (one ``lift`` each) and
+--seed N``), ``servo_other/seedN.json`` (the same with the other servo profile),
+``quick/seedN.json`` (``lift --quick``), ``com_prelean/seedN.json`` (``lift`` with the
+retargeting's centre-of-mass pre-lean in place of the learned lean), ``single/NAME.json`` (one
+``lift`` each) and
 ``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md)
 and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration) and
 ``planner_balance/NAME.json`` (``python studies/planner_balance.py``, rows of seeds) and
@@ -66,78 +68,190 @@ def _cop_closer(record: dict) -> bool:
     return versus["cop_rmse_policy"] < versus["cop_rmse_open_loop"]
 
 
-def _state_column(records: dict[str, dict]) -> dict[str, str]:
-    """The figures of one policy state over the runs."""
-    n = len(records)
-    robust = [r["robustness"] for r in records.values()]
-    gp_better = sum(r["holdout_mse"]["gp"] < r["holdout_mse"]["linear"] for r in records.values())
-    at_least = sum(r["policy_completed"] >= r["plan_completed"] for r in robust)
-    reach = [_range_to(r) for r in records.values()]
-    reach = (f"to {_span(reach, '.1f')} kg" if any(m is not None for m in reach)
-             else "none lifts 0 kg")  # fmt: skip
-    return {
-        "lifts": f"{sum(map(_lifts_to_1kg, records.values()))} of {n} ({reach})",
-        "mse": f"{gp_better} of {n} "
-        f"(GP {_span([r['holdout_mse']['gp'] for r in records.values()], '.1e')}, "
-        f"linear {_span([r['holdout_mse']['linear'] for r in records.values()], '.2f')})",
-        "cop": f"{sum(map(_cop_closer, records.values()))} of {n} (policy "
-        f"{_span([r['policy_vs_plan']['cop_rmse_policy'] for r in records.values()], '.3f')}, "
-        f"0 kg plan "
-        f"{_span([r['policy_vs_plan']['cop_rmse_open_loop'] for r in records.values()], '.3f')})",
-        "robust": f"{sum(r['policy_completed'] for r in robust)} of "
-        f"{sum(r['runs'] for r in robust)} (the plan alone: "
-        f"{sum(r['plan_completed'] for r in robust)}); at least the plan's on {at_least} of {n}",
-    }
-
-
 def _stopped(record: dict) -> bool:
     """The record is a run's manifest: the run stopped before it learned a policy."""
     return record.get("status") == "failed"
 
 
-def default_table() -> str:
-    """The paper's four results over the seeds, for the default policy and the paper's state.
+def _plans_lift(record: dict, masses=(0.0, 1.0)) -> bool:
+    by = {p["mass_kg"]: p for p in record["plans"]}
+    return all(m in by and by[m]["completes_lift"] for m in masses)
 
-    A seed whose run stopped before a policy (its record is the run's manifest) counts in the
-    plans' row and is named in the first; the policy's rows are over the runs that completed.
-    """
-    seeds, paper = _load("default"), _load("paper_state")
+
+def _trials(records: dict[str, dict], mass: float) -> str:
+    """The kept planning run's trials of ``mass`` per seed, with the planning runs where more
+    than one was needed (``trials/runs``)."""
+    cells = []
+    for r in records.values():
+        plan = next((p for p in r["plans"] if p["mass_kg"] == mass), None)
+        if plan is None:
+            cells.append("-")
+            continue
+        runs = plan.get("attempts", 1)
+        cells.append(f"{plan['trials']}" + (f"/{runs}" if runs > 1 else ""))
+    return ", ".join(cells)
+
+
+def _baseline(record: dict, name: str) -> dict | None:
+    return (record.get("baselines") or {}).get("controllers", {}).get(name)
+
+
+def _reach(records, name) -> str:
+    rows = [_baseline(r, name) for r in records.values()]
+    rows = [row for row in rows if row is not None]
+    if not rows:
+        return "not run"
+    censored = sum(row["censored"] for row in rows)
+    return (f"to {_span([row['max_stable_mass_kg'] for row in rows], '.1f')} kg"
+            + (f" ({censored} at the sweep's top)" if censored else ""))  # fmt: skip
+
+
+COMPARED = ("lightest_plan", "heaviest_plan", "nearest_plan", "linear_policy", "gp_cop_frozen")
+
+
+def _perturbed(records) -> dict[str, str]:
+    totals = {name: [] for name in (*COMPARED, "gp_policy")}
+    for r in records.values():
+        for name in totals:
+            row = _baseline(r, name)
+            totals[name].append(None if row is None else row["perturbed_total"])
+    runs = [r.get("baselines") for r in records.values() if r.get("baselines")]
+    if not runs or any(v is None for v in totals["gp_policy"]):
+        return {"beats_all": "not run", "beats_frozen": "not run", "counts": "not run"}
+    n = len(records)
+    per_seed = runs[0]["perturbed_runs"] * len(runs[0]["perturbed_masses_kg"])
+    gp = totals["gp_policy"]
+    beats_all = sum(all(g > totals[b][i] for b in COMPARED) for i, g in enumerate(gp))
+    beats_frozen = sum(g > f for g, f in zip(gp, totals["gp_cop_frozen"], strict=True))
+    counts = ", ".join(f"{LABELS[name]} {sum(totals[name])}" for name in (*COMPARED, "gp_policy"))
+    return {
+        "beats_all": f"{beats_all} of {n}",
+        "beats_frozen": f"{beats_frozen} of {n}",
+        "counts": f"of {per_seed * n}: {counts}",
+    }
+
+
+LABELS = {"lightest_plan": "0 kg plan", "heaviest_plan": "1.0 kg plan",
+          "nearest_plan": "nearest plan", "linear_policy": "linear policy",
+          "gp_cop_frozen": "GP, COP frozen", "gp_policy": "GP policy"}  # fmt: skip
+
+
+def _column(seeds: dict[str, dict]) -> dict[str, str]:
+    """The figures of one set of seeds' ``report.json`` records, by row."""
     runs = {name: r for name, r in seeds.items() if not _stopped(r)}
     stopped = [f"{name.removeprefix('seed')} ({r['error']})" for name, r in seeds.items()
                if _stopped(r)]  # fmt: skip
     n = len(runs)
+    if not n:
+        return {"runs": f"0 of {len(seeds)}; stopped: seed " + "; seed ".join(stopped)}
     open_loop = [r["open_loop"]["max_stable_mass_kg"] for r in runs.values()]
     fails = sum(m is not None and m < 1.0 for m in open_loop)
-    plans = sum(all(p["completes_lift"] for p in r["plans"]) for r in seeds.values())
-    default, state = _state_column(runs), _state_column(paper)
-    seconds = [r["seconds_total"] for r in runs.values()]
-    rows = [
-        ("runs that learn a policy (the rows below are over these)", "",
-         f"{n} of {len(seeds)}" + (f"; stopped: seed {'; seed '.join(stopped)}" if stopped else ""),
-         "same plans"),
-        ("the open-loop 0 kg plan fails below 1.0 kg", "fails above 0.4 kg",
-         f"{fails} of {n} (lifts to {_span(open_loop, '.1f')} kg)", "same plans"),
-        ("the policy lifts every mass 0-1.0 kg", "0-1.2 kg", default["lifts"], state["lifts"]),
-        ("GP hold-out MSE below the linear fit's", "0.023 / 0.339", default["mse"], state["mse"]),
-        ("COP at 0.5 kg closer to the 0.5 kg plan's than the open-loop 0 kg plan's",
-         "match closely", default["cop"], state["cop"]),
-        ("1.0 kg lifts completed under small action perturbations", "not reported",
-         default["robust"], state["robust"]),
-        ("training plans (0, 0.5, 1.0 kg) that complete the lift", "all",
-         f"{plans} of {len(seeds)}",
-         "same plans"),
-        ("heaviest mass a posture near the final pose holds still", "1.2 kg",
-         f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg "
-         "(the top of the sweep: 1.5 kg)", ""),
-        ("variance explained by 2 latent dimensions", "0.98",
-         _span([sum(r["latent"]["explained_variance"]) for r in runs.values()], ".3f"), ""),
-        ("seconds per run (two at a time on 2 cores, beside other jobs)", "",
-         _span(seconds, ".0f"), ""),
-    ]  # fmt: skip
-    head = ("| result | paper | default policy (cop+load+phase), seeds 0-"
-            f"{len(seeds) - 1} | paper's state (posture+cop), same plans |"
-            "\n|---|---|---|---|")  # fmt: skip
-    return head + "\n" + "\n".join(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows)
+    reach = [_range_to(r) for r in runs.values()]
+    gp_better = sum(r["holdout_mse"]["gp"] < r["holdout_mse"]["linear"] for r in runs.values())
+    perturbed = _perturbed(runs)
+    return {
+        "runs": f"{n} of {len(seeds)}"
+        + (f"; stopped: seed {'; seed '.join(stopped)}" if stopped else ""),
+        "plans": f"{sum(_plans_lift(r) for r in seeds.values())} of {len(seeds)} "
+        f"(trials per seed, 0 kg: {_trials(seeds, 0.0)}; 1.0 kg: {_trials(seeds, 1.0)})",
+        "open_loop": f"{fails} of {n} (lifts to {_span(open_loop, '.1f')} kg)",
+        "lifts": f"{sum(map(_lifts_to_1kg, runs.values()))} of {n} "
+        + (f"(to {_span(reach, '.1f')} kg)" if any(m is not None for m in reach)
+           else "(none lifts 0 kg)"),
+        "mse": f"{gp_better} of {n} "
+        f"(GP {_span([r['holdout_mse']['gp'] for r in runs.values()], '.1e')}, "
+        f"linear {_span([r['holdout_mse']['linear'] for r in runs.values()], '.2f')})",
+        "cop": f"{sum(map(_cop_closer, runs.values()))} of {n} (policy "
+        f"{_span([r['policy_vs_plan']['cop_rmse_policy'] for r in runs.values()], '.3f')}, "
+        f"0 kg plan "
+        f"{_span([r['policy_vs_plan']['cop_rmse_open_loop'] for r in runs.values()], '.3f')})",
+        "beats_all": perturbed["beats_all"],
+        "beats_frozen": perturbed["beats_frozen"],
+        "perturbed": perturbed["counts"],
+        **{f"reach_{name}": _reach(runs, name) for name in (*COMPARED, "gp_policy")},
+        "limit": f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg",
+        "variance": _span([sum(r["latent"]["explained_variance"]) for r in runs.values()],
+                          ".3f"),  # fmt: skip
+        "seconds": _span([r["seconds_total"] for r in runs.values()], ".0f"),
+    }
+
+
+ROWS = (
+    ("runs", "runs that learn a policy (the rows below are over these)", ""),
+    ("plans", "0 kg and 1.0 kg plans that do the lift within the planner's budget (3 planning "
+              "runs x 10 trials; trials/runs where more than one run was needed)", "all"),
+    ("open_loop", "the open-loop 0 kg plan fails below 1.0 kg", "fails above 0.4 kg"),
+    ("lifts", "the policy lifts every mass 0-1.0 kg", "0-1.2 kg"),
+    ("mse", "GP hold-out MSE below the linear fit's (interleaved steps)", "0.023 / 0.339"),
+    ("cop", "COP at 0.5 kg closer to the 0.5 kg plan's than the open-loop 0 kg plan's",
+     "match closely"),
+    ("beats_all", "perturbed lifts: the GP policy completes more than every baseline",
+     "not reported"),
+    ("beats_frozen", "perturbed lifts: the GP policy completes more than with its COP frozen",
+     "not reported"),
+    ("perturbed", "perturbed lifts completed, all seeds", "not reported"),
+    ("reach_heaviest_plan", "unperturbed: the 1.0 kg plan open loop lifts from 0 kg", ""),
+    ("reach_nearest_plan", "unperturbed: the nearest plan by sensed load lifts from 0 kg", ""),
+    ("reach_linear_policy", "unperturbed: the linear policy closed loop lifts from 0 kg",
+     "not run closed loop"),
+    ("reach_gp_cop_frozen", "unperturbed: the GP with its COP frozen lifts from 0 kg", ""),
+    ("limit", "heaviest mass a posture near the final pose holds still", "1.2 kg"),
+    ("variance", "variance explained by 2 latent dimensions", "0.98"),
+    ("seconds", "seconds per run (two at a time on 2 cores, beside other jobs)", ""),
+)  # fmt: skip
+
+
+def _table(columns: list[tuple[str, dict[str, dict]]]) -> str:
+    columns = [(head, _column(seeds)) for head, seeds in columns if seeds]
+    head = "| result | paper | " + " | ".join(h for h, _ in columns) + " |\n|---|---|"
+    head += "---|" * len(columns)
+    lines = [f"| {label} | {paper} | " + " | ".join(c.get(key, "") for _, c in columns) + " |"
+             for key, label, paper in ROWS]  # fmt: skip
+    return head + "\n" + "\n".join(lines)
+
+
+def _seeds_label(records: dict) -> str:
+    seeds = sorted(int(name.removeprefix("seed")) for name in records)
+    return f"seeds {seeds[0]}-{seeds[-1]}" if seeds else "no seeds"
+
+
+def default_table() -> str:
+    """The paper's results and the baselines over the seeds, for each servo profile (the
+    default's records in ``default/``, the other's in ``servo_other/``)."""
+    default, other = _load("default"), _load("servo_other")
+    name = next(iter(default.values()))["robot"]["servo_profile"] if default else "?"
+    other_name = next(iter(other.values()))["robot"]["servo_profile"] if other else "?"
+    return _table([(f"default (`{name}` servos), {_seeds_label(default)}", default),
+                   (f"`--servo {other_name}`, {_seeds_label(other)}", other)])  # fmt: skip
+
+
+def quick_table() -> str:
+    """The same rows for ``lift --quick`` over its seeds (``quick/``)."""
+    quick = _load("quick")
+    return _table([(f"`--quick`, {_seeds_label(quick)}", quick)])
+
+
+def balance_table() -> str:
+    """The sensor-learned lean (the default's records) beside the centre-of-mass pre-lean of
+    the retargeting (``com_prelean/``), same seeds, same servos."""
+    learned, prelean = _load("default"), _load("com_prelean")
+    if any(r["robot"]["servo_profile"] != "compliant" for r in learned.values()):
+        learned = _load("servo_other")  # the pre-lean's records are of compliant servos
+    lines = []
+    for label, seeds in (("lean learned from static holds (sensors only)", learned),
+                         ("centre of mass computed from the model (pre-lean)", prelean)):
+        runs = {k: r for k, r in seeds.items() if not _stopped(r)}
+        reach = [_range_to(r) for r in runs.values()]
+        lines.append(
+            f"| {label} | {sum(_plans_lift(r) for r in seeds.values())} of {len(seeds)} "
+            f"| {_trials(seeds, 0.0)} | {_trials(seeds, 1.0)} "
+            f"| {_span([r['open_loop']['max_stable_mass_kg'] for r in runs.values()], '.1f')} "
+            f"| {_span(reach, '.1f')} |"
+        )
+    head = ("| balance | 0 and 1.0 kg plans that lift | trials, 0 kg (trials/runs) | trials, "
+            "1.0 kg | open-loop 0 kg plan lifts to (kg) | policy lifts from 0 kg to (kg) |"
+            "\n|" + "---|" * 6)
+    return head + "\n" + "\n".join(lines)
 
 
 def single_table() -> str:
@@ -257,7 +371,8 @@ def planning_table() -> str:
     return head + "\n" + "\n".join(lines)
 
 
-TABLES = {"default": default_table, "planning": planning_table, "single": single_table,
+TABLES = {"default": default_table, "quick": quick_table, "balance": balance_table,
+          "planning": planning_table, "single": single_table,
           "calibration": calibration_table, "planner_balance": planner_balance_table}  # fmt: skip
 
 

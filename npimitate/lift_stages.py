@@ -26,6 +26,19 @@ def swept_masses(config: LiftExperimentConfig) -> list[float]:
     return sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
 
 
+HOLDING_STEP_KG = 0.25
+"""The holding map's mass grid: every 0.25 kg up to the sweep's heaviest, and the planned masses
+(each posture is held at every lean of the lean axis too, so a finer grid costs minutes)."""
+
+
+def holding_masses(config: LiftExperimentConfig) -> list[float]:
+    """The masses the holding map holds: ``HOLDING_STEP_KG`` steps from 0 to the heaviest swept
+    mass (that one included), and every planned mass."""
+    top = max(swept_masses(config))
+    grid = np.round(np.arange(0.0, top + 1e-9, HOLDING_STEP_KG), 6)
+    return sorted({float(m) for m in (*grid, top, *planned_masses(config))})
+
+
 def planned_masses(config: LiftExperimentConfig) -> list[float]:
     """The masses a run plans, in planning order: the training masses, then the comparison
     mass."""
@@ -50,12 +63,12 @@ def holding_stage(
     config: LiftExperimentConfig, latent, teacher: np.ndarray, *,
     progress: ProgressCallback = silent, log=print,
 ) -> HoldingStage | None:  # fmt: skip
-    """Which swept masses postures that pass the lift test can hold still
+    """Which masses (``holding_masses``) postures that pass the lift test can hold still
     (``npimitate.holding``); None where ``config.holding_grid`` is 0."""
     if not config.holding_grid:
         return None
     maps = lift_pose_holding(
-        latent, teacher, swept_masses(config), per_axis=config.holding_grid, progress=progress,
+        latent, teacher, holding_masses(config), per_axis=config.holding_grid, progress=progress,
         servo=config.servo,
     )  # fmt: skip
     stage = HoldingStage(maps, holding_record(maps, config.servo))
