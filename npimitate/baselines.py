@@ -28,14 +28,14 @@ import numpy as np
 from npimitate.calibration import start_offsets
 from npimitate.controller import PolicyController
 from npimitate.histories import History, rest_foot_force, start_load
-from npimitate.inference.joint_targets import joint_target_at
+from npimitate.inference.joint_targets import joint_target_at, joint_targets
 from npimitate.inference.keys import numpy_generator
 from npimitate.lift_criterion import completed_lifts
 from npimitate.perturbation import PerturbedController, action_offsets
 from npimitate.progress import ProgressCallback, silent
-from npimitate.sim.lift_task import STAND_POSE, Observation
+from npimitate.sim.lift_task import STAND_POSE, LiftTask, Observation
 from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import closed_loop
+from npimitate.sim.rollout import closed_loop, rollout
 from npimitate.sim.sensors import foot_load
 from npimitate.sweeps import max_stable_mass, stable_range
 
@@ -219,6 +219,22 @@ class BaselineRuns:
         }  # fmt: skip
 
 
+def open_loop_outcomes(controller: PlanController, masses_kg: Sequence[float], latent_space,
+                       teacher: np.ndarray, *, offsets: np.ndarray, pose: np.ndarray,
+                       servo: ServoProfile = COMPLIANT) -> np.ndarray:  # fmt: skip
+    """``(masses,)`` completed lifts of ``controller``'s plans replayed open loop with latent
+    ``offsets (T, d_a)`` from the start ``pose``, as one batch of ``mujoco.rollout``: the plan is
+    chosen from each mass's reset observation, as the controller chooses it."""
+    task = LiftTask(servo=servo)
+    actions = []
+    for mass in masses_kg:
+        plan = controller.plans[int(controller.choose(task.reset(float(mass), pose)))]
+        actions.append(plan + offsets[: len(plan)])
+    targets = joint_targets(latent_space, np.stack(actions))
+    result = rollout(targets, np.asarray(masses_kg, dtype=float), pose=pose, servo=servo)
+    return np.asarray(completed_lifts(result, latent_space, teacher), dtype=bool)
+
+
 def run_baselines(
     controllers: dict, masses_kg: Sequence[float], perturbed_masses_kg: Sequence[float],
     latent_space, teacher: np.ndarray, *, runs: int, scale: float, start_sigma_rad: float,
@@ -231,7 +247,9 @@ def run_baselines(
     and start-posture offsets of ``start_sigma_rad`` per joint, drawn once from
     ``numpy_generator(key)``, the same for every controller and mass (the comparison is paired).
     A run whose simulation diverges is a failed lift. ``known``: name -> the unperturbed lifts
-    at ``masses_kg`` already run the same way (the evaluation's sweeps), not run again."""
+    at ``masses_kg`` already run the same way (the evaluation's sweeps), not run again. A plan
+    replayed open loop (``PlanController``) runs as a batch (``open_loop_outcomes``): the same
+    targets as one at a time, on every core."""
     known = known or {}
     teacher = np.asarray(teacher, dtype=float)
     rng = numpy_generator(key)
@@ -251,6 +269,14 @@ def run_baselines(
         done += len(masses_kg) if name in known else 0
         lifted[name] = np.array(outcomes, dtype=bool)
         if not runs:
+            continue
+        if isinstance(controller, PlanController):
+            perturbed[name] = np.stack([
+                open_loop_outcomes(controller, perturbed_masses_kg, latent_space, teacher,
+                                   offsets=offsets[r], pose=starts[r], servo=servo)
+                for r in range(runs)
+            ])  # fmt: skip
+            done += runs * len(perturbed_masses_kg)
             continue
         table = np.zeros((runs, len(perturbed_masses_kg)), dtype=bool)
         for r in range(runs):

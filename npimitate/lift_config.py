@@ -30,7 +30,7 @@ DEFAULT_COMPARE_KG: float = 0.5
 FULL_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.round(np.arange(0.0, 2.501, 0.1), 3))
 QUICK_SWEEP_KG: tuple[float, ...] = tuple(float(m) for m in np.arange(0.0, 2.501, 0.25))
 CALIBRATION_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
-BASELINE_PERTURBED_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75)
+BASELINE_PERTURBED_KG: tuple[float, ...] = CALIBRATION_KG
 
 
 @dataclasses.dataclass(frozen=True)

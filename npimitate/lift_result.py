@@ -165,7 +165,16 @@ def run_lift(
         for m in config.train_masses_kg
     ]
     staged = dict(progress=progress, log=log)
-    fit = fit_policy_stage(config, histories, latent, path, keys.policy, **staged)
+    compare = plans.get(config.compare_mass_kg)
+    held_out = None
+    if compare is not None and compare.result.stable and \
+            config.compare_mass_kg not in config.train_masses_kg:  # fmt: skip
+        held_out = history_from_plan(
+            compare.result, latent.latent_dim, inputs=config.policy_inputs, servo=config.servo
+        )
+    fit = fit_policy_stage(
+        config, histories, latent, path, keys.policy, held_out=held_out, **staged
+    )
     nuts = nuts_stage(config, histories, keys.nuts, fit, **staged)
     nominal = plans[config.train_masses_kg[0]]
     heaviest = plans[max(config.train_masses_kg)]

@@ -16,6 +16,7 @@ from npimitate.controller import PolicyController
 from npimitate.evaluation import ComparisonRuns, policy_vs_plan
 from npimitate.histories import History, stack_histories, state_names
 from npimitate.inference.diagnostics import posterior_checks
+from npimitate.inference.policy_gp import holdout_mse
 from npimitate.inference.policy_nuts import sample_gp_policy
 from npimitate.lift_config import LiftExperimentConfig
 from npimitate.lift_stages import PlannedMass, swept_masses
@@ -52,10 +53,13 @@ class PolicyFit:
 
 def fit_policy_stage(
     config: LiftExperimentConfig, histories: list[History], latent, teacher: np.ndarray,
-    key: jax.Array, *, progress: ProgressCallback = silent, log=print,
+    key: jax.Array, *, held_out: History | None = None, progress: ProgressCallback = silent,
+    log=print,
 ) -> PolicyFit:  # fmt: skip
     """The GP policy of ``config`` (kernel, noise, prior mean) and the linear baseline; ``key``
-    draws the fit's restarts (``RunKeys.policy``)."""
+    draws the fit's restarts (``RunKeys.policy``). ``held_out``: a whole history the policy is
+    not trained on (the comparison mass's plan), whose MSE joins the interleaved hold-out's as
+    ``holdout_mse["gp_whole"]``, ``["linear_whole"]``."""
     progress("GP policy (type-II MAP)", 0, 1)
     settings = dict(
         kernel=config.kernel, key=key, restarts=config.policy_restarts,
@@ -87,6 +91,17 @@ def fit_policy_stage(
         f"policy: hold-out MSE GP {holdout['gp']:.4f} vs linear {holdout['linear']:.4f} "
         f"({holdout['n_test']} held-out steps); MAP restarts agree: {policy.restarts_agree}"
     )
+    if held_out is not None:
+        holdout = {
+            **holdout,
+            "gp_whole": holdout_mse(policy.predict, held_out.states, held_out.actions),
+            "linear_whole": holdout_mse(linear.predict, held_out.states, held_out.actions),
+            "whole_mass_kg": float(held_out.mass_kg),
+        }
+        log(
+            f"policy: the {held_out.mass_kg:g} kg plan held out whole: MSE GP "
+            f"{holdout['gp_whole']:.4f} vs linear {holdout['linear_whole']:.4f}"
+        )
     return PolicyFit(policy, linear, holdout, tried)
 
 
