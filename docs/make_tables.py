@@ -39,7 +39,7 @@ def _span(values, spec=".2f") -> str:
     if not values:
         return "none"
     lo, hi = format(min(values), spec), format(max(values), spec)
-    return lo if lo == hi else f"{lo}-{hi}"
+    return lo if lo == hi else f"{lo} to {hi}" if min(values) < 0 else f"{lo}-{hi}"
 
 
 def _swept(record: dict) -> list[tuple[float, bool]]:
@@ -102,8 +102,13 @@ def _reach(records, name) -> str:
     if not rows:
         return "not run"
     censored = sum(row["censored"] for row in rows)
-    return (f"to {_span([row['max_stable_mass_kg'] for row in rows], '.1f')} kg"
-            + (f" ({censored} at the sweep's top)" if censored else ""))  # fmt: skip
+    reach = [row["max_stable_mass_kg"] for row in rows]
+    if all(m is None for m in reach):
+        return "none lifts 0 kg"
+    failed = sum(m is None for m in reach)
+    return (f"to {_span(reach, '.1f')} kg"
+            + (f" ({censored} at the sweep's top)" if censored else "")
+            + (f"; {failed} lift none" if failed else ""))  # fmt: skip
 
 
 COMPARED = ("lightest_plan", "heaviest_plan", "nearest_plan", "linear_policy", "gp_cop_frozen")
@@ -197,7 +202,7 @@ ROWS = (
     ("reach_gp_cop_frozen", "unperturbed: the GP with its COP frozen lifts from 0 kg", ""),
     ("limit", "heaviest mass a posture near the final pose holds still", "1.2 kg"),
     ("variance", "variance explained by 2 latent dimensions", "0.98"),
-    ("seconds", "seconds per run (two at a time on 2 cores, beside other jobs)", ""),
+    ("seconds", "seconds per run (up to four at a time on 2 cores)", ""),
 )  # fmt: skip
 
 
@@ -254,6 +259,34 @@ def balance_table() -> str:
     return head + "\n" + "\n".join(lines)
 
 
+def lean_table() -> str:
+    """Per training mass over the default's seeds: the static holds, the COP's slope against the
+    lean they measured, the lean prior they gave and the plan's own lean."""
+    runs = {k: r for k, r in _load("default").items() if not _stopped(r)}
+    lines = []
+    for mass in (0.0, 1.0):
+        plans = [p for r in runs.values() for p in r["plans"] if p["mass_kg"] == mass]
+        leans = [p["lean"] for p in plans if p.get("lean") and p["lean"]["prior"]]
+        if not leans:
+            continue
+        prior = [x["prior"] for x in leans]
+        slopes = [b for x in prior for b in x["cop_per_rad"]]
+        lines.append(
+            f"| {mass:g} | {_span([x['holds'] for x in prior], 'd')} "
+            f"({_span([x['tipped'] for x in prior], 'd')} tipped) "
+            f"| {_span(slopes, '.1f')} "
+            f"| {_span([x['prior_lean_rad']['mean'] for x in prior], '.3f')} / "
+            f"{_span([x['prior_lean_rad']['max'] for x in prior], '.3f')} "
+            f"| {leans[0]['prior_scale_rad']:g} "
+            f"| {_span([x['plan_lean_rad']['mean'] for x in leans], '.3f')} / "
+            f"{_span([x['plan_lean_rad']['max'] for x in leans], '.3f')} |"
+        )
+    head = ("| mass (kg) | static holds per seed | COP per rad of lean | prior lean, mean / max "
+            "over the motion (rad) | prior scale (rad) | plan's lean, mean / max (rad) |\n|"
+            + "---|" * 6)  # fmt: skip
+    return head + "\n" + "\n".join(lines)
+
+
 def single_table() -> str:
     """One ``lift`` each at the default settings on other teachers and robots."""
     runs = _load("single")
@@ -305,8 +338,8 @@ def calibration_table() -> str:
 
 
 MODE_LABELS = {
-    "retargeted": "balanced by the retargeting (the default), no lean",
-    "lean": "unbalanced, the planner's lean axis",
+    "retargeted": "pre-leaned by the centre of mass computed from the model, no lean axis",
+    "lean": "unbalanced, the lean axis explored alone (slow held offsets, no holds)",
 }
 
 
@@ -372,6 +405,7 @@ def planning_table() -> str:
 
 
 TABLES = {"default": default_table, "quick": quick_table, "balance": balance_table,
+          "lean": lean_table,
           "planning": planning_table, "single": single_table,
           "calibration": calibration_table, "planner_balance": planner_balance_table}  # fmt: skip
 

@@ -63,7 +63,7 @@ from npimitate.inference.planning_steps import (
 from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
 from npimitate.models.dbn import rollout_gain, rollout_mean, state_space_dbn
 from npimitate.sim.lift_task import LiftTask
-from npimitate.sim.robot import COMPLIANT, ServoProfile
+from npimitate.sim.robot import COMPLIANT, ServoProfile, validate_mass
 
 __all__ = [
     "COP", "DYNAMICS_PRIOR_MEANS", "PITCH_RATE", "STAGES", "PlannerConfig", "PlanningResult",
@@ -126,7 +126,7 @@ def plan_for_mass(
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
     Args:
-        mass: object mass in kg (the task parameter theta), >= 0.
+        mass: object mass in kg (the task parameter theta), 0 to ``MAX_MASS_KG``.
         teacher: ``(T, d_a)`` teacher path e_{1:T} in the latent posture space.
         latent_space: ``npimitate.models.posture.LatentSpace`` (encode/decode).
         key: the JAX PRNG key of exploration (through ``numpy_generator``) and inference
@@ -151,8 +151,7 @@ def plan_for_mass(
     teacher = np.asarray(teacher, dtype=float)
     if teacher.ndim != 2:
         raise ValueError(f"teacher must have shape (T, d_a), got {teacher.shape}")
-    if not np.isfinite(mass) or mass < 0:
-        raise ValueError(f"mass must be a finite number >= 0 kg, got {mass!r}")
+    mass = validate_mass(mass)
     start = time.perf_counter()
     callback = progress or (lambda step, done, total: None)
     total = len(STAGES) * config.max_trials

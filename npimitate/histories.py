@@ -180,16 +180,25 @@ def history_from_arrays(
     return History(float(mass_kg), states, np.asarray(plan, dtype=float), inputs, postures)
 
 
-def history_from_plan(result: PlanningResult, latent_dim: int, *, phase: bool = False,
-                      inputs: str | None = None,
+def history_from_plan(result: PlanningResult, latent_dim: int | None = None, *,
+                      phase: bool = False, inputs: str | None = None,
                       servo: ServoProfile = COMPLIANT) -> History:  # fmt: skip
     """The policy's training pairs from one executed plan: s_t (before a_t) and a_t.
 
     The planner's ``history_states[t]`` is the observation after action t, so the state in which
     a_t was taken is the previous row (the reset observation for t = 0). The policy state keeps
     the latent posture and the COP (the paper's 3-D state), not the gyro; ``phase`` and
-    ``inputs`` as ``history_from_arrays``; ``servo``: the robot the plan ran on.
+    ``inputs`` as ``history_from_arrays``; ``servo``: the robot the plan ran on. ``latent_dim``:
+    the plan's latent dimensions (default: its own, the lean of the legs included).
     """
+    plan_dim = np.asarray(result.plan).shape[1]
+    if latent_dim is None:
+        latent_dim = plan_dim
+    if latent_dim != plan_dim:
+        raise ValueError(
+            f"latent_dim: the plan has {plan_dim} latent dimensions (the lean of the legs "
+            f"included), got {latent_dim}"
+        )
     return history_from_arrays(
         result.mass_kg, result.plan, result.history_states, result.initial_state, latent_dim,
         phase=phase, inputs=inputs, servo=servo,

@@ -32,9 +32,10 @@ from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
 HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
-HOLDING_LEANS_RAD = (0.0, 0.1, 0.2, 0.3)
+HOLDING_LEANS_RAD = (0.1, 0.2)
 """The leans of the legs each disc posture is tried at, where the latent space has a lean axis:
-up to the largest lean that balancing the recorded pick-up clip needs (0.24 rad), and beyond."""
+about the leans the static holds find for the pick-up clip's final postures (0.12 rad at 0 kg,
+0.16 rad at 1.0 kg)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,7 +20,7 @@ from npimitate.policy_choice import (
     check_policy_mean,
     check_policy_noise,
 )
-from npimitate.sim.robot import COMPLIANT, SERVO_PROFILES, ServoProfile
+from npimitate.sim.robot import COMPLIANT, SERVO_PROFILES, ServoProfile, validate_mass
 
 # The paper's masses: train on 0 and 1.0 kg, compare at 0.5 kg. The sweeps go past what the
 # robot holds (the holding map: no posture near the offering pose holds 2.0 kg still), so that a
@@ -146,12 +146,8 @@ class LiftExperimentConfig:
         for name in ("train_masses_kg", "sweep_masses_kg", "calibration_masses_kg",
                      "baseline_masses_kg"):  # fmt: skip
             for m in getattr(self, name):
-                if not np.isfinite(m) or m < 0:
-                    raise ValueError(f"{name}: expected finite masses >= 0 kg, got {m!r}")
-        if not np.isfinite(self.compare_mass_kg) or self.compare_mass_kg < 0:
-            raise ValueError(
-                f"compare_mass_kg: expected a mass >= 0 kg, got {self.compare_mass_kg!r}"
-            )
+                validate_mass(m, name=name)
+        validate_mass(self.compare_mass_kg, name="compare_mass_kg")
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
         attempts = self.plan_attempts

@@ -26,17 +26,17 @@ def swept_masses(config: LiftExperimentConfig) -> list[float]:
     return sorted({float(m) for m in (*config.sweep_masses_kg, *config.train_masses_kg)})
 
 
-HOLDING_STEP_KG = 0.25
-"""The holding map's mass grid: every 0.25 kg up to the sweep's heaviest, and the planned masses
-(each posture is held at every lean of the lean axis too, so a finer grid costs minutes)."""
+HOLDING_KG = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)
+"""The holding map's masses, with the planned ones: every 0.25 kg up to 1.5 kg and 0.5 kg steps
+beyond (each posture is held at every lean of the lean axis too, so a finer grid costs
+minutes)."""
 
 
 def holding_masses(config: LiftExperimentConfig) -> list[float]:
-    """The masses the holding map holds: ``HOLDING_STEP_KG`` steps from 0 to the heaviest swept
-    mass (that one included), and every planned mass."""
+    """The masses the holding map holds: ``HOLDING_KG`` up to the heaviest swept mass, that one,
+    and every planned mass."""
     top = max(swept_masses(config))
-    grid = np.round(np.arange(0.0, top + 1e-9, HOLDING_STEP_KG), 6)
-    return sorted({float(m) for m in (*grid, top, *planned_masses(config))})
+    return sorted({float(m) for m in (*HOLDING_KG, top, *planned_masses(config)) if m <= top})
 
 
 def planned_masses(config: LiftExperimentConfig) -> list[float]:

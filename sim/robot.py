@@ -174,14 +174,22 @@ def check_actuator_order(model: mujoco.MjModel) -> None:
         raise ValueError(f"model: expected {N_JOINTS} actuators, got {model.nu}")
 
 
+MAX_MASS_KG = 5.0
+"""The heaviest object the task accepts (kg): 70 % of the robot's own 7 kg, twice what any
+posture near the lift's final pose holds still. Training, comparison, planned and swept masses
+are all bounded by it."""
+
+
 def validate_mass(mass: float, name: str = "mass") -> float:
-    """A held-object mass must be a finite, non-negative number of kilograms."""
+    """A held-object mass must be a finite number of kilograms in [0, ``MAX_MASS_KG``]."""
     try:
         value = float(mass)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{name}: expected a finite mass >= 0 kg, got {mass!r}") from err
-    if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name}: expected a finite mass >= 0 kg, got {value}")
+        raise ValueError(
+            f"{name}: expected a finite mass 0-{MAX_MASS_KG:g} kg, got {mass!r}"
+        ) from err
+    if not math.isfinite(value) or not 0.0 <= value <= MAX_MASS_KG:
+        raise ValueError(f"{name}: expected a finite mass 0-{MAX_MASS_KG:g} kg, got {value}")
     return value
 
 

@@ -21,7 +21,8 @@ def demo_option(default: str | None = DEFAULT_DEMO, help_suffix: str = ""):
 
 
 def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
-    """Click callback: comma-separated masses -> ``tuple`` of finite floats >= 0 kg (click names
+    """Click callback: comma-separated masses -> ``tuple`` of finite floats in
+    [0, ``MAX_MASS_KG``] kg (click names
     the option in its errors); an unset option (None) stays None."""
     import math
 
@@ -38,8 +39,12 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
         values = tuple(float(v) for v in items)
     except ValueError:
         raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
-    if any(not math.isfinite(v) or v < 0 for v in values):
-        raise click.BadParameter(f"masses must be finite numbers >= 0 kg, got {text!r}")
+    from npimitate.sim.robot import MAX_MASS_KG
+
+    if any(not math.isfinite(v) or not 0 <= v <= MAX_MASS_KG for v in values):
+        raise click.BadParameter(
+            f"masses must be finite numbers 0-{MAX_MASS_KG:g} kg (the task's limit), got {text!r}"
+        )
     return values
 
 

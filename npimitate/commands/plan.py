@@ -33,7 +33,7 @@ from npimitate.demonstration import DEFAULT_DEMO
 
 
 @click.command("plan")
-@click.option("--mass", "mass", type=float, required=True, help="Object mass in kg (>= 0).")
+@click.option("--mass", "mass", type=float, required=True, help="Object mass in kg (0-5).")
 @click.option(
     "--demo", "demo", default=DEFAULT_DEMO, show_default=True,
     help="Demonstration: 'synthetic' (synthetic) or a BVH file.",
@@ -67,8 +67,6 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     """
     import dataclasses
 
-    import numpy as np
-
     from npimitate.demonstration import require_demo_source
     from npimitate.figures.planning import save_planning_figure
     from npimitate.inference.planner_config import PlannerConfig
@@ -78,10 +76,10 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.provenance import plan_origin_record
     from npimitate.run_keys import RunKeys
     from npimitate.runfolder import open_run_folder
+    from npimitate.sim.robot import validate_mass
     from npimitate.teacher import load_teacher
 
-    if not np.isfinite(mass) or mass < 0:
-        raise ValueError(f"--mass must be a finite number >= 0 kg, got {mass}")
+    validate_mass(mass, name="--mass")
     require_demo_source(demo)
     servo = servo_from_options(servo)
     retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)

@@ -99,7 +99,7 @@ def test_bad_targets_raise(task, targets, match):
 
 @pytest.mark.parametrize("mass", [-1.0, float("nan"), float("inf")])
 def test_bad_mass_raises(task, mass):
-    with pytest.raises(ValueError, match="mass: expected a finite mass >= 0 kg"):
+    with pytest.raises(ValueError, match="mass: expected a finite mass 0-5 kg"):
         task.reset(mass)
 
 

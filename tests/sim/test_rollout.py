@@ -118,8 +118,8 @@ def test_diverged_state_is_a_failure_not_an_exception():
         (np.zeros((2, 5, 24)), [0.0, 0.0], r"actions: expected shape \(2, T, 25\)"),
         (np.zeros((1, 5, 25)), [0.0, 0.0], r"actions: expected shape \(2, T, 25\)"),
         (np.full((1, 5, 25), np.nan), [0.0], "actions: expected finite"),
-        (np.zeros((1, 5, 25)), [-0.5], r"masses\[0\]: expected a finite mass >= 0 kg"),
-        (np.zeros((1, 5, 25)), [np.nan], r"masses\[0\]: expected a finite mass >= 0 kg"),
+        (np.zeros((1, 5, 25)), [-0.5], r"masses\[0\]: expected a finite mass 0-5 kg"),
+        (np.zeros((1, 5, 25)), [np.nan], r"masses\[0\]: expected a finite mass 0-5 kg"),
         (np.zeros((1, 5, 25)), [[0.0]], r"masses: expected shape \(B,\)"),
     ],
 )
