@@ -354,9 +354,9 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
     ]
     lines += [f"| {q} | {p} | {m} |" for q, p, m in comparison_rows(report)]
     lines += ["", "## Plans", "",
-              "| mass (kg) | stable | completes the lift | trials | planning runs | seconds "
-              "| posterior converged |",
-              "|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| mass (kg) | stable | completes the lift | trials | planning runs | static holds "
+              "(tipped) | lean, prior / plan, max (rad) | seconds | posterior converged |",
+              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for plan in report["plans"]:
         mass, seconds = plan["mass_kg"], plan["seconds"]
         converged = plan.get("posterior_converged")
@@ -364,9 +364,17 @@ def render_markdown(report: dict, figures: dict[str, str], command: str, date: s
             converged = "—"  # no posterior
         elif converged is None:
             converged = "not checked"
+        lean = plan.get("lean") or {}
+        prior = lean.get("prior")
+        holds = "—" if not prior else f"{prior['holds']} ({prior['tipped']})"
+        leans = "—" if not lean else (
+            f"{'—' if not prior else format(prior['prior_lean_rad']['max'], '.3f')} / "
+            f"{lean['plan_lean_rad']['max']:.3f}"
+        )  # fmt: skip
         lines.append(
             f"| {mass:.2f} | {plan['stable']} | {plan.get('completes_lift', '—')} | "
-            f"{plan['trials']} | {plan.get('attempts', 1)} | {seconds:.1f} | {converged} |"
+            f"{plan['trials']} | {plan.get('attempts', 1)} | {holds} | {leans} | {seconds:.1f} "
+            f"| {converged} |"
         )
     lines += ["", "## Mass sweeps", ""]
     if "noise_variance" in report["policy"]:

@@ -111,7 +111,9 @@ def draw_run_figures(
     if runs_at_m.open_loop_heavier is not None:
         runs[HEAVIER_TRACE] = trace(runs_at_m.open_loop_heavier, result.heaviest.result.plan)
     fig = plot_policy_vs_plan(runs, mass_kg=m)
-    out.save("Fig. 6: policy vs plan", "fig6_policy_vs_plan.png", fig)
+    out.save(f"Fig. 6: the GP policy vs the {m:g} kg plan, beside the 0 kg plan (the paper's "
+             "baseline) and the heaviest training plan run open loop", "fig6_policy_vs_plan.png",
+             fig)  # fmt: skip
     if config.filmstrip:
         draw_filmstrip(
             folder, latent, nominal, result.nominal.mass_kg, plans[m].plan, m, runs_at_m,

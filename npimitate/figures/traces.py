@@ -19,6 +19,14 @@ TRACE_COLOURS = {
 TRACE_STYLES = {HEAVIER_TRACE: "--"}
 
 
+def legend_name(label: str, mass_kg: float) -> str:
+    """The legend's name of a run ``label`` of figure 6 at ``mass_kg``: each names its
+    controller, the 0 kg plan as the paper's baseline."""
+    names = {"open loop": "0 kg plan, open loop (the paper's baseline)",
+             "plan": f"plan for {mass_kg:g} kg", "policy": "GP policy"}  # fmt: skip
+    return names.get(label, label)
+
+
 def plot_policy_vs_plan(runs: Mapping[str, Mapping[str, np.ndarray]], *, mass_kg: float):
     """Four panels over time: latent state z1, action z1, pitch-rate gyro, COP.
 
@@ -42,11 +50,12 @@ def plot_policy_vs_plan(runs: Mapping[str, Mapping[str, np.ndarray]], *, mass_kg
             values = np.asarray(run[key], dtype=float)
             t = np.arange(len(values)) * CONTROL_DT
             ax.plot(t, values, TRACE_STYLES.get(label, "-"), color=TRACE_COLOURS.get(label),
-                    label=label, lw=1.4)  # fmt: skip
+                    label=legend_name(label, mass_kg), lw=1.4)  # fmt: skip
         ax.set_ylabel(title, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(f"Policy vs planned actions and sensor readings at {mass_kg:g} kg")
+    fig.suptitle(f"The GP policy vs the {mass_kg:g} kg plan, beside the training plans run open "
+                 "loop", fontsize=11)
     fig.tight_layout()
     return fig

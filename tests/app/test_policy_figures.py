@@ -56,7 +56,12 @@ def _ranges(hist, margin=0.3):
 
 
 def test_policy_vs_plan_draws_each_run_in_its_colour_and_the_heavier_plan_dashed(tmp_path):
-    from npimitate.figures.traces import HEAVIER_TRACE, TRACE_COLOURS, plot_policy_vs_plan
+    from npimitate.figures.traces import (
+        HEAVIER_TRACE,
+        TRACE_COLOURS,
+        legend_name,
+        plot_policy_vs_plan,
+    )
 
     t = np.linspace(0, 1, 40)
     labels = ("open loop", "plan", "policy", HEAVIER_TRACE)
@@ -67,7 +72,9 @@ def test_policy_vs_plan_draws_each_run_in_its_colour_and_the_heavier_plan_dashed
     fig = plot_policy_vs_plan(runs, mass_kg=0.5)
     assert len(fig.axes) == 4
     for ax in fig.axes:
-        lines = {line.get_label(): line for line in ax.lines}
+        names = {legend_name(label, 0.5): label for label in labels}
+        assert "baseline" in legend_name("open loop", 0.5)  # the caption names the baseline
+        lines = {names[line.get_label()]: line for line in ax.lines}
         assert set(lines) == set(labels)
         for label in labels:
             assert matplotlib.colors.same_color(lines[label].get_color(), TRACE_COLOURS[label])
