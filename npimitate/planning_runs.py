@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import jax
 import numpy as np
 
-from npimitate.inference.balance import learn_balance
+from npimitate.inference.balance import UnbalancedDemonstrationError, learn_balance
 from npimitate.inference.planner_config import PlannerConfig, PlanningResult
 from npimitate.inference.planning import plan_for_mass
 from npimitate.lift_criterion import lift_test, plan_completes_lift
@@ -46,14 +46,22 @@ def plan_until_lift(
     (``learn_balance``, from the key ``fold_in(key, attempts)``), once: every run plans with that
     lean prior."""
     config = config or PlannerConfig()
-    balance = None
+    balance = unbalanced = None
     if getattr(latent_space, "added_axes", 0) and config.balance_phases:
         progress(f"plan {mass:g} kg: learning where the robot balances "
                  f"({config.balance_settings().holds} static holds)", 0, 1)  # fmt: skip
-        balance = learn_balance(
-            latent_space, teacher_path, float(mass), key=jax.random.fold_in(key, attempts),
-            settings=config.balance_settings(), servo=servo,
-        )  # fmt: skip
+        try:
+            balance = learn_balance(
+                latent_space, teacher_path, float(mass), key=jax.random.fold_in(key, attempts),
+                settings=config.balance_settings(), servo=servo,
+            )  # fmt: skip
+        except UnbalancedDemonstrationError as error:
+            # a measured outcome at this mass, not a crash: the planner tries once without a
+            # lean prior, and the result says why it found no stable plan
+            unbalanced = str(error)
+            config, attempts = dataclasses.replace(config, balance_phases=0), 1
+            if log is not None:
+                log(f"plan {mass:g} kg: {unbalanced}; planning once without a lean prior")
     runs, kept = [], None
     for attempt in range(attempts):
         result = plan_for_mass(
@@ -61,6 +69,8 @@ def plan_until_lift(
             config=config, balance=balance,
             progress=progress, accept=lift_test(latent_space, teacher_path), servo=servo,
         )  # fmt: skip
+        if unbalanced is not None and not result.stable:
+            result = dataclasses.replace(result, reason=unbalanced)
         lifts = plan_completes_lift(result, latent_space, teacher_path)
         runs.append(PlanningRun(result, attempt, lifts))
         if kept is None or (result.stable and not runs[kept].result.stable):

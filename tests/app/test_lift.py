@@ -13,7 +13,7 @@ from npimitate.cli import main
 REPORT_KEYS = {
     "schema", "demo", "latent", "plans", "open_loop", "open_loop_heavier", "policy", "holdout_mse",
     "policy_vs_plan", "limit_probe", "robustness", "calibration", "posterior_checks", "robot_limit",
-    "robot", "config", "seed", "seconds_total", "versions",
+    "robot", "config", "seed", "seconds_total", "versions", "baselines",
 }  # fmt: skip
 
 
@@ -60,7 +60,9 @@ def test_report_has_the_contract_keys(report):
     nuts = checks["policy_nuts"]
     assert {"r_hat_max", "ess_bulk_min", "ess_tail_min", "divergences", "loo"} <= set(nuts)
     assert nuts["passes"] == (nuts["failures"] == [])
-    assert set(nuts["loo"]) == {f"a{j}.y" for j in range(2)}
+    # one output per latent action: the two posture axes and the lean of the legs
+    assert set(nuts["loo"]) == {f"a{j}.y" for j in range(data["latent"]["dim"])} and len(
+        nuts["loo"]) == 3  # fmt: skip
     # the calibration: a probability and a rate per mass, scored against each other
     cal, config = data["calibration"], data["config"]
     assert cal["masses_kg"] == config["calibration_masses_kg"]
@@ -78,6 +80,25 @@ def test_report_has_the_contract_keys(report):
                for p, y in zip(cal["unperturbed"], run, strict=True)]  # fmt: skip
     assert cal["brier_unperturbed"] == pytest.approx(sum(one_try) / len(one_try))
     assert (out / "figures" / "calibration.png").is_file()
+    # every baseline beside the GP, run over the same sweep and the same perturbed masses
+    baselines = data["baselines"]
+    assert set(baselines["controllers"]) == {
+        "lightest_plan", "heaviest_plan", "nearest_plan", "linear_policy", "gp_cop_frozen",
+        "gp_policy",
+    }  # fmt: skip
+    assert baselines["perturbed_masses_kg"] == config["baseline_masses_kg"]
+    assert baselines["perturbed_runs"] == config["baseline_runs"]
+    swept = len(baselines["masses_kg"])
+    for row in baselines["controllers"].values():
+        assert len(row["stable"]) == swept
+        assert len(row["perturbed_completed"]) == len(config["baseline_masses_kg"])
+        assert row["perturbed_total"] == sum(row["perturbed_completed"])
+        assert 0 <= row["perturbed_total"] <= baselines["perturbed_runs"] * swept
+    gp = baselines["controllers"]["gp_policy"]
+    assert gp["stable"] == data["policy"]["stable"]  # the evaluation's own sweep
+    # every plan learned its lean from static holds first, and reports them
+    for plan in data["plans"]:
+        assert plan["balance_holds"] == plan["lean"]["prior"]["holds"] > 0
     # where the closed-loop posture lay between the lightest and heaviest training histories
     policy = data["policy"]
     blends = dict(zip(policy["masses_kg"], policy["history_blend"], strict=True))

@@ -228,3 +228,32 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
     first = json.loads((out / "attempt-1" / "plan.json").read_text())
     assert first["attempt"] == 0 and first["completes_lift"] is False
     assert not (out / "attempt-2").exists()
+
+
+def test_a_mass_no_lean_balances_is_planned_once_without_a_lean_prior(monkeypatch):
+    from npimitate.inference.balance import UnbalancedDemonstrationError
+    from npimitate.inference.planner_config import PlannerConfig
+
+    class Leaning:
+        added_axes = 1
+
+    def refuse(*args, **kwargs):
+        raise UnbalancedDemonstrationError("at frame 0 (every hold tipped over), no lean ...")
+
+    seen = []
+
+    def planner(mass, teacher, latent, *, key, config, progress, accept, servo, balance=None):
+        seen.append((config.balance_phases, balance))
+        return Outcome(mass, False, False, key_id(key))
+
+    monkeypatch.setattr(planning_runs, "learn_balance", refuse)
+    monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
+    monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda result, *a: False)
+    logged = []
+    runs, kept = planning_runs.plan_until_lift(
+        2.0, np.zeros((3, 3)), Leaning(), key=jax.random.PRNGKey(0), attempts=3,
+        config=PlannerConfig.quick(), log=logged.append,
+    )  # fmt: skip
+    assert seen == [(0, None)]  # once, no holds, no lean prior
+    assert len(runs) == 1 and "every hold tipped over" in runs[0].result.reason
+    assert any("planning once without a lean prior" in line for line in logged)
