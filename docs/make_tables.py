@@ -217,7 +217,11 @@ def _table(columns: list[tuple[str, dict[str, dict]]]) -> str:
 
 def _seeds_label(records: dict) -> str:
     seeds = sorted(int(name.removeprefix("seed")) for name in records)
-    return f"seeds {seeds[0]}-{seeds[-1]}" if seeds else "no seeds"
+    if not seeds:
+        return "no seeds"
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return "seeds " + ", ".join(map(str, seeds))
 
 
 def default_table() -> str:
