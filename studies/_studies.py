@@ -1,4 +1,4 @@
-"""What the study scripts of ``studies/`` share (``policy_selection.py``, ``planner_balance.py``,
+"""What the study scripts of ``studies/`` share (``policy_selection.py``,
 ...): each is run as ``python studies/NAME.py``, so this folder is on their import path."""
 
 from __future__ import annotations
