@@ -65,7 +65,8 @@ def draw_run_figures(
     runtime = RuntimePolicy(result.fit.policy)
     labelled = {f"{h.mass_kg:g} kg plan": h.states for h in histories}
     if starts_with_posture(histories):
-        fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold)
+        fig = plot_policy_field(runtime.batch, labelled, threshold=controller.entropy_threshold,
+                                latent_dim=latent.latent_dim)  # fmt: skip
         out.save("Fig. 4: policy field with entropy gate", "fig4_policy_field.png", fig)
     elif policy_features(config.policy_inputs) == ("cop", "load", "phase"):
         fig = plot_load_policy_field(

@@ -58,15 +58,17 @@ def plot_policy_field(
     cop: float | None = None,
     grid: int = 21,
     margin: float = 0.3,
+    latent_dim: int = 2,
 ):
     """Figure 4: arrows from each state to the policy's next posture where entropy < threshold.
 
     Args:
         policy: batch callable ``states (m, d_s) -> (mean, variance)``.
-        histories: label -> states ``(T, d_s)`` of the training histories (drawn as paths).
-            Inputs after (z1, z2, cop), such as the phase, are taken at each lattice point from
-            the nearest history state in (z1, z2): the field shows what the policy does at the
-            moment of the motion when the robot would be there.
+        histories: label -> states ``(T, d_s)`` of the training histories (drawn as paths),
+            ``latent_dim`` latent coordinates, then the COP, then any other inputs. Inputs other
+            than (z1, z2) and the COP, such as an added lean axis or the phase, are taken at each
+            lattice point from the nearest history state in (z1, z2): the field shows what the
+            policy does at the moment of the motion when the robot would be there.
         threshold: entropy threshold (nats, summed over action dimensions); arrows are drawn
             only below it, the shading shows the entropy everywhere.
         cop: COP value of the slice (default: median COP of the histories).
@@ -77,17 +79,19 @@ def plot_policy_field(
     import matplotlib.pyplot as plt
 
     seen = np.vstack([np.asarray(s, dtype=float) for s in histories.values()])
-    cop = float(np.median(seen[:, 2])) if cop is None else float(cop)
+    cop_at = latent_dim
+    cop = float(np.median(seen[:, cop_at])) if cop is None else float(cop)
     lo, hi = seen[:, :2].min(0) - margin, seen[:, :2].max(0) + margin
     if seen.shape[1] > 3:
-        extra = seen[:, 3:]
         inner = policy
 
-        def policy(states):  # noqa: F811  (the field's 3-D states, completed from the histories)
+        def policy(states):  # noqa: F811  (the field's (z1, z2, cop), completed from histories)
             nearest = np.argmin(
                 np.sum((states[:, None, :2] - seen[None, :, :2]) ** 2, axis=-1), axis=1
             )
-            return inner(np.column_stack([states, extra[nearest]]))
+            full = seen[nearest].copy()
+            full[:, :2], full[:, cop_at] = states[:, :2], states[:, 2]
+            return inner(full)
 
     field = policy_field(policy, (lo[0], hi[0]), (lo[1], hi[1]), cop=cop, grid=grid)
     fig, ax = plt.subplots(figsize=(7, 5.8))
@@ -95,7 +99,7 @@ def plot_policy_field(
     bar = fig.colorbar(shade, ax=ax, label="predictive entropy (nats, summed over z1, z2)")
     bar.ax.axhline(threshold, color="tab:blue", lw=2)
     sure = field["entropy"] < threshold
-    d = field["mean"] - np.stack([field["z1"], field["z2"]], axis=-1)
+    d = field["mean"][..., :2] - np.stack([field["z1"], field["z2"]], axis=-1)
     ax.quiver(
         field["z1"][sure],
         field["z2"][sure],
