@@ -56,8 +56,8 @@ OPTION_FIELDS = {
 )  # fmt: skip
 @click.option(
     "--sweep-masses", default=None, callback=mass_list,
-    help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-1.5 "
-    "in 0.1 steps; --quick: 0-1.5 in 0.25 steps); the training masses are always added.",
+    help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-2.5 "
+    "in 0.1 steps; --quick: 0-2.5 in 0.25 steps); the training masses are always added.",
 )  # fmt: skip
 @click.option(
     "--policy-inputs", type=click.Choice(POLICY_INPUTS), default=None,

@@ -17,11 +17,23 @@ REPORT_KEYS = {
 }  # fmt: skip
 
 
+# --quick, smaller still where the contract does not depend on the size: a coarser holding map
+# and sweep, fewer perturbed baseline lifts (the fast tier's budget)
+SMALLER = """
+sweep_masses_kg = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5]
+holding_grid = 3
+baseline_masses_kg = [0.0, 1.0]
+baseline_runs = 2
+"""
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("lift") / "run"
-    argv = ["lift", "--quick", "--no-filmstrip", "--out", str(out)]  # the default demonstration
-    assert main(argv) == 0
+    folder = tmp_path_factory.mktemp("lift")
+    out, config = folder / "run", folder / "smaller.toml"
+    config.write_text(SMALLER)
+    argv = ["lift", "--quick", "--config", str(config), "--no-filmstrip", "--out", str(out)]
+    assert main(argv) == 0  # the default demonstration
     return json.loads((out / "report.json").read_text()), out
 
 
@@ -123,7 +135,10 @@ def test_report_has_the_contract_keys(report):
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
-    assert limit["masses_kg"] == data["policy"]["masses_kg"]
+    # the holding map's masses: a grid to the sweep's top, and the planned masses
+    planned = {p["mass_kg"] for p in data["plans"]}
+    assert set(limit["masses_kg"]) <= set(data["policy"]["masses_kg"]) | planned
+    assert max(limit["masses_kg"]) == max(data["policy"]["masses_kg"])
     assert set(limit["poses"]) == {"deepest", "offering"}
     for pose in limit["poses"].values():
         assert set(pose) >= {"centre", "radius", "postures", "share_held", "max_held_kg"}
