@@ -36,6 +36,9 @@ from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
+UNBALANCED = "the demonstration cannot be balanced on this robot"
+"""How ``UnbalancedDemonstrationError``'s message begins."""
+
 
 class UnbalancedDemonstrationError(ValueError):
     """No lean of the legs the holds tried brings some postures of the demonstration over the
@@ -216,7 +219,8 @@ def learn_balance(
     alpha, beta = np.asarray(fit.params["alpha"]), np.asarray(fit.params["beta"])
     knot = np.asarray(balancing_lean(alpha, beta, settings.target_cop), dtype=float)
     shape = (len(frames), len(leans))
-    _check_balanced(knot, frames, leans, cop.reshape(shape), outcome.reshape(shape), settings)
+    _check_balanced(knot, frames, leans, cop.reshape(shape), outcome.reshape(shape), settings,
+                    float(mass))  # fmt: skip
     # only forward overhangs are corrected: a posture already behind the target keeps its legs
     knot = np.clip(knot, 0.0, leans[-1] + settings.lean_margin)
     # from the first step: the first posture needs its lean at once (a lean faded in over the
@@ -253,7 +257,8 @@ def _readings(result, hold_steps: int) -> tuple[np.ndarray, np.ndarray]:
     return np.where(failed, np.nan_to_num(at_fail), settled), outcome
 
 
-def _check_balanced(knot, frames, leans, cop, outcome, settings: BalanceSettings) -> None:
+def _check_balanced(knot, frames, leans, cop, outcome, settings: BalanceSettings,
+                    mass: float) -> None:  # fmt: skip
     lo, hi = leans[0] - settings.lean_margin, leans[-1] + settings.lean_margin
     bad = ~np.isfinite(knot) | (knot > hi) | (knot < lo) | np.all(outcome != HELD, axis=1)
     # a posture whose COP is behind the target at no lean needs none (knot < lo is fine there)
@@ -263,13 +268,18 @@ def _check_balanced(knot, frames, leans, cop, outcome, settings: BalanceSettings
     spans = []
     for i in np.flatnonzero(bad):
         held = outcome[i] == HELD
-        measured = (
-            f"COP {cop[i][held].min():+.2f} to {cop[i][held].max():+.2f}" if held.any()
-            else "every hold tipped over"
-        )
+        if held.any():
+            measured = f"COP {cop[i][held].min():+.2f} to {cop[i][held].max():+.2f}"
+        else:
+            sides = [(name, leans[outcome[i] == side]) for name, side in
+                     (("forward", FELL_FORWARD), ("back", FELL_BACK))]  # fmt: skip
+            measured = "every hold tipped over: " + ", ".join(
+                f"{name} at {where.min():g}-{where.max():g} rad" for name, where in sides
+                if len(where)
+            )
         spans.append(f"frame {frames[i]} ({measured})")
     raise UnbalancedDemonstrationError(
-        f"the demonstration cannot be balanced on this robot: at {', '.join(spans)}, no lean of "
+        f"{UNBALANCED} at {mass:g} kg: at {', '.join(spans)}, no lean of "
         f"the legs from {leans[0]:g} to {leans[-1]:g} rad brought the centre of pressure the "
         f"feet sensed to {settings.target_cop:g} (-1 heels, +1 toes)"
     )

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except NoStablePlanError as exc:
         print(f"npimitate: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
+        return exc.exit_code
     except USER_ERRORS as exc:
         print(f"npimitate: error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -17,6 +17,7 @@ import numpy as np
 from npimitate.errors import NoStablePlanError
 from npimitate.evaluation import ComparisonRuns
 from npimitate.histories import History, history_from_plan
+from npimitate.inference.balance import UNBALANCED
 from npimitate.lift_config import LiftExperimentConfig
 from npimitate.lift_stages import (
     PROBE_INDEX,
@@ -51,8 +52,9 @@ class TrainingPlanError(NoStablePlanError):
     """A training mass without a stable plan; ``plans`` holds every mass planned so far, so that
     the trials can still be written."""
 
-    def __init__(self, message: str, teacher: Teacher, plans: dict[float, PlannedMass]):
-        super().__init__(message)
+    def __init__(self, message: str, teacher: Teacher, plans: dict[float, PlannedMass], *,
+                 unbalanced: bool = False):  # fmt: skip
+        super().__init__(message, unbalanced=unbalanced)
         self.teacher = teacher
         self.plans = plans
 
@@ -152,10 +154,16 @@ def run_lift(
             config, m, path, latent, keys.plan(i), holding=holding, progress=progress, log=log
         )
     for m in config.train_masses_kg:
+        reason = plans[m].result.reason
+        if plans[m].result.reason.startswith(UNBALANCED):
+            raise TrainingPlanError(
+                f"the training mass {m:g} kg: {reason}; the policy cannot be trained", teacher,
+                plans, unbalanced=True,
+            )  # fmt: skip
         if not plans[m].result.stable:
             raise TrainingPlanError(
                 f"no stable plan for the training mass {m} kg within the planner's budget "
-                f"({plans[m].result.reason}); the policy cannot be trained",
+                f"({reason}); the policy cannot be trained",
                 teacher, plans,
             )  # fmt: skip
     histories = [

@@ -147,5 +147,8 @@ def run_lift_experiment(
         except TrainingPlanError as err:
             write_teacher(folder, err.teacher)
             write_plans(folder, err.plans, err.teacher, config)
-            raise NoStablePlanError(f"{err}. The trials are in {Path(folder) / 'plans'}") from None
+            raise NoStablePlanError(
+                f"{err}. The trials are in {Path(folder) / 'plans'}",
+                unbalanced=err.exit_code == 2,
+            ) from None
         return write_lift_result(result, folder, progress=progress, log=log)

@@ -37,3 +37,23 @@ def test_no_stable_plan_is_one_line_and_status_1(tmp_path, monkeypatch, capsys):
     assert main(["lift", "--train-masses", "0,5", "--out", str(tmp_path / "run")]) == 1
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("npimitate: no stable plan")
+
+
+def test_a_demonstration_no_lean_balances_is_one_line_and_status_2(tmp_path, monkeypatch, capsys):
+    """The demonstration itself cannot be balanced at a training mass: exit 2, one line that
+    names the frames and what the feet sensed there."""
+    from npimitate import run_writer
+    from npimitate.cli import main
+    from npimitate.errors import NoStablePlanError
+
+    message = ("the training mass 1 kg: the demonstration cannot be balanced on this robot at "
+               "1 kg: at frame 63 (every hold tipped over: forward at 0-0.25 rad, back at "
+               "0.26-0.5 rad)")  # fmt: skip
+
+    def unbalanced(config, out, **kwargs):
+        raise NoStablePlanError(message, unbalanced=True)
+
+    monkeypatch.setattr(run_writer, "run_lift_experiment", unbalanced)
+    assert main(["lift", "--out", str(tmp_path / "run")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "frame 63" in lines[0] and "tipped over" in lines[0]
