@@ -135,10 +135,13 @@ def test_report_has_the_contract_keys(report):
     assert set(data["versions"]) == {"npimitate", "jax", "numpyro", "mujoco", "arviz"}
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
-    # the holding map's masses: a grid to the sweep's top, and the planned masses
+    # the holding map's masses: its grid up to the sweep's top, and every planned mass
+    from npimitate.lift_stages import HOLDING_KG
+
+    top = max(data["policy"]["masses_kg"])
     planned = {p["mass_kg"] for p in data["plans"]}
-    assert set(limit["masses_kg"]) <= set(data["policy"]["masses_kg"]) | planned
-    assert max(limit["masses_kg"]) == max(data["policy"]["masses_kg"])
+    expected = {m for m in HOLDING_KG if m <= top} | {top} | {m for m in planned if m <= top}
+    assert set(limit["masses_kg"]) == expected
     assert set(limit["poses"]) == {"deepest", "offering"}
     for pose in limit["poses"].values():
         assert set(pose) >= {"centre", "radius", "postures", "share_held", "max_held_kg"}
