@@ -163,6 +163,26 @@ def write_plan_folder(folder: str | os.PathLike, run, *, attempts: int, origin: 
     )  # fmt: skip
 
 
+# What HDF5 raises for a damaged file depends on where the damage is: OSError for a bad
+# signature, KeyError for a bad metadata checksum, ValueError or RuntimeError inside a variable.
+DAMAGED_FILE_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, IndexError)
+
+
+def load_netcdf(path: str | os.PathLike, what: str, reader=None):
+    """The netCDF file ``path`` loaded into memory (``xr.Dataset``, or what ``reader(path)``
+    returns): a damaged file is a ``ValueError`` of one line naming it and ``what`` it should
+    be, never a traceback from HDF5."""
+    def read(p):
+        with xr.open_dataset(p, engine="h5netcdf") as ds:
+            return ds.load()
+
+    try:
+        return (reader or read)(path)
+    except DAMAGED_FILE_ERRORS as exc:
+        detail = " ".join(str(exc).split())[:200]
+        raise ValueError(f"{path} is not a readable {what} ({detail})") from None
+
+
 PLAN_VARIABLES = ("plan", "history_states", "initial_state")
 PLAN_ATTRS = ("mass_kg", "stable")
 
@@ -178,14 +198,7 @@ def read_plan(folder: str | os.PathLike) -> xr.Dataset:
     path = Path(folder) / PLAN_FILE
     if not path.is_file():
         raise FileNotFoundError(f"no {PLAN_FILE} in {folder}; run `npimitate plan` first")
-    try:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            ds = ds.load()
-    except (OSError, ValueError) as exc:
-        raise ValueError(
-            f"{path} is not a readable plan file ({' '.join(str(exc).split())}); "
-            "run `npimitate plan` again"
-        ) from exc
+    ds = load_netcdf(path, "plan file")
     missing = [v for v in PLAN_VARIABLES if v not in ds.variables]
     missing += [f"attribute {a}" for a in PLAN_ATTRS if a not in ds.attrs]
     if missing:
@@ -206,8 +219,7 @@ def read_trials(folder: str | os.PathLike) -> xr.Dataset:
     path = Path(folder) / TRIALS_FILE
     if not path.is_file():
         raise FileNotFoundError(f"no {TRIALS_FILE} in {folder}; run `npimitate plan` first")
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        return ds.load()
+    return load_netcdf(path, "trials file")
 
 
 def read_history(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, float]:
@@ -223,4 +235,5 @@ def read_plan_posterior(folder: str | os.PathLike):
     path = Path(folder) / POSTERIOR_FILE
     if not path.is_file():
         raise FileNotFoundError(f"no {POSTERIOR_FILE} in {folder} (only stable plans have one)")
-    return az.from_netcdf(str(path), engine="h5netcdf")
+    return load_netcdf(path, "plan posterior", reader=lambda p: az.from_netcdf(str(p),
+                                                                               engine="h5netcdf"))

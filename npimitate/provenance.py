@@ -17,18 +17,27 @@ import json
 import os
 from pathlib import Path
 
-from npimitate.demonstration import retargeting_from_records
-from npimitate.plan_io import SUMMARY_FILE, lift_plan_folder
-from npimitate.sim.robot import ServoProfile
+from npimitate.demonstration import SYNTHETIC, demo_file, retargeting_from_records
+from npimitate.plan_io import PLAN_FILE, SUMMARY_FILE, lift_plan_folder
+from npimitate.sim.robot import MAX_MASS_KG, ServoProfile
+
+
+def demo_sha256(demo: str) -> str | None:
+    """The SHA-256 of the demonstration's file (None for the synthetic lift, which has none)."""
+    from npimitate.runfolder import file_sha256
+
+    path = demo_file(demo)
+    return None if path is None else file_sha256(path)
 
 
 def plan_origin_record(teacher, *, demo: str, seed: int, servo) -> dict:
-    """The ``plan.json`` keys that say what a plan was made from: ``demo`` (as given), ``seed``
-    (of the latent space), ``balance`` and ``pace`` (the ``npimitate.teacher.Teacher``'s
-    balancing and the demonstration's pace records) and ``robot`` (the ``servo`` profile
-    simulated)."""
+    """The ``plan.json`` keys that say what a plan was made from: ``demo`` (as given) and
+    ``demo_sha256`` (its file's content), ``seed`` (of the latent space), ``balance`` and
+    ``pace`` (the ``npimitate.teacher.Teacher``'s balancing and the demonstration's pace
+    records) and ``robot`` (the ``servo`` profile simulated)."""
     return {
         "demo": str(demo),
+        "demo_sha256": demo_sha256(str(demo)),
         "seed": int(seed),
         "balance": teacher.balance_record(),
         "pace": teacher.demo.pace_record(),
@@ -72,6 +81,7 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
             "the plan was made with; use a folder written by `npimitate plan` or `lift`"
         )
     record = check_plan_summary(path)
+    _check_demo_file(path, record)
     robot = record.get("robot")
     retargeting = retargeting_from_records(record.get("balance"), record.get("pace"))
     return PlanOrigin(
@@ -82,10 +92,36 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
     )
 
 
+PLAN_SUMMARY_KEYS = ("mass_kg", "stable", "demo", "demo_sha256", "seed", "balance", "pace",
+                     "robot")  # fmt: skip
+"""The keys every ``plan.json`` holds: what the plan is and what it was made from."""
+
+
+def _check_demo_file(path: Path, record: dict) -> None:
+    """The demonstration ``plan.json`` names is found from here and is the file the plan was
+    made from (``demo_sha256``)."""
+    demo = record["demo"]
+    if demo == SYNTHETIC:
+        return
+    file = demo_file(demo)
+    if not file.is_file():
+        raise ValueError(
+            f"{path}: demo: the demonstration the plan was made from, {demo}, is not a file "
+            "here; run the command where that path leads to it"
+        )
+    if demo_sha256(demo) != record["demo_sha256"]:
+        raise ValueError(
+            f"{path}: demo: {demo} is not the file the plan was made from (its SHA-256 differs "
+            "from demo_sha256)"
+        )
+
+
 def check_plan_summary(path: Path) -> dict:
-    """``plan.json`` read and checked: a JSON object whose origin keys, where present, have the
-    types and ranges a plan's origin has (``demo`` a string, ``seed`` an integer 0..2^32-1,
-    ``balance`` and ``pace`` retargeting records, ``robot`` a servo profile record).
+    """``plan.json`` read and checked: a JSON object with every key of ``PLAN_SUMMARY_KEYS``,
+    each of the type and range a plan has (``mass_kg`` a finite mass 0..``MAX_MASS_KG``,
+    ``stable`` true or false, ``demo`` a string and ``demo_sha256`` its file's hash (null for
+    the synthetic lift), ``seed`` an integer 0..2^32-1, ``balance`` and ``pace`` retargeting
+    records, ``robot`` a servo profile record).
 
     Raises:
         ValueError: naming the file, the key and what was expected.
@@ -101,30 +137,76 @@ def check_plan_summary(path: Path) -> dict:
     def bad(key, expected):
         raise ValueError(f"{path}: {key}: expected {expected}, got {record[key]!r}")
 
-    if "demo" in record and not isinstance(record["demo"], str):
+    missing = [key for key in PLAN_SUMMARY_KEYS if key not in record]
+    if missing:
+        raise ValueError(
+            f"{path}: {missing[0]}: missing (a plan.json holds {', '.join(PLAN_SUMMARY_KEYS)})"
+        )
+    mass = record["mass_kg"]
+    if not (isinstance(mass, int | float) and not isinstance(mass, bool)
+            and 0 <= mass <= MAX_MASS_KG):  # fmt: skip
+        bad("mass_kg", f"a mass 0-{MAX_MASS_KG:g} kg (a number)")
+    if not isinstance(record["stable"], bool):
+        bad("stable", "true or false")
+    if not isinstance(record["demo"], str):
         bad("demo", "a demonstration name or path (a string)")
-    if "seed" in record:
-        seed = record["seed"]
-        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
-            bad("seed", "an integer 0..4294967295")
+    digest = record["demo_sha256"]
+    if record["demo"] == SYNTHETIC:
+        if digest is not None:
+            bad("demo_sha256", "null (the synthetic lift has no file)")
+    elif not (isinstance(digest, str) and len(digest) == 64
+              and all(c in "0123456789abcdef" for c in digest)):  # fmt: skip
+        bad("demo_sha256", "the demonstration file's SHA-256 (64 hex digits)")
+    seed = record["seed"]
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**32:
+        bad("seed", "an integer 0..4294967295")
     def number_or_null(value) -> bool:
         return value is None or (isinstance(value, int | float) and not isinstance(value, bool))
 
     for key, field in (("balance", "limit"), ("pace", "speed_limit_rad_s")):
-        value = record.get(key)
-        if key in record and not (
-            isinstance(value, dict) and field in value and number_or_null(value[field])
-        ):
+        value = record[key]
+        if not (isinstance(value, dict) and field in value and number_or_null(value[field])):
             bad(key, f"an object with a numeric or null {field!r}")
-    if "robot" in record:
-        try:
-            ServoProfile.from_dict(record["robot"])
-        except (TypeError, KeyError, ValueError) as err:
-            raise ValueError(
-                f"{path}: robot: expected servo_kp > 0, servo_kv >= 0 and servo_interpolate "
-                f"true or false ({err})"
-            ) from None
+    try:
+        ServoProfile.from_dict(record["robot"])
+    except (TypeError, KeyError, ValueError) as err:
+        raise ValueError(
+            f"{path}: robot: expected servo_kp > 0, servo_kv >= 0 and servo_interpolate "
+            f"true or false ({err})"
+        ) from None
     return record
+
+
+def read_checked_plan(folder: str | os.PathLike, option: str = "--plan"):
+    """``plan.nc`` of a plan folder that lies in a complete, unchanged run folder
+    (``runfolder.require_complete``), with a ``plan.json`` (``check_plan_summary``) whose mass
+    and stability are those of ``plan.nc``: what every command that reads a plan reads.
+
+    Raises:
+        ValueError: naming ``option``, the file and the key that is wrong.
+    """
+    from npimitate.plan_io import read_plan
+    from npimitate.runfolder import require_complete
+
+    require_complete(folder, option)
+    path = Path(folder) / SUMMARY_FILE
+    try:
+        plan_origin(folder)  # the summary's keys and the demonstration's file
+        summary = check_plan_summary(path)
+        ds = read_plan(folder)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{option}: {err}") from None
+    if float(summary["mass_kg"]) != float(ds.attrs["mass_kg"]):
+        raise ValueError(
+            f"{option}: {path}: mass_kg: {summary['mass_kg']!r}, where {PLAN_FILE} holds "
+            f"{float(ds.attrs['mass_kg'])!r}"
+        )
+    if summary["stable"] != bool(int(ds.attrs["stable"])):
+        raise ValueError(
+            f"{option}: {path}: stable: {summary['stable']!r}, where {PLAN_FILE} holds "
+            f"{bool(int(ds.attrs['stable']))!r}"
+        )
+    return ds
 
 
 def _check_report(path: Path, report) -> None:

@@ -16,8 +16,13 @@ A run folder holds the artifacts of one command (``report.json``, figures, netCD
   leaves a staging folder without ``run.json``, which the next writer of ``out`` removes.
 
 ``require_complete(folder)`` is what every reader calls: a folder (or the run folder it lies in)
-whose ``run.json`` is missing or not ``complete`` is refused in one line. Each file is written to
-a temporary name and renamed into place (``atomic_path``), never half a file. Nothing is pickled.
+whose ``run.json`` is missing, not of this schema or not ``complete`` is refused in one line, and
+so is one whose files differ from those the manifest lists (a file missing, added, or of another
+size or SHA-256: a folder edited after it was written). The manifest carries no secret, so it
+catches edits and damage, not someone who rewrites ``run.json`` too; the readers of each file
+check its own fields as well. Each file is written to a temporary name and renamed into place
+(``atomic_path``), never half a file. The lock file goes when the writer is done. Nothing is
+pickled.
 """
 
 from __future__ import annotations
@@ -67,29 +72,49 @@ def check_run_target(path: str | os.PathLike, force: bool = False) -> None:
         raise RunFolderError(f"--out: {parent} is not writable")
 
 
+def lock_path(folder: str | os.PathLike) -> Path:
+    """The lock file of the run folder ``folder``, beside it; it exists while a writer runs."""
+    folder = Path(folder)
+    return folder.parent / f".{folder.name}.lock"
+
+
 @contextlib.contextmanager
 def _exclusive_lock(folder: Path) -> Iterator[None]:
-    path = folder.parent / f".{folder.name}.lock"
-    try:
-        handle = open(path, "a+")  # noqa: SIM115 (held for the run)
-    except OSError as err:
-        raise RunFolderError(f"--out: cannot lock {folder}: {err.strerror}") from None
-    try:
+    """Hold ``lock_path(folder)`` exclusively, and remove it when done. A writer that finds the
+    file it locked already removed by the writer before it (another file now at the path) opens
+    the path again, so that two writers never hold two files of one name."""
+    path = lock_path(folder)
+    while True:
+        try:
+            handle = open(path, "a+")  # noqa: SIM115 (held for the run)
+        except OSError as err:
+            raise RunFolderError(f"--out: cannot lock {folder}: {err.strerror}") from None
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             handle.seek(0)
             holder = handle.read().strip() or "another process"
+            handle.close()
             raise RunFolderError(
                 f"--out: run folder {folder} is being written by {holder}; wait for it or "
                 "choose another --out"
             ) from None
+        try:
+            same = os.fstat(handle.fileno()).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        handle.close()
+    try:
         handle.seek(0)
         handle.truncate()
         handle.write(f"process {os.getpid()}")
         handle.flush()
         yield
     finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
         handle.close()
 
 
@@ -101,16 +126,24 @@ def _remove_stale_staging(folder: Path) -> None:
             shutil.rmtree(stale, ignore_errors=True)
 
 
-def _file_list(folder: Path) -> list[dict]:
-    files = []
-    for path in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST):
-        digest = hashlib.sha256()
-        with open(path, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-        files.append({"path": path.relative_to(folder).as_posix(),
-                      "bytes": path.stat().st_size, "sha256": digest.hexdigest()})  # fmt: skip
-    return files
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, as hex."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def manifest_files(folder: str | os.PathLike) -> list[dict]:
+    """Every file under ``folder`` but the manifest, as ``run.json`` lists them: ``path``
+    (relative, with ``/``), ``bytes`` and ``sha256``, sorted by path."""
+    folder = Path(folder)
+    return [
+        {"path": path.relative_to(folder).as_posix(), "bytes": path.stat().st_size,
+         "sha256": file_sha256(path)}  # fmt: skip
+        for path in sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST)
+    ]
 
 
 def _now() -> str:
@@ -125,7 +158,7 @@ def _write_manifest(staging: Path, command: str, started: str, status: str,
         "command": command,
         "started": started,
         "finished": _now(),
-        "files": _file_list(staging),
+        "files": manifest_files(staging),
     }
     if error:
         record["error"] = error
@@ -192,10 +225,13 @@ def run_manifest(folder: str | os.PathLike) -> tuple[Path, dict] | None:
 
 
 def require_complete(folder: str | os.PathLike, option: str = "") -> None:
-    """Refuse ``folder`` unless the run folder holding it was written to the end.
+    """Refuse ``folder`` unless the run folder holding it was written to the end and its files
+    under ``folder`` are the ones its manifest lists, byte for byte.
 
     Raises:
-        RunFolderError: no ``run.json`` above ``folder``, or its status is not ``complete``.
+        RunFolderError: no ``run.json`` above ``folder``; one of another schema or whose status
+            is not ``complete``; or a file under ``folder`` missing, added, or changed since the
+            manifest was written (the message names the file and what differs).
     """
     name = f"{option}: " if option else ""
     found = run_manifest(folder)
@@ -205,10 +241,39 @@ def require_complete(folder: str | os.PathLike, option: str = "") -> None:
             "short, or not a npimitate run)"
         )
     run, record = found
+    manifest = run / MANIFEST
+    if record.get("schema") != MANIFEST_SCHEMA:
+        raise RunFolderError(
+            f"{name}{manifest}: schema: expected {MANIFEST_SCHEMA!r}, got {record.get('schema')!r}"
+        )
     status = record.get("status")
     if status != "complete":
         raise RunFolderError(
-            f"{name}{folder} is not a complete run folder ({run / MANIFEST} says {status!r})"
+            f"{name}{folder} is not a complete run folder ({manifest} says {status!r})"
+        )
+    listed = record.get("files")
+    if not isinstance(listed, list) or not all(
+        isinstance(f, dict) and isinstance(f.get("path"), str) for f in listed
+    ):
+        raise RunFolderError(f"{name}{manifest}: files: expected a list of files with paths")
+    prefix = Path(folder).resolve().relative_to(run).as_posix()
+    prefix = "" if prefix == "." else prefix + "/"
+    expected = {f["path"]: f for f in listed if f["path"].startswith(prefix)}
+    present = {prefix + f["path"]: f for f in manifest_files(run / prefix)}
+    for path in sorted(set(expected) | set(present)):
+        if path not in present:
+            what = "is missing"
+        elif path not in expected:
+            what = "is not in the run's manifest (added after the run)"
+        elif (present[path]["bytes"], present[path]["sha256"]) != (
+            expected[path].get("bytes"), expected[path].get("sha256")
+        ):
+            what = "differs from the file the run wrote (size or SHA-256)"
+        else:
+            continue
+        raise RunFolderError(
+            f"{name}{run / path} {what}; {manifest} lists what the run wrote, so the folder "
+            "was changed after it was written"
         )
 
 
@@ -221,9 +286,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
-    )
+    try:
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+        )
+    except OSError as err:
+        raise OSError(err.errno, err.strerror or str(err), str(target)) from err
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -233,6 +301,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        if err.filename:
+            raise
+        # a full disk or a failing device says so without a path: name the file being written
+        raise OSError(err.errno, err.strerror or str(err), str(target)) from err
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -100,17 +100,17 @@ def comparison_of(plan_folders, compare_folder) -> dict:
     """What ``evaluate_plans(comparison=...)`` needs from the plan folders: the comparison plan's
     mass, stability and executed states, and those of the lightest and the heaviest training
     plans (none if they share one mass)."""
-    from npimitate.plan_io import read_plan
+    from npimitate.provenance import read_checked_plan
 
-    def executed(folder):
-        ds = read_plan(folder)
+    def executed(folder, option="--plan"):
+        ds = read_checked_plan(folder, option)
         return (
             float(ds.attrs["mass_kg"]),
             bool(int(ds.attrs["stable"])),
             ds["history_states"].values,
         )
 
-    mass, stable, states = executed(compare_folder)
+    mass, stable, states = executed(compare_folder, "--compare-plan")
     training = sorted((executed(f) for f in plan_folders), key=lambda item: item[0])
     if mass in {m for m, _, _ in training}:
         raise click.BadParameter(

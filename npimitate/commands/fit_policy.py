@@ -18,18 +18,19 @@ def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = No
     ``plan.nc``); ``phase`` appends the motion's phase to the states, ``inputs`` (a
     ``POLICY_INPUTS`` choice) sets their columns (``history_from_arrays``).
 
-    Every folder must lie in a complete run folder (``runfolder.require_complete``) and record
-    its origin (``plan.json``), and all must share one (``provenance.common_origin``).
+    Every folder must lie in a complete, unchanged run folder and hold a plan.json that agrees
+    with its plan.nc (``provenance.read_checked_plan``), and all must share one origin
+    (``provenance.common_origin``).
     """
     from npimitate.histories import history_from_arrays
-    from npimitate.plan_io import read_plan
+    from npimitate.provenance import read_checked_plan
     from npimitate.sim.robot import COMPLIANT
 
     origin = origin_of_plans(plan_folders)
     servo = origin.servo or COMPLIANT  # the robot the plans ran on: its reset load
     histories = []
     for folder in plan_folders:
-        ds = read_plan(folder)
+        ds = read_checked_plan(folder)
         if not int(ds.attrs["stable"]):
             raise ValueError(f"--plan {folder}: that plan is not stable; only stable plans train")
         histories.append(

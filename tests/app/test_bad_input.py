@@ -17,6 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from plan_folders import ORIGIN, mark_complete, write_fake_plan
 
+from npimitate.runfolder import MANIFEST_SCHEMA
+
 from npimitate.cli import main
 from npimitate.provenance import check_plan_summary
 from npimitate.sim.bvh import MAX_DEPTH, BVHError, format_bvh, parse_bvh
@@ -154,7 +156,10 @@ def test_a_byte_order_mark_is_read(tmp_path):
 )  # fmt: skip
 def test_a_bad_plan_json_names_the_file_and_the_key(record, key, tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
+    if isinstance(record, dict):  # one key wrong in an otherwise good summary
+        record = {**json.loads((plan / "plan.json").read_text()), **record}
     (plan / "plan.json").write_text(json.dumps(record))
+    mark_complete(plan)  # run.json rewritten too: the summary's own checks refuse it
     assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     message = one_line(capsys)
     assert "plan.json" in message and key in message
@@ -164,6 +169,7 @@ def test_a_bad_plan_json_names_the_file_and_the_key(record, key, tmp_path, capsy
 def test_a_plan_json_holding_nan_is_refused(tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
     (plan / "plan.json").write_text('{"seed": NaN}')
+    mark_complete(plan)
     assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     assert "plan.json" in one_line(capsys)
 
@@ -175,6 +181,7 @@ def test_a_plan_nc_with_a_nan_mass_is_refused(tmp_path, capsys):
     ds.attrs["mass_kg"] = float("nan")
     (plan / "plan.nc").unlink()
     ds.to_netcdf(plan / "plan.nc", engine="h5netcdf")
+    mark_complete(plan)
     assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     assert "mass_kg" in one_line(capsys)
 
@@ -182,6 +189,9 @@ def test_a_plan_nc_with_a_nan_mass_is_refused(tmp_path, capsys):
 def test_a_plan_folder_without_plan_json_is_refused(tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
     (plan / "plan.json").unlink()
+    assert main(["evaluate", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
+    assert "plan.json is missing" in one_line(capsys)  # the manifest lists it
+    mark_complete(plan)
     assert main(["evaluate", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     assert "no plan.json" in one_line(capsys)
 
@@ -201,7 +211,7 @@ def test_a_plan_in_a_run_that_was_cut_short_is_refused(tmp_path, capsys):
     assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     assert "not a complete run folder" in one_line(capsys)
     mark_complete(plan)
-    (plan / "run.json").write_text(json.dumps({"status": "interrupted"}))
+    (plan / "run.json").write_text(json.dumps({"schema": MANIFEST_SCHEMA, "status": "interrupted"}))
     assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
     assert "interrupted" in one_line(capsys)
 

@@ -3,6 +3,7 @@ folder, and the files they write from real (quick) plan folders."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import shutil
@@ -10,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 import xarray as xr
-from plan_folders import ORIGIN, mark_complete, write_fake_plan
+from plan_folders import mark_complete, rewrite_summary, summary, write_fake_plan
 
 from npimitate.cli import main
 from npimitate.demonstration import DEFAULT_DEMO
@@ -49,8 +50,8 @@ def test_missing_plan_folder_is_a_one_line_error(command, tmp_path, capsys):
 def test_folder_without_plan_nc_names_the_folder(command, tmp_path, capsys):
     empty = tmp_path / "empty-plan"
     empty.mkdir()
+    (empty / "plan.json").write_text(json.dumps(summary()))
     mark_complete(empty)
-    (empty / "plan.json").write_text(json.dumps(ORIGIN))
     assert main([command, "--plan", str(empty), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
     assert str(empty) in err and "plan.nc" in err
@@ -61,9 +62,9 @@ def test_folder_without_plan_nc_names_the_folder(command, tmp_path, capsys):
 def test_unreadable_plan_nc_names_the_file(command, tmp_path, capsys):
     garbage = tmp_path / "garbage-plan"
     garbage.mkdir()
-    mark_complete(garbage)
-    (garbage / "plan.json").write_text(json.dumps(ORIGIN))
+    (garbage / "plan.json").write_text(json.dumps(summary()))
     (garbage / "plan.nc").write_text("not a netCDF file\n")
+    mark_complete(garbage)
     assert main([command, "--plan", str(garbage), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
     assert str(garbage / "plan.nc") in err and "not a readable plan file" in err
@@ -73,9 +74,9 @@ def test_unreadable_plan_nc_names_the_file(command, tmp_path, capsys):
 def test_netcdf_that_is_not_a_plan_names_what_is_missing(tmp_path, capsys):
     other = tmp_path / "other"
     other.mkdir()
-    mark_complete(other)
-    (other / "plan.json").write_text(json.dumps(ORIGIN))
+    (other / "plan.json").write_text(json.dumps(summary()))
     xr.Dataset({"x": (("t",), np.zeros(3))}).to_netcdf(other / "plan.nc", engine="h5netcdf")
+    mark_complete(other)
     assert main(["fit-policy", "--plan", str(other), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
     assert str(other / "plan.nc") in err
@@ -121,9 +122,8 @@ def test_evaluate_refuses_to_compare_at_a_training_mass(tmp_path, capsys):
 def test_evaluate_refuses_plans_made_with_different_servo_gains(tmp_path, capsys):
     soft = write_fake_plan(tmp_path / "soft")
     stiff = write_fake_plan(tmp_path / "stiff", mass_kg=1.0)
-    (soft / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 40.0, "servo_kv": 2.0}}))
-    (stiff / "plan.json").write_text(json.dumps({"robot": {"servo_kp": 600.0, "servo_kv": 6.0,
-                                                           "servo_interpolate": True}}))
+    rewrite_summary(soft, robot={"servo_kp": 40.0, "servo_kv": 2.0})
+    rewrite_summary(stiff, robot={"servo_kp": 600.0, "servo_kv": 6.0, "servo_interpolate": True})
     argv = ["evaluate", "--plan", str(soft), "--plan", str(stiff), "--out", str(tmp_path / "out")]
     assert main(argv) == 2
     err = one_line_error(capsys)
@@ -135,8 +135,7 @@ def test_evaluate_refuses_plans_of_different_retargeting_rules(tmp_path, capsys)
     paced = write_fake_plan(tmp_path / "paced")
     raw = write_fake_plan(tmp_path / "raw", mass_kg=1.0)
     for folder, speed in ((paced, 2.5), (raw, None)):
-        record = {"pace": {"speed_limit_rad_s": speed, "time_scale": 1.0}}
-        (folder / "plan.json").write_text(json.dumps(record))
+        rewrite_summary(folder, pace={"speed_limit_rad_s": speed, "time_scale": 1.0})
     argv = ["evaluate", "--plan", str(paced), "--plan", str(raw), "--out", str(tmp_path / "out")]
     assert main(argv) == 2
     err = one_line_error(capsys)
@@ -148,11 +147,16 @@ def test_evaluate_refuses_plans_of_different_retargeting_rules(tmp_path, capsys)
     ("option", "given", "recorded"), [("--seed", "3", 0), ("--demo", "synthetic", "clip.bvh")]
 )
 def test_evaluate_refuses_a_teacher_the_plans_were_not_made_with(
-    option, given, recorded, tmp_path, capsys
+    option, given, recorded, tmp_path, capsys, monkeypatch
 ):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "clip.bvh").write_text("")
     plan = write_fake_plan(tmp_path / "plan")
     key = option.lstrip("-")
-    (plan / "plan.json").write_text(json.dumps({key: recorded}))
+    changes = {key: recorded}
+    if key == "demo":
+        changes["demo_sha256"] = hashlib.sha256(b"").hexdigest()
+    rewrite_summary(plan, **changes)
     argv = ["evaluate", "--plan", str(plan), option, given, "--out", str(tmp_path / "out")]
     assert main(argv) == 2
     err = one_line_error(capsys)
@@ -162,10 +166,10 @@ def test_evaluate_refuses_a_teacher_the_plans_were_not_made_with(
 
 def test_evaluate_names_a_recorded_demonstration_it_cannot_find(tmp_path, capsys):
     plan = write_fake_plan(tmp_path / "plan")
-    (plan / "plan.json").write_text(json.dumps({"demo": str(tmp_path / "gone.bvh")}))
+    rewrite_summary(plan, demo=str(tmp_path / "gone.bvh"), demo_sha256="0" * 64)
     assert main(["evaluate", "--plan", str(plan), "--out", str(tmp_path / "out")]) == 2
     err = one_line_error(capsys)
-    assert "--demo" in err and "gone.bvh" in err
+    assert "plan.json: demo" in err and "gone.bvh" in err and "not a file here" in err
     assert not (tmp_path / "out").exists()
 
 

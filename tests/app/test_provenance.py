@@ -12,6 +12,7 @@ from npimitate.demonstration import load_demonstration, retargeting_from_records
 from npimitate.provenance import (
     SUMMARY_FILE,
     common_origin,
+    demo_sha256,
     lift_run_origin,
     plan_origin,
     plan_origin_record,
@@ -22,16 +23,22 @@ from npimitate.teacher import load_teacher
 
 
 def write_origin(folder, **changes):
-    """A plan folder whose plan.json holds the origin of a synthetic-lift plan, with ``changes``."""
+    """A plan folder whose plan.json holds the origin of a synthetic-lift plan, with ``changes``
+    (a ``demo`` file's hash is that of the file, which must exist)."""
     folder.mkdir(parents=True)
     record = {
+        "mass_kg": 0.0,
+        "stable": True,
         "demo": "synthetic",
+        "demo_sha256": None,
         "seed": 0,
         "balance": {"limit": None, "frames": 0, "max_lean_rad": 0.0},
         "pace": {"speed_limit_rad_s": 2.5, "time_scale": 1.0},
         "robot": {"servo_kp": 40.0, "servo_kv": 2.0},
     }
     record.update(changes)
+    if record["demo"] != "synthetic":
+        record["demo_sha256"] = demo_sha256(record["demo"])
     (folder / SUMMARY_FILE).write_text(json.dumps(record))
     return folder
 
@@ -44,7 +51,7 @@ def test_record_round_trips_to_the_options_that_rebuild_the_teacher(tmp_path):
     )
     folder = tmp_path / "plan"
     folder.mkdir()
-    (folder / SUMMARY_FILE).write_text(json.dumps(record))
+    (folder / SUMMARY_FILE).write_text(json.dumps({"mass_kg": 0.0, "stable": True, **record}))
     origin = plan_origin(folder)
     assert origin.demo == "synthetic" and origin.seed == 3
     assert origin.servo == ServoProfile(kp=150.0, kv=5.0)
@@ -84,7 +91,10 @@ def test_agreeing_plans_share_their_origin(tmp_path):
          ["servo profiles", "custom (kp 150, kv 5)"]),
     ],
 )
-def test_plans_made_differently_are_refused_with_both_named(tmp_path, changes, words):
+def test_plans_made_differently_are_refused_with_both_named(tmp_path, changes, words,
+                                                             monkeypatch):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "clip.bvh").write_text("")
     a = write_origin(tmp_path / "a")
     b = write_origin(tmp_path / "b", **changes)
     with pytest.raises(ValueError) as err:
@@ -146,10 +156,14 @@ def test_a_lift_runs_origin_rebuilds_its_teacher_and_robot(tmp_path):
     assert origin["servo"] == ServoProfile(kp=150.0, kv=5.0)
     for key, bad in (("seed", "x"), ("schema", "other/1"), ("policy", {"trained_on_kg": []})):
         (tmp_path / "report.json").write_text(json.dumps({**report, key: bad}))
+        with pytest.raises(ValueError, match="report.json differs"):
+            lift_run_origin(tmp_path)  # the manifest sees the edit
+        mark_complete(tmp_path)
         with pytest.raises(ValueError, match=key):
-            lift_run_origin(tmp_path)
+            lift_run_origin(tmp_path)  # and so does the report's own check
     del report["robot"]  # a report without the robot
     (tmp_path / "report.json").write_text(json.dumps(report))
+    mark_complete(tmp_path)
     assert lift_run_origin(tmp_path)["servo"] is None
 
 
@@ -160,5 +174,6 @@ def test_a_folder_that_is_not_a_lift_run_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="no report.json"):
         lift_run_origin(tmp_path)
     (tmp_path / "report.json").write_text("{truncated")
+    mark_complete(tmp_path)
     with pytest.raises(ValueError, match="report.json: not readable JSON"):
         lift_run_origin(tmp_path)

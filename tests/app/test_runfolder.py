@@ -36,7 +36,75 @@ def test_a_complete_run_has_a_manifest_of_its_files(tmp_path):
     assert files["sub/a.txt"]["sha256"] == hashlib.sha256(b"abc").hexdigest()
     require_complete(run)
     require_complete(run / "sub")  # a folder inside a complete run is complete
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # the lock went with the writer
+
+
+def test_a_refused_writer_leaves_no_lock_file(tmp_path):
+    run = tmp_path / "run"
+    with open_run_folder(run) as staging:
+        (staging / "a.txt").write_text("a")
+    with pytest.raises(RunFolderError), open_run_folder(run):
+        pass
+    with pytest.raises(RuntimeError), open_run_folder(tmp_path / "other"):
+        raise RuntimeError("failed")
+    assert not list(tmp_path.glob(".*.lock"))
+
+
+def _complete_run(tmp_path):
+    run = tmp_path / "run"
+    with open_run_folder(run) as staging:
+        (staging / "sub").mkdir()
+        (staging / "sub" / "a.json").write_text('{"demo": "synthetic"}')
+        (staging / "b.txt").write_text("b")
+    return run
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (lambda run: (run / "sub" / "a.json").write_text('{"demo": "other"}'), "differs"),
+        (lambda run: (run / "sub" / "a.json").write_text('{"demo": "synthetiX"}'), "differs"),
+        (lambda run: (run / "sub" / "a.json").unlink(), "is missing"),
+        (lambda run: (run / "sub" / "new.nc").write_text("x"), "not in the run's manifest"),
+    ],
+)
+def test_a_file_changed_after_the_run_is_refused_by_name(tmp_path, edit, words):
+    run = _complete_run(tmp_path)
+    edit(run)
+    for folder in (run, run / "sub"):
+        with pytest.raises(RunFolderError, match=words) as refused:
+            require_complete(folder, "--plan")
+        assert "sub/" in str(refused.value) and str(refused.value).startswith("--plan: ")
+
+
+def test_a_change_outside_the_folder_read_does_not_refuse_it(tmp_path):
+    run = _complete_run(tmp_path)
+    (run / "b.txt").write_text("changed")
+    require_complete(run / "sub")
+    with pytest.raises(RunFolderError, match="b.txt differs"):
+        require_complete(run)
+
+
+def test_a_manifest_of_another_schema_is_refused(tmp_path):
+    run = _complete_run(tmp_path)
+    record = json.loads((run / MANIFEST).read_text())
+    (run / MANIFEST).write_text(json.dumps({**record, "schema": "npimitate.run/0"}))
+    with pytest.raises(RunFolderError, match="schema"):
+        require_complete(run)
+
+
+def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    import errno
+    import pathlib
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pathlib.Path, "write_text", full)
+    with pytest.raises(OSError) as error:
+        write_json(tmp_path / "report.json", {"x": 1})
+    assert error.value.filename == str(tmp_path / "report.json")
+    assert not list(tmp_path.iterdir())  # no temporary file left
 
 
 def test_existing_folder_with_files_is_refused_and_force_replaces_it_whole(tmp_path):
@@ -68,7 +136,7 @@ def test_a_failed_run_leaves_the_old_folder_and_a_staging_folder_marked_failed(t
 def test_a_run_that_wrote_nothing_leaves_nothing(tmp_path):
     with pytest.raises(ValueError), open_run_folder(tmp_path / "run"):
         raise ValueError("bad input")
-    assert [p.name for p in tmp_path.iterdir()] == [".run.lock"]
+    assert list(tmp_path.iterdir()) == []  # no staging folder, no lock file
 
 
 def test_a_folder_without_a_manifest_is_not_complete(tmp_path):
