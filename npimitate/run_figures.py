@@ -115,11 +115,10 @@ def draw_run_figures(
     out.save(f"Fig. 6: the GP policy vs the {m:g} kg plan, beside the 0 kg plan (the paper's "
              "baseline) and the heaviest training plan run open loop", "fig6_policy_vs_plan.png",
              fig)  # fmt: skip
-    if config.filmstrip:
-        draw_filmstrip(
-            folder, latent, nominal, result.nominal.mass_kg, plans[m].plan, m, runs_at_m,
-            servo=config.servo,
-        )  # fmt: skip
+    if config.filmstrip and filmstrip_or_warning(
+        log, folder, latent, nominal, result.nominal.mass_kg, plans[m].plan, m, runs_at_m,
+        servo=config.servo,
+    ):  # fmt: skip
         out.captions["Fig. 7: filmstrip"] = "figures/fig7_filmstrip.png"
     if result.holding is not None:
         fig = plot_holding_map(result.holding.maps, result.teacher.path)
@@ -129,6 +128,19 @@ def draw_run_figures(
         out.save("Calibration: predicted against measured lift success", "calibration.png", fig)
     progress("figures", 6, 6)
     return out.captions
+
+
+def filmstrip_or_warning(log, *args, **kwargs) -> Path | None:
+    """``draw_filmstrip(*args, **kwargs)``, or, where this machine cannot draw (no OpenGL, or a
+    ``MUJOCO_GL`` that names no backend), one warning through ``log`` and None: the run goes on
+    without figure 7."""
+    from npimitate.sim.render import RenderingUnavailable
+
+    try:
+        return draw_filmstrip(*args, **kwargs)
+    except RenderingUnavailable as reason:
+        log(f"warning: figure 7 (the filmstrip) skipped: {reason}")
+        return None
 
 
 def draw_filmstrip(

@@ -22,9 +22,28 @@ from npimitate.sim.robot import load_model, set_object_mass, validate_mass
 CAMERAS = ("side", "front_left")
 
 
+GL_BACKENDS = ("egl", "osmesa", "glfw")
+"""The ``MUJOCO_GL`` values this module draws with (unset: whichever of them works)."""
+
+
+class RenderingUnavailable(RuntimeError):
+    """No OpenGL context can be made: ``MUJOCO_GL`` names no backend, or none of them works here.
+    The message names ``MUJOCO_GL`` and what to set it to."""
+
+
 def offscreen_gl() -> str:
-    """Make ``mujoco.Renderer`` use an offscreen context; returns the backend's name."""
-    chosen = os.environ.get("MUJOCO_GL", "").lower()
+    """Make ``mujoco.Renderer`` use an offscreen context; returns the backend's name.
+
+    Raises:
+        RenderingUnavailable: ``MUJOCO_GL`` is set to something other than ``GL_BACKENDS``, or
+            no backend could make a context (EGL and OSMesa were tried).
+    """
+    chosen = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if chosen not in ("", *GL_BACKENDS):
+        raise RenderingUnavailable(
+            f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} names no rendering backend; set it to one "
+            f"of {', '.join(GL_BACKENDS)} or leave it unset"
+        )
     if chosen in ("egl", "osmesa") or (chosen in ("", "glfw") and os.environ.get("DISPLAY")):
         return chosen or "glfw"
     from mujoco.rendering.classic import gl_context
@@ -40,7 +59,10 @@ def offscreen_gl() -> str:
             continue
         gl_context.GLContext = module.GLContext
         return backend
-    raise RuntimeError("no offscreen OpenGL (tried " + "; ".join(errors) + ")")
+    raise RenderingUnavailable(
+        "no offscreen OpenGL (tried " + "; ".join(errors) + "); install EGL or OSMesa and set "
+        "MUJOCO_GL=egl or osmesa"
+    )
 
 
 def _frame_indices(times: Sequence[float], n_rows: int, dt: float) -> list[int]:

@@ -17,10 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from plan_folders import ORIGIN, mark_complete, write_fake_plan
 
-from npimitate.runfolder import MANIFEST_SCHEMA
-
 from npimitate.cli import main
 from npimitate.provenance import check_plan_summary
+from npimitate.runfolder import MANIFEST_SCHEMA
 from npimitate.sim.bvh import MAX_DEPTH, BVHError, format_bvh, parse_bvh
 from npimitate.sim.synthetic_teacher import synthetic_lift
 

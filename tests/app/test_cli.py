@@ -16,6 +16,21 @@ def test_help_lists_the_program():
     assert "Usage: npimitate" in result.stdout
 
 
+def test_a_mujoco_gl_that_names_no_backend_stops_no_command():
+    import os
+
+    env = {**os.environ, "MUJOCO_GL": "badvalue"}
+    for args in (["--help"], ["lift", "--help"], ["lift", "--quick", "--print-config"]):
+        result = subprocess.run([sys.executable, "-m", "npimitate.cli", *args],
+                                capture_output=True, text=True, timeout=120, env=env)  # fmt: skip
+        assert result.returncode == 0 and "Traceback" not in result.stderr, (args, result.stderr)
+    imported = subprocess.run(
+        [sys.executable, "-c", "import os, npimitate.sim.robot; print(os.environ['MUJOCO_GL'])"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert imported.returncode == 0 and imported.stdout.strip() == "badvalue"
+
+
 def test_unknown_option_is_one_line_and_status_2():
     result = run_cli("--no-such-option")
     assert result.returncode == 2
