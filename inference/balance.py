@@ -45,6 +45,10 @@ class UnbalancedDemonstrationError(ValueError):
     robot's feet; the message names the frames and the COP measured there."""
 
 
+MAX_HOLDS = 200
+"""The most static holds one mass's balance may take (``BalanceSettings.holds``)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class BalanceSettings:
     """The static-hold exploration's settings (``PlannerConfig.balance``).
@@ -75,15 +79,20 @@ class BalanceSettings:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"BalanceSettings.{name} must be an integer >= 1, got {value!r}")
-        if self.phases < 2:
-            raise ValueError(f"BalanceSettings.phases must be >= 2, got {self.phases!r}")
+        if not 2 <= self.phases <= 100:
+            raise ValueError(f"BalanceSettings.phases must be 2-100, got {self.phases!r}")
         leans = np.asarray(self.leans, dtype=float)
-        if leans.ndim != 1 or len(leans) < 2 or not np.all(np.isfinite(leans)) or np.any(
-            np.diff(leans) <= 0
+        if leans.ndim != 1 or not 2 <= len(leans) <= 20 or not np.all(np.isfinite(leans)) or (
+            np.any(np.diff(leans) <= 0) or np.any(np.abs(leans) > 1.0)
         ):
             raise ValueError(
-                f"BalanceSettings.leans must be at least two increasing finite leans (rad), "
+                f"BalanceSettings.leans must be 2-20 increasing finite leans within +-1 rad, "
                 f"got {self.leans!r}"
+            )
+        if self.phases * len(leans) > MAX_HOLDS:
+            raise ValueError(
+                f"BalanceSettings: {self.phases} phases x {len(leans)} leans is "
+                f"{self.phases * len(leans)} holds per mass, more than {MAX_HOLDS}"
             )
         if not -1.0 < self.target_cop < 1.0:
             raise ValueError(

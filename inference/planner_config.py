@@ -6,6 +6,7 @@ the model's prediction against what an executed plan did (``predictive_coverage`
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import numpyro.distributions as dist
@@ -28,6 +29,15 @@ _Z90 = 1.6448536269514722
 
 # The planning DBNs a plan can be the MAP of (``npimitate.inference.planning_steps.PLAN_MODELS``).
 PLAN_MODEL_NAMES: tuple[str, ...] = ("mean_rollout", "state_space")
+
+
+LARGEST = {
+    "max_trials": 100, "explore_rollouts": 200, "train_size": 20_000, "inducing_size": 2_000,
+    "hyper_size": 5_000, "dynamics_restarts": 20, "dynamics_steps": 100_000,
+    "map_restarts": 20, "map_steps": 100_000, "posterior_rank": 64,
+    "posterior_steps": 1_000_000, "posterior_draws": 10_000, "predictive_paths": 10_000,
+}  # fmt: skip
+"""The largest value each of ``PlannerConfig``'s counts may take."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,9 +173,24 @@ class PlannerConfig:
             "posterior_draws", "predictive_paths",
         )  # fmt: skip
         for name in positive_ints:
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"PlannerConfig.{name} must be an integer >= 1, got {value!r}")
+            value, highest = getattr(self, name), LARGEST[name]
+            if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= highest:
+                raise ValueError(
+                    f"PlannerConfig.{name} must be an integer 1-{highest}, got {value!r}"
+                )
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            numbers = value if isinstance(value, tuple) else (value,)
+            if any(isinstance(v, float) and not math.isfinite(v) for v in numbers):
+                raise ValueError(f"PlannerConfig.{field.name} must be finite, got {value!r}")
+        if self.time_limit_s is not None and not 0 < self.time_limit_s <= 86_400:
+            raise ValueError(
+                f"PlannerConfig.time_limit_s must be None or 0-86400 s, got {self.time_limit_s!r}"
+            )
+        if not isinstance(self.plan_posterior, bool):
+            raise ValueError(
+                f"PlannerConfig.plan_posterior must be true or false, got {self.plan_posterior!r}"
+            )
         positive = ("explore_scale", "explore_correlation_steps", "sigma_e", "lean_scale",
                     "lean_correlation_steps",
                     "sigma_cop", "sigma_gyro", "dynamics_learning_rate",

@@ -68,6 +68,10 @@ def subspace_angle_deg(a, b) -> float:
     return float(np.rad2deg(np.max(subspace_angles(np.asarray(a), np.asarray(b)))))
 
 
+MAX_FIT_FRAMES = 2000
+"""The most postures ``fit_latent_space`` fits to (evenly spaced over longer motions)."""
+
+
 def fit_latent_space(
     q,
     latent_dim: int = 2,
@@ -92,16 +96,21 @@ def fit_latent_space(
     _check_latent_dim(latent_dim, q)
     if num_steps < 1:
         raise ValueError(f"num_steps: expected >= 1, got {num_steps}")
+    # The fit sees at most MAX_FIT_FRAMES postures, evenly spaced over the motion: each step's
+    # cost grows with the frames, and a long recording's subspace is fixed by a few thousand of
+    # them. The axes' variances are measured on every frame.
+    fitted = q[np.unique(np.linspace(0, len(q) - 1, MAX_FIT_FRAMES).round().astype(int))]
     # Start the mean and noise at their data values and the loadings at random, so the optimiser
     # only has to find the subspace.
     scale = float(np.sqrt(np.mean(np.var(q, axis=0))) + 1e-6)
     init_key, svi_key = jax.random.split(rng_key)
     w0 = scale * jax.random.normal(init_key, (N_JOINTS, latent_dim))
-    init = {"W": w0, "mu": jnp.asarray(q.mean(axis=0)), "sigma": jnp.asarray(0.5 * scale)}
+    init = {"W": w0, "mu": jnp.asarray(fitted.mean(axis=0)), "sigma": jnp.asarray(0.5 * scale)}
     guide = AutoDelta(ppca, init_loc_fn=init_to_value(values=init))
     schedule = optax.exponential_decay(learning_rate, num_steps, 0.01)
     svi = SVI(ppca, guide, optax.adam(schedule), Trace_ELBO())
-    result = svi.run(svi_key, num_steps, jnp.asarray(q), latent_dim=latent_dim, progress_bar=False)
+    result = svi.run(svi_key, num_steps, jnp.asarray(fitted), latent_dim=latent_dim,
+                     progress_bar=False)  # fmt: skip
     params = guide.median(result.params)
     if not np.all(np.isfinite(np.asarray(result.losses[-1]))):
         raise RuntimeError("fit_latent_space: the PPCA MAP loss became non-finite")

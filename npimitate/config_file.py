@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import types
+import typing
 from pathlib import Path
 
 from npimitate.inference.planner_config import PlannerConfig
@@ -21,7 +23,6 @@ from npimitate.sim.robot import ServoProfile
 
 NONE = "none"
 _TABLES = {"planner": PlannerConfig, "servo": ServoProfile}
-_RETARGETING_KEYS = ("balance_limit", "speed_limit")
 
 
 def _value(value) -> str:
@@ -60,37 +61,70 @@ def config_to_toml(config: LiftExperimentConfig) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _convert(owner: str, name: str, value, default, optional: bool):
-    where = f"{owner}{name}"
-    if value == NONE and optional:
-        return None
-    if isinstance(default, bool) or (default is None and isinstance(value, bool)):
+def _convert(where: str, value, hint):
+    """``value`` as read from TOML, as the annotation ``hint`` types it (``int``, ``float``,
+    ``bool``, ``str``, ``tuple[X, ...]``, ``tuple[X, Y]``, a union, ``X | None``), or a
+    ``ValueError`` naming ``where``. Ranges are the configuration's own checks."""
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (types.UnionType, typing.Union):
+        if type(None) in args and value == NONE:
+            return None
+        arms = [a for a in args if a is not type(None)]
+        for arm in arms:
+            try:
+                return _convert(where, value, arm)
+            except ValueError:
+                continue
+        wanted = " or ".join(_NAMES.get(a, str(a)) for a in arms)
+        raise ValueError(
+            f"{where}: expected {wanted}" + (f" or {NONE!r}" if type(None) in args else "")
+            + f", got {value!r}"
+        )  # fmt: skip
+    if typing.get_origin(hint) is tuple:
+        if not isinstance(value, list):
+            raise ValueError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(f"{where}[{i}]", v, args[0]) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ValueError(f"{where}: expected a list of {len(args)}, got {value!r}")
+        pairs = enumerate(zip(value, args, strict=True))
+        return tuple(_convert(f"{where}[{i}]", v, a) for i, (v, a) in pairs)
+    if hint is bool:
         if not isinstance(value, bool):
             raise ValueError(f"{where}: expected true or false, got {value!r}")
         return value
-    if isinstance(default, tuple):
-        if not isinstance(value, list):
-            raise ValueError(f"{where}: expected a list, got {value!r}")
-        return tuple(float(v) if isinstance(v, int | float) else v for v in value)
-    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+    if hint is int:
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ValueError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            raise ValueError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
-    if default is not None and not isinstance(value, type(default)):
-        raise ValueError(
-            f"{where}: expected {type(default).__name__}"
-            + (f" or {NONE!r}" if optional else "") + f", got {value!r}"
-        )  # fmt: skip
-    return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"{where}: no TOML reading for a setting of type {hint}")
 
 
-def _fields(cls, table: dict, base, owner: str) -> dict:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - set(fields))
+_NAMES = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+
+
+def _fields(cls, table: dict, owner: str) -> dict:
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - fields)
     if unknown:
         raise ValueError(f"{owner}{unknown[0]}: not a setting (expected one of {sorted(fields)})")
-    return {
-        name: _convert(owner, name, value, getattr(base, name), "None" in str(fields[name].type))
-        for name, value in table.items()
-    }
+    hints = typing.get_type_hints(cls)
+    return {name: _convert(f"{owner}{name}", value, hints[name]) for name, value in table.items()}
+
+
+RETARGETING_HINTS = {"balance_limit": float | None, "speed_limit": float | None,
+                     "lean_axis": bool}  # fmt: skip
+"""The ``[retargeting]`` table's keys (``npimitate.teacher.load_teacher`` options) and types."""
 
 
 def config_from_toml(text: str, base: LiftExperimentConfig | None = None,
@@ -115,14 +149,18 @@ def config_from_toml(text: str, base: LiftExperimentConfig | None = None,
                     raise ValueError(f"{name}: expected a table [{name}]")
                 current = getattr(base, name)
                 changes[name] = dataclasses.replace(
-                    current, **_fields(_TABLES[name], table, current, f"{name}.")
+                    current, **_fields(_TABLES[name], table, f"{name}.")
                 )
         if "retargeting" in data:
             table = data.pop("retargeting")
-            if not isinstance(table, dict) or set(table) - set(_RETARGETING_KEYS):
-                raise ValueError(f"retargeting: expected a table with keys {_RETARGETING_KEYS}")
-            changes["retargeting"] = {k: None if v == NONE else v for k, v in table.items()}
-        changes.update(_fields(LiftExperimentConfig, data, base, ""))
+            if not isinstance(table, dict) or set(table) - set(RETARGETING_HINTS):
+                raise ValueError(
+                    f"retargeting: expected a table with keys among {sorted(RETARGETING_HINTS)}"
+                )
+            changes["retargeting"] = {
+                k: _convert(f"retargeting.{k}", v, RETARGETING_HINTS[k]) for k, v in table.items()
+            }
+        changes.update(_fields(LiftExperimentConfig, data, ""))
         return dataclasses.replace(base, **changes)
     except (ValueError, TypeError) as err:
         raise ValueError(f"{source}: {err}") from None

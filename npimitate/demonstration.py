@@ -244,8 +244,12 @@ def demo_file(source: str | os.PathLike) -> Path | None:
 
 def require_demo_source(source: str | os.PathLike, option: str = "--demo") -> None:
     """Raise ``FileNotFoundError`` naming ``option`` unless ``source`` is ``"synthetic"``,
-    ``"pick-up"`` or an existing file: commands call it before they create their output folder."""
+    ``"pick-up"`` or an existing file (``ValueError`` where the path is a folder, a device or a
+    pipe): commands call it before they create their output folder."""
     path = demo_file(source)
+    if path is not None and path.exists() and not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file (a device, pipe or socket)"
+        raise ValueError(f"{option}: {source} is {kind}, not a BVH file")
     if path is not None and not path.is_file():
         raise FileNotFoundError(
             f"{option}: no such BVH file: {source} (or '{PICK_UP}', '{SYNTHETIC}')"

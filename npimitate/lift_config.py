@@ -33,6 +33,56 @@ CALIBRATION_KG: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 BASELINE_PERTURBED_KG: tuple[float, ...] = CALIBRATION_KG
 
 
+MASS_LISTS: dict[str, int] = {"train_masses_kg": 10, "sweep_masses_kg": 200,
+                              "calibration_masses_kg": 50, "baseline_masses_kg": 50}  # fmt: skip
+"""The configuration's mass lists and the most masses each may hold."""
+
+COUNTS: dict[str, tuple[int, int]] = {
+    "seed": (0, 2**32 - 1),
+    "latent_dim": (1, 8),
+    # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
+    "plan_attempts": (1, 10),
+    "policy_restarts": (1, 20),
+    "holdout_every": (2, 100),
+    "nuts_chains": (1, 8),
+    "nuts_warmup": (1, 20_000),
+    "nuts_samples": (0, 20_000),
+    "nuts_points": (2, 2_000),
+    "holding_grid": (0, 25),
+    "perturbed_runs": (0, 1_000),
+    "calibration_draws": (0, 1_000),
+    "calibration_runs": (0, 1_000),
+    "baseline_runs": (0, 1_000),
+}
+"""The configuration's integer settings and their ranges (both ends included)."""
+
+
+def _finite_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
+
+
+def check_count(value, name: str, lowest: int, highest: int) -> int:
+    """``value`` if it is an integer (not a bool) in ``[lowest, highest]``, else a ``ValueError``
+    naming ``name`` and the range."""
+    if not isinstance(value, int) or isinstance(value, bool) or not lowest <= value <= highest:
+        raise ValueError(f"{name}: expected an integer {lowest}-{highest}, got {value!r}")
+    return value
+
+
+def check_mass_list(values, name: str, longest: int = 200) -> tuple[float, ...]:
+    """``values`` as a tuple of floats if it is a sequence of 1 to ``longest`` masses, each a
+    number (not a bool) that ``validate_mass`` accepts, else a ``ValueError`` naming ``name``."""
+    if isinstance(values, str) or not hasattr(values, "__len__"):
+        raise ValueError(f"{name}: expected a list of masses in kg, got {values!r}")
+    if not 1 <= len(values) <= longest:
+        raise ValueError(f"{name}: expected 1-{longest} masses, got {len(values)}")
+    for m in values:
+        if not isinstance(m, int | float | np.number) or isinstance(m, bool):
+            raise ValueError(f"{name}: expected masses in kg (numbers), got {m!r}")
+        validate_mass(m, name=name)
+    return tuple(float(m) for m in values)
+
+
 @dataclasses.dataclass(frozen=True)
 class LiftExperimentConfig:
     """Settings of ``run_lift_experiment``.
@@ -141,46 +191,51 @@ class LiftExperimentConfig:
     retargeting: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        if not self.train_masses_kg:
-            raise ValueError("train_masses_kg: expected at least one mass")
-        for name in ("train_masses_kg", "sweep_masses_kg", "calibration_masses_kg",
-                     "baseline_masses_kg"):  # fmt: skip
-            for m in getattr(self, name):
-                validate_mass(m, name=name)
+        if not isinstance(self.demo, str) or not self.demo:
+            raise ValueError(f"demo: expected a demonstration name or path, got {self.demo!r}")
+        for name, longest in MASS_LISTS.items():
+            check_mass_list(getattr(self, name), name, longest)
         validate_mass(self.compare_mass_kg, name="compare_mass_kg")
+        for name, (lowest, highest) in COUNTS.items():
+            check_count(getattr(self, name), name, lowest, highest)
+        for name in ("probe_limit", "filmstrip"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: expected true or false, got {getattr(self, name)!r}")
+        for name in ("kernel", "policy_mean", "policy_inputs"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"{name}: expected a name, got {getattr(self, name)!r}")
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel: expected one of {list(KERNELS)}, got {self.kernel!r}")
-        attempts = self.plan_attempts
-        if not isinstance(attempts, int) or isinstance(attempts, bool) or not 1 <= attempts <= 10:
-            # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
-            raise ValueError(f"plan_attempts: expected an integer 1-10, got {attempts!r}")
-        for name in ("perturbed_runs", "calibration_draws", "calibration_runs", "baseline_runs"):
-            count = getattr(self, name)
-            if not isinstance(count, int) or isinstance(count, bool) or count < 0:
-                raise ValueError(f"{name}: expected an integer >= 0, got {count!r}")
+        threshold = self.entropy_threshold
+        if threshold is not None and not _finite_number(threshold):
+            raise ValueError(
+                f"entropy_threshold: expected a finite number of nats or none, got {threshold!r}"
+            )
+        if not (_finite_number(self.entropy_margin) and 0 <= self.entropy_margin <= 100):
+            raise ValueError(
+                f"entropy_margin: expected a number of nats 0-100, got {self.entropy_margin!r}"
+            )
         if self.calibration_draws and not (self.calibration_runs and self.calibration_masses_kg):
             raise ValueError(
                 "calibration_runs, calibration_masses_kg: a calibration (calibration_draws > 0) "
                 "needs at least one perturbed run and one mass"
             )
-        if not (np.isfinite(self.start_sigma_rad) and self.start_sigma_rad >= 0):
+        if not (_finite_number(self.start_sigma_rad) and 0 <= self.start_sigma_rad <= 0.5):
             raise ValueError(
-                f"start_sigma_rad: expected a number >= 0, got {self.start_sigma_rad!r}"
+                f"start_sigma_rad: expected a number 0-0.5 rad, got {self.start_sigma_rad!r}"
             )
-        if not (np.isfinite(self.perturbation_scale) and self.perturbation_scale > 0):
+        if not (_finite_number(self.perturbation_scale) and 0 < self.perturbation_scale <= 10):
             raise ValueError(
-                f"perturbation_scale: expected a number > 0, got {self.perturbation_scale!r}"
+                f"perturbation_scale: expected a number > 0 and at most 10, got "
+                f"{self.perturbation_scale!r}"
             )
-        if self.holdout_every < 2:
-            raise ValueError(f"holdout_every: expected an integer >= 2, got {self.holdout_every}")
+        if isinstance(self.policy_noise, bool):
+            raise ValueError(f"policy_noise: expected 'select', 'map' or a variance > 0, got "
+                             f"{self.policy_noise!r}")  # fmt: skip
         check_policy_noise(self.policy_noise)
         check_policy_mean(self.policy_mean)
-        grid = self.holding_grid
-        if not isinstance(grid, int) or isinstance(grid, bool) or grid == 1 or grid < 0:
-            raise ValueError(
-                f"holding_grid: expected 0 (off) or at least 2 points per axis, "
-                f"got {self.holding_grid!r}"
-            )
+        if self.holding_grid == 1:
+            raise ValueError("holding_grid: expected 0 (off) or 2-25 points per axis, got 1")
         if not isinstance(self.servo, ServoProfile):
             raise TypeError(f"servo: expected a ServoProfile, got {type(self.servo).__name__}")
         unknown = set(self.retargeting) - {"balance_limit", "speed_limit", "lean_axis"}

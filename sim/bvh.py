@@ -149,6 +149,11 @@ MAX_FRAMES = 20_000
 MAX_DEPTH = 64
 """Deepest joint nesting of a hierarchy (a human skeleton: under 10)."""
 MAX_JOINTS = 512
+MAX_FILE_BYTES = 256 << 20
+"""Largest file read: 20,000 frames of 512 joints' channels in short numbers fit in it."""
+MAX_CHANNEL_VALUE = 1e5
+"""Largest magnitude of a channel value: a rotation of 1e5 degrees is 278 turns, a position of
+1e5 file units a kilometre in centimetres."""
 FRAME_TIME_RANGE = (1e-4, 1.0)
 """Seconds between frames a recording may have (10 kHz .. 1 Hz)."""
 
@@ -261,6 +266,12 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
             ) from None
         if not np.all(np.isfinite(values[row])):
             raise BVHError(f"frame {row}: non-finite value", source=source, line=number)
+        if np.any(np.abs(values[row]) > MAX_CHANNEL_VALUE):
+            worst = parts[int(np.argmax(np.abs(values[row])))]
+            raise BVHError(
+                f"frame {row}: value {worst} is beyond +-{MAX_CHANNEL_VALUE:g} (degrees, or file "
+                "units of length)", source=source, line=number,
+            )  # fmt: skip
 
     if unit_scale is not None and not (unit_scale > 0 and math.isfinite(unit_scale)):
         raise ValueError(f"unit_scale: expected a positive number, got {unit_scale}")
@@ -338,9 +349,15 @@ def _read_motion_header(lines: list[str], motion_line: int, source: str) -> tupl
 def read_bvh(path: str | os.PathLike, *, unit_scale: float | None = None) -> BVHMotion:
     """Read a BVH file (see :func:`parse_bvh`)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"BVH file not found: {path}")
-    raw = path.read_bytes()
+    if not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file (a device, pipe or socket)"
+        raise BVHError(f"{kind}, not a BVH file", source=str(path))
+    with open(path, "rb") as handle:  # at most the bytes MAX_FRAMES frames could take
+        raw = handle.read(MAX_FILE_BYTES + 1)
+    if len(raw) > MAX_FILE_BYTES:
+        raise BVHError(f"larger than {MAX_FILE_BYTES >> 20} MiB", source=str(path))
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -182,6 +182,8 @@ are all bounded by it."""
 
 def validate_mass(mass: float, name: str = "mass") -> float:
     """A held-object mass must be a finite number of kilograms in [0, ``MAX_MASS_KG``]."""
+    if isinstance(mass, bool):
+        raise ValueError(f"{name}: expected a finite mass 0-{MAX_MASS_KG:g} kg, got {mass!r}")
     try:
         value = float(mass)
     except (TypeError, ValueError) as err:

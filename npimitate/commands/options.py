@@ -22,10 +22,8 @@ def demo_option(default: str | None = DEFAULT_DEMO, help_suffix: str = ""):
 
 def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
     """Click callback: comma-separated masses -> ``tuple`` of finite floats in
-    [0, ``MAX_MASS_KG``] kg (click names
+    [0, ``MAX_MASS_KG``] kg, at most 200 of them (``lift_config.check_mass_list``; click names
     the option in its errors); an unset option (None) stays None."""
-    import math
-
     if text is None:
         return None
     items = [v.strip() for v in text.split(",")]
@@ -39,13 +37,16 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
         values = tuple(float(v) for v in items)
     except ValueError:
         raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
+    from npimitate.lift_config import check_mass_list
     from npimitate.sim.robot import MAX_MASS_KG
 
-    if any(not math.isfinite(v) or not 0 <= v <= MAX_MASS_KG for v in values):
+    try:  # the configuration's own check: the same bounds as a --config file's
+        return check_mass_list(values, "masses")
+    except ValueError as err:
         raise click.BadParameter(
-            f"masses must be finite numbers 0-{MAX_MASS_KG:g} kg (the task's limit), got {text!r}"
-        )
-    return values
+            f"{str(err).removeprefix('masses: ')} (masses are finite numbers 0-{MAX_MASS_KG:g} "
+            f"kg, the task's limit), got {text!r}"
+        ) from None
 
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):

@@ -123,6 +123,35 @@ def test_too_many_frames_are_refused_from_the_header(tmp_path, capsys):
     assert "100000 frames" in one_line(capsys)
 
 
+@pytest.mark.parametrize("value", ["1e300", "-2e5"])
+def test_a_joint_value_beyond_the_bound_is_refused_with_its_line(value, tmp_path, capsys):
+    path = tmp_path / "huge.bvh"
+    lines = bvh_text(frames=3).splitlines()
+    parts = lines[-2].split()
+    parts[4] = value  # a rotation of the second frame
+    lines[-2] = " ".join(parts)
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["demo", "--demo", str(path), "--out", str(tmp_path / "o")]) == 2
+    message = one_line(capsys)
+    assert f"line {len(lines) - 1}" in message and value in message and "beyond" in message
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo", "device"])
+def test_a_demo_that_is_not_a_regular_file_says_what_it_is(kind, tmp_path, capsys):
+    from npimitate.sim.bvh import read_bvh
+
+    path = {"folder": tmp_path, "fifo": tmp_path / "pipe", "device": Path("/dev/null")}[kind]
+    if kind == "fifo":
+        os.mkfifo(path)
+    assert main(["demo", "--demo", str(path), "--out", str(tmp_path / "o")]) == 2
+    message = one_line(capsys)
+    assert str(path) in message
+    assert ("folder" if kind == "folder" else "not a regular file") in message
+    with pytest.raises(BVHError, match="not a BVH file"):
+        read_bvh(path)  # the library's reader says the same, and never blocks on a pipe
+    assert not list(tmp_path.glob(".*.lock"))
+
+
 @pytest.mark.parametrize(("frames", "moving", "words"),
                          [(1, True, "frames"), (40, False, "no joint moves")])  # fmt: skip
 def test_degenerate_motion_is_refused_with_its_reason(frames, moving, words, tmp_path, capsys):
