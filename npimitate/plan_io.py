@@ -17,7 +17,9 @@ Every file is written to a temporary name in the same folder and renamed into pl
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -176,11 +178,18 @@ def load_netcdf(path: str | os.PathLike, what: str, reader=None):
         with xr.open_dataset(p, engine="h5netcdf") as ds:
             return ds.load()
 
+    # h5netcdf's half-opened file object fails again in its finaliser when it is collected,
+    # which Python would print as an "Exception ignored" traceback: not for this reader
+    hook, sys.unraisablehook = sys.unraisablehook, lambda unraisable: None
     try:
-        return (reader or read)(path)
-    except DAMAGED_FILE_ERRORS as exc:
-        detail = " ".join(str(exc).split())[:200]
-        raise ValueError(f"{path} is not a readable {what} ({detail})") from None
+        try:
+            return (reader or read)(path)
+        except DAMAGED_FILE_ERRORS as exc:
+            detail = " ".join(str(exc).split())[:200]
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    raise ValueError(f"{path} is not a readable {what} ({detail})")
 
 
 PLAN_VARIABLES = ("plan", "history_states", "initial_state")

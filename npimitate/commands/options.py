@@ -38,15 +38,11 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
     except ValueError:
         raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
     from npimitate.lift_config import check_mass_list
-    from npimitate.sim.robot import MAX_MASS_KG
 
     try:  # the configuration's own check: the same bounds as a --config file's
         return check_mass_list(values, "masses")
     except ValueError as err:
-        raise click.BadParameter(
-            f"{str(err).removeprefix('masses: ')} (masses are finite numbers 0-{MAX_MASS_KG:g} "
-            f"kg, the task's limit), got {text!r}"
-        ) from None
+        raise click.BadParameter(f"{str(err).removeprefix('masses: ')} (in {text!r})") from None
 
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):

@@ -340,3 +340,165 @@ def test_ctrl_c_during_a_lift_exits_130_and_writes_no_run(tmp_path):
     assert "interrupted" in err and not out.exists()
     manifest = json.loads((staging / "run.json").read_text())
     assert manifest["status"] == "interrupted"
+
+
+# -- tampered plan folders --------------------------------------------------------------------
+
+
+def _tamperable_plan(tmp_path):
+    """A complete fake plan folder with every file a plan folder holds."""
+    plan = write_fake_plan(tmp_path / "plan")
+    xr.Dataset({"actions": (("trial",), [0.0, 1.0])}).to_netcdf(plan / "trials.nc",
+                                                                 engine="h5netcdf")  # fmt: skip
+    xr.Dataset({"x": (("draw",), [0.0])}).to_netcdf(plan / "plan_posterior.nc", engine="h5netcdf")
+    mark_complete(plan)
+    return plan
+
+
+def _set(key, value):
+    def edit(plan):
+        record = json.loads((plan / "plan.json").read_text())
+        record[key] = value
+        (plan / "plan.json").write_text(json.dumps(record))
+    return edit
+
+
+def _drop(key):
+    def edit(plan):
+        record = json.loads((plan / "plan.json").read_text())
+        del record[key]
+        (plan / "plan.json").write_text(json.dumps(record))
+    return edit
+
+
+def _truncate(name):
+    def edit(plan):
+        data = (plan / name).read_bytes()
+        (plan / name).write_bytes(data[: len(data) // 2])
+    return edit
+
+
+def _flip_byte(name, offset=200):
+    def edit(plan):
+        data = bytearray((plan / name).read_bytes())
+        data[offset] ^= 0xFF  # a corrupted file of the right size: HDF5's object headers
+        (plan / name).write_bytes(bytes(data))
+    return edit
+
+
+def _delete(name):
+    return lambda plan: (plan / name).unlink()
+
+
+FIELD_EDITS = {
+    "demo another": _set("demo", "pick-up"),
+    "demo missing file": _set("demo", "no-such-clip.bvh"),
+    "mass as text": _set("mass_kg", "0.0"),
+    "negative mass": _set("mass_kg", -1),
+    "mass of another plan": _set("mass_kg", 0.5),
+    "stable as text": _set("stable", "yes"),
+    "stable flipped": _set("stable", False),
+    "seed changed": _set("seed", 1),
+    "robot changed": _set("robot", {"servo_kp": 600.0, "servo_kv": 6.0}),
+    "pace changed": _set("pace", {"speed_limit_rad_s": None, "time_scale": 1.0}),
+    "balance changed": _set("balance", {"limit": 0.1, "frames": 2, "max_lean_rad": 0.1}),
+    "demo hash changed": _set("demo_sha256", "0" * 64),
+    **{f"{key} removed": _drop(key) for key in
+       ("mass_kg", "stable", "demo", "demo_sha256", "robot", "seed", "pace", "balance")},
+}  # fmt: skip
+FILE_EDITS = {
+    **{f"{name} truncated": _truncate(name)
+       for name in ("plan.nc", "trials.nc", "plan_posterior.nc", "plan.json")},
+    **{f"{name} corrupted": _flip_byte(name) for name in ("plan.nc", "trials.nc")},
+    **{f"{name} deleted": _delete(name)
+       for name in ("plan.nc", "trials.nc", "plan_posterior.nc", "plan.json")},
+    "a file added": lambda plan: (plan / "extra.nc").write_bytes(b"x"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("command", ["fit-policy", "evaluate"])
+@pytest.mark.parametrize("edit", sorted({**FIELD_EDITS, **FILE_EDITS}))
+def test_a_tampered_plan_folder_is_refused_naming_the_file(edit, command, tmp_path, capsys):
+    plan = _tamperable_plan(tmp_path)
+    {**FIELD_EDITS, **FILE_EDITS}[edit](plan)
+    argv = [command, "--plan", str(plan), "--out", str(tmp_path / "o")]
+    if command == "evaluate":
+        argv += ["--masses", "0", "--perturbed-runs", "0"]
+    assert main(argv) == 2
+    message = one_line(capsys)
+    assert str(plan) in message and "run.json" in message
+    assert not (tmp_path / "o").exists()
+
+
+# edits that rewrite run.json too: the reader's own checks of plan.json and plan.nc refuse them
+FIELD_REFUSALS = {
+    "demo missing file": "demo", "mass as text": "mass_kg", "negative mass": "mass_kg",
+    "mass of another plan": "mass_kg", "stable as text": "stable", "stable flipped": "stable",
+    "demo hash changed": "demo_sha256",
+    **{f"{key} removed": key for key in
+       ("mass_kg", "stable", "demo", "demo_sha256", "robot", "seed", "pace", "balance")},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("edit", sorted(FIELD_REFUSALS))
+def test_a_plan_json_edited_with_its_manifest_is_refused_by_its_fields(edit, tmp_path, capsys):
+    plan = _tamperable_plan(tmp_path)
+    FIELD_EDITS[edit](plan)
+    mark_complete(plan)
+    assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
+    message = one_line(capsys)
+    assert "plan.json" in message and FIELD_REFUSALS[edit] in message
+
+
+def test_a_corrupted_plan_nc_of_the_right_size_is_one_line(tmp_path, capsys):
+    plan = _tamperable_plan(tmp_path)
+    for offset in (64, 200, 300):  # a bad object header, a bad metadata checksum
+        _flip_byte("plan.nc", offset)(plan)
+        mark_complete(plan)
+        assert main(["fit-policy", "--plan", str(plan), "--out", str(tmp_path / "o")]) == 2
+        assert "plan.nc is not a readable plan file" in one_line(capsys)  # stderr: one line
+        _flip_byte("plan.nc", offset)(plan)  # back as it was
+
+
+BVH_TOKENS = ["{", "}", "ROOT", "JOINT", "End Site", "OFFSET", "CHANNELS", "MOTION", "Frames:",
+              "Frame Time:", "3", "-1", "nan", "1e300", "1e400", "Xrotation", "\x00", "\ufeff",
+              "\r\n", "\n", " ", "x", "0.5", ""]  # fmt: skip
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(edits=st.lists(st.tuples(st.sampled_from(["insert", "replace_word", "drop_line"]),
+                                st.integers(0, 100_000), st.sampled_from(BVH_TOKENS)),
+                      min_size=1, max_size=3))  # fmt: skip
+def test_demo_on_a_mutated_recording_is_a_run_or_one_line(edits, tmp_path, capsys):
+    text = bvh_text(frames=12)
+    for op, where, token in edits:
+        if op == "insert":
+            i = where % (len(text) + 1)
+            text = text[:i] + token + text[i:]
+        elif op == "replace_word":
+            words = text.split(" ")
+            words[where % len(words)] = token
+            text = " ".join(words)
+        else:
+            lines = text.split("\n")
+            del lines[where % len(lines)]
+            text = "\n".join(lines)
+    path = tmp_path / "mutated.bvh"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    out = tmp_path / "out"
+    code = main(["demo", "--demo", str(path), "--out", str(out), "--force"])
+    err = capsys.readouterr().err
+    assert code in (0, 2), err
+    if code == 2:
+        line = one_line_of(err)
+        assert "mutated.bvh" in line or "--demo" in line, line
+    else:
+        assert (out / "run.json").is_file()
+
+
+def one_line_of(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("npimitate: error: "), err
+    assert "Traceback" not in err and "internal error" not in err
+    return lines[0]
