@@ -149,11 +149,9 @@ MAX_FRAMES = 20_000
 MAX_DEPTH = 64
 """Deepest joint nesting of a hierarchy (a human skeleton: under 10)."""
 MAX_JOINTS = 512
-MAX_FILE_BYTES = 256 << 20
-"""Largest file read: 20,000 frames of 512 joints' channels in short numbers fit in it."""
+MAX_FILE_BYTES = 256 << 20  # 20,000 frames of 512 joints' channels, in short numbers
 MAX_CHANNEL_VALUE = 1e5
-"""Largest magnitude of a channel value: a rotation of 1e5 degrees is 278 turns, a position of
-1e5 file units a kilometre in centimetres."""
+"""Largest channel value: 278 turns in degrees, or a kilometre in centimetres."""
 FRAME_TIME_RANGE = (1e-4, 1.0)
 """Seconds between frames a recording may have (10 kHz .. 1 Hz)."""
 
@@ -268,10 +266,8 @@ def parse_bvh(text: str, *, source: str = "<string>", unit_scale: float | None =
             raise BVHError(f"frame {row}: non-finite value", source=source, line=number)
         if np.any(np.abs(values[row]) > MAX_CHANNEL_VALUE):
             worst = parts[int(np.argmax(np.abs(values[row])))]
-            raise BVHError(
-                f"frame {row}: value {worst} is beyond +-{MAX_CHANNEL_VALUE:g} (degrees, or file "
-                "units of length)", source=source, line=number,
-            )  # fmt: skip
+            message = f"frame {row}: value {worst} is beyond +-{MAX_CHANNEL_VALUE:g}"
+            raise BVHError(message, source=source, line=number)
 
     if unit_scale is not None and not (unit_scale > 0 and math.isfinite(unit_scale)):
         raise ValueError(f"unit_scale: expected a positive number, got {unit_scale}")
