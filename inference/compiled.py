@@ -2,12 +2,15 @@
 
 A model's ``(args, kwargs)`` are split into *dynamic* leaves (arrays and Python floats: traced,
 so new values of the same shapes reuse the program) and *static* leaves (everything else: ints,
-booleans, strings, callables; part of the cache key). ``map_estimate`` and
-``fit_plan_posterior`` both key their compiled programs this way.
+booleans, strings, callables; part of the cache key, described by ``hashable``). ``map_estimate``
+and ``fit_plan_posterior`` both key their compiled programs this way, in a ``ProgramCache`` that
+keeps the most recently used few.
 """
 
 from __future__ import annotations
 
+import collections
+import types
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -24,13 +27,96 @@ def is_dynamic(leaf) -> bool:
 
 
 def hashable(x):
-    """``x`` as a cache-key entry: its value if hashable, otherwise its type and identity (so
-    the object must be kept alive alongside the cache entry)."""
+    """``x`` as a cache-key entry that says what it is: a value with its own equality (numbers,
+    strings, tuples, frozen dataclasses, classes) as itself; a function by its code and what its
+    closure holds (``optax.adam(0.01)`` made twice keys the same); another object by its type and
+    attributes (``Trace_ELBO()`` made twice keys the same). What cannot be described so (a
+    closure nested deeper than a few levels) is keyed by the object itself, which the key then
+    holds, so the entry cannot outlive it.
+
+    Raises:
+        TypeError: ``x`` is unhashable and cannot be described.
+    """
+    try:
+        return _described(x, 0)
+    except TypeError:
+        hash(x)
+        return ("itself", x)
+
+
+def _described(x, depth: int):
+    if depth > 6:
+        raise TypeError(f"no description of {type(x).__name__}: nested too deep")
+    if isinstance(x, tuple):
+        return ("tuple", tuple(_described(v, depth + 1) for v in x))
+    if isinstance(x, list):
+        return ("list", tuple(_described(v, depth + 1) for v in x))
+    if isinstance(x, dict):
+        return ("dict", tuple(sorted((str(k), _described(v, depth + 1)) for k, v in x.items())))
+    if isinstance(x, np.ndarray | jax.Array):
+        return ("array", x.shape, str(x.dtype), np.asarray(x).tobytes())
+    if isinstance(x, types.FunctionType):
+        cells = tuple(_cell(c, depth + 1) for c in x.__closure__ or ())
+        return ("function", x.__module__, x.__qualname__, x.__code__, cells)
+    if hasattr(x, "__dict__") and not isinstance(x, type | types.ModuleType):
+        if type(x).__hash__ is object.__hash__ or not _hashes(x):
+            return ("object", type(x).__qualname__, _described(vars(x), depth + 1))
+    hash(x)
+    return (type(x).__name__, x)
+
+
+def _cell(cell, depth: int):
+    try:
+        contents = cell.cell_contents
+    except ValueError:  # a cell not yet filled (a function that refers to itself)
+        return ("empty",)
+    return _described(contents, depth)
+
+
+def _hashes(x) -> bool:
     try:
         hash(x)
     except TypeError:
-        return ("unhashable", type(x).__name__, id(x))
-    return (type(x).__name__, x)
+        return False
+    return True
+
+
+def require_x64() -> None:
+    """Refuse to compute in 32-bit floats, which the GP algebra here cannot stand (a Cholesky
+    factor of a kernel matrix fails or loses every digit): ``npimitate.configure()`` switches
+    JAX to 64-bit floats."""
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(
+            "npimitate needs JAX's 64-bit floats: call npimitate.configure() before the first "
+            "JAX computation"
+        )
+
+
+class ProgramCache:
+    """Compiled programs by key, the ``maxsize`` most recently used kept (least recent dropped)."""
+
+    def __init__(self, maxsize: int = 32):
+        self.maxsize = maxsize
+        self._entries: collections.OrderedDict = collections.OrderedDict()
+
+    def get(self, key):
+        """The program under ``key``, or None; a hit becomes the most recently used."""
+        if key not in self._entries:
+            return None
+        self._entries.move_to_end(key)
+        return self._entries[key]
+
+    def put(self, key, program) -> None:
+        self._entries[key] = program
+        self._entries.move_to_end(key)
+        while len(self._entries) > self.maxsize:
+            self._entries.popitem(last=False)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def __len__(self) -> int:
+        return len(self._entries)
 
 
 @dataclass(frozen=True)

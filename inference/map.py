@@ -33,7 +33,7 @@ from numpyro.infer.autoguide import AutoDelta
 from numpyro.infer.initialization import init_to_value
 from numpyro.infer.util import constrain_fn
 
-from npimitate.inference.compiled import CallSignature, hashable
+from npimitate.inference.compiled import CallSignature, ProgramCache, hashable, require_x64
 
 DEFAULT_OPTIMIZER = optax.adam(0.02)
 """Adam with step 0.02 in unconstrained space; one shared object so compilations are reused."""
@@ -93,7 +93,7 @@ def _latent_sites(model, rng_key, args, kwargs) -> dict[str, dict]:
     return sites
 
 
-_COMPILED: dict[tuple, tuple[Callable, list]] = {}
+_COMPILED = ProgramCache()
 
 
 def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSignature):
@@ -103,7 +103,7 @@ def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSi
            *signature.key())  # fmt: skip
     hit = _COMPILED.get(key)
     if hit is not None:
-        return hit[0]
+        return hit
     rebuild = signature.rebuilder()
 
     def run_one(rng_key, u0, dyn_leaves):
@@ -122,8 +122,7 @@ def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSi
         return values, losses, svi.evaluate(state, *args, **kwargs)
 
     runner = jax.jit(jax.vmap(run_one, in_axes=(0, 0, None)))
-    # The static leaves are kept alive with the cache entry, so ids in the key stay unique.
-    _COMPILED[key] = (runner, [guide, elbo, optimizer, *signature.static])
+    _COMPILED.put(key, runner)
     return runner
 
 
@@ -200,6 +199,7 @@ def map_estimate(
         ValueError: bad arguments (discrete latents, wrong ``init_values`` shapes, restarts < 1).
         MapEstimateError: every start ended with a non-finite loss.
     """
+    require_x64()
     if restarts < 1 or num_steps < 1 or max_attempts < 1:
         raise ValueError(
             f"restarts, num_steps and max_attempts must be >= 1; got {restarts}, {num_steps}, "

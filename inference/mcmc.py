@@ -7,6 +7,8 @@ from collections.abc import Callable
 import jax
 from numpyro.infer import MCMC, NUTS, init_to_median
 
+from npimitate.inference.compiled import require_x64
+
 
 def run_nuts(
     model: Callable,
@@ -27,6 +29,7 @@ def run_nuts(
     to ``"sequential"`` otherwise (one compilation, chains run one after another on the CPU).
     Convert with ``npimitate.inference.diagnostics.idata_from_mcmc``.
     """
+    require_x64()
     if num_chains < 1 or num_warmup < 0 or num_samples < 1:
         raise ValueError(
             f"need num_chains >= 1, num_warmup >= 0, num_samples >= 1; got {num_chains}, "

@@ -114,7 +114,7 @@ def plan_for_mass(
     teacher: np.ndarray,
     latent_space,
     *,
-    key: jax.Array | None = None,
+    key: jax.Array,
     config: PlannerConfig | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     nthread: int | None = None,
@@ -129,8 +129,8 @@ def plan_for_mass(
         mass: object mass in kg (the task parameter theta), 0 to ``MAX_MASS_KG``.
         teacher: ``(T, d_a)`` teacher path e_{1:T} in the latent posture space.
         latent_space: ``npimitate.models.posture.LatentSpace`` (encode/decode).
-        key: the JAX PRNG key of exploration (through ``numpy_generator``) and inference
-            (default ``PRNGKey(0)``); the same key gives the same result.
+        key: the JAX PRNG key of exploration (through ``numpy_generator``) and inference; the
+            same key gives the same result.
         config: ``PlannerConfig`` (default ``PlannerConfig()``).
         progress: ``progress(step, done, total)`` (``npimitate.progress`` protocol); ``step``
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
@@ -161,7 +161,6 @@ def plan_for_mass(
         label = f"plan {mass:g} kg: trial {trial_number}/{config.max_trials} {stage} {detail}"
         callback(label.strip(), done, total)
 
-    key = jax.random.PRNGKey(0) if key is None else key
     key, explore_key = jax.random.split(key)
     lean_dims = int(latent_space.added_axes)
     if lean_dims and balance is None and config.balance_phases:

@@ -18,6 +18,7 @@ from numpyro.infer.autoguide import AutoDelta
 from numpyro.infer.initialization import init_to_value
 from scipy.linalg import subspace_angles
 
+from npimitate.inference.compiled import require_x64
 from npimitate.models.posture import LatentSpace, latent_space_from_loadings, ppca
 from npimitate.sim.joints import JOINT_LIMITS, N_JOINTS
 
@@ -92,6 +93,7 @@ def fit_latent_space(
     Returns:
         The frozen :class:`LatentSpace` (principal axes of the MAP loadings).
     """
+    require_x64()
     q = _check_postures(q)
     _check_latent_dim(latent_dim, q)
     if num_steps < 1:

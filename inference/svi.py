@@ -19,7 +19,7 @@ from numpyro.infer import SVI, Predictive, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal
 from numpyro.infer.initialization import init_to_value
 
-from npimitate.inference.compiled import CallSignature, hashable
+from npimitate.inference.compiled import CallSignature, ProgramCache, hashable, require_x64
 
 SD_AGREEMENT = (0.8, 1.25)
 """Range of the ratio of the fitted widths from two starts that counts as the same width."""
@@ -118,6 +118,7 @@ def fit_plan_posterior(
     Raises:
         ValueError: the ELBO turned non-finite.
     """
+    require_x64()
     if rank < 1 or num_steps < 1 or num_draws < 1:
         raise ValueError(
             f"rank, num_steps and num_draws must be >= 1, got {rank}, {num_steps}, {num_draws}"
@@ -177,7 +178,7 @@ def fit_plan_posterior(
     )
 
 
-_COMPILED: dict[tuple, tuple] = {}
+_COMPILED = ProgramCache()
 
 
 def _compiled_fit(
@@ -199,7 +200,7 @@ def _compiled_fit(
            *signature.key())  # fmt: skip
     hit = _COMPILED.get(key)
     if hit is not None:
-        return hit[0]
+        return hit
     rebuild = signature.rebuilder()
     args, kwargs = rebuild(signature.dynamic)
     low_rank = guide_class is AutoLowRankMultivariateNormal
@@ -230,8 +231,7 @@ def _compiled_fit(
         return Predictive(model, posterior_samples=latent)(rng_key, *args, **kwargs)
 
     programs = (init_state, run_steps, draw_sites, svi)
-    # the static leaves (and a schedule) live as long as the entry, so ids in the key stay unique
-    _COMPILED[key] = (programs, [learning_rate, *signature.static])
+    _COMPILED.put(key, programs)
     return programs
 
 

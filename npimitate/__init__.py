@@ -7,18 +7,13 @@ objects of unseen mass in closed loop.
 
 Subpackages: ``npimitate.sim`` (MuJoCo robot and task), ``npimitate.models`` (NumPyro models),
 ``npimitate.inference`` (MAP / SVI / NUTS, planning loop, diagnostics). Call
-``npimitate.configure()`` before the first JAX computation (``npimitate.runtime``).
+``npimitate.configure()`` before the first JAX computation: it switches JAX to the 64-bit floats
+every model here is written for (``npimitate.runtime``). Importing the package changes nothing.
 """
 
 from __future__ import annotations
 
-import jax
-
 from npimitate.runtime import configure
-
-# Gaussian-process algebra (Cholesky factors of kernel matrices) needs float64; every model here
-# is written for it.
-jax.config.update("jax_enable_x64", True)
 
 __version__ = "0.1.0"
 

@@ -7,6 +7,7 @@ folder) exits with status 2 and a one-line message on stderr, never a traceback.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 import os
@@ -46,8 +47,25 @@ class LazyGroup(click.Group):
             module_name, attribute = COMMANDS[cmd_name].split(":")
             if importlib.util.find_spec(module_name) is None:
                 return None
-            return getattr(importlib.import_module(module_name), attribute)
+            return configured(getattr(importlib.import_module(module_name), attribute))
         return super().get_command(ctx, cmd_name)
+
+
+def configured(command: click.Command) -> click.Command:
+    """``command`` whose body first calls ``npimitate.configure()``: JAX is set up when a
+    command runs, after its options were read, never for ``--help`` or a usage error."""
+    body = command.callback
+    if body is None or getattr(body, "configures", False):
+        return command
+
+    @functools.wraps(body)
+    def run(*args, **kwargs):
+        configure()
+        return body(*args, **kwargs)
+
+    run.configures = True
+    command.callback = run
+    return command
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -68,7 +86,6 @@ USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, OverflowErr
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning usage and input errors into one line and status 2."""
-    configure()
     try:
         result = cli.main(args=argv, prog_name="npimitate", standalone_mode=False)
     except click.exceptions.Exit as exc:

@@ -138,7 +138,7 @@ def choose_policy(prior_means: Sequence[str], grid: Sequence[float], lifts,
 
 
 def select_policy_noise(latent_space, teacher: np.ndarray, histories: Sequence[History], *,
-                        kernel: str = "se", key: jax.Array | None = None, restarts: int = 2,
+                        key: jax.Array, kernel: str = "se", restarts: int = 2,
                         holdout_every: int = 5, margin: float = ENTROPY_MARGIN_NATS,
                         grid: Sequence[float] = POLICY_NOISE_GRID,
                         prior_means: Sequence[str] = ("zero",),
@@ -215,8 +215,8 @@ def prior_means_for(policy_mean: str, histories: Sequence[History]) -> tuple[str
 def fit_policies(
     histories: Sequence[History],
     *,
+    key: jax.Array,
     kernel: str = "se",
-    key: jax.Array | None = None,
     restarts: int = 2,
     holdout_every: int = 5,
     noise: float | str = POLICY_NOISE_VARIANCE,
@@ -238,7 +238,7 @@ def fit_policies(
         )
     train_s, train_a, test_s, test_a = stack_histories(histories, holdout_every)
     gp = fit_gp_policy(
-        train_s, train_a, rng_key=jax.random.PRNGKey(0) if key is None else key,
+        train_s, train_a, rng_key=key,
         kernel_prior=kernel_prior(kernel, train_s.shape[1]), restarts=restarts,
         noise_prior=noise_prior(noise), prior_mean=prior_mean,
     )  # fmt: skip

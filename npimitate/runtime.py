@@ -1,6 +1,12 @@
-"""How JAX runs here: the XLA flags and CPU-thread setting that keep it from deadlocking, and the
-persistent compilation cache. ``configure()`` applies them; the command line calls it first, and
-scripts, notebooks and tests call it before their first JAX computation.
+"""How JAX runs here: 64-bit floats, the XLA flags and CPU-thread setting that keep it from
+deadlocking, and the persistent compilation cache. ``configure()`` applies them; the command line
+calls it when a command starts (not for ``--help``), the Gymnasium environment when it is made,
+and scripts, notebooks and tests call it before their first JAX computation. Importing npimitate
+changes none of JAX's settings.
+
+Why 64-bit floats: the Gaussian-process algebra (Cholesky factors of kernel matrices) needs
+them; every model here is written for them, and the inference entry points refuse to run
+without them (``npimitate.inference.compiled.require_x64``).
 
 Why the flags: XLA:CPU in jaxlib 0.10.2 intermittently deadlocks (every thread idle, the caller
 blocked forever) in jitted, vmapped or scanned Cholesky factorisations and triangular solves, the
@@ -69,14 +75,16 @@ def restart_with_fixed_hash_seed() -> None:
 
 
 def configure(*, compilation_cache: bool = True) -> None:
-    """Set the XLA flags, start JAX's CPU backend on one thread and, with ``compilation_cache``,
-    turn on the persistent compilation cache (``cache_folder``). Call it before the first JAX
-    computation; later calls do nothing."""
+    """Switch JAX to 64-bit floats, set the XLA flags, start JAX's CPU backend on one thread and,
+    with ``compilation_cache``, turn on the persistent compilation cache (``cache_folder``). Call
+    it before the first JAX computation; later calls do nothing."""
     if _configured:
         return
     if "xla_cpu_enable_concurrency_optimized_scheduler" not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_XLA_FIX}".strip()
     import jax
+
+    jax.config.update("jax_enable_x64", True)
 
     folder = cache_folder() if compilation_cache else None
     if folder is not None:

@@ -18,6 +18,7 @@ a failure the episode stops: later steps repeat the observation of the failing s
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -227,17 +228,22 @@ def settled_start(
 
 
 _START_CACHE_SIZE = 256
-_start_models: dict[ServoProfile, tuple[mujoco.MjModel, TaskKinematics]] = {}
+
+
+@lru_cache(maxsize=4)
+def shared_model(servo: ServoProfile) -> tuple[mujoco.MjModel, TaskKinematics]:
+    """The compiled model of ``servo`` and its kinematics, shared between callers, which copy
+    the model (``copy.copy``) before they change it."""
+    model = load_model(servo)
+    return model, TaskKinematics(model)
 
 
 @lru_cache(maxsize=_START_CACHE_SIZE)
 def _cached_start(
     mass: float, pose_bytes: bytes, servo: ServoProfile
 ) -> tuple[np.ndarray, np.ndarray]:
-    if servo not in _start_models:
-        model = load_model(servo)
-        _start_models[servo] = (model, TaskKinematics(model))
-    model, kin = _start_models[servo]
+    base, kin = shared_model(servo)
+    model = copy.copy(base)  # the shared model keeps its 0 kg object
     set_object_mass(model, mass)
     return settled_start(model, kin, np.frombuffer(pose_bytes, dtype=np.float64))
 

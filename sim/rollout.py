@@ -10,7 +10,6 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Callable
-from functools import lru_cache
 from typing import NamedTuple
 
 import mujoco
@@ -23,8 +22,8 @@ from npimitate.sim.lift_task import (
     FailureBounds,
     LiftTask,
     Observation,
-    TaskKinematics,
     pose_reached,
+    shared_model,
     start_state,
     substep_targets,
     validate_pose,
@@ -33,7 +32,6 @@ from npimitate.sim.lift_task import (
 from npimitate.sim.robot import (
     COMPLIANT,
     ServoProfile,
-    load_model,
     set_object_mass,
     validate_mass,
 )
@@ -61,13 +59,6 @@ class RolloutResult(NamedTuple):
     fail_step: np.ndarray
     reached_final_pose: np.ndarray
     states: np.ndarray | None = None
-
-
-@lru_cache(maxsize=2)
-def _compiled_model(servo: ServoProfile) -> tuple[mujoco.MjModel, TaskKinematics]:
-    """The compiled model with ``servo``'s gains; rows get copies, so it is never changed."""
-    model = load_model(servo)
-    return model, TaskKinematics(model)
 
 
 def _validate_masses(masses: np.ndarray) -> np.ndarray:
@@ -123,7 +114,7 @@ def rollout(
     if nthread < 1:
         raise ValueError(f"nthread: expected a positive number of threads, got {nthread}")
 
-    base, kin = _compiled_model(servo)
+    base, kin = shared_model(servo)
     T, S = a.shape[1], kin.substeps
     models, states, warmstarts = [], [], []
     for m in masses:

@@ -58,6 +58,7 @@ def main() -> None:
     args = parser.parse_args()
     import npimitate
     from npimitate.perturbation import PerturbedController
+    from npimitate.run_keys import RunKeys
 
     npimitate.configure()
     scales = floats(args.scales) if args.perturbed_runs else []
@@ -126,7 +127,7 @@ def main() -> None:
         grid = sorted(ex.POLICY_NOISE_GRID, reverse=True)
         for kernel, prior_mean, noise in itertools.product(kernels, prior_means, grid):
             gp, _, holdout = ex.fit_policies(
-                histories, kernel=kernel, seed=origin["seed"], noise=noise,
+                histories, kernel=kernel, key=RunKeys.from_seed(origin["seed"]).policy, noise=noise,
                 prior_mean=prior_mean,
             )  # fmt: skip
             controller = ex.policy_controller(latent, gp, histories, histories[0].actions)

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import DEFAULT_DEMO
 from npimitate.commands.options import SEED, retargeting_from_options, retargeting_options
-from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.runfolder import atomic_path, open_run_folder, write_json
 
 

@@ -6,6 +6,13 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import (
+    DEFAULT_DEMO,
+    DEFAULT_POLICY_MEAN,
+    DEFAULT_POLICY_NOISE,
+    FULL_SWEEP_KG,
+    KERNELS,
+)
 from npimitate.commands.fit_policy import (
     inputs_option,
     load_histories,
@@ -13,11 +20,6 @@ from npimitate.commands.fit_policy import (
     plan_option,
 )
 from npimitate.commands.options import SEED, mass_list, mean_option, noise_option
-from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.lift_config import FULL_SWEEP_KG
-from npimitate.models.kernels import KERNELS
-from npimitate.policy_choice import DEFAULT_POLICY_MEAN, DEFAULT_POLICY_NOISE
-from npimitate.sim.robot import COMPLIANT
 
 
 @click.command("evaluate")
@@ -71,7 +73,7 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
         result, sweeps = evaluate_plans(
             histories, demo, sweep, kernel, seed, inputs, policy_noise,
             retargeting=origin.retargeting_options, comparison=comparison,
-            policy_mean=policy_mean, servo=origin.servo or COMPLIANT,
+            policy_mean=policy_mean, servo=origin.servo or compliant(),
             perturbed_runs=perturbed_runs,
         )  # fmt: skip
         write_json(folder / "evaluation.json", result)
@@ -146,15 +148,16 @@ def recorded_or_given(option: str, given, recorded, default):
 
 def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *,
                    retargeting=None, comparison=None, policy_mean=DEFAULT_POLICY_MEAN,
-                   servo=COMPLIANT, perturbed_runs: int = 0):  # fmt: skip
+                   servo=None, perturbed_runs: int = 0):  # fmt: skip
     """Fit the policy on ``histories`` and sweep it, the first history's plan and the heaviest
     history's (where heavier) over ``sweep`` (kg) as ``lift`` does (``npimitate.sweeps``), with
     the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the ``servo``
-    profile. ``comparison`` (``comparison_of``'s dict) adds ``policy_vs_plan``
-    (``npimitate.evaluation.policy_vs_plan``); ``policy_noise`` and ``policy_mean`` choose the
-    policy as ``lift`` does (``fit_policy_as_configured``); ``perturbed_runs`` adds
-    ``robustness`` at the heaviest history's mass, with the perturbations ``lift`` draws for
-    ``seed`` (``npimitate.perturbation``). Returns ``(evaluation.json's dict, MassSweeps)``."""
+    profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s dict) adds
+    ``policy_vs_plan`` (``npimitate.evaluation.policy_vs_plan``); ``policy_noise`` and
+    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``);
+    ``perturbed_runs`` adds ``robustness`` at the heaviest history's mass, with the
+    perturbations ``lift`` draws for ``seed`` (``npimitate.perturbation``). Returns
+    ``(evaluation.json's dict, MassSweeps)``."""
     from npimitate.evaluation import policy_vs_plan
     from npimitate.lift_config import LiftExperimentConfig
     from npimitate.policy_choice import (
@@ -166,6 +169,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
     from npimitate.sweeps import run_sweeps
     from npimitate.teacher import load_teacher
 
+    servo = servo or compliant()
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
     keys = RunKeys.from_seed(seed)  # the keys lift draws from for this seed
     (gp, _, holdout), selection = fit_policy_as_configured(
@@ -218,3 +222,10 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
             "mass_kg": record["mass_kg"], "plan_stable": comparison["plan_stable"], **record
         }  # fmt: skip
     return result, sweeps
+
+
+def compliant():
+    """``npimitate.sim.robot.COMPLIANT``, imported when a command runs (not for ``--help``)."""
+    from npimitate.sim.robot import COMPLIANT
+
+    return COMPLIANT

@@ -6,11 +6,14 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import (
+    DEFAULT_POLICY_INPUTS,
+    KERNELS,
+    POLICY_INPUTS,
+    POLICY_NOISE_VARIANCE,
+    POLICY_PRIOR_MEANS,
+)
 from npimitate.commands.options import SEED, mean_option, noise_option
-from npimitate.histories import DEFAULT_POLICY_INPUTS, POLICY_INPUTS
-from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
-from npimitate.models.kernels import KERNELS
-from npimitate.policy_choice import POLICY_NOISE_VARIANCE
 
 
 def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = None):

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import DEFAULT_DEMO
 from npimitate.commands.options import SEED, mass_list, servo_from_options, servo_options
-from npimitate.demonstration import DEFAULT_DEMO
 
 
 @click.command("hold-map")

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import POLICY_INPUTS
 from npimitate.commands.options import SEED, demo_option, mass_list, servo_options
-from npimitate.histories import POLICY_INPUTS
 
 # option -> the LiftExperimentConfig field it sets (an error in a field names its option)
 OPTION_FIELDS = {

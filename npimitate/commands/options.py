@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import click
 
-from npimitate.demonstration import DEFAULT_DEMO
-from npimitate.policy_choice import DEFAULT_POLICY_MEAN, POLICY_MEANS, check_policy_noise
+from npimitate.commands.choices import DEFAULT_DEMO, DEFAULT_POLICY_MEAN, POLICY_MEANS, SERVO_NAMES
 
 SEED = click.IntRange(0, 2**32 - 1)
 """The ``--seed`` of every command: 0 .. 2^32 - 1."""
@@ -47,6 +46,8 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
     """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
+    from npimitate.policy_choice import check_policy_noise
+
     word = text.strip().lower()
     try:
         return check_policy_noise(word if word in ("select", "map") else float(text))
@@ -90,10 +91,8 @@ def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
 def servo_options(command):
     """``--servo``: the robot's servo profile (``npimitate.sim.robot.SERVO_PROFILES``); read it
     with ``servo_from_options``."""
-    from npimitate.sim.robot import SERVO_PROFILES
-
     return click.option(
-        "--servo", type=click.Choice(list(SERVO_PROFILES)), default="compliant",
+        "--servo", type=click.Choice(SERVO_NAMES), default="compliant",
         show_default=True,
         help="The joint servos: 'compliant' (a soft position spring, kp 40 N m/rad) or 'rigid' "
         "(the paper's simulator: stiff below 9 N m, targets interpolated); docs/robot.md.",

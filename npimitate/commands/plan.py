@@ -22,6 +22,7 @@ from pathlib import Path
 
 import click
 
+from npimitate.commands.choices import DEFAULT_DEMO
 from npimitate.commands.options import (
     SEED,
     retargeting_from_options,
@@ -29,7 +30,6 @@ from npimitate.commands.options import (
     servo_from_options,
     servo_options,
 )
-from npimitate.demonstration import DEFAULT_DEMO
 
 
 @click.command("plan")

@@ -72,3 +72,40 @@ def test_a_demonstration_no_lean_balances_is_one_line_and_status_2(tmp_path, mon
     assert main(["lift", "--out", str(tmp_path / "run")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "frame 63" in lines[0] and "tipped over" in lines[0]
+
+
+def test_the_options_names_are_those_of_the_modules_that_define_them():
+    from npimitate import demonstration, histories, lift_config, policy_choice
+    from npimitate.commands import choices
+    from npimitate.models import gp_policy, kernels
+    from npimitate.sim import robot
+
+    assert choices.DEFAULT_DEMO == demonstration.DEFAULT_DEMO
+    assert choices.POLICY_INPUTS == histories.POLICY_INPUTS
+    assert choices.DEFAULT_POLICY_INPUTS == histories.DEFAULT_POLICY_INPUTS
+    assert choices.KERNELS == kernels.KERNELS
+    assert choices.POLICY_PRIOR_MEANS == gp_policy.POLICY_PRIOR_MEANS
+    assert choices.POLICY_MEANS == policy_choice.POLICY_MEANS
+    assert choices.DEFAULT_POLICY_MEAN == policy_choice.DEFAULT_POLICY_MEAN
+    assert choices.DEFAULT_POLICY_NOISE == policy_choice.DEFAULT_POLICY_NOISE
+    assert choices.POLICY_NOISE_VARIANCE == policy_choice.POLICY_NOISE_VARIANCE
+    assert choices.SERVO_NAMES == tuple(robot.SERVO_PROFILES)
+    assert choices.FULL_SWEEP_KG == lift_config.FULL_SWEEP_KG
+
+
+def test_help_imports_no_jax_and_changes_no_setting():
+    code = (
+        "import sys\n"
+        "from npimitate.cli import main\n"
+        "for args in (['--help'], ['lift', '--help'], ['evaluate', '--help'], ['plan', '--help'],"
+        " ['fit-policy', '--help'], ['demo', '--help'], ['hold-map', '--help']):\n"
+        "    assert main(args) == 0\n"
+        "assert 'jax' not in sys.modules and 'mujoco' not in sys.modules, 'imported'\n"
+        "import npimitate, jax\n"
+        "assert not jax.config.jax_enable_x64  # importing npimitate changes nothing\n"
+        "npimitate.configure()\n"
+        "assert jax.config.jax_enable_x64\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=120)  # fmt: skip
+    assert result.returncode == 0, result.stderr

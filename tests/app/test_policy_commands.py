@@ -8,6 +8,7 @@ import json
 import math
 import shutil
 
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -461,7 +462,7 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     origin = plan_origin(plan)  # the teacher the plan was made with
     teacher = load_teacher(origin.demo, seed=origin.seed, **origin.retargeting_options)
     histories = load_histories([plan], phase=True)
-    gp, _, _ = fit_policies(histories, noise=0.01)
+    gp, _, _ = fit_policies(histories, noise=0.01, key=jax.random.PRNGKey(0))
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)
     states = read_plan(plan)["history_states"].values
     shifted = states + np.array([1.0, 0.0, 0.0, 0.0])  # a heavier "history" one unit along z1

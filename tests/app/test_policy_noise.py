@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import numpy as np
 import pytest
 
@@ -24,6 +25,8 @@ from npimitate.experiment import (
     prior_means_of,
 )
 
+KEY = jax.random.PRNGKey(0)
+
 
 def two_histories(steps: int = 40) -> list[History]:
     """Two deterministic histories, as a simulator gives them: actions a smooth function of the
@@ -40,19 +43,19 @@ def two_histories(steps: int = 40) -> list[History]:
 
 
 def test_fit_policies_holds_the_noise_it_is_given():
-    fit, _, holdout = fit_policies(two_histories(), noise=0.02, restarts=1)
+    fit, _, holdout = fit_policies(two_histories(), noise=0.02, restarts=1, key=KEY)
     assert noise_variances(fit) == [0.02, 0.02]
     assert all("noise_variance" not in h for h in fit.hyperparameters)
     assert math.isfinite(holdout["gp"])
 
 
 def test_map_noise_is_fitted_and_the_default_is_held():
-    fitted, _, _ = fit_policies(two_histories(), noise="map", restarts=1)
+    fitted, _, _ = fit_policies(two_histories(), noise="map", restarts=1, key=KEY)
     values = noise_variances(fitted)
     assert all("noise_variance" in h for h in fitted.hyperparameters)
     # noiseless histories: type-II MAP takes the noise far below the held default
     assert all(0 < v < 0.1 * POLICY_NOISE_VARIANCE for v in values), values
-    held, _, _ = fit_policies(two_histories(), restarts=1)
+    held, _, _ = fit_policies(two_histories(), restarts=1, key=KEY)
     assert noise_variances(held) == [POLICY_NOISE_VARIANCE] * 2
 
 
@@ -121,7 +124,9 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
     monkeypatch.setattr(policy_choice, "policy_sweep", fake_sweep)
     lifts_at_0kg_only = lambda result, *a: [m == 0.0 for m in result]  # noqa: E731
     monkeypatch.setattr(policy_choice, "completed_lifts", lifts_at_0kg_only)
-    noise, tried, _ = policy_choice.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    noise, tried, _ = policy_choice.select_policy_noise(
+        None, None, histories, grid=(0.003, 0.03), key=KEY
+    )
     assert swept == [[0.0, 0.5]] * 2  # each training mass once per grid value
     assert all(n is histories[0].actions for n in nominals)
     assert [t["lifts"] for t in tried] == [[True, False], [True, False]]
@@ -129,7 +134,9 @@ def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(m
     swept.clear()
     lifts_none = lambda result, *a: [False for _ in result]  # noqa: E731
     monkeypatch.setattr(policy_choice, "completed_lifts", lifts_none)
-    noise, tried, _ = policy_choice.select_policy_noise(None, None, histories, grid=(0.003, 0.03))
+    noise, tried, _ = policy_choice.select_policy_noise(
+        None, None, histories, grid=(0.003, 0.03), key=KEY
+    )
     assert noise == POLICY_NOISE_VARIANCE and swept == [[0.0, 0.5]] * 3  # the fallback, refitted
 
 
@@ -190,10 +197,11 @@ def test_policy_mean_settings_and_bad_values():
 def test_a_held_prior_mean_and_noise_fit_without_the_robot():
     histories = two_histories()
     (gp, _, holdout), tried = fit_policy_as_configured(
-        None, None, histories, noise=0.01, policy_mean="posture", restarts=1, margin=2.0
+        None, None, histories, noise=0.01, policy_mean="posture", restarts=1, margin=2.0,
+        key=KEY,
     )
     assert tried is None and gp.prior_mean == "posture"
-    paper, _, paper_holdout = fit_policies(histories, noise=0.01, restarts=1)
+    paper, _, paper_holdout = fit_policies(histories, noise=0.01, restarts=1, key=KEY)
     assert paper.prior_mean == "zero"
     # the hold-out MSE is of the actions themselves for either mean, so the two compare
     assert np.isfinite(holdout["gp"]) and np.isfinite(paper_holdout["gp"])
@@ -217,7 +225,7 @@ def test_a_held_noise_with_select_tries_each_prior_mean_at_that_noise(monkeypatc
     lifts_none = lambda result, *a: [False for _ in result]  # noqa: E731
     monkeypatch.setattr(policy_choice, "completed_lifts", lifts_none)
     _, tried = fit_policy_as_configured(None, None, two_histories(), noise=0.02,
-                                        policy_mean="select", margin=2.0)  # fmt: skip
+                                        policy_mean="select", margin=2.0, key=KEY)  # fmt: skip
     assert [(t["prior_mean"], t["noise_variance"]) for t in tried] == [
         ("zero", 0.02), ("posture", 0.02),
     ]  # fmt: skip

@@ -15,7 +15,6 @@ from npimitate.inference.balance import (
 )
 from npimitate.models.balance import HELD
 from npimitate.sim import lift_task, robot
-from npimitate.sim import rollout as sim_rollout
 from npimitate.teacher import load_teacher
 
 FEW = BalanceSettings(phases=4)
@@ -27,9 +26,8 @@ def teacher():
 
 
 def _clear_simulator_caches():
-    sim_rollout._compiled_model.cache_clear()
+    lift_task.shared_model.cache_clear()
     lift_task._cached_start.cache_clear()
-    lift_task._start_models.clear()
 
 
 @pytest.fixture

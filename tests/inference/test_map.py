@@ -159,3 +159,24 @@ def test_call_signatures_of_other_shapes_key_other_programs():
     assert key(np.zeros((4, 2)), 3) != key(np.zeros((5, 2)), 3)
     assert key(np.zeros((4, 2)), 3) != key(np.zeros((4, 3)), 3)
     assert key(np.zeros((4, 2)), 3) != key(np.zeros((4, 2)), 4)
+
+
+def test_programs_are_keyed_by_settings_and_the_cache_is_bounded(rng):
+    import optax
+    from numpyro.infer import Trace_ELBO
+
+    from npimitate.inference.compiled import ProgramCache, hashable
+
+    assert hashable(Trace_ELBO()) == hashable(Trace_ELBO())
+    assert hashable(Trace_ELBO(num_particles=2)) != hashable(Trace_ELBO())
+    assert hashable(optax.adam(0.01)) == hashable(optax.adam(0.01))
+    assert hashable(optax.adam(0.01)) != hashable(optax.adam(0.02))
+    y = rng.normal(size=30)
+    map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=20, elbo=Trace_ELBO())
+    n_compiled = len(map_module._COMPILED)
+    map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=20, elbo=Trace_ELBO())
+    assert len(map_module._COMPILED) == n_compiled  # a new ELBO of the same settings: reused
+    cache = ProgramCache(maxsize=2)
+    for key in "abc":
+        cache.put(key, key.upper())
+    assert len(cache) == 2 and cache.get("a") is None and cache.get("c") == "C"

@@ -140,9 +140,9 @@ def test_impossible_mass_gives_no_stable_plan_in_bounded_time(teacher):
 def test_bad_mass_and_teacher_are_value_errors(teacher):
     path, latent = teacher
     with pytest.raises(ValueError, match="mass"):
-        plan_for_mass(-1.0, path, latent, config=TINY)
+        plan_for_mass(-1.0, path, latent, key=jax.random.PRNGKey(0), config=TINY)
     with pytest.raises(ValueError, match="teacher"):
-        plan_for_mass(0.0, path[:, 0], latent, config=TINY)
+        plan_for_mass(0.0, path[:, 0], latent, key=jax.random.PRNGKey(0), config=TINY)
     with pytest.raises(ValueError, match="inducing_size"):
         PlannerConfig(inducing_size=500, hyper_size=200)
 
