@@ -82,7 +82,7 @@ def history_blend(path: np.ndarray, lighter: np.ndarray, heavier: np.ndarray, *,
 
     A policy that interpolates between its histories by the object's mass blends in proportion
     to it (0.5 halfway between the training masses); one that follows a history whatever the mass
-    does not (docs/results.md, "The GP policy's kernel, seed by seed").
+    does not.
     ``path, lighter, heavier: (T, d)``.
     """
     arrays = {"path": path, "lighter": lighter, "heavier": heavier}
@@ -103,7 +103,7 @@ def history_separation(histories: Sequence[History], latent_dim: int) -> float |
     sqrt(2) times a per-coordinate RMSE such as ``plan.json``'s ``latent_rmse_to_teacher``.
     Of 17 different CMU lift runs (0 and 1.0 kg), the policy covered every mass between the two
     in 8 of the 12 whose histories lay at most 0.76 latent units apart, and in none of the 5 with
-    them 0.78 or more apart (docs/results.md, "Searching for the lift instead of the teacher")."""
+    them 0.78 or more apart."""
     ordered = sorted(histories, key=lambda h: h.mass_kg)
     if ordered[0].mass_kg == ordered[-1].mass_kg:
         return None
@@ -139,8 +139,7 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
     ``(T, d_s)`` arrays, lightest first); with them the record also places the comparison plan,
     the policy and the open loop between the two (``mean_history_blend``), which says how much
     the comparison can tell: where the plan lies near the open loop's 0, the open loop's COP is
-    near the plan's whatever the policy does (docs/results.md, "Why the policy's COP is not
-    closer").
+    near the plan's whatever the policy does.
 
     ``heavier_actions``: the heaviest training plan ``(T, d_a)``; with it that plan is run open
     loop at the mass as well, and the record holds its COP RMSE (``cop_rmse_open_loop_heavier``)

@@ -31,11 +31,11 @@ the robot's, sensed once, at rest. Without the posture the policy cannot drift a
 path onto one of its histories, as the policies of the posture states do on the CMU clip, and
 the load tells it the mass. On the CMU clip its fitted COP length scales are long, so it acts as
 the two plans blended by the sensed load, much as a movement primitive conditioned on the load
-would (docs/results.md, "The load felt at the start"). The features are those of
+would (docs/results.md, "Where it differs from the paper, and why"). The features are those of
 ``npimitate.controller.FEATURES``."""
 DEFAULT_POLICY_INPUTS = "cop+load+phase"
 """The default state: chosen by counts over seeds on the shipped recording (docs/results.md,
-"Choosing the policy's state"): it completes 0-1.0 kg and the perturbed 1.0 kg lift more often
+"Where it differs from the paper, and why"): it completes 0-1.0 kg and the perturbed 1.0 kg lift more often
 than the posture states. ``"posture+cop"`` is the paper's state."""
 
 

@@ -27,7 +27,7 @@ from npimitate.models.kernels import kernel_prior
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 
 # The entropy gate's threshold is the largest predictive entropy on the histories' own states plus
-# this margin. Measured (docs/results.md, "The entropy gate's margin"; 2026-12-14) on four sets of
+# this margin. Measured on four sets of
 # planner histories at margins 0-10 nats: 2 was never worse than the earlier 1 and widened the
 # lifted range on two of them (0-0.3 to 0-0.35 kg; 0-0.3 and 0.4 to 0-0.4 kg); at 4 nats or more the
 # gate hardly acts and the policy falls at masses its fallback would lift.
@@ -40,8 +40,7 @@ fixed and no selection is made (``policy_noise=0.01``; the fallback of ``"select
 histories come from a deterministic simulator, so type-II MAP (the paper's rule,
 ``policy_noise="map"``) drives the noise to 1e-8 or less: the GP then interpolates its
 histories exactly, and the entropy gate, whose threshold is derived from the GP's own variance on
-the histories, hands every step between them to the nominal plan. docs/results.md, "The GP policy's
-noise", has the measurements."""
+the histories, hands every step between them to the nominal plan."""
 
 POLICY_NOISE_GRID: tuple[float, ...] = (1e-3, 3e-3, 1e-2, 3e-2)
 """Candidates of ``policy_noise="select"``: the policy takes the largest noise, i.e. the
@@ -60,7 +59,7 @@ every training mass with it, and then the posture mean (``SELECTED_PRIOR_MEANS``
 
 SELECTED_PRIOR_MEANS: tuple[str, ...] = ("zero", "posture")
 """The prior means ``policy_mean="select"`` tries, in order. The paper's comes first; the posture
-mean is its fallback, measured on the CMU clip's runs (docs/results.md, "The policy's prior mean"):
+mean is its fallback, measured on the CMU clip's runs:
 on a run whose paper policy lifted nothing closed loop, not even its 1.0 kg training mass, the
 posture mean's lifted 0-1.1 kg, and on the runs where both lift their training masses the paper's
 covered the wider range more often."""
@@ -101,7 +100,7 @@ def choose_noise(grid: Sequence[float], lifts, default: float = POLICY_NOISE_VAR
 
     A policy that does some of its training tasks is kept over one that may do none: on two
     runs of the CMU clip whose grid lifted the 1.0 kg mass at no noise, 0.03 lifted 0 kg (and
-    0-0.3 kg) where the fixed 0.01 lifted nothing (docs/results.md, "The GP policy's noise")."""
+    0-0.3 kg) where the fixed 0.01 lifted nothing."""
     tried = []
     numbers = all(not isinstance(v, str) for v in grid)  # a grid of one "map" is tried as it is
     for noise in sorted((float(v) for v in grid), reverse=True) if numbers else grid:

@@ -85,7 +85,8 @@ history_separation``; null with one training mass).
 ``policy_vs_plan.history_blend`` places the same way the comparison plan's executed posture, the
 policy's and the open-loop plan's at the comparison mass. The open loop follows the lightest
 history (about 0); where the comparison plan lies near it too, the open loop's COP is close to
-the plan's whatever the policy does (docs/results.md, "Where it differs from the paper").
+the plan's whatever the policy does (docs/results.md, "Where it differs from the paper, and
+why").
 
 ``open_loop_heavier`` sweeps the heaviest training plan open loop, as ``open_loop`` does the
 0 kg plan (null with one training mass): the baseline that senses nothing.

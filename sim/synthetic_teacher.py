@@ -131,7 +131,7 @@ DESIGN = LiftDesign(
         # mid-foot at the bottom, as a person's is (front-back COP 0.10-0.35 at 0 kg over seeds
         # 0-7, played open loop). An earlier design (shanks 28 deg, pelvis 18 deg) reached
         # 0.66-1.00, the toe edge, so the seed's 4 % amplitude jitter decided whether the robot
-        # could do the lift at all (docs/robot.md, "A better-balanced demonstration").
+        # could do the lift at all.
         ("bottom", (12.0, 30.0, -12.0, 22.0, 72.0, 60.0, 4.0, 20.0, 15.0)),
         ("chest", (3.0, 3.0, 3.0, 11.5, 23.0, 50.0, 4.0, 45.0, 30.0)),
         ("offer", (2.0, 2.0, 5.0, 11.5, 23.0, 80.0, 4.0, 20.0, 30.0)),

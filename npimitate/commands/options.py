@@ -84,7 +84,7 @@ def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
         )
     return click.option(
         "--policy-mean", type=click.Choice(choices), default=default, show_default=True,
-        help=text + " (docs/results.md, \"The policy's prior mean\").",
+        help=text + ".",
     )  # fmt: skip
 
 
