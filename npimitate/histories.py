@@ -35,8 +35,8 @@ would (docs/results.md, "Where it differs from the paper, and why"). The feature
 ``npimitate.controller.FEATURES``."""
 DEFAULT_POLICY_INPUTS = "cop+load+phase"
 """The default state: chosen by counts over seeds on the shipped recording (docs/results.md,
-"Where it differs from the paper, and why"): it completes 0-1.0 kg and the perturbed 1.0 kg lift more often
-than the posture states. ``"posture+cop"`` is the paper's state."""
+"Where it differs from the paper, and why"): it completes 0-1.0 kg and the perturbed 1.0 kg lift
+more often than the posture states. ``"posture+cop"`` is the paper's state."""
 
 
 def policy_features(policy_inputs: str) -> tuple[str, ...]:
