@@ -16,7 +16,8 @@ for them. After the trial budget (or time limit) without a stable execution the 
 trial. After a stable plan, a low-rank SVI posterior over plans gives the InferenceData and the
 posterior-predictive band of the dynamics sensors.
 
-The settings and records live in ``npimitate.inference.planner_config``, the steps of one trial
+The settings live in ``npimitate.inference.planner_config``, the records in
+``npimitate.inference.planning_result``, the steps of one trial
 (the dynamics fit, the MAP plan, the prediction) in ``npimitate.inference.planning_steps``; their
 names are importable from here as well.
 """
@@ -34,11 +35,8 @@ import numpy as np
 from npimitate.inference.balance import BalanceEstimate, learn_balance, with_lean
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.keys import numpy_generator
-from npimitate.inference.planner_config import (
-    COP,
-    DYNAMICS_PRIOR_MEANS,
-    PITCH_RATE,
-    PlannerConfig,
+from npimitate.inference.planner_config import COP, DYNAMICS_PRIOR_MEANS, PITCH_RATE, PlannerConfig
+from npimitate.inference.planning_result import (
     PlanningResult,
     TrialRecord,
     final_plan_trial,

@@ -22,9 +22,8 @@ from npimitate.inference.planner_config import (
     PITCH_RATE,
     PLAN_MODEL_NAMES,
     PlannerConfig,
-    latent_scales,
-    posture_dims,
 )
+from npimitate.inference.planning_result import latent_scales, posture_dims
 from npimitate.models.dbn import planning_dbn, rollout_mean, sample_paths, state_space_dbn
 from npimitate.models.dynamics import (
     SensorDynamics,

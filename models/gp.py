@@ -319,17 +319,12 @@ def fill_kernel(kernel_prior: Kernel, values: dict, prefix: str = "") -> Kernel:
 
     The inverse of sampling: turns MAP values or one posterior draw back into a ``Kernel``.
     """
-    flat, treedef = jax.tree_util.tree_flatten_with_path(kernel_prior, is_leaf=_is_distribution)
-    leaves = []
-    for path, leaf in flat:
-        if _is_distribution(leaf):
-            name = prefix + jax.tree_util.keystr(path, simple=True, separator=".")
-            if name not in values:
-                raise ValueError(f"no value for kernel site {name!r}; got {sorted(values)}")
-            leaves.append(values[name])
-        else:
-            leaves.append(leaf)
-    return jax.tree_util.tree_unflatten(treedef, leaves)
+    def value(name, leaf):
+        if name not in values:
+            raise ValueError(f"no value for kernel site {name!r}; got {sorted(values)}")
+        return values[name]
+
+    return _replace_distributions(kernel_prior, prefix, value)
 
 
 def sample_kernel(kernel_prior: Kernel, prefix: str = "") -> Kernel:
@@ -337,25 +332,26 @@ def sample_kernel(kernel_prior: Kernel, prefix: str = "") -> Kernel:
 
     Numeric leaves stay fixed. Returns a concrete ``Kernel`` of the same structure.
     """
+    return _replace_distributions(kernel_prior, prefix, numpyro.sample)
+
+
+def _replace_distributions(kernel_prior: Kernel, prefix: str, replace) -> Kernel:
+    """``kernel_prior`` with each distribution leaf ``d`` at field path ``p`` replaced by
+    ``replace(prefix + p, d)``."""
     flat, treedef = jax.tree_util.tree_flatten_with_path(kernel_prior, is_leaf=_is_distribution)
-    leaves = []
-    for path, leaf in flat:
-        if _is_distribution(leaf):
-            name = prefix + jax.tree_util.keystr(path, simple=True, separator=".")
-            leaves.append(numpyro.sample(name, leaf))
-        else:
-            leaves.append(leaf)
-    return jax.tree_util.tree_unflatten(treedef, leaves)
+    return jax.tree_util.tree_unflatten(treedef, [
+        replace(prefix + jax.tree_util.keystr(path, simple=True, separator="."), leaf)
+        if _is_distribution(leaf) else leaf
+        for path, leaf in flat
+    ])  # fmt: skip
 
 
 def default_kernel_prior(input_dim: int) -> SquaredExponential:
     """The paper's ARD squared exponential with weakly informative priors on standardised data.
 
-    For inputs scaled to unit standard deviation and outputs to unit variance:
-    ``variance ~ LogNormal(0, 1)`` (median 1, 95 % within [0.14, 7]) and each
-    ``lengthscale ~ LogNormal(0, 1)`` (median one input standard deviation; shorter than 0.14
-    or longer than 7 is a priori unlikely but allowed).
-    """
+    For inputs scaled to unit standard deviation and outputs to unit variance: ``variance ~
+    LogNormal(0, 1)`` (median 1, 95 % within [0.14, 7]) and each ``lengthscale ~ LogNormal(0,
+    1)`` (median one input standard deviation; below 0.14 or above 7 unlikely but allowed)."""
     return SquaredExponential(
         variance=dist.LogNormal(0.0, 1.0),
         lengthscale=dist.LogNormal(jnp.zeros(input_dim), 1.0).to_event(1),

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from npimitate.controller import motion_phase
-from npimitate.inference.planner_config import PlanningResult
+from npimitate.inference.planning_result import PlanningResult
 from npimitate.inference.policy_gp import holdout_split
 from npimitate.sim.lift_task import LiftTask
 from npimitate.sim.robot import COMPLIANT, ServoProfile

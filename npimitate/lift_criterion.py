@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npimitate.inference.planner_config import PlanningResult
+from npimitate.inference.planning_result import PlanningResult
 
 LIFT_TOLERANCE = 0.5
 """Radius of the lift test (``lift_completed``) around the teacher's deepest and final postures,

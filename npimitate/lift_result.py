@@ -94,7 +94,7 @@ class LiftResult:
         return {**self.plans, **({} if probe is None else {probe.mass_kg: probe})}
 
     def report(self) -> dict:
-        """``report.json`` (schema ``npimitate.lift/4``, see ``npimitate.report``)."""
+        """``report.json`` (schema ``npimitate.lift/5``, see ``npimitate.report``)."""
         demo, latent = self.teacher.demo, self.teacher.latent
         return {
             "schema": SCHEMA,

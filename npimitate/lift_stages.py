@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from npimitate.holding import HoldingMap, holding_record, lift_pose_holding
-from npimitate.inference.planner_config import PlanningResult
+from npimitate.inference.planning_result import PlanningResult
 from npimitate.lift_config import LiftExperimentConfig
 from npimitate.planning_runs import PlanningRun, plan_until_lift
 from npimitate.progress import ProgressCallback, silent

@@ -11,8 +11,9 @@ import jax
 import numpy as np
 
 from npimitate.inference.balance import UnbalancedDemonstrationError, learn_balance
-from npimitate.inference.planner_config import PlannerConfig, PlanningResult
+from npimitate.inference.planner_config import PlannerConfig
 from npimitate.inference.planning import plan_for_mass
+from npimitate.inference.planning_result import PlanningResult
 from npimitate.lift_criterion import lift_test, plan_completes_lift
 from npimitate.progress import ProgressCallback, silent
 from npimitate.run_keys import RunKeys

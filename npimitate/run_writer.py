@@ -2,7 +2,7 @@
 
 Artifacts (all written atomically; nothing pickled):
 
-- ``report.json`` (schema ``npimitate.lift/4``, see ``npimitate.report``), ``report.md``;
+- ``report.json`` (schema ``npimitate.lift/5``, see ``npimitate.report``), ``report.md``;
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
@@ -35,7 +35,7 @@ from npimitate.lift_stages import PlannedMass
 from npimitate.plan_io import lift_plan_folder, write_plan_folder
 from npimitate.progress import ProgressCallback, silent
 from npimitate.provenance import plan_origin_record
-from npimitate.report import render_markdown
+from npimitate.report_markdown import render_markdown
 from npimitate.run_figures import draw_run_figures
 from npimitate.runfolder import atomic_path, open_run_folder, write_json, write_text
 from npimitate.teacher import Teacher

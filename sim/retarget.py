@@ -55,7 +55,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from npimitate.sim.bvh import BVHMotion, forward_kinematics
+from npimitate.sim.bvh import BVHMotion
+from npimitate.sim.bvh_kinematics import forward_kinematics
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS, N_JOINTS
 
 CONTROL_DT = 0.032

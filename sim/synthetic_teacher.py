@@ -24,7 +24,8 @@ import dataclasses
 
 import numpy as np
 
-from npimitate.sim.bvh import BVHMotion, forward_kinematics
+from npimitate.sim.bvh import BVHMotion
+from npimitate.sim.bvh_kinematics import forward_kinematics
 
 FRAME_RATE_HZ = 120.0
 DURATION_S = 7.0

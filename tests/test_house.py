@@ -104,4 +104,4 @@ def test_no_text_of_the_project_tells_its_development_history():
 def test_the_biggest_module_stays_readable():
     sizes = {name: len(path.read_text().splitlines()) for name, path in package_modules().items()}
     largest = max(sizes, key=sizes.get)
-    assert sizes[largest] <= 450, f"{largest}: {sizes[largest]} lines"
+    assert sizes[largest] <= 400, f"{largest}: {sizes[largest]} lines"

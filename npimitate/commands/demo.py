@@ -51,7 +51,7 @@ from npimitate.runfolder import atomic_path, open_run_folder, write_json
     required=True,
     help="Run folder for demo.json, latent_path.nc and figures/.",
 )
-@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
 @click.option(
     "--render",
     is_flag=True,

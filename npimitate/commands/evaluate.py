@@ -40,7 +40,7 @@ from npimitate.commands.options import SEED, mass_list, mean_option, noise_optio
               "one their plan.json records, else 0.")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for evaluation.json and evaluation.nc.")  # fmt: skip
-@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
 @click.option("--compare-plan", type=click.Path(exists=True, file_okay=False, path_type=Path),
               default=None,
               help="A plan folder for an untrained mass: the policy and the first --plan, open "

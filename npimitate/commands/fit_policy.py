@@ -89,7 +89,7 @@ inputs_option = click.option(
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seeds the restarts.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for policy.json.")  # fmt: skip
-@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
 @inputs_option
 @noise_option(str(POLICY_NOISE_VARIANCE))
 @mean_option(POLICY_PRIOR_MEANS, "zero")

@@ -36,7 +36,7 @@ from npimitate.commands.options import SEED, mass_list, servo_from_options, serv
     "--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
     help="Output folder (default runs/hold-map).",
 )  # fmt: skip
-@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
 @servo_options
 def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Path | None,
              force: bool, servo: str) -> None:  # fmt: skip

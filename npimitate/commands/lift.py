@@ -84,7 +84,7 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     Plans stable motions for the training masses by inference in the planning DBN, learns a
     Gaussian-process policy from their histories, and compares the open-loop 0 kg plan with the
     closed-loop policy over a sweep of object masses. Writes report.json (schema
-    npimitate.lift/4), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
+    npimitate.lift/5), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
     """
     config = lift_config(ctx, quick, config_file)
     if print_config:
@@ -97,7 +97,7 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
 
     from npimitate.demonstration import require_demo_source
     from npimitate.progress import Progress
-    from npimitate.report import summary_table
+    from npimitate.report_markdown import summary_table
     from npimitate.run_writer import run_lift_experiment
     from npimitate.runfolder import check_run_target
 

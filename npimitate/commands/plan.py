@@ -43,7 +43,7 @@ from npimitate.commands.options import (
     "--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
     help="Run folder (default runs/plan-<mass>kg).",
 )  # fmt: skip
-@click.option("--force", is_flag=True, help="Write into an existing non-empty --out folder.")
+@click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
 @click.option(
     "--quick", is_flag=True,
     help="Small planner settings (PlannerConfig.quick(), with the plan posterior).",

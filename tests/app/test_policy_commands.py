@@ -267,7 +267,7 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
             "--out", str(out), "--force"]  # fmt: skip
     assert main(argv) == 0
     assert str(out / "policy.json") in capsys.readouterr().out
-    assert (out / "notes.txt").read_text() == "keep me"  # --force writes beside, not over
+    assert not (out / "notes.txt").exists()  # --force replaces the folder as a whole
     summary = json.loads((out / "policy.json").read_text())
     assert set(summary) == POLICY_KEYS
     assert summary["trained_on_kg"] == [0.0]

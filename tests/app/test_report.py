@@ -50,7 +50,7 @@ def test_fallback_share_counts_the_executed_steps_only():
 
 
 def test_report_md_says_how_the_policy_noise_was_set():
-    from npimitate.report import render_markdown
+    from npimitate.report_markdown import render_markdown
 
     report = {
         "seed": 0, "seconds_total": 1.0,
@@ -154,7 +154,7 @@ def test_report_md_marks_a_posterior_that_fails_its_checks():
 
 
 def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
-    from npimitate.report import comparison_rows, limit_lines
+    from npimitate.report_markdown import comparison_rows, limit_lines
 
     report = {
         "limit_probe": {"mass_kg": 0.55, "stable_plan_exists": True, "plan_completes_lift": True,

@@ -290,7 +290,7 @@ def test_best_actions_prefers_surviving_then_nearest_the_teacher():
 
 
 def test_the_lean_axes_take_the_lean_scale():
-    from npimitate.inference.planner_config import latent_scales, lean_axes, posture_dims
+    from npimitate.inference.planning_result import latent_scales, lean_axes, posture_dims
     from npimitate.inference.planning_steps import dbn_kwargs
 
     rng = np.random.default_rng(2)

@@ -13,10 +13,10 @@ from npimitate.sim.bvh import (
     BVHError,
     BVHMotion,
     format_bvh,
-    forward_kinematics,
     parse_bvh,
     read_bvh,
 )
+from npimitate.sim.bvh_kinematics import forward_kinematics
 from npimitate.sim.synthetic_teacher import synthetic_lift
 
 SMALL = """HIERARCHY

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.sim.bvh import BVHMotion, forward_kinematics, parse_bvh, read_bvh
+from npimitate.sim.bvh import BVHMotion, parse_bvh, read_bvh
+from npimitate.sim.bvh_kinematics import forward_kinematics
 from npimitate.sim.joints import JOINT_INDEX, JOINT_LIMITS
 from npimitate.sim.retarget import (
     CONTROL_DT,
