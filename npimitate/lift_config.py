@@ -265,7 +265,6 @@ class LiftExperimentConfig:
             "train_masses_kg": lambda v: f"--train-masses {listed(v)}",
             "compare_mass_kg": lambda v: f"--compare-mass {v:g}",
             "sweep_masses_kg": lambda v: f"--sweep-masses {listed(v)}",
-            "policy_inputs": lambda v: f"--policy-inputs {v}",
             "filmstrip": lambda v: "--no-filmstrip",
         }
         other = False

@@ -5,9 +5,9 @@
         [--inputs posture+cop+phase]
 
 Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are the histories and
-nothing is re-planned. The policy's state is ``--inputs`` (``lift --policy-inputs``; default
-``lift``'s). Every candidate of ``policy_noise="select"`` with ``policy_mean="select"`` (each
-prior mean that ``lift`` tries on that state, ``prior_means_for``, at each noise of
+nothing is re-planned. The policy's state is ``--inputs`` (``lift``'s ``policy_inputs``
+setting; default ``lift``'s). Every candidate of ``policy_noise="select"`` with
+``policy_mean="select"`` (each prior mean that ``lift`` tries on that state, ``prior_means_for``, at each noise of
 ``POLICY_NOISE_GRID``), for each kernel of ``--kernels`` (default the paper's ``se``), is fitted
 once and:
 
@@ -53,7 +53,7 @@ def main() -> None:
     parser.add_argument("--scales", default="0.1,0.2", help="of the teacher path's std")
     parser.add_argument("--kernels", default="se", help="comma-separated names of --kernel")
     parser.add_argument(
-        "--inputs", default=None, help="the policy's state (lift --policy-inputs; default lift's)"
+        "--inputs", default=None, help="the policy's state (lift's policy_inputs; default lift's)"
     )
     args = parser.parse_args()
     import npimitate

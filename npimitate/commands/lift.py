@@ -11,7 +11,6 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.choices import POLICY_INPUTS
 from npimitate.commands.options import SEED, demo_option, mass_list, servo_options
 
 # option -> the LiftExperimentConfig field it sets (an error in a field names its option)
@@ -21,7 +20,6 @@ OPTION_FIELDS = {
     "--train-masses": "train_masses_kg",
     "--compare-mass": "compare_mass_kg",
     "--sweep-masses": "sweep_masses_kg",
-    "--policy-inputs": "policy_inputs",
     "--servo": "servo",
     "--no-filmstrip": "filmstrip",
 }
@@ -59,11 +57,6 @@ OPTION_FIELDS = {
     help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps (default: 0-2.5 "
     "in 0.1 steps; --quick: 0-2.5 in 0.25 steps); the training masses are always added.",
 )  # fmt: skip
-@click.option(
-    "--policy-inputs", type=click.Choice(POLICY_INPUTS), default=None,
-    help="The GP policy's state (default: cop+load+phase, the COP, the load the feet felt at the "
-    "start and the motion's phase); posture+cop is the paper's.",
-)  # fmt: skip
 @servo_options
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
 @click.option(
@@ -77,7 +70,7 @@ OPTION_FIELDS = {
 )  # fmt: skip
 @click.pass_context
 def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force: bool,
-         train_masses, compare_mass, sweep_masses, policy_inputs, servo: str,
+         train_masses, compare_mass, sweep_masses, servo: str,
          no_filmstrip: bool, config_file: Path | None, print_config: bool) -> None:  # fmt: skip
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
 

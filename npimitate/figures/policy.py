@@ -2,7 +2,7 @@
 
 Figure 4 is the paper's field over latent postures (``plot_policy_field``) for a state that
 begins with the posture. A state of the COP, the load at the start and the phase
-(``lift --policy-inputs cop+load+phase``) has no posture to draw a field over; its figure 4
+(``policy_inputs = "cop+load+phase"``) has no posture to draw a field over; its figure 4
 (``plot_load_policy_field``) draws the same policy quantities over what that state holds: the
 entropy over phase and load, and the postures the policy steps to at each load.
 """

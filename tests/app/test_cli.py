@@ -109,3 +109,12 @@ def test_help_imports_no_jax_and_changes_no_setting():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=120)  # fmt: skip
     assert result.returncode == 0, result.stderr
+
+
+def test_lift_offers_at_most_twelve_options_of_its_own(capsys):
+    from npimitate.cli import main
+
+    assert main(["lift", "--help"]) == 0
+    options = [line.split()[0] for line in capsys.readouterr().out.splitlines()
+               if line.startswith("  -") and not line.startswith("  -h")]  # fmt: skip
+    assert len(options) <= 12, options

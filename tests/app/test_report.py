@@ -200,7 +200,7 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
 @pytest.mark.parametrize(
     "settings",
     [{}, {"seed": 2, "train_masses_kg": (0.0, 0.5), "compare_mass_kg": 0.25},
-     {"sweep_masses_kg": (0.0, 0.5, 1.5), "policy_inputs": "posture+cop", "filmstrip": False},
+     {"sweep_masses_kg": (0.0, 0.5, 1.5), "filmstrip": False},
      {"servo": RIGID, "demo": "synthetic"}],
 )  # fmt: skip
 @pytest.mark.parametrize("quick", [False, True])
@@ -218,7 +218,8 @@ def test_report_md_command_makes_the_configuration_again(settings, quick, capsys
 def test_report_md_command_points_to_the_configuration_for_other_settings():
     from npimitate.experiment import LiftExperimentConfig
 
-    for settings in ({"kernel": "matern52"}, {"policy_noise": 0.01}, {"plan_attempts": 1}):
+    for settings in ({"kernel": "matern52"}, {"policy_noise": 0.01}, {"plan_attempts": 1},
+                     {"policy_inputs": "posture+cop"}):  # fmt: skip
         assert LiftExperimentConfig(**settings).command_line() == "npimitate lift --config FILE"
 
 
