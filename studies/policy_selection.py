@@ -8,8 +8,8 @@ Each ``RUN`` is a folder written by ``npimitate lift``; its training plans are t
 nothing is re-planned. The policy's state is ``--inputs`` (``lift``'s ``policy_inputs``
 setting; default ``lift``'s). Every candidate of ``policy_noise="select"`` with
 ``policy_mean="select"`` (each prior mean that ``lift`` tries on that state,
-``prior_means_for``, at each noise of ``POLICY_NOISE_GRID``), for each kernel of ``--kernels`` (default the paper's ``se``), is fitted
-once and:
+``prior_means_for``, at each noise of ``POLICY_NOISE_GRID``), for each kernel of ``--kernels``
+(default the paper's ``se``), is fitted once and:
 
 - swept closed loop over ``--masses``, so that the candidate ``lift`` selects (``choose_policy``
   on the training masses' lifts) can be set beside the best candidate in hindsight (the oracle);
