@@ -104,11 +104,17 @@ def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, ca
     argv = ["hold-map", "--demo", "synthetic", "--masses", "0,1.5", "--grid", "3"]
     assert main([*argv, "--out", str(out)]) == 0
     data = json.loads((out / "holding_map.json").read_text())
-    assert data["robot_limit"]["max_held_kg"] == 0.0  # as the test above, through the command
+    from npimitate.experiment import load_teacher
+    from npimitate.holding import HOLDING_LEANS_RAD
+
+    teacher = load_teacher("synthetic", seed=0)  # the command's: with the lean of the legs
+    expected = robot_limit(lift_pose_holding(teacher.latent, teacher.path, [0.0, 1.5], per_axis=3))
+    assert data["robot_limit"]["max_held_kg"] == expected["max_held_kg"]  # the library's answer
     assert set(data["postures"]) == {"deepest", "offering"}
-    assert len(data["postures"]["offering"]["held"]) == 5
+    assert len(data["postures"]["offering"]["held"]) == 5 * len(HOLDING_LEANS_RAD)
     assert (out / "holding_map.png").stat().st_size > 0
-    assert "heaviest mass a lift can end with: 0 kg" in capsys.readouterr().out
+    held = f"{expected['max_held_kg']:g} kg"
+    assert f"heaviest mass a lift can end with: {held}" in capsys.readouterr().out
     assert main(["hold-map", "--masses", "0", "--grid", "3", "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
 

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from npimitate.cli import main
+from npimitate.sim.robot import COMPLIANT
 
 PLAN_KEYS = {"mass_kg", "stable", "completes_lift", "trials", "seconds", "latent_rmse_to_teacher",
              "mean_abs_cop", "mean_abs_gyro", "ppc_coverage_90", "ppc_cop_bias_sd"}  # fmt: skip
@@ -38,7 +39,8 @@ def test_quick_plan_writes_every_artifact(tmp_path):
     summary = json.loads((out / "plan.json").read_text())
     assert PLAN_KEYS <= set(summary)
     assert summary["mass_kg"] == 0.0 and summary["trials"] == 1
-    assert summary["robot"] == {"servo_kp": 40.0, "servo_kv": 2.0}  # the model's servos
+    assert summary["robot"] == COMPLIANT.as_dict()  # the default servos
+    assert summary["demo_sha256"] and summary["demo"] == "pick-up"  # the shipped file, by hash
     assert isinstance(summary["completes_lift"], bool)
     assert summary["stable"] or not summary["completes_lift"]
     for name in ("plan.nc", "trials.nc", "figures/planning.png"):

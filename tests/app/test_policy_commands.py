@@ -276,14 +276,15 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     assert summary["noise"] == "map"
     assert summary["prior_mean"] == "posture"
     assert isinstance(summary["restarts_agree"], bool)
-    assert len(summary["optimisation"]) == 2  # one record per action dimension
+    d_a = xr.open_dataset(plan / "plan.nc", engine="h5netcdf")["plan"].shape[1]  # with the lean
+    assert len(summary["optimisation"]) == d_a  # one record per action dimension
     for record in summary["optimisation"]:
         assert len(record["restart_losses"]) == 2  # --restarts 2
         assert record["loss"] <= min(v for v in record["restart_losses"] if v is not None)
     hyperparameters = summary["hyperparameters"]
-    assert len(hyperparameters) == 2  # one GP per latent action dimension (z1', z2')
+    assert len(hyperparameters) == d_a  # one GP per latent action dimension
     for h in hyperparameters:
-        assert len(h["lengthscale"]) == 3  # ARD over the state (z1, z2, cop): no phase
+        assert len(h["lengthscale"]) == d_a + 1  # ARD over the state (the posture, cop): no phase
         assert all(v > 0 for v in h["lengthscale"]) and h["variance"] > 0, h
         assert h["noise_variance"] > 0, h  # fitted (--policy-noise map)
     assert summary["noise_variance"] == [h["noise_variance"] for h in hyperparameters]
@@ -324,7 +325,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     assert policy["noise"] == "select"
     last = policy["noise_selection"][-1]
     expected = last["noise_variance"] if all(last["lifts"]) else POLICY_NOISE_VARIANCE
-    assert policy["noise_variance"] == [expected] * 2  # held, not fitted
+    assert policy["noise_variance"] == [expected] * len(policy["noise_variance"])  # held
+    assert len(policy["noise_variance"]) == len(recorded_dims(plan_folder[0]))
     # the paper's prior mean first over the grid, largest noise first; the posture mean only
     # where no noise lifts the training mass with the paper's (npimitate.experiment.choose_policy)
     assert policy["mean"] == "select" and policy["prior_mean"] in ("zero", "posture")
@@ -343,8 +345,9 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
         assert len(part["mean_abs_cop"]) == len(sweep)
         assert all(math.isfinite(c) and c >= 0 for c in part["mean_abs_cop"])
     assert len(policy["fallback_share"]) == len(sweep)
+    d_a = len(recorded_dims(plan))  # one GP per latent action dimension
     assert {k: len(v) for k, v in policy["evidence"].items()} == {
-        "log_marginal_likelihood": 2, "loo_log_density": 2
+        "log_marginal_likelihood": d_a, "loo_log_density": d_a
     }  # fmt: skip
     assert all(0.0 <= share <= 1.0 for share in policy["fallback_share"])
 
@@ -367,13 +370,22 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     check_holdout(result["holdout_mse"], steps)
 
 
+def recorded_dims(plan) -> list[str]:
+    """The latent dimensions a plan folder's plan acts in."""
+    with xr.open_dataset(plan / "plan.nc", engine="h5netcdf") as ds:
+        return list(ds["latent_dim"].values)
+
+
 def relabelled_plan(folder, destination, mass_kg: float):
-    """A copy of a plan folder whose plan.nc claims another mass (its states are the original's)."""
+    """A copy of a plan folder whose plan.nc and plan.json claim another mass (its states are the
+    original's), with its manifest rewritten to match, as a run for that mass would have written
+    it."""
     shutil.copytree(folder, destination)
     with xr.open_dataset(folder / "plan.nc", engine="h5netcdf") as ds:
         ds.load().assign_attrs(mass_kg=float(mass_kg)).to_netcdf(
             destination / "plan.nc", engine="h5netcdf"
         )
+    rewrite_summary(destination, mass_kg=float(mass_kg))
     return destination
 
 
@@ -465,7 +477,7 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     gp, _, _ = fit_policies(histories, noise=0.01, key=jax.random.PRNGKey(0))
     controller = policy_controller(teacher.latent, gp, histories, histories[0].actions)
     states = read_plan(plan)["history_states"].values
-    shifted = states + np.array([1.0, 0.0, 0.0, 0.0])  # a heavier "history" one unit along z1
+    shifted = states + np.eye(states.shape[1])[0]  # a heavier "history" one unit along z1
     record, runs = policy_vs_plan(
         teacher.latent,
         controller,
@@ -484,6 +496,6 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     assert record["history_blend"]["open_loop"] == pytest.approx(0.0, abs=1e-6)
     assert runs.open_loop.cop.shape == runs.policy.cop.shape == (1, steps)
     np.testing.assert_array_equal(runs.open_loop_heavier.cop, runs.open_loop.cop)
-    assert runs.policy_actions.shape[1] == 2
+    assert runs.policy_actions.shape[1] == histories[0].actions.shape[1]
     with pytest.raises(ValueError, match="plan_states"):
         policy_vs_plan(teacher.latent, controller, histories[0].actions, 0.0, states[:, :2])
