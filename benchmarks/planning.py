@@ -62,6 +62,7 @@ def main() -> None:
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
     from npimitate.run_keys import RunKeys
     from npimitate.runfolder import write_json
+    from npimitate.sim.environment import SimulatedLift
     from npimitate.sim.robot import SERVO_PROFILES
 
     npimitate.configure()
@@ -85,7 +86,7 @@ def main() -> None:
                                           dynamics_approximation=approximation)  # fmt: skip
             planned = plan_for_mass(
                 args.mass, teacher, latent, key=RunKeys.from_seed(args.seed).plan(0),
-                config=variant, accept=lift_test(latent, teacher), servo=servo,
+                config=variant, accept=lift_test(latent, teacher), env=SimulatedLift(servo),
             )  # fmt: skip
             results.append(planned)
             variants.append({
@@ -100,7 +101,8 @@ def main() -> None:
         config, plan_model=variants[0]["plan_model"],
         dynamics_approximation=variants[0]["dynamics_approximation"],
     )  # fmt: skip
-    open_loop = rollout_latent_actions(latent, teacher[None], args.mass, servo=servo)
+    open_loop = rollout_latent_actions(latent, teacher[None], args.mass,
+                                       env=SimulatedLift(servo))  # fmt: skip
     report = {
         "benchmark": "planning",
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
@@ -133,7 +135,7 @@ def main() -> None:
     if args.sweep:
         zero = plan_for_mass(
             0.0, teacher, latent, key=RunKeys.from_seed(args.seed).plan(0), config=config,
-            servo=servo,
+            env=SimulatedLift(servo),
         )
         masses = np.round(np.arange(0.0, 1.5001, 0.1), 1)
         from npimitate.sim.rollout import rollout

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from npimitate.inference.environment import LiftEnvironment
 from npimitate.inference.map import map_estimate
 from npimitate.models.balance import (
     FELL_BACK,
@@ -32,9 +33,6 @@ from npimitate.models.balance import (
     balancing_lean,
     cop_lean_model,
 )
-from npimitate.sim.lift_task import STAND_POSE
-from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import rollout
 
 UNBALANCED = "the demonstration cannot be balanced on this robot"
 """How ``UnbalancedDemonstrationError``'s message begins."""
@@ -183,10 +181,8 @@ def learn_balance(
     mass: float,
     *,
     key: jax.Array,
+    env: LiftEnvironment,
     settings: BalanceSettings | None = None,
-    nthread: int | None = None,
-    pose: np.ndarray | None = None,
-    servo: ServoProfile = COMPLIANT,
 ) -> BalanceEstimate:
     """Learn the lean of the legs that keeps the robot's COP at mid-foot along ``teacher``.
 
@@ -195,8 +191,9 @@ def learn_balance(
         teacher: ``(T, d_a)`` the teacher path; its lean coordinate is ignored.
         mass: the held mass (kg) of the holds.
         key: PRNG key of the COP model's MAP restarts.
+        env: the robot and its task (``npimitate.inference.environment.LiftEnvironment``): the
+            holds start from its start pose and run as one batch.
         settings: ``BalanceSettings`` (default ``BalanceSettings()``).
-        nthread, pose, servo: of the rollouts (``pose``: the start pose, default ``STAND_POSE``).
 
     Raises:
         UnbalancedDemonstrationError: at some held postures no lean tried (plus
@@ -213,10 +210,8 @@ def learn_balance(
     goals = np.repeat(teacher[frames], len(leans), axis=0)
     goals[:, -1] = np.tile(leans, len(frames))
     postures = np.asarray(latent_space.decode(goals), dtype=float)
-    start = STAND_POSE if pose is None else np.asarray(pose, dtype=float)
-    targets = hold_targets(postures, start, settings.move_steps, settings.hold_steps)
-    result = rollout(targets, np.full(len(targets), float(mass)), nthread=nthread, pose=pose,
-                     servo=servo)  # fmt: skip
+    targets = hold_targets(postures, env.start_pose, settings.move_steps, settings.hold_steps)
+    result = env.rollout(targets, np.full(len(targets), float(mass)))
     cop, outcome = _readings(result, settings.hold_steps)
     posture = np.repeat(np.arange(len(frames)), len(leans))
     lean = np.tile(leans, len(frames))

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from npimitate.inference.environment import LiftEnvironment
 from npimitate.inference.joint_targets import joint_targets
-from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import rollout
 
 
 def smooth_perturbations(
@@ -100,21 +99,16 @@ def explore_around(
     return plan[None] + perturbations
 
 
-def rollout_latent_actions(
-    latent_space, actions: np.ndarray, mass: float, *, nthread=None, pose=None,
-    servo: ServoProfile = COMPLIANT,
-):
+def rollout_latent_actions(latent_space, actions: np.ndarray, mass: float, *,
+                           env: LiftEnvironment):  # fmt: skip
     """Decode latent actions ``(B, T, d_a)`` to joint targets (``joint_targets``: the lead-in out
-    of the start pose blended in) and roll them out at one mass.
+    of ``env``'s start pose blended in) and roll them out in ``env`` at one mass.
 
-    ``pose``: start pose ``(25,)`` (default the simulator's standing pose); ``servo``: the
-    robot's ``ServoProfile`` (default ``COMPLIANT``).
-
-    Returns the simulator's ``RolloutResult`` (arrays with leading batch ``B``).
+    Returns ``env``'s ``BatchedRollout`` (arrays with leading batch ``B``).
     """
     actions = np.asarray(actions, dtype=float)
     if actions.ndim != 3:
         raise ValueError(f"actions must have shape (B, T, d_a), got {actions.shape}")
-    targets = joint_targets(latent_space, actions, pose)
+    targets = joint_targets(latent_space, actions, env.start_pose)
     masses = np.full(actions.shape[0], float(mass))
-    return rollout(targets, masses, nthread=nthread, pose=pose, servo=servo)
+    return env.rollout(targets, masses)

@@ -1,6 +1,6 @@
 """Latent actions as the joint targets of an episode.
 
-An episode starts in its start pose (the robot's standing pose unless given), and a latent
+An episode starts in its start pose (``LiftEnvironment.start_pose``), and a latent
 space reconstructs that pose only approximately: the 2-D space of the CMU pick-up decodes the
 standing pose with the waist and the neck 0.2 rad off. Sent at the first step, that difference
 is a jolt of every servo at once, and with the lean of the legs that balances the first posture
@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from npimitate.sim.lift_task import STAND_POSE
-
 LEAD_IN_STEPS = 16
 """Control steps over which an episode's targets blend out of its start pose (0.512 s)."""
 
@@ -27,19 +25,19 @@ def lead_in_weight(t) -> np.ndarray:
     return 1.0 - u * u * (3.0 - 2.0 * u)
 
 
-def joint_targets(latent_space, actions: np.ndarray, start_pose: np.ndarray | None = None):
-    """Joint targets ``(..., T, 25)`` of latent actions ``(..., T, d_a)`` for episodes that start
-    in ``start_pose (25,)`` (default ``STAND_POSE``), the lead-in blended in."""
+def joint_targets(latent_space, actions: np.ndarray, start_pose: np.ndarray):
+    """Joint targets ``(..., T, J)`` of latent actions ``(..., T, d_a)`` for episodes that start
+    in ``start_pose (J,)``, the lead-in blended in."""
     decoded = np.asarray(latent_space.decode(np.asarray(actions, dtype=float)), dtype=float)
-    start = STAND_POSE if start_pose is None else np.asarray(start_pose, dtype=float)
+    start = np.asarray(start_pose, dtype=float)
     w = lead_in_weight(np.arange(decoded.shape[-2]))[:, None]
     return decoded + w * (start - decoded[..., :1, :])
 
 
 def joint_target_at(decoded: np.ndarray, first: np.ndarray, t: int,
-                    start_pose: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
-    """The target ``(25,)`` at step ``t`` of an episode whose action at ``t`` decodes to
-    ``decoded (25,)`` and whose first action decoded to ``first (25,)``: ``joint_targets``'s
-    rule one step at a time, for a controller."""
-    start = STAND_POSE if start_pose is None else np.asarray(start_pose, dtype=float)
+                    start_pose: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The target ``(J,)`` at step ``t`` of an episode that started in ``start_pose (J,)``, whose
+    action at ``t`` decodes to ``decoded (J,)`` and whose first action decoded to ``first
+    (J,)``: ``joint_targets``'s rule one step at a time, for a controller."""
+    start = np.asarray(start_pose, dtype=float)
     return np.asarray(decoded, dtype=float) + lead_in_weight(t) * (start - first)

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from npimitate.inference.balance import BalanceEstimate, learn_balance, with_lean
+from npimitate.inference.environment import LiftEnvironment
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.keys import numpy_generator
 from npimitate.inference.planner_config import COP, DYNAMICS_PRIOR_MEANS, PITCH_RATE, PlannerConfig
@@ -60,8 +61,6 @@ from npimitate.inference.planning_steps import (
 )
 from npimitate.inference.svi import PlanPosterior, fit_plan_posterior
 from npimitate.models.dbn import rollout_gain, rollout_mean, state_space_dbn
-from npimitate.sim.lift_task import LiftTask
-from npimitate.sim.robot import COMPLIANT, ServoProfile, validate_mass
 
 __all__ = [
     "COP", "DYNAMICS_PRIOR_MEANS", "PITCH_RATE", "STAGES", "PlannerConfig", "PlanningResult",
@@ -97,12 +96,10 @@ def best_actions(trials, teacher: np.ndarray, fallback: np.ndarray) -> np.ndarra
     return np.asarray(max(trials, key=score).actions, dtype=float)
 
 
-def initial_state_for(
-    latent_space, mass: float, *, pose=None, servo: ServoProfile = COMPLIANT
-) -> np.ndarray:
-    """State ``(d_s,)`` before the first action: the reset observation at ``mass`` and ``pose``
-    (``servo``: the robot's ``ServoProfile``, default ``COMPLIANT``)."""
-    obs = LiftTask(servo=servo).reset(float(mass), pose)
+def initial_state_for(latent_space, mass: float, *, env: LiftEnvironment) -> np.ndarray:
+    """State ``(d_s,)`` before the first action: what ``env``'s sensors read at its reset with
+    ``mass`` kg held."""
+    obs = env.reset(float(mass))
     z = np.asarray(latent_space.encode(np.asarray(obs.joint_angles)), dtype=float)
     return np.concatenate([z, [float(obs.cop), float(obs.pitch_rate)]])
 
@@ -113,28 +110,26 @@ def plan_for_mass(
     latent_space,
     *,
     key: jax.Array,
+    env: LiftEnvironment,
     config: PlannerConfig | None = None,
     progress: Callable[[str, int, int], None] | None = None,
-    nthread: int | None = None,
-    pose: np.ndarray | None = None,
     accept: Callable[[TrialRecord], bool] | None = None,
-    servo: ServoProfile = COMPLIANT,
     balance: BalanceEstimate | None = None,
 ) -> PlanningResult:
     """Plan a stable imitative action sequence for one object mass (section II-C).
 
     Args:
-        mass: object mass in kg (the task parameter theta), 0 to ``MAX_MASS_KG``.
+        mass: object mass in kg (the task parameter theta), as ``env`` accepts it.
         teacher: ``(T, d_a)`` teacher path e_{1:T} in the latent posture space.
         latent_space: ``npimitate.models.posture.LatentSpace`` (encode/decode).
         key: the JAX PRNG key of exploration (through ``numpy_generator``) and inference; the
             same key gives the same result.
+        env: the robot and its task (``npimitate.inference.environment.LiftEnvironment``,
+            ``npimitate.sim.environment.SimulatedLift`` in MuJoCo): every trial's rollouts run
+            there as one batch, from its start pose.
         config: ``PlannerConfig`` (default ``PlannerConfig()``).
         progress: ``progress(step, done, total)`` (``npimitate.progress`` protocol); ``step``
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
-        nthread: simulator threads for batched rollouts.
-        pose: start pose ``(25,)`` of every episode (default the simulator's ``STAND_POSE``).
-        servo: the robot's ``npimitate.sim.robot.ServoProfile`` (default ``COMPLIANT``).
         accept: a further test an executed plan that stood must pass to end the search, such as
             "it did the demonstrated lift" (``npimitate.lift_criterion.lift_test``); ``None``:
             standing is enough. When no plan passes it within the budget, the result is the
@@ -149,7 +144,7 @@ def plan_for_mass(
     teacher = np.asarray(teacher, dtype=float)
     if teacher.ndim != 2:
         raise ValueError(f"teacher must have shape (T, d_a), got {teacher.shape}")
-    mass = validate_mass(mass)
+    mass = env.check_task(mass)
     start = time.perf_counter()
     callback = progress or (lambda step, done, total: None)
     total = len(STAGES) * config.max_trials
@@ -166,8 +161,7 @@ def plan_for_mass(
                  f"({config.balance_settings().holds} static holds)", 0, total)  # fmt: skip
         balance = learn_balance(
             latent_space, teacher, mass, key=jax.random.fold_in(explore_key, 1),
-            settings=config.balance_settings(),
-            nthread=nthread, pose=pose, servo=servo,
+            env=env, settings=config.balance_settings(),
         )  # fmt: skip
     if lean_dims and balance is not None:
         teacher = with_lean(teacher, balance)
@@ -177,7 +171,7 @@ def plan_for_mass(
     correlation = np.where(
         still, config.lean_correlation_steps, config.explore_correlation_steps
     )
-    initial_state = initial_state_for(latent_space, mass, pose=pose, servo=servo)
+    initial_state = initial_state_for(latent_space, mass, env=env)
 
     pool = TransitionPool()
     trials: list[TrialRecord] = []
@@ -224,9 +218,7 @@ def plan_for_mass(
             config.explore_scale * scale, correlation_steps=correlation,
             ramp_steps=np.where(still, config.lean_ramp_steps, 0.0),
         )  # fmt: skip
-        result = rollout_latent_actions(
-            latent_space, explored, mass, nthread=nthread, pose=pose, servo=servo
-        )
+        result = rollout_latent_actions(latent_space, explored, mass, env=env)
         for row in range(len(explored)):
             record("explore", explored[row], result, row)
 
@@ -234,9 +226,7 @@ def plan_for_mass(
             # the robot fails (almost) at once: too little to learn from, so execute the current
             # plan as a failed trial and explore again
             report(trial_number, "execute", "(too little data to fit the dynamics)")
-            executed = rollout_latent_actions(
-                latent_space, plan[None], mass, nthread=nthread, pose=pose, servo=servo
-            )
+            executed = rollout_latent_actions(latent_space, plan[None], mass, env=env)
             trial = record("plan", plan, executed, 0)
             if settle(trial):
                 break
@@ -260,9 +250,7 @@ def plan_for_mass(
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)
 
         report(trial_number, "execute")
-        executed = rollout_latent_actions(
-            latent_space, plan[None], mass, nthread=nthread, pose=pose, servo=servo
-        )
+        executed = rollout_latent_actions(latent_space, plan[None], mass, env=env)
         trial = record("plan", plan, executed, 0, predicted)
         if settle(trial):
             break

@@ -20,16 +20,18 @@ from scipy.linalg import subspace_angles
 
 from npimitate.inference.compiled import require_x64
 from npimitate.models.posture import LatentSpace, latent_space_from_loadings, ppca
-from npimitate.sim.joints import JOINT_LIMITS, N_JOINTS
 
 
-def _check_postures(q) -> np.ndarray:
+def _check_postures(q, joint_limits) -> tuple[np.ndarray, np.ndarray]:
+    limits = np.asarray(joint_limits, dtype=np.float64)
+    if limits.ndim != 2 or limits.shape[1] != 2 or not np.all(limits[:, 0] <= limits[:, 1]):
+        raise ValueError(f"joint_limits: expected (D, 2) lower <= upper, got {limits.shape}")
     q = np.asarray(q, dtype=np.float64)
-    if q.ndim != 2 or q.shape[1] != N_JOINTS:
-        raise ValueError(f"q: expected shape (T, {N_JOINTS}), got {q.shape}")
+    if q.ndim != 2 or q.shape[1] != len(limits):
+        raise ValueError(f"q: expected shape (T, {len(limits)}), got {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ValueError("q: contains non-finite joint angles")
-    return q
+    return q, limits
 
 
 def _check_latent_dim(latent_dim: int, q: np.ndarray) -> None:
@@ -57,11 +59,12 @@ def closed_form_ppca(q, latent_dim: int = 2) -> tuple[np.ndarray, np.ndarray, fl
     return w, mu, sigma2
 
 
-def pca_latent_space(q, latent_dim: int = 2) -> LatentSpace:
-    """The closed-form (PCA / ML-PPCA) latent space of ``q (T, 25)``, for comparison."""
-    q = _check_postures(q)
+def pca_latent_space(q, latent_dim: int = 2, *, joint_limits) -> LatentSpace:
+    """The closed-form (PCA / ML-PPCA) latent space of ``q (T, D)`` within ``joint_limits (D,
+    2)``, for comparison."""
+    q, limits = _check_postures(q, joint_limits)
     w, mu, sigma2 = closed_form_ppca(q, latent_dim)
-    return latent_space_from_loadings(w, mu, sigma2, q, JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
+    return latent_space_from_loadings(w, mu, sigma2, q, limits[:, 0], limits[:, 1])
 
 
 def subspace_angle_deg(a, b) -> float:
@@ -78,15 +81,18 @@ def fit_latent_space(
     latent_dim: int = 2,
     *,
     rng_key: jax.Array,
+    joint_limits,
     num_steps: int = 3000,
     learning_rate: float = 0.05,
 ) -> LatentSpace:
-    """Fit PPCA to postures ``q (T, 25)`` by MAP (SVI + AutoDelta + optax Adam).
+    """Fit PPCA to postures ``q (T, D)`` by MAP (SVI + AutoDelta + optax Adam).
 
     Args:
-        q: ``(T, 25)`` joint angles of the demonstration (radians).
+        q: ``(T, D)`` joint angles of the demonstration (radians).
         latent_dim: d (2 in the paper).
         rng_key: PRNG key for the random initial loadings.
+        joint_limits: ``(D, 2)`` lower and upper limits of the robot's joints (its kinematic
+            chain, ``npimitate.sim.joints.JOINT_LIMITS``): decoding clips to them.
         num_steps: optimisation steps.
         learning_rate: initial Adam step (decays exponentially to 1 % of it).
 
@@ -94,7 +100,7 @@ def fit_latent_space(
         The frozen :class:`LatentSpace` (principal axes of the MAP loadings).
     """
     require_x64()
-    q = _check_postures(q)
+    q, limits = _check_postures(q, joint_limits)
     _check_latent_dim(latent_dim, q)
     if num_steps < 1:
         raise ValueError(f"num_steps: expected >= 1, got {num_steps}")
@@ -106,7 +112,7 @@ def fit_latent_space(
     # only has to find the subspace.
     scale = float(np.sqrt(np.mean(np.var(q, axis=0))) + 1e-6)
     init_key, svi_key = jax.random.split(rng_key)
-    w0 = scale * jax.random.normal(init_key, (N_JOINTS, latent_dim))
+    w0 = scale * jax.random.normal(init_key, (len(limits), latent_dim))
     init = {"W": w0, "mu": jnp.asarray(fitted.mean(axis=0)), "sigma": jnp.asarray(0.5 * scale)}
     guide = AutoDelta(ppca, init_loc_fn=init_to_value(values=init))
     schedule = optax.exponential_decay(learning_rate, num_steps, 0.01)
@@ -121,6 +127,6 @@ def fit_latent_space(
         np.asarray(params["mu"]),
         float(params["sigma"]) ** 2,
         q,
-        JOINT_LIMITS[:, 0],
-        JOINT_LIMITS[:, 1],
+        limits[:, 0],
+        limits[:, 1],
     )

@@ -78,7 +78,7 @@ class PlanController:
         decoded = np.asarray(self.latent_space.decode_one(action), dtype=float)
         if self._first is None:
             self._first = decoded
-        return joint_target_at(decoded, self._first, self._t - 1)
+        return joint_target_at(decoded, self._first, self._t - 1, STAND_POSE)
 
     def __call__(self, obs: Observation) -> np.ndarray:
         return self.targets(self.act(obs))
@@ -230,7 +230,7 @@ def open_loop_outcomes(controller: PlanController, masses_kg: Sequence[float], l
     for mass in masses_kg:
         plan = controller.plans[int(controller.choose(task.reset(float(mass), pose)))]
         actions.append(plan + offsets[: len(plan)])
-    targets = joint_targets(latent_space, np.stack(actions))
+    targets = joint_targets(latent_space, np.stack(actions), STAND_POSE)
     result = rollout(targets, np.asarray(masses_kg, dtype=float), pose=pose, servo=servo)
     return np.asarray(completed_lifts(result, latent_space, teacher), dtype=bool)
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from npimitate.inference.joint_targets import joint_target_at
 from npimitate.inference.runtime_policy import EntropyGate
-from npimitate.sim.lift_task import Observation
+from npimitate.sim.lift_task import STAND_POSE, Observation
 from npimitate.sim.sensors import foot_load
 
 FEATURES = ("posture", "cop", "load", "phase")
@@ -172,7 +172,7 @@ class PolicyController:
         t = max(len(self._actions) - 1, 0)
         if t == 0:
             self._first_target = decoded
-        return joint_target_at(decoded, self._first_target, t)
+        return joint_target_at(decoded, self._first_target, t, STAND_POSE)
 
     def act(self, obs: Observation) -> np.ndarray:
         """The latent action ``(d_a,)`` for ``obs``, recorded as ``__call__`` records it, not yet

@@ -13,6 +13,7 @@ import numpy as np
 from npimitate.controller import PolicyController
 from npimitate.histories import History
 from npimitate.inference.joint_targets import joint_targets
+from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop, rollout
 
@@ -21,7 +22,7 @@ def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float], 
                     servo: ServoProfile = COMPLIANT):  # fmt: skip
     """Execute one latent plan ``(T, d_a)`` open loop at each mass on the robot with ``servo``;
     returns a ``RolloutResult``."""
-    targets = joint_targets(latent_space, plan)
+    targets = joint_targets(latent_space, plan, STAND_POSE)
     masses = np.asarray(masses_kg, dtype=float)
     return rollout(
         np.broadcast_to(targets, (len(masses),) + targets.shape).copy(), masses, servo=servo

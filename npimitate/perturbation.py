@@ -19,6 +19,7 @@ from npimitate.controller import PolicyController
 from npimitate.inference.exploration import explore_around, rollout_latent_actions
 from npimitate.inference.keys import numpy_generator
 from npimitate.lift_criterion import completed_lifts
+from npimitate.sim.environment import SimulatedLift
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import closed_loop
 
@@ -89,7 +90,7 @@ def perturbed_lifts(latent_space, teacher: np.ndarray, controller: PolicyControl
     plan_actions = np.asarray(plan_actions, dtype=float)
     steps = len(plan_actions)
     opened = rollout_latent_actions(
-        latent_space, plan_actions[None] + offsets, mass_kg, servo=servo
+        latent_space, plan_actions[None] + offsets, mass_kg, env=SimulatedLift(servo=servo)
     )
     plan_ok = completed_lifts(opened, latent_space, teacher)
     policy_ok = []

@@ -17,6 +17,7 @@ from npimitate.inference.planning_result import PlanningResult
 from npimitate.lift_criterion import lift_test, plan_completes_lift
 from npimitate.progress import ProgressCallback, silent
 from npimitate.run_keys import RunKeys
+from npimitate.sim.environment import SimulatedLift
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.teacher import Teacher
 
@@ -47,6 +48,7 @@ def plan_until_lift(
     (``learn_balance``, from the key ``fold_in(key, attempts)``), once: every run plans with that
     lean prior."""
     config = config or PlannerConfig()
+    env = SimulatedLift(servo=servo)
     balance = unbalanced = None
     if getattr(latent_space, "added_axes", 0) and config.balance_phases:
         progress(f"plan {mass:g} kg: learning where the robot balances "
@@ -54,7 +56,7 @@ def plan_until_lift(
         try:
             balance = learn_balance(
                 latent_space, teacher_path, float(mass), key=jax.random.fold_in(key, attempts),
-                settings=config.balance_settings(), servo=servo,
+                env=env, settings=config.balance_settings(),
             )  # fmt: skip
         except UnbalancedDemonstrationError as error:
             # a measured outcome at this mass, not a crash: the planner tries once without a
@@ -68,7 +70,7 @@ def plan_until_lift(
         result = plan_for_mass(
             float(mass), teacher_path, latent_space, key=jax.random.fold_in(key, attempt),
             config=config, balance=balance,
-            progress=progress, accept=lift_test(latent_space, teacher_path), servo=servo,
+            progress=progress, accept=lift_test(latent_space, teacher_path), env=env,
         )  # fmt: skip
         if unbalanced is not None and not result.stable:
             result = dataclasses.replace(result, reason=unbalanced)

@@ -12,6 +12,7 @@ from npimitate.demonstration import DEFAULT_DEMO, load_demonstration
 from npimitate.inference.keys import numpy_seed
 from npimitate.inference.posture_fit import fit_latent_space
 from npimitate.run_keys import RunKeys
+from npimitate.sim.joints import JOINT_LIMITS
 from npimitate.sim.joints import lean_axis as lean_direction
 
 
@@ -47,7 +48,8 @@ def load_teacher(
     static holds (``npimitate.inference.balance``)."""
     jitter_key, latent_key = jax.random.split(RunKeys.from_seed(seed).teacher)
     demonstration = load_demonstration(demo, seed=numpy_seed(jitter_key), **retargeting)
-    latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=latent_key)
+    latent = fit_latent_space(demonstration.joint_angles, latent_dim, rng_key=latent_key,
+                              joint_limits=JOINT_LIMITS)  # fmt: skip
     path = np.asarray(latent.encode(demonstration.joint_angles), dtype=float)
     if lean_axis:
         latent = latent.with_axis(lean_direction())

@@ -119,9 +119,8 @@ class Retargeted:
         unclipped: ``(T, 25)`` the same before clipping.
         clipped_joints: names of the joints that had to be clipped (in canonical order).
         dropped_tpose: whether the file's first frame was a T-pose and was dropped.
-        human_positions: ``(T, J, 3)`` the human's joint positions in metres, resampled to the
-            same times, for figures; in the person's heading frame at the first frame (x forward,
-            y left, z up), origin on the floor below the pelvis.
+        human_positions: ``(T, J, 3)`` the human's joint positions (m) at the same times, for
+            figures, in the person's heading frame at the first frame (x forward, y left, z up).
     """
 
     joint_angles: np.ndarray

@@ -49,6 +49,7 @@ def main() -> None:
     )
     from npimitate.run_keys import RunKeys
     from npimitate.runfolder import write_json
+    from npimitate.sim.environment import SimulatedLift
 
     start = time.perf_counter()
     teacher = load_teacher("synthetic")
@@ -58,7 +59,7 @@ def main() -> None:
         for mass in floats(args.masses):
             result = plan_for_mass(
                 mass, teacher.path, teacher.latent, key=RunKeys.from_seed(seed).plan(0),
-                config=config,
+                env=SimulatedLift(), config=config,
             )
             plans = [t for t in result.trials if t.kind == "plan"]
             for place, trial in enumerate(plans, start=1):

@@ -105,3 +105,28 @@ def test_the_biggest_module_stays_readable():
     sizes = {name: len(path.read_text().splitlines()) for name, path in package_modules().items()}
     largest = max(sizes, key=sizes.get)
     assert sizes[largest] <= 400, f"{largest}: {sizes[largest]} lines"
+
+
+LAYERS = {"models": {"models"}, "inference": {"inference", "models"}, "sim": {"sim"},
+          "app": {"app", "models", "inference", "sim"}}  # fmt: skip
+"""What each layer may import: the models are the leaves; inference runs them and knows no
+simulator (it drives the robot through ``inference.environment.LiftEnvironment``); the simulator
+knows no model; the application joins them."""
+
+
+def _layer(module: str) -> str:
+    for layer in ("models", "inference", "sim"):
+        if module == f"npimitate.{layer}" or module.startswith(f"npimitate.{layer}."):
+            return layer
+    return "app"
+
+
+def test_the_layers_import_downward():
+    modules = package_modules()
+    crossings = [
+        f"{name} imports {imported}"
+        for name, path in modules.items()
+        for imported in imports_of(path, name, set(modules))
+        if _layer(imported) not in LAYERS[_layer(name)]
+    ]
+    assert not crossings, "; ".join(crossings)

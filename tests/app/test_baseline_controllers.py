@@ -17,6 +17,7 @@ from npimitate.controller import PolicyController
 from npimitate.histories import History, rest_foot_force, start_load
 from npimitate.inference.joint_targets import LEAD_IN_STEPS, joint_targets
 from npimitate.inference.posture_fit import pca_latent_space
+from npimitate.sim.joints import JOINT_LIMITS
 from npimitate.sim.lift_task import STAND_POSE, LiftTask, Observation
 from npimitate.sim.rollout import closed_loop, rollout
 
@@ -30,7 +31,7 @@ def latent():
     q[:, 13] += 0.6 * t  # both shoulders rise a little
     q[:, 17] += 0.6 * t
     q[:, 0] += 0.2 * np.sin(2 * t)
-    return pca_latent_space(q, latent_dim=2)
+    return pca_latent_space(q, latent_dim=2, joint_limits=JOINT_LIMITS)
 
 
 def _plan(latent, shift=0.0):
@@ -41,7 +42,7 @@ def _plan(latent, shift=0.0):
 def test_a_replayed_plan_sends_the_targets_of_its_batched_rollout(latent):
     plan = _plan(latent, 0.3)
     masses = np.array([0.0, 0.5])
-    batched = rollout(joint_targets(latent, plan[None].repeat(2, 0)), masses)
+    batched = rollout(joint_targets(latent, plan[None].repeat(2, 0), STAND_POSE), masses)
     controller = PlanController(latent, [plan])
     for i, mass in enumerate(masses):  # one episode at a time, as the baselines run them
         controller.reset()
@@ -50,7 +51,7 @@ def test_a_replayed_plan_sends_the_targets_of_its_batched_rollout(latent):
         np.testing.assert_array_equal(replayed.cop[0], batched.cop[i])
     # the first target is the standing pose: the lead-in blends out of it
     assert LEAD_IN_STEPS > 1
-    np.testing.assert_allclose(joint_targets(latent, plan)[0], STAND_POSE)
+    np.testing.assert_allclose(joint_targets(latent, plan, STAND_POSE)[0], STAND_POSE)
 
 
 def test_open_loop_outcomes_are_the_closed_loop_replay_s(latent):

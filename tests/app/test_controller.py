@@ -5,6 +5,7 @@ import pytest
 
 from npimitate.controller import PolicyController
 from npimitate.inference.posture_fit import pca_latent_space
+from npimitate.sim.joints import JOINT_LIMITS
 from npimitate.sim.lift_task import STAND_POSE, Observation
 
 
@@ -15,7 +16,7 @@ def latent():
     q[:, 0] += 0.8 * t  # waist bends
     q[:, 13] += 1.0 * np.sin(3 * t)  # both shoulders rise, out of step with the waist
     q[:, 17] += 1.0 * np.sin(3 * t)
-    return pca_latent_space(q, latent_dim=2)
+    return pca_latent_space(q, latent_dim=2, joint_limits=JOINT_LIMITS)
 
 
 def observation(q, cop=0.1):

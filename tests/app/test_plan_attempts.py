@@ -66,7 +66,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     ``(stable, lifts)`` pairs; returns the kept result, the planning keys and ``plan.json``."""
     seeds = []
 
-    def planner(mass, teacher, latent, *, key, config, progress, accept, servo, balance=None):
+    def planner(mass, teacher, latent, *, key, config, progress, accept, env, balance=None):
         stable, lifts = outcomes[len(seeds)]
         seeds.append(key_id(key))
         return Outcome(mass, stable, lifts, key_id(key))
@@ -204,7 +204,7 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
 
     seeds, outcomes = [], [(True, False), (True, True)]
 
-    def planner(mass, teacher, latent, *, key, config, progress, accept, servo, balance=None):
+    def planner(mass, teacher, latent, *, key, config, progress, accept, env, balance=None):
         stable, lifts = outcomes[len(seeds)]
         seeds.append(key_id(key))
         return Outcome(mass, stable, lifts, key_id(key))
@@ -242,7 +242,7 @@ def test_a_mass_no_lean_balances_is_planned_once_without_a_lean_prior(monkeypatc
 
     seen = []
 
-    def planner(mass, teacher, latent, *, key, config, progress, accept, servo, balance=None):
+    def planner(mass, teacher, latent, *, key, config, progress, accept, env, balance=None):
         seen.append((config.balance_phases, balance))
         return Outcome(mass, False, False, key_id(key))
 

@@ -15,6 +15,7 @@ from npimitate.inference.balance import (
 )
 from npimitate.models.balance import HELD
 from npimitate.sim import lift_task, robot
+from npimitate.sim.environment import SimulatedLift
 from npimitate.teacher import load_teacher
 
 FEW = BalanceSettings(phases=4)
@@ -55,14 +56,14 @@ def test_the_learned_lean_follows_the_robot_s_mass_forward_and_back(teacher, che
     for dx in (-0.03, 0.0, 0.03):
         chest_shifted(dx)
         balance = learn_balance(teacher.latent, teacher.path, 0.0, key=jax.random.PRNGKey(0),
-                                settings=FEW)  # fmt: skip
+                                env=SimulatedLift(), settings=FEW)  # fmt: skip
         leans[dx] = balance.lean_path.mean()
     assert leans[-0.03] + 0.01 < leans[0.0] < leans[0.03] - 0.01
 
 
 def test_the_holds_find_a_lean_that_balances_each_held_posture(teacher):
     balance = learn_balance(teacher.latent, teacher.path, 0.0, key=jax.random.PRNGKey(0),
-                            settings=FEW)  # fmt: skip
+                            env=SimulatedLift(), settings=FEW)  # fmt: skip
     assert balance.holds == 4 * len(FEW.leans) and 0 < balance.tipped < balance.holds
     # leaning back moves the COP towards the heels, about 5 per rad on this robot
     assert np.all(balance.beta < -2.0)
@@ -82,7 +83,7 @@ def test_a_motion_no_lean_tried_balances_is_refused_naming_frames_and_cop(teache
     refused = r"cannot be balanced.*frame 0 \((COP [+-]\d\.\d\d to|every hold tipped)"
     with pytest.raises(UnbalancedDemonstrationError, match=refused):
         learn_balance(teacher.latent, teacher.path, 0.0, key=jax.random.PRNGKey(0),
-                      settings=settings)  # fmt: skip
+                      env=SimulatedLift(), settings=settings)  # fmt: skip
 
 
 def test_the_settings_are_checked():

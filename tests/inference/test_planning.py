@@ -23,7 +23,10 @@ from npimitate.inference.planning import (
 )
 from npimitate.inference.posture_fit import fit_latent_space
 from npimitate.plan_io import read_history, read_trials, write_planning_result
+from npimitate.sim.environment import SimulatedLift
+from npimitate.sim.joints import JOINT_LIMITS
 
+ENV = SimulatedLift()  # the MuJoCo robot, compliant servos, standing start
 TINY = dataclasses.replace(
     PlannerConfig.quick(), max_trials=2, explore_rollouts=2, train_size=200, hyper_size=100,
     inducing_size=32, dynamics_steps=30, map_steps=60, posterior_steps=30, posterior_draws=10,
@@ -34,7 +37,8 @@ TINY = dataclasses.replace(
 @pytest.fixture(scope="module")
 def teacher():
     demo = load_demonstration("synthetic")
-    latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(0), num_steps=300)
+    latent = fit_latent_space(demo.joint_angles, 2, rng_key=jax.random.PRNGKey(0), num_steps=300,
+                              joint_limits=JOINT_LIMITS)
     return np.asarray(latent.encode(demo.joint_angles)), latent
 
 
@@ -42,7 +46,7 @@ def teacher():
 def test_loop_terminates_records_every_trial_and_round_trips(teacher, tmp_path):
     path, latent = teacher
     events = []
-    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), config=TINY,
+    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), env=ENV, config=TINY,
                            progress=lambda *e: events.append(e))  # fmt: skip
     assert 1 <= result.plan_trials <= TINY.max_trials
     kinds = [t.kind for t in result.trials]
@@ -76,7 +80,7 @@ def test_the_same_seed_gives_the_same_plan_bit_for_bit_and_another_seed_does_not
     path, latent = teacher
     config = dataclasses.replace(TINY, max_trials=1)
     first, again, other = (
-        plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(seed), config=config)
+        plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(seed), env=ENV, config=config)
         for seed in (3, 3, 4)
     )
     np.testing.assert_array_equal(first.plan, again.plan)
@@ -96,7 +100,8 @@ def test_a_plan_that_stands_but_fails_the_accept_test_does_not_end_the_search(te
         seen.append(trial.index)
         return False
 
-    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), config=TINY, accept=reject)
+    result = plan_for_mass(0.0, path, latent, key=jax.random.PRNGKey(0), env=ENV, config=TINY,
+                           accept=reject)
     standing = [t for t in result.trials if t.kind == "plan" and not t.failed]
     assert result.plan_trials == TINY.max_trials  # nothing was accepted, so the budget is spent
     assert seen == [t.index for t in standing]  # asked about every plan that stood, no other
@@ -129,7 +134,7 @@ def test_final_plan_trial_is_the_last_standing_plan_when_stable():
 def test_impossible_mass_gives_no_stable_plan_in_bounded_time(teacher):
     path, latent = teacher
     config = dataclasses.replace(TINY, max_trials=2, time_limit_s=120.0)
-    result = plan_for_mass(5.0, path, latent, key=jax.random.PRNGKey(1), config=config)
+    result = plan_for_mass(5.0, path, latent, key=jax.random.PRNGKey(1), env=ENV, config=config)
     assert not result.stable
     assert result.reason in ("trial budget spent", "time limit")
     assert result.plan_trials <= 2 and result.posterior is None
@@ -140,9 +145,9 @@ def test_impossible_mass_gives_no_stable_plan_in_bounded_time(teacher):
 def test_bad_mass_and_teacher_are_value_errors(teacher):
     path, latent = teacher
     with pytest.raises(ValueError, match="mass"):
-        plan_for_mass(-1.0, path, latent, key=jax.random.PRNGKey(0), config=TINY)
+        plan_for_mass(-1.0, path, latent, key=jax.random.PRNGKey(0), env=ENV, config=TINY)
     with pytest.raises(ValueError, match="teacher"):
-        plan_for_mass(0.0, path[:, 0], latent, key=jax.random.PRNGKey(0), config=TINY)
+        plan_for_mass(0.0, path[:, 0], latent, key=jax.random.PRNGKey(0), env=ENV, config=TINY)
     with pytest.raises(ValueError, match="inducing_size"):
         PlannerConfig(inducing_size=500, hyper_size=200)
 

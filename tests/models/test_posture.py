@@ -27,11 +27,11 @@ def demo_q() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def fitted(demo_q) -> LatentSpace:
-    return fit_latent_space(demo_q, 2, rng_key=jax.random.key(0))
+    return fit_latent_space(demo_q, 2, rng_key=jax.random.key(0), joint_limits=JOINT_LIMITS)
 
 
 def test_map_matches_closed_form_pca(demo_q, fitted):
-    reference = pca_latent_space(demo_q, 2)
+    reference = pca_latent_space(demo_q, 2, joint_limits=JOINT_LIMITS)
     assert subspace_angle_deg(fitted.components, reference.components) < 1.0
     np.testing.assert_allclose(fitted.explained_variance, reference.explained_variance, atol=1e-3)
     _, mu, sigma2 = closed_form_ppca(demo_q, 2)
@@ -42,7 +42,7 @@ def test_map_matches_closed_form_pca(demo_q, fitted):
 def test_closed_form_agrees_with_scikit_learn(demo_q):
     decomposition = pytest.importorskip("sklearn.decomposition")
     pca = decomposition.PCA(n_components=2).fit(demo_q)
-    ours = pca_latent_space(demo_q, 2)
+    ours = pca_latent_space(demo_q, 2, joint_limits=JOINT_LIMITS)
     np.testing.assert_allclose(ours.explained_variance, pca.explained_variance_ratio_, atol=1e-10)
     assert subspace_angle_deg(ours.components, pca.components_.T) < 1e-6
     _, _, sigma2 = closed_form_ppca(demo_q, 2)
@@ -54,7 +54,7 @@ def test_recovers_a_known_subspace():
     basis, _ = np.linalg.qr(rng.normal(size=(25, 2)))
     z = rng.normal(size=(300, 2)) * [0.5, 0.2]
     q = 0.3 + z @ basis.T + rng.normal(scale=0.01, size=(300, 25))
-    fitted = fit_latent_space(q, 2, rng_key=jax.random.key(1))
+    fitted = fit_latent_space(q, 2, rng_key=jax.random.key(1), joint_limits=JOINT_LIMITS)
     assert subspace_angle_deg(fitted.components, basis) < 1.0
     assert float(fitted.noise_variance) == pytest.approx(1e-4, rel=0.2)
 
@@ -68,7 +68,7 @@ def test_explained_variance_of_the_builtin(fitted):
 def test_components_are_orthonormal_and_sign_fixed(demo_q, fitted):
     c = np.asarray(fitted.components)
     np.testing.assert_allclose(c.T @ c, np.eye(2), atol=1e-10)
-    other = fit_latent_space(demo_q, 2, rng_key=jax.random.key(7))
+    other = fit_latent_space(demo_q, 2, rng_key=jax.random.key(7), joint_limits=JOINT_LIMITS)
     np.testing.assert_allclose(other.components, c, atol=1e-3)
 
 
@@ -114,9 +114,10 @@ def test_bad_shapes_raise(fitted):
     with pytest.raises(ValueError, match="z: expected shape"):
         fitted.decode(jnp.zeros(3))
     with pytest.raises(ValueError, match="q: expected shape"):
-        fit_latent_space(np.zeros((10, 24)), rng_key=jax.random.key(0))
+        fit_latent_space(np.zeros((10, 24)), rng_key=jax.random.key(0), joint_limits=JOINT_LIMITS)
     with pytest.raises(ValueError, match="latent_dim"):
-        fit_latent_space(np.zeros((10, 25)), 0, rng_key=jax.random.key(0))
+        fit_latent_space(np.zeros((10, 25)), 0, rng_key=jax.random.key(0),
+                         joint_limits=JOINT_LIMITS)
 
 
 def test_model_samples_have_the_stated_shapes():
