@@ -133,6 +133,18 @@ def test_a_failed_run_leaves_the_old_folder_and_a_staging_folder_marked_failed(t
         require_complete(staging)
 
 
+def test_an_interrupted_run_leaves_its_files_marked_interrupted(tmp_path):
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt), open_run_folder(run) as staging:
+        (staging / "demo.json").write_text("{}")
+        raise KeyboardInterrupt
+    assert not run.exists()
+    manifest = json.loads((staging / MANIFEST).read_text())
+    assert manifest["status"] == "interrupted"
+    with pytest.raises(RunFolderError, match="says 'interrupted'"):
+        require_complete(staging)
+
+
 def test_a_run_that_wrote_nothing_leaves_nothing(tmp_path):
     with pytest.raises(ValueError), open_run_folder(tmp_path / "run"):
         raise ValueError("bad input")
