@@ -129,7 +129,7 @@ def main() -> None:
 
     import npimitate
     from npimitate.experiment import LiftExperimentConfig
-    from npimitate.runfolder import write_json
+    from npimitate.io.runfolder import write_json
     from npimitate.runtime import cache_folder
 
     npimitate.configure()

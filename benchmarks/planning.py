@@ -1,10 +1,10 @@
 """Benchmark: trials and wall time to a stable plan (default 1.0 kg) from the shipped recording.
 
 Target on a 2-core machine: <= 10 trials and <= 60 s for 1.0 kg. The report's ``holding`` says
-whether any posture near the lift's key poses holds the mass still (``npimitate.holding``): where
-none near the offering pose does, no plan can complete the lift. Run alone with
-``python benchmarks/planning.py --out planning.json [--mass 1.0] [--quick]`` or through
-``--servo rigid`` simulates the paper's servos.
+whether any posture near the lift's key poses holds the mass still
+(``npimitate.experiment.holding``): where none near the offering pose does, no plan can complete
+the lift. Run alone with ``python benchmarks/planning.py --out planning.json [--mass 1.0]
+[--quick]`` or through ``--servo rigid`` simulates the paper's servos.
 Also reports the teacher path executed open loop at the same mass, to show what planning buys.
 
 ``--plan-model`` and ``--dynamics-approximation`` take comma-separated lists
@@ -58,10 +58,10 @@ def main() -> None:
 
     import npimitate
     from npimitate.experiment import lift_test, load_teacher, plan_completes_lift
+    from npimitate.experiment.run_keys import RunKeys
     from npimitate.inference.exploration import rollout_latent_actions
     from npimitate.inference.planning import PlannerConfig, plan_for_mass
-    from npimitate.run_keys import RunKeys
-    from npimitate.runfolder import write_json
+    from npimitate.io.runfolder import write_json
     from npimitate.sim.environment import SimulatedLift
     from npimitate.sim.robot import SERVO_PROFILES
 
@@ -123,13 +123,14 @@ def main() -> None:
     report["unbalanced"] = bool(args.unbalanced)
     report["lean_axis"] = bool(args.lean_axis)
     report["variants"] = variants
-    # can the robot hold this mass still near the lift's key poses at all? (npimitate.holding)
-    from npimitate.holding import lift_pose_holding, robot_limit
+    # can the robot hold this mass still near the lift's key poses at all?
+    # (npimitate.experiment.holding)
+    from npimitate.experiment.holding import lift_pose_holding, robot_limit
 
     report["holding"] = robot_limit(lift_pose_holding(latent, teacher, [0.0, args.mass]))
     if args.figure:
-        from npimitate.figures.planning import save_planning_figure
-        from npimitate.plan_io import trials_dataset
+        from npimitate.io.plan_io import trials_dataset
+        from npimitate.report.figures.planning import save_planning_figure
 
         save_planning_figure(trials_dataset(result), args.figure)
     if args.sweep:

@@ -48,9 +48,10 @@ class PlannerConfig:
             cost grows as ``hyper_size * inducing_size^2`` per step).
         sigma_e: imitation prior scale, fraction of the teacher path's std (eq. 3's prior).
         lean_scale: the latent scale, in place of the teacher path's std, of an axis the teacher
-            path holds still: the lean of the legs (``npimitate.teacher.load_teacher(lean_axis=
-            True)``), in radians. The imitation prior on the lean is ``sigma_e * lean_scale``,
-            the exploration's ``explore_scale * lean_scale``.
+            path holds still: the lean of the legs
+            (``npimitate.experiment.teacher.load_teacher(lean_axis= True)``), in radians. The
+            imitation prior on the lean is ``sigma_e * lean_scale``, the exploration's
+            ``explore_scale * lean_scale``.
         lean_correlation_steps: time correlation of the exploration's perturbations of the
             lean (control steps).
         lean_ramp_steps: the exploration's perturbations of the lean fade in over this many

@@ -131,9 +131,9 @@ def plan_for_mass(
         progress: ``progress(step, done, total)`` (``npimitate.progress`` protocol); ``step``
             names the mass, trial and stage, ``done`` counts stages over ``4 * max_trials``.
         accept: a further test an executed plan that stood must pass to end the search, such as
-            "it did the demonstrated lift" (``npimitate.lift_criterion.lift_test``); ``None``:
-            standing is enough. When no plan passes it within the budget, the result is the
-            last plan that stood (``stable``, reason "stable, not accepted").
+            "it did the demonstrated lift" (``npimitate.experiment.lift_criterion.lift_test``);
+            ``None``: standing is enough. When no plan passes it within the budget, the result is
+            the last plan that stood (``stable``, reason "stable, not accepted").
         balance: where the latent space has a lean axis (``LatentSpace.added_axes``), the lean
             prior: a ``BalanceEstimate`` learned before (``learn_balance`` at this mass, which
             ``plan_until_lift`` shares between its planning runs), or None to learn it here from

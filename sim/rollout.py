@@ -45,7 +45,7 @@ class RolloutResult(NamedTuple):
     ``joint_angles (B, T, 25)`` rad, ``gyro (B, T, 3)`` rad/s, ``pitch_rate (B, T)`` rad/s,
     ``pressures (B, T, 8)`` N, ``cop (B, T)`` in [-1, 1], ``failed (B,)`` bool, ``fail_step (B,)``
     int (-1 if none), ``reached_final_pose (B,)`` bool (no failure and the final pose reached;
-    whether the run did the lift is ``npimitate.lift_criterion.completed_lifts``);
+    whether the run did the lift is ``npimitate.experiment.lift_criterion.completed_lifts``);
     ``states (B, T, nstate)``: the full MuJoCo physics state (``mjSTATE_FULLPHYSICS``) of each row,
     for rendering and evaluation only (never a learner input).
     """

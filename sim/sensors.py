@@ -116,7 +116,7 @@ def foot_load(pressures: np.ndarray, rest_force_n: float) -> np.ndarray:
 
     Standing still it is about the held mass over the robot's mass (0 empty-handed); the
     motion's own accelerations move it too (by 0.1-0.14 during the CMU lift), which is why a
-    policy reads it once, at rest (``npimitate.histories.POLICY_INPUTS``).
+    policy reads it once, at rest (``npimitate.experiment.histories.POLICY_INPUTS``).
     """
     if not rest_force_n > 0:
         raise ValueError(f"rest_force_n: expected a force > 0 N, got {rest_force_n!r}")

@@ -57,8 +57,8 @@ def main() -> None:
     )
     args = parser.parse_args()
     import npimitate
-    from npimitate.perturbation import PerturbedController
-    from npimitate.run_keys import RunKeys
+    from npimitate.experiment.perturbation import PerturbedController
+    from npimitate.experiment.run_keys import RunKeys
 
     npimitate.configure()
     scales = floats(args.scales) if args.perturbed_runs else []
@@ -70,8 +70,8 @@ def main() -> None:
     from npimitate import experiment as ex
     from npimitate.commands.fit_policy import load_histories
     from npimitate.inference.exploration import explore_around
-    from npimitate.provenance import lift_run_origin
-    from npimitate.runfolder import write_json
+    from npimitate.io.provenance import lift_run_origin
+    from npimitate.io.runfolder import write_json
     from npimitate.sim.robot import COMPLIANT
     from npimitate.sim.rollout import closed_loop, rollout
 

@@ -41,14 +41,14 @@ def main() -> None:
     npimitate.configure()
 
     from npimitate.experiment import load_teacher
+    from npimitate.experiment.run_keys import RunKeys
     from npimitate.inference.planning import (
         PlannerConfig,
         plan_for_mass,
         predictive_bias,
         predictive_coverage,
     )
-    from npimitate.run_keys import RunKeys
-    from npimitate.runfolder import write_json
+    from npimitate.io.runfolder import write_json
     from npimitate.sim.environment import SimulatedLift
 
     start = time.perf_counter()

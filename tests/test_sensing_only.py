@@ -19,7 +19,7 @@ FROM_PHYSICAL = {"balance_postures", "static_support_positions", "SupportGeometr
                  "robot_mass", "robot_weight_n"}  # fmt: skip
 # the one module outside sim/ that may call them: the retargeting's named comparison,
 # ``balance_limit``, off by default
-COMPARISON = {"npimitate/demonstration.py": {"balance_postures"}}
+COMPARISON = {"npimitate/experiment/demonstration.py": {"balance_postures"}}
 CODE = [REPO / d for d in ("npimitate", "models", "inference", "benchmarks", "studies", "docs")]
 
 
@@ -64,8 +64,8 @@ def test_the_simulator_s_mass_readers_serve_only_the_simulation():
 
 
 def test_the_default_run_never_calls_the_centre_of_mass_comparison(monkeypatch):
-    from npimitate import demonstration
-    from npimitate.lift_config import LiftExperimentConfig
+    from npimitate.experiment import demonstration
+    from npimitate.experiment.lift_config import LiftExperimentConfig
 
     def refuse(*args, **kwargs):
         raise AssertionError("the default run called the centre-of-mass comparison")

@@ -4,8 +4,8 @@ Writes into ``--out``: ``demo.json`` (``{source, synthetic, frames, duration_s, 
 explained_variance, clipped_joints, balance, pace}``; ``balance``: ``{limit, frames,
 max_lean_rad}``, the frames whose legs the retargeting turned back to balance the robot; ``pace``:
 ``{speed_limit_rad_s, time_scale}``, how much slower than demonstrated the motion is played; see
-:mod:`npimitate.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the robot joint
-angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
+:mod:`npimitate.experiment.demonstration`), ``latent_path.nc`` (netCDF: the teacher path z, the
+robot joint angles and the latent space), ``figures/latent_path.png`` (the paper's figure 2) and
 ``figures/filmstrip.png`` (human above robot at key frames), and with ``--render``
 ``figures/filmstrip_render.png`` (the robot rendered by MuJoCo). Every file is written atomically.
 """
@@ -18,7 +18,7 @@ import click
 
 from npimitate.commands.choices import DEFAULT_DEMO
 from npimitate.commands.options import SEED, retargeting_from_options, retargeting_options
-from npimitate.runfolder import atomic_path, open_run_folder, write_json
+from npimitate.io.runfolder import atomic_path, open_run_folder, write_json
 
 
 @click.command("demo")
@@ -62,21 +62,21 @@ from npimitate.runfolder import atomic_path, open_run_folder, write_json
 def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool,
          balance_limit, max_joint_speed, lean_axis) -> None:  # fmt: skip
     """Import and retarget a demonstration and fit its latent posture space."""
-    from npimitate.demonstration import require_demo_source
+    from npimitate.experiment.demonstration import require_demo_source
 
     retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
     require_demo_source(source)
     with open_run_folder(out, force=force) as run:
-        from npimitate.datasets import latent_dataset
-        from npimitate.figures.latent import (
+        from npimitate.experiment.teacher import load_teacher
+        from npimitate.io.datasets import latent_dataset
+        from npimitate.progress import Progress
+        from npimitate.report.figures.latent import (
             key_frames,
             plot_filmstrip,
             plot_latent_path,
             plot_rendered_filmstrip,
             save_figure,
         )
-        from npimitate.progress import Progress
-        from npimitate.teacher import load_teacher
 
         with Progress() as progress:
             progress.callback("teacher: retargeting and latent posture space", 0, 1)

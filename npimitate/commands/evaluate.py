@@ -59,9 +59,9 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
     servo gains), and plans made differently are refused. Writes evaluation.json and
     evaluation.nc (every sweep's traces, as lift's).
     """
-    from npimitate.datasets import evaluation_dataset
-    from npimitate.demonstration import require_demo_source
-    from npimitate.runfolder import atomic_path, open_run_folder, write_json
+    from npimitate.experiment.demonstration import require_demo_source
+    from npimitate.io.datasets import evaluation_dataset
+    from npimitate.io.runfolder import atomic_path, open_run_folder, write_json
     sweep = list(sweep)
     histories = load_histories(plans, inputs=inputs)
     origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
@@ -102,7 +102,7 @@ def comparison_of(plan_folders, compare_folder) -> dict:
     """What ``evaluate_plans(comparison=...)`` needs from the plan folders: the comparison plan's
     mass, stability and executed states, and those of the lightest and the heaviest training
     plans (none if they share one mass)."""
-    from npimitate.provenance import read_checked_plan
+    from npimitate.io.provenance import read_checked_plan
 
     def executed(folder, option="--plan"):
         ds = read_checked_plan(folder, option)
@@ -132,7 +132,7 @@ def comparison_of(plan_folders, compare_folder) -> dict:
 def recorded_or_given(option: str, given, recorded, default):
     """The value of ``option``: as given, else as the plans recorded it, else ``default``; a
     given value the plans contradict is refused (it would rebuild another teacher)."""
-    from npimitate.provenance import same_demo
+    from npimitate.io.provenance import same_demo
 
     if given is None:
         return default if recorded is None else recorded
@@ -150,24 +150,25 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
                    retargeting=None, comparison=None, policy_mean=DEFAULT_POLICY_MEAN,
                    servo=None, perturbed_runs: int = 0):  # fmt: skip
     """Fit the policy on ``histories`` and sweep it, the first history's plan and the heaviest
-    history's (where heavier) over ``sweep`` (kg) as ``lift`` does (``npimitate.sweeps``), with
-    the teacher ``load_teacher(demo, seed=seed, **retargeting)`` on the robot with the ``servo``
-    profile (default ``COMPLIANT``). ``comparison`` (``comparison_of``'s dict) adds
-    ``policy_vs_plan`` (``npimitate.evaluation.policy_vs_plan``); ``policy_noise`` and
-    ``policy_mean`` choose the policy as ``lift`` does (``fit_policy_as_configured``);
-    ``perturbed_runs`` adds ``robustness`` at the heaviest history's mass, with the
-    perturbations ``lift`` draws for ``seed`` (``npimitate.perturbation``). Returns
-    ``(evaluation.json's dict, MassSweeps)``."""
-    from npimitate.evaluation import policy_vs_plan
-    from npimitate.lift_config import LiftExperimentConfig
-    from npimitate.policy_choice import (
+    history's (where heavier) over ``sweep`` (kg) as ``lift`` does
+    (``npimitate.experiment.sweeps``), with the teacher ``load_teacher(demo, seed=seed,
+    **retargeting)`` on the robot with the ``servo`` profile (default ``COMPLIANT``).
+    ``comparison`` (``comparison_of``'s dict) adds ``policy_vs_plan``
+    (``npimitate.experiment.evaluation.policy_vs_plan``); ``policy_noise`` and ``policy_mean``
+    choose the policy as ``lift`` does (``fit_policy_as_configured``); ``perturbed_runs`` adds
+    ``robustness`` at the heaviest history's mass, with the perturbations ``lift`` draws for
+    ``seed`` (``npimitate.experiment.perturbation``). Returns ``(evaluation.json's dict,
+    MassSweeps)``."""
+    from npimitate.experiment.evaluation import policy_vs_plan
+    from npimitate.experiment.lift_config import LiftExperimentConfig
+    from npimitate.experiment.policy_choice import (
         fit_policy_as_configured,
         policy_controller,
         policy_description,
     )
-    from npimitate.run_keys import RunKeys
-    from npimitate.sweeps import run_sweeps
-    from npimitate.teacher import load_teacher
+    from npimitate.experiment.run_keys import RunKeys
+    from npimitate.experiment.sweeps import run_sweeps
+    from npimitate.experiment.teacher import load_teacher
 
     servo = servo or compliant()
     teacher = load_teacher(demo, seed=seed, **(retargeting or {}))
@@ -204,7 +205,7 @@ def evaluate_plans(histories, demo, sweep, kernel, seed, inputs, policy_noise, *
         result["open_loop_heavier"] = sweeps.heavier_record()
     heaviest = max(histories, key=lambda h: h.mass_kg)
     if perturbed_runs:
-        from npimitate.perturbation import perturbed_lifts
+        from npimitate.experiment.perturbation import perturbed_lifts
 
         result["robustness"] = perturbed_lifts(
             teacher.latent, teacher.path, controller, heaviest.actions, heaviest.mass_kg,

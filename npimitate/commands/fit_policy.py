@@ -25,8 +25,8 @@ def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = No
     with its plan.nc (``provenance.read_checked_plan``), and all must share one origin
     (``provenance.common_origin``).
     """
-    from npimitate.histories import history_from_arrays
-    from npimitate.provenance import read_checked_plan
+    from npimitate.experiment.histories import history_from_arrays
+    from npimitate.io.provenance import read_checked_plan
     from npimitate.sim.robot import COMPLIANT
 
     origin = origin_of_plans(plan_folders)
@@ -52,10 +52,10 @@ def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = No
 
 
 def origin_of_plans(plan_folders):
-    """``npimitate.provenance.common_origin`` of the plans, each of which must lie in a complete
+    """``npimitate.io.provenance.common_origin`` of the plans, each of which must lie in a complete
     run folder (``runfolder.require_complete``); a refusal is a ``--plan`` error."""
-    from npimitate.provenance import common_origin
-    from npimitate.runfolder import require_complete
+    from npimitate.io.provenance import common_origin
+    from npimitate.io.runfolder import require_complete
 
     for folder in plan_folders:
         require_complete(folder, "--plan")
@@ -101,9 +101,9 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
     Every 5th time step is held out; writes policy.json with the MAP hyperparameters, whether the
     restarts agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
     """
-    from npimitate.policy_choice import fit_policies, noise_variances
-    from npimitate.run_keys import RunKeys
-    from npimitate.runfolder import open_run_folder, write_json
+    from npimitate.experiment.policy_choice import fit_policies, noise_variances
+    from npimitate.experiment.run_keys import RunKeys
+    from npimitate.io.runfolder import open_run_folder, write_json
 
     if policy_noise == "select":
         raise click.BadParameter(

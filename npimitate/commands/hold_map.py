@@ -4,7 +4,7 @@ Writes into ``--out``: ``holding_map.json`` (``robot_limit``: the share of the p
 key pose that holds each mass, the heaviest held; and every posture's result) and
 ``holding_map.png``. Needs only the simulator: no planning, no policy. A lift must end near the
 offering pose, so a mass no posture there holds is one no plan or policy can lift
-(``npimitate.holding``).
+(``npimitate.experiment.holding``).
 """
 
 from __future__ import annotations
@@ -50,12 +50,12 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from rich.console import Console
     from rich.table import Table
 
-    from npimitate.demonstration import require_demo_source
-    from npimitate.figures.holding import plot_holding_map
-    from npimitate.holding import holding_record, lift_pose_holding
+    from npimitate.experiment.demonstration import require_demo_source
+    from npimitate.experiment.holding import holding_record, lift_pose_holding
+    from npimitate.experiment.teacher import load_teacher
+    from npimitate.io.runfolder import atomic_path, open_run_folder, write_json
     from npimitate.progress import Progress
-    from npimitate.runfolder import atomic_path, open_run_folder, write_json
-    from npimitate.teacher import load_teacher
+    from npimitate.report.figures.holding import plot_holding_map
 
     servo = servo_from_options(servo)
     require_demo_source(demo)

@@ -2,7 +2,7 @@
 
 The options are the ones a user needs; every other setting is a field of
 ``LiftExperimentConfig``, which ``--config FILE.toml`` sets and ``--print-config`` writes out
-(``npimitate.config_file``).
+(``npimitate.io.config_file``).
 """
 
 from __future__ import annotations
@@ -81,18 +81,18 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     """
     config = lift_config(ctx, quick, config_file)
     if print_config:
-        from npimitate.config_file import config_to_toml
+        from npimitate.io.config_file import config_to_toml
 
         click.echo(config_to_toml(config), nl=False)
         return
 
     from rich.console import Console
 
-    from npimitate.demonstration import require_demo_source
+    from npimitate.experiment.demonstration import require_demo_source
+    from npimitate.experiment.run_writer import run_lift_experiment
+    from npimitate.io.runfolder import check_run_target
     from npimitate.progress import Progress
-    from npimitate.report_markdown import summary_table
-    from npimitate.run_writer import run_lift_experiment
-    from npimitate.runfolder import check_run_target
+    from npimitate.report.markdown import summary_table
 
     require_demo_source(config.demo)
     check_run_target(out, force)  # before the progress display starts
@@ -111,12 +111,12 @@ def lift_config(ctx: click.Context, quick: bool, config_file: Path | None):
     ``--config``, then every option given on the command line."""
     import dataclasses
 
-    from npimitate.lift_config import LiftExperimentConfig
+    from npimitate.experiment.lift_config import LiftExperimentConfig
     from npimitate.sim.robot import SERVO_PROFILES
 
     base = LiftExperimentConfig.quick() if quick else LiftExperimentConfig()
     if config_file is not None:
-        from npimitate.config_file import read_config
+        from npimitate.io.config_file import read_config
 
         base = read_config(config_file, base)
     given = {}

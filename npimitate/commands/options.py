@@ -36,7 +36,7 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
         values = tuple(float(v) for v in items)
     except ValueError:
         raise click.BadParameter(f"expected comma-separated masses in kg, got {text!r}") from None
-    from npimitate.lift_config import check_mass_list
+    from npimitate.experiment.lift_config import check_mass_list
 
     try:  # the configuration's own check: the same bounds as a --config file's
         return check_mass_list(values, "masses")
@@ -46,7 +46,7 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
 
 def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
     """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
-    from npimitate.policy_choice import check_policy_noise
+    from npimitate.experiment.policy_choice import check_policy_noise
 
     word = text.strip().lower()
     try:
@@ -126,18 +126,18 @@ def _limit_or_none(ctx, param, text: str | None):
 
 def retargeting_options(command):
     """``--balance-limit``, ``--max-joint-speed`` and ``--lean-axis/--no-lean-axis``: the
-    retargeting rules of ``npimitate.demonstration`` and the planner's lean
-    (``npimitate.teacher.load_teacher``), default their own; read them with
+    retargeting rules of ``npimitate.experiment.demonstration`` and the planner's lean
+    (``npimitate.experiment.teacher.load_teacher``), default their own; read them with
     ``retargeting_from_options``."""
     command = click.option(
         "--lean-axis/--no-lean-axis", "lean_axis", default=None,
         help="Give the planner's latent space the lean of the legs about the ankles, so that the "
-        "planner balances the motion (default: npimitate.teacher.load_teacher's).",
+        "planner balances the motion (default: npimitate.experiment.teacher.load_teacher's).",
     )(command)  # fmt: skip
     command = click.option(
         "--max-joint-speed", default=None, callback=_limit_or_none,
         help="Slow the demonstration down until no joint moves faster (rad/s), or 'none' to play "
-        "it as demonstrated (default: npimitate.demonstration.MAX_JOINT_SPEED, 2.5).",
+        "it as demonstrated (default: npimitate.experiment.demonstration.MAX_JOINT_SPEED, 2.5).",
     )(command)  # fmt: skip
     return click.option(
         "--balance-limit", default=None, callback=_limit_or_none,
@@ -148,8 +148,8 @@ def retargeting_options(command):
 
 def retargeting_from_options(balance_limit, max_joint_speed, lean_axis=None) -> dict:
     """``load_teacher`` options from ``--balance-limit/--max-joint-speed/--lean-axis``: only
-    those given, each checked (``npimitate.demonstration.check_retargeting``)."""
-    from npimitate.demonstration import check_retargeting
+    those given, each checked (``npimitate.experiment.demonstration.check_retargeting``)."""
+    from npimitate.experiment.demonstration import check_retargeting
 
     given = {"balance_limit": balance_limit, "speed_limit": max_joint_speed,
              "lean_axis": lean_axis}  # fmt: skip

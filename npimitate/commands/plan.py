@@ -9,11 +9,12 @@ the share of steps whose executed COP lies in the model's 90 % band, and the mea
 in band standard deviations, ``npimitate.inference.planning.predictive_bias``; ``robot``: the
 servo profile simulated, ``--servo``). A mass with no stable plan ends
 after the trial budget with ``stable: false``; ``completes_lift`` says whether the stable plan did
-the demonstrated lift (``npimitate.lift_criterion.lift_completed``) rather than, say, stand still.
-With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again from the
-teacher with a fresh seed, as ``lift`` does (``npimitate.planning_runs.plan_until_lift``); the plan
-kept is in ``--out``, each other planning run in ``--out/attempt-K`` (K counts from 1), and
-``plan.json`` records ``attempt`` (the one kept, from 0) and ``attempts``.
+the demonstrated lift (``npimitate.experiment.lift_criterion.lift_completed``) rather than, say,
+stand still. With ``--plan-attempts N`` a mass whose plan does not do the lift is planned again
+from the teacher with a fresh seed, as ``lift`` does
+(``npimitate.experiment.planning_runs.plan_until_lift``); the plan kept is in ``--out``, each other
+planning run in ``--out/attempt-K`` (K counts from 1), and ``plan.json`` records ``attempt`` (the
+one kept, from 0) and ``attempts``.
 """
 
 from __future__ import annotations
@@ -67,17 +68,17 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     """
     import dataclasses
 
-    from npimitate.demonstration import require_demo_source
-    from npimitate.figures.planning import save_planning_figure
+    from npimitate.experiment.demonstration import require_demo_source
+    from npimitate.experiment.planning_runs import plan_until_lift
+    from npimitate.experiment.run_keys import RunKeys
+    from npimitate.experiment.teacher import load_teacher
     from npimitate.inference.planner_config import PlannerConfig
-    from npimitate.plan_io import trials_dataset, write_plan_folder
-    from npimitate.planning_runs import plan_until_lift
+    from npimitate.io.plan_io import trials_dataset, write_plan_folder
+    from npimitate.io.provenance import plan_origin_record
+    from npimitate.io.runfolder import open_run_folder
     from npimitate.progress import Progress
-    from npimitate.provenance import plan_origin_record
-    from npimitate.run_keys import RunKeys
-    from npimitate.runfolder import open_run_folder
+    from npimitate.report.figures.planning import save_planning_figure
     from npimitate.sim.robot import validate_mass
-    from npimitate.teacher import load_teacher
 
     validate_mass(mass, name="--mass")
     require_demo_source(demo)

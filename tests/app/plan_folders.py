@@ -7,7 +7,7 @@ import json
 import numpy as np
 import xarray as xr
 
-from npimitate.runfolder import MANIFEST, MANIFEST_SCHEMA, manifest_files
+from npimitate.io.runfolder import MANIFEST, MANIFEST_SCHEMA, manifest_files
 from npimitate.sim.robot import COMPLIANT
 
 ORIGIN = {

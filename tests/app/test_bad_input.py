@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from plan_folders import ORIGIN, mark_complete, write_fake_plan
 
 from npimitate.cli import main
-from npimitate.provenance import check_plan_summary
-from npimitate.runfolder import MANIFEST_SCHEMA
+from npimitate.io.provenance import check_plan_summary
+from npimitate.io.runfolder import MANIFEST_SCHEMA
 from npimitate.sim.bvh import MAX_DEPTH, BVHError, format_bvh, parse_bvh
 from npimitate.sim.synthetic_teacher import synthetic_lift
 
@@ -266,7 +266,7 @@ def test_plan_json_fuzz_is_accepted_or_refused_by_name(tmp_path, record):
         assert str(path) in str(err)
         return
     assert isinstance(checked, dict)
-    from npimitate.provenance import plan_origin
+    from npimitate.io.provenance import plan_origin
 
     plan_origin(tmp_path)  # a record that passes the check is one the origin can be read from
 

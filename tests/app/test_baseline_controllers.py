@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.baselines import (
+from npimitate.experiment.baselines import (
     BaselineRuns,
     FrozenCopController,
     PlanController,
     nearest_by_load,
     open_loop_outcomes,
 )
-from npimitate.controller import PolicyController
-from npimitate.histories import History, rest_foot_force, start_load
+from npimitate.experiment.controller import PolicyController
+from npimitate.experiment.histories import History, rest_foot_force, start_load
 from npimitate.inference.joint_targets import LEAD_IN_STEPS, joint_targets
 from npimitate.inference.posture_fit import pca_latent_space
 from npimitate.sim.joints import JOINT_LIMITS
@@ -55,7 +55,7 @@ def test_a_replayed_plan_sends_the_targets_of_its_batched_rollout(latent):
 
 
 def test_open_loop_outcomes_are_the_closed_loop_replay_s(latent):
-    from npimitate.lift_criterion import completed_lifts
+    from npimitate.experiment.lift_criterion import completed_lifts
 
     plans = [_plan(latent, 0.0), _plan(latent, 0.4)]
     controller = PlanController(latent, plans, nearest_by_load(
@@ -66,7 +66,7 @@ def test_open_loop_outcomes_are_the_closed_loop_replay_s(latent):
     start = STAND_POSE + 0.005
     batched = open_loop_outcomes(controller, [0.0, 1.0], latent, teacher, offsets=offsets,
                                  pose=start)  # fmt: skip
-    from npimitate.perturbation import PerturbedController
+    from npimitate.experiment.perturbation import PerturbedController
 
     one_by_one = []
     for mass in (0.0, 1.0):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from npimitate.calibration import Calibration, brier_score, start_offsets, thinned_draws
+from npimitate.experiment.calibration import Calibration, brier_score, start_offsets, thinned_draws
 
 
 def test_brier_score_closed_forms():

@@ -41,9 +41,9 @@ def test_unknown_option_is_one_line_and_status_2():
 
 def test_no_stable_plan_is_one_line_and_status_1(tmp_path, monkeypatch, capsys):
     """A training mass without a stable plan ends the run as an outcome, not a traceback."""
-    from npimitate import run_writer
     from npimitate.cli import main
     from npimitate.errors import NoStablePlanError
+    from npimitate.experiment import run_writer
 
     def no_plan(config, out, **kwargs):
         raise NoStablePlanError(f"no stable plan for the training mass 5.0 kg; trials in {out}")
@@ -57,9 +57,9 @@ def test_no_stable_plan_is_one_line_and_status_1(tmp_path, monkeypatch, capsys):
 def test_a_demonstration_no_lean_balances_is_one_line_and_status_2(tmp_path, monkeypatch, capsys):
     """The demonstration itself cannot be balanced at a training mass: exit 2, one line that
     names the frames and what the feet sensed there."""
-    from npimitate import run_writer
     from npimitate.cli import main
     from npimitate.errors import NoStablePlanError
+    from npimitate.experiment import run_writer
 
     message = ("the training mass 1 kg: the demonstration cannot be balanced on this robot at "
                "1 kg: at frame 63 (every hold tipped over: forward at 0-0.25 rad, back at "
@@ -75,8 +75,8 @@ def test_a_demonstration_no_lean_balances_is_one_line_and_status_2(tmp_path, mon
 
 
 def test_the_options_names_are_those_of_the_modules_that_define_them():
-    from npimitate import demonstration, histories, lift_config, policy_choice
     from npimitate.commands import choices
+    from npimitate.experiment import demonstration, histories, lift_config, policy_choice
     from npimitate.models import gp_policy, kernels
     from npimitate.sim import robot
 

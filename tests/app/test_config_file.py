@@ -12,10 +12,10 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from npimitate.cli import main
-from npimitate.config_file import RETARGETING_HINTS, config_from_toml, config_to_toml
-from npimitate.histories import POLICY_INPUTS
+from npimitate.experiment.histories import POLICY_INPUTS
+from npimitate.experiment.lift_config import COUNTS, MASS_LISTS, LiftExperimentConfig
 from npimitate.inference.planner_config import LARGEST, PlannerConfig
-from npimitate.lift_config import COUNTS, MASS_LISTS, LiftExperimentConfig
+from npimitate.io.config_file import RETARGETING_HINTS, config_from_toml, config_to_toml
 from npimitate.models.gp_policy import POLICY_PRIOR_MEANS
 from npimitate.models.kernels import KERNELS
 from npimitate.sim.robot import MAX_MASS_KG, ServoProfile

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.controller import PolicyController
+from npimitate.experiment.controller import PolicyController
 from npimitate.inference.posture_fit import pca_latent_space
 from npimitate.sim.joints import JOINT_LIMITS
 from npimitate.sim.lift_task import STAND_POSE, Observation
@@ -139,7 +139,7 @@ def test_features_must_be_known_distinct_and_match_the_phase_steps(latent):
 
 def test_history_load_column_is_what_the_controller_reads_at_the_reset():
     from npimitate.experiment import History, history_from_arrays, start_load
-    from npimitate.histories import rest_foot_force
+    from npimitate.experiment.histories import rest_foot_force
     from npimitate.sim.lift_task import LiftTask
     from npimitate.sim.robot import robot_mass
 

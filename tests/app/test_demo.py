@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from npimitate.cli import main
-from npimitate.demonstration import (
+from npimitate.experiment.demonstration import (
     COM_BALANCE_LIMIT,
     LEAD_IN_S,
     MAX_JOINT_SPEED,
@@ -171,7 +171,7 @@ def test_the_lean_axis_options_reach_the_teacher(flag, given, monkeypatch, tmp_p
         seen.update(options)
         raise ValueError("stop here")
 
-    monkeypatch.setattr("npimitate.teacher.load_teacher", load_teacher)
+    monkeypatch.setattr("npimitate.experiment.teacher.load_teacher", load_teacher)
     assert main(["demo", "--demo", "synthetic", *flag, "--out", str(tmp_path / "run")]) == 2
     assert seen.get("lean_axis") is given  # not given: load_teacher's own default
 

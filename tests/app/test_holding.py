@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.holding import HoldingMap, disc_grid, holding_map, lift_pose_holding, robot_limit
+from npimitate.experiment.holding import (
+    HoldingMap,
+    disc_grid,
+    holding_map,
+    lift_pose_holding,
+    robot_limit,
+)
 
 
 @pytest.mark.parametrize(("per_axis", "count"), [(3, 5), (5, 13), (7, 29)])
@@ -75,7 +81,7 @@ def test_the_offering_pose_holds_no_load_but_not_1p5_kg_and_the_squat_holds_both
 @pytest.mark.slow
 def test_with_a_lean_axis_each_disc_posture_is_tried_at_each_lean(teacher):
     from npimitate.experiment import load_teacher
-    from npimitate.holding import HOLDING_LEANS_RAD
+    from npimitate.experiment.holding import HOLDING_LEANS_RAD
 
     leaning = load_teacher("synthetic", seed=0, lean_axis=True)
     offering = lift_pose_holding(leaning.latent, leaning.path, [0.0], per_axis=3)["offering"]
@@ -105,7 +111,7 @@ def test_hold_map_command_writes_its_files_and_refuses_to_overwrite(tmp_path, ca
     assert main([*argv, "--out", str(out)]) == 0
     data = json.loads((out / "holding_map.json").read_text())
     from npimitate.experiment import load_teacher
-    from npimitate.holding import HOLDING_LEANS_RAD
+    from npimitate.experiment.holding import HOLDING_LEANS_RAD
 
     teacher = load_teacher("synthetic", seed=0)  # the command's: with the lean of the legs
     expected = robot_limit(lift_pose_holding(teacher.latent, teacher.path, [0.0, 1.5], per_axis=3))

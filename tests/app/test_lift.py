@@ -136,7 +136,7 @@ def test_report_has_the_contract_keys(report):
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
     # the holding map's masses: its grid up to the sweep's top, and every planned mass
-    from npimitate.lift_stages import HOLDING_KG
+    from npimitate.experiment.lift_stages import HOLDING_KG
 
     top = max(data["policy"]["masses_kg"])
     planned = {p["mass_kg"] for p in data["plans"]}
@@ -232,7 +232,7 @@ def test_the_robustness_record_counts_its_runs(report):
 
 
 def test_the_run_folder_is_complete_and_its_manifest_lists_every_file(report):
-    from npimitate.runfolder import MANIFEST
+    from npimitate.io.runfolder import MANIFEST
 
     _, out = report
     manifest = json.loads((out / MANIFEST).read_text())

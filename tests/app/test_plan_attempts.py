@@ -15,12 +15,11 @@ import jax
 import numpy as np
 import pytest
 
-from npimitate import planning_runs
-from npimitate.experiment import LiftExperimentConfig
-from npimitate.holding import HoldingMap
-from npimitate.lift_stages import PROBE_INDEX, HoldingStage, plan_stage, probe_stage
-from npimitate.run_keys import RunKeys
-from npimitate.run_writer import write_plans
+from npimitate.experiment import LiftExperimentConfig, planning_runs
+from npimitate.experiment.holding import HoldingMap
+from npimitate.experiment.lift_stages import PROBE_INDEX, HoldingStage, plan_stage, probe_stage
+from npimitate.experiment.run_keys import RunKeys
+from npimitate.experiment.run_writer import write_plans
 
 
 def key_id(key) -> tuple:
@@ -78,7 +77,7 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
         written[folder.relative_to(tmp_path / "run" / "plans")] = result.key
         return {}
 
-    monkeypatch.setattr("npimitate.plan_io.write_planning_result", write)
+    monkeypatch.setattr("npimitate.io.plan_io.write_planning_result", write)
     monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
     monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
@@ -211,12 +210,14 @@ def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp
 
     teacher = Teacher(demo=Demonstration(), latent=None, path=np.zeros((5, 2)))
     monkeypatch.setattr(planning_runs, "plan_for_mass", planner)
-    monkeypatch.setattr("npimitate.teacher.load_teacher", lambda demo, seed, **rules: teacher)
+    monkeypatch.setattr("npimitate.experiment.teacher.load_teacher",
+                        lambda demo, seed, **rules: teacher)  # fmt: skip
     monkeypatch.setattr(planning_runs, "plan_completes_lift", lambda r, z, t: r.stable and r.lifts)
     monkeypatch.setattr(planning_runs, "lift_test", lambda latent, teacher: None)
-    monkeypatch.setattr("npimitate.plan_io.write_planning_result", lambda folder, result: {})
-    monkeypatch.setattr("npimitate.plan_io.trials_dataset", lambda result: None)
-    monkeypatch.setattr("npimitate.figures.planning.save_planning_figure", lambda ds, path: None)
+    monkeypatch.setattr("npimitate.io.plan_io.write_planning_result", lambda folder, result: {})
+    monkeypatch.setattr("npimitate.io.plan_io.trials_dataset", lambda result: None)
+    monkeypatch.setattr("npimitate.report.figures.planning.save_planning_figure",
+                        lambda ds, path: None)  # fmt: skip
     out = tmp_path / "plan"
     args = ["plan", "--mass", "1.0", "--seed", "7", "--demo", "synthetic", "--plan-attempts", "3",
             "--out", str(out)]  # fmt: skip

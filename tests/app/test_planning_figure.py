@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from npimitate.figures.planning import plot_planning_trials  # noqa: E402
+from npimitate.report.figures.planning import plot_planning_trials  # noqa: E402
 
 
 def trials(fail_steps, kinds, T=50):

@@ -15,13 +15,13 @@ import xarray as xr
 from plan_folders import mark_complete, rewrite_summary, summary, write_fake_plan
 
 from npimitate.cli import main
-from npimitate.demonstration import DEFAULT_DEMO
 from npimitate.experiment import (
     DEFAULT_POLICY_INPUTS,
     POLICY_NOISE_GRID,
     POLICY_NOISE_VARIANCE,
     parse_kernel_names,
 )
+from npimitate.experiment.demonstration import DEFAULT_DEMO
 from npimitate.sim.robot import COMPLIANT
 
 COMMANDS = ("fit-policy", "evaluate")
@@ -467,8 +467,8 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
         policy_controller,
         policy_vs_plan,
     )
-    from npimitate.plan_io import read_plan
-    from npimitate.provenance import plan_origin
+    from npimitate.io.plan_io import read_plan
+    from npimitate.io.provenance import plan_origin
 
     plan, steps = plan_folder
     origin = plan_origin(plan)  # the teacher the plan was made with

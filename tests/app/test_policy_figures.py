@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from npimitate.figures.policy import (  # noqa: E402
+from npimitate.report.figures.policy import (  # noqa: E402
     plot_policy_field,
     plot_state_sequences,
     policy_field,
@@ -56,7 +56,7 @@ def _ranges(hist, margin=0.3):
 
 
 def test_policy_vs_plan_draws_each_run_in_its_colour_and_the_heavier_plan_dashed(tmp_path):
-    from npimitate.figures.traces import (
+    from npimitate.report.figures.traces import (
         HEAVIER_TRACE,
         TRACE_COLOURS,
         legend_name,
@@ -101,7 +101,7 @@ def _load_histories():
 
 
 def test_load_field_interpolates_the_cop_in_load_and_gates_by_entropy(tmp_path):
-    from npimitate.figures.policy import load_policy_field, plot_load_policy_field
+    from npimitate.report.figures.policy import load_policy_field, plot_load_policy_field
 
     hist = _load_histories()
     field = load_policy_field(load_policy, hist, [-0.05, 0.0, 0.068, 0.136, 0.3], phases=11)
@@ -137,7 +137,7 @@ def test_load_field_interpolates_the_cop_in_load_and_gates_by_entropy(tmp_path):
 def test_load_field_names_a_state_of_the_wrong_width():
     import pytest
 
-    from npimitate.figures.policy import load_policy_field, plot_load_policy_field
+    from npimitate.report.figures.policy import load_policy_field, plot_load_policy_field
 
     with pytest.raises(ValueError, match=r"histories: expected states of shape \(T, 3\)"):
         load_policy_field(load_policy, {"0 kg": np.zeros((5, 4))}, [0.0])

@@ -1,4 +1,5 @@
-"""The GP policy's noise setting (``npimitate.policy_choice.POLICY_NOISE_VARIANCE``): held
+"""The GP policy's noise setting (``npimitate.experiment.policy_choice.POLICY_NOISE_VARIANCE``):
+held
 where it is given, fitted with ``"map"``, and bad values refused by name; and its prior mean
 (``policy_mean``): the paper's first, the posture mean where the paper's lifts no training set."""
 
@@ -105,7 +106,7 @@ def test_select_is_a_setting_not_a_prior():
 def test_selection_runs_each_training_mass_once_with_the_first_plan_as_nominal(monkeypatch):
     """Histories that share a mass (noise-injected ones) add training data, not closed-loop
     checks; the closed loop itself is stubbed here (the lift tests run it for real)."""
-    from npimitate import policy_choice
+    from npimitate.experiment import policy_choice
 
     histories = two_histories()
     histories = [histories[0], histories[1], histories[1], histories[0]]
@@ -209,7 +210,7 @@ def test_a_held_prior_mean_and_noise_fit_without_the_robot():
 
 
 def test_a_held_noise_with_select_tries_each_prior_mean_at_that_noise(monkeypatch):
-    from npimitate import policy_choice
+    from npimitate.experiment import policy_choice
 
     fitted = []
 

@@ -1,4 +1,4 @@
-"""``npimitate.provenance``: what plans were made from, read back from their plan.json, and the
+"""``npimitate.io.provenance``: what plans were made from, read back from their plan.json, and the
 refusal of plans made from different teachers or robots."""
 
 from __future__ import annotations
@@ -8,8 +8,9 @@ import json
 import pytest
 from plan_folders import mark_complete
 
-from npimitate.demonstration import load_demonstration, retargeting_from_records
-from npimitate.provenance import (
+from npimitate.experiment.demonstration import load_demonstration, retargeting_from_records
+from npimitate.experiment.teacher import load_teacher
+from npimitate.io.provenance import (
     SUMMARY_FILE,
     common_origin,
     demo_sha256,
@@ -19,7 +20,6 @@ from npimitate.provenance import (
     same_demo,
 )
 from npimitate.sim.robot import ServoProfile
-from npimitate.teacher import load_teacher
 
 
 def write_origin(folder, **changes):

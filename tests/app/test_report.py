@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from npimitate.cli import main
+from npimitate.experiment.sweeps import max_stable_mass, stable_range
 from npimitate.sim.robot import RIGID
-from npimitate.sweeps import max_stable_mass, stable_range
 
 
 def test_max_stable_mass_is_contiguous_from_the_lightest():
@@ -50,7 +50,7 @@ def test_fallback_share_counts_the_executed_steps_only():
 
 
 def test_report_md_says_how_the_policy_noise_was_set():
-    from npimitate.report_markdown import render_markdown
+    from npimitate.report.markdown import render_markdown
 
     report = {
         "seed": 0, "seconds_total": 1.0,
@@ -128,7 +128,7 @@ def test_report_md_says_how_the_policy_noise_was_set():
 def test_report_md_marks_a_posterior_that_fails_its_checks():
     from types import SimpleNamespace
 
-    from npimitate.posterior_report import plan_posterior_checks, posterior_lines
+    from npimitate.report.posteriors import plan_posterior_checks, posterior_lines
 
     assert posterior_lines({}) == []  # a report from before the checks
     unchecked = SimpleNamespace(diagnostics={"elbo_level": True, "converged": None})
@@ -154,7 +154,7 @@ def test_report_md_marks_a_posterior_that_fails_its_checks():
 
 
 def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
-    from npimitate.report_markdown import comparison_rows, limit_lines
+    from npimitate.report.markdown import comparison_rows, limit_lines
 
     report = {
         "limit_probe": {"mass_kg": 0.55, "stable_plan_exists": True, "plan_completes_lift": True,
@@ -205,8 +205,8 @@ def test_report_md_says_where_the_policy_stops_and_what_the_robot_can_hold():
 )  # fmt: skip
 @pytest.mark.parametrize("quick", [False, True])
 def test_report_md_command_makes_the_configuration_again(settings, quick, capsys):
-    from npimitate.config_file import config_to_toml
     from npimitate.experiment import LiftExperimentConfig
+    from npimitate.io.config_file import config_to_toml
 
     config = (LiftExperimentConfig.quick if quick else LiftExperimentConfig)(**settings)
     command = config.command_line()
@@ -241,9 +241,9 @@ def test_bad_retargeting_in_the_config_names_it(retargeting, words):
 
 @pytest.mark.parametrize("heavier", [True, False])
 def test_evaluation_nc_holds_the_heavier_plan_only_where_there_is_one(heavier):
-    from npimitate.datasets import evaluation_dataset
+    from npimitate.experiment.sweeps import MassSweeps
+    from npimitate.io.datasets import evaluation_dataset
     from npimitate.sim.rollout import RolloutResult
-    from npimitate.sweeps import MassSweeps
 
     masses, steps = [0.0, 0.5], 4
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from npimitate.report_markdown import render_markdown
+from npimitate.report.markdown import render_markdown
 
 GOLDEN = Path(__file__).parent / "golden"
 FIGURES = {

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from npimitate.runfolder import (
+from npimitate.io.runfolder import (
     MANIFEST,
     RunFolderError,
     atomic_path,
@@ -175,7 +175,7 @@ def test_an_out_that_cannot_be_created_is_refused_before_any_work(tmp_path):
 WRITER = textwrap.dedent(
     """
     import sys, time
-    from npimitate.runfolder import open_run_folder
+    from npimitate.io.runfolder import open_run_folder
     with open_run_folder(sys.argv[1]) as staging:
         (staging / "part.txt").write_text("x")
         print("writing", flush=True)

@@ -7,6 +7,7 @@ import jax
 import numpy as np
 import pytest
 
+from npimitate.experiment.teacher import load_teacher
 from npimitate.inference.balance import (
     BalanceSettings,
     UnbalancedDemonstrationError,
@@ -16,7 +17,6 @@ from npimitate.inference.balance import (
 from npimitate.models.balance import HELD
 from npimitate.sim import lift_task, robot
 from npimitate.sim.environment import SimulatedLift
-from npimitate.teacher import load_teacher
 
 FEW = BalanceSettings(phases=4)
 

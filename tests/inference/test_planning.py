@@ -8,7 +8,7 @@ import jax
 import numpy as np
 import pytest
 
-from npimitate.demonstration import load_demonstration
+from npimitate.experiment.demonstration import load_demonstration
 from npimitate.inference.planning import (
     COP,
     PlannerConfig,
@@ -22,7 +22,7 @@ from npimitate.inference.planning import (
     smooth_plan_dbn,
 )
 from npimitate.inference.posture_fit import fit_latent_space
-from npimitate.plan_io import read_history, read_trials, write_planning_result
+from npimitate.io.plan_io import read_history, read_trials, write_planning_result
 from npimitate.sim.environment import SimulatedLift
 from npimitate.sim.joints import JOINT_LIMITS
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from npimitate.demonstration import load_demonstration
+from npimitate.experiment.demonstration import load_demonstration
 from npimitate.sim.joints import JOINT_INDEX
 from npimitate.sim.lift_task import CONTROL_DT, STAND_POSE, LiftTask, substep_targets
 from npimitate.sim.robot import (
