@@ -12,11 +12,15 @@ import importlib
 import importlib.util
 import os
 import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
 
 import click
 
 from npimitate import __version__, configure
-from npimitate.errors import NoStablePlanError
+from npimitate.errors import BadInput, NoStablePlanError, one_line
 from npimitate.runtime import restart_with_fixed_hash_seed
 
 # Subcommand name -> "module:attribute" of its click command. Each subcommand lives in its own
@@ -75,17 +79,21 @@ def cli() -> None:
 
     After Grimes & Rao, "Learning Nonparametric Policies by Imitation" (IROS 2008).
     Compiled JAX programs are kept between runs in the folder that NPIMITATE_JAX_CACHE names
-    (default ~/.cache/npimitate/jax; 'off' switches the cache off).
+    (default ~/.cache/npimitate/jax; 'off' switches the cache off). 'npimitate --debug CMD ...'
+    shows the traceback of an internal error instead of writing it to a log file.
     """
 
 
-# Errors that mean "the input was bad", reported in one line with exit status 2.
-# OSError covers a missing file, a folder in place of a file, no permission and a full disk.
-USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, OverflowError)
-
-
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the CLI, turning usage and input errors into one line and status 2."""
+    """Entry point: run the CLI. A usage error or bad input (``npimitate.errors.BadInput``) is
+    one line and status 2; a mass without a stable plan one line and its status; an OS error
+    (a full disk, say) one line naming the file and status 1; anything else is a fault of the
+    program: one line naming the log file that holds its traceback, status 1, or, with
+    ``--debug``, the traceback itself."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv[:1]
+    if debug:
+        argv = argv[1:]
     try:
         result = cli.main(args=argv, prog_name="npimitate", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -99,10 +107,40 @@ def main(argv: list[str] | None = None) -> int:
     except NoStablePlanError as exc:
         print(f"npimitate: {' '.join(str(exc).split())}", file=sys.stderr)
         return exc.exit_code
-    except USER_ERRORS as exc:
-        print(f"npimitate: error: {_one_line(exc)}", file=sys.stderr)
+    except BadInput as exc:
+        print(f"npimitate: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if debug:
+            raise
+        print(f"npimitate: error: {one_line(exc)}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 -- a fault of the program, reported as one
+        if debug:
+            raise
+        log = write_traceback(exc)
+        where = f"the traceback is in {log}" if log else "no log file could be written"
+        print(f"npimitate: internal error: {one_line(exc)} ({where}; run 'npimitate --debug "
+              f"...' to see it)", file=sys.stderr)  # fmt: skip
+        return 1
     return result if isinstance(result, int) else 0
+
+
+def write_traceback(error: BaseException) -> Path | None:
+    """Write ``error``'s traceback to a new file under ``$XDG_CACHE_HOME/npimitate/logs`` (or the
+    temporary folder); its path, or None where neither can be written."""
+    text = "".join(traceback.format_exception(error))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    for folder in (Path(base) / "npimitate" / "logs", Path(tempfile.gettempdir())):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / f"npimitate-error-{stamp}-{os.getpid()}.log"
+            path.write_text(text)
+            return path
+        except OSError:
+            continue
+    return None
 
 
 def entry() -> None:
@@ -118,13 +156,6 @@ def entry() -> None:
         sys.stderr.flush()
         os._exit(code)
     sys.exit(code)
-
-
-def _one_line(exc: BaseException) -> str:
-    """The error as one line; an OS error names its path."""
-    if isinstance(exc, OSError) and exc.strerror and exc.filename:
-        return f"{exc.filename}: {exc.strerror}"
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

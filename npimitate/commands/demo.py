@@ -62,10 +62,12 @@ from npimitate.io.runfolder import atomic_path, open_run_folder, write_json
 def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render: bool,
          balance_limit, max_joint_speed, lean_axis) -> None:  # fmt: skip
     """Import and retarget a demonstration and fit its latent posture space."""
+    from npimitate.errors import checking_input
     from npimitate.experiment.demonstration import require_demo_source
 
     retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
-    require_demo_source(source)
+    with checking_input():
+        require_demo_source(source)
     with open_run_folder(out, force=force) as run:
         from npimitate.experiment.teacher import load_teacher
         from npimitate.io.datasets import latent_dataset
@@ -80,7 +82,8 @@ def demo(source: str, latent_dim: int, seed: int, out: Path, force: bool, render
 
         with Progress() as progress:
             progress.callback("teacher: retargeting and latent posture space", 0, 1)
-            teacher = load_teacher(source, latent_dim=latent_dim, seed=seed, **retargeting)
+            with checking_input():
+                teacher = load_teacher(source, latent_dim=latent_dim, seed=seed, **retargeting)
             progress.callback("teacher: retargeting and latent posture space", 1, 1)
         demonstration, latent, z = teacher.demo, teacher.latent, teacher.path
         with atomic_path(run / "latent_path.nc") as tmp:

@@ -59,16 +59,19 @@ def evaluate(plans, demo, sweep, perturbed_runs, kernel, seed, out, force, compa
     servo gains), and plans made differently are refused. Writes evaluation.json and
     evaluation.nc (every sweep's traces, as lift's).
     """
+    from npimitate.errors import checking_input
     from npimitate.experiment.demonstration import require_demo_source
     from npimitate.io.datasets import evaluation_dataset
     from npimitate.io.runfolder import atomic_path, open_run_folder, write_json
+
     sweep = list(sweep)
-    histories = load_histories(plans, inputs=inputs)
-    origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
-    comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
-    demo = recorded_or_given("--demo", demo, origin.demo, DEFAULT_DEMO)
-    seed = recorded_or_given("--seed", seed, origin.seed, 0)
-    require_demo_source(demo)
+    with checking_input():
+        histories = load_histories(plans, inputs=inputs)
+        origin = origin_of_plans(plans if compare_plan is None else (*plans, compare_plan))
+        comparison = None if compare_plan is None else comparison_of(plans, compare_plan)
+        demo = recorded_or_given("--demo", demo, origin.demo, DEFAULT_DEMO)
+        seed = recorded_or_given("--seed", seed, origin.seed, 0)
+        require_demo_source(demo)
     with open_run_folder(out, force=force) as folder:
         result, sweeps = evaluate_plans(
             histories, demo, sweep, kernel, seed, inputs, policy_noise,

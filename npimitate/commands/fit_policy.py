@@ -110,7 +110,10 @@ def fit_policy(plans, kernel, restarts, seed, out, force, inputs, policy_noise,
             "'select' runs the policy on the robot; use `npimitate evaluate` or `lift`",
             param_hint="--policy-noise",
         )
-    histories = load_histories(plans, inputs=inputs)
+    from npimitate.errors import checking_input
+
+    with checking_input():
+        histories = load_histories(plans, inputs=inputs)
     with open_run_folder(out, force=force) as folder:
         gp, _, holdout = fit_policies(
             histories, kernel=kernel, key=RunKeys.from_seed(seed).policy, restarts=restarts,

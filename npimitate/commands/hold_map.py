@@ -50,6 +50,7 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from rich.console import Console
     from rich.table import Table
 
+    from npimitate.errors import checking_input
     from npimitate.experiment.demonstration import require_demo_source
     from npimitate.experiment.holding import holding_record, lift_pose_holding
     from npimitate.experiment.teacher import load_teacher
@@ -58,10 +59,12 @@ def hold_map(demo: str, seed: int, masses: tuple[float, ...], grid: int, out: Pa
     from npimitate.report.figures.holding import plot_holding_map
 
     servo = servo_from_options(servo)
-    require_demo_source(demo)
+    with checking_input():
+        require_demo_source(demo)
     out = out or Path("runs/hold-map")
     with open_run_folder(out, force=force) as folder:
-        teacher = load_teacher(demo, seed=seed)
+        with checking_input():
+            teacher = load_teacher(demo, seed=seed)
         with Progress() as progress:
             maps = lift_pose_holding(
                 teacher.latent, teacher.path, masses, per_axis=grid, progress=progress.callback,

@@ -79,7 +79,10 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     closed-loop policy over a sweep of object masses. Writes report.json (schema
     npimitate.lift/5), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
     """
-    config = lift_config(ctx, quick, config_file)
+    from npimitate.errors import checking_input
+
+    with checking_input():
+        config = lift_config(ctx, quick, config_file)
     if print_config:
         from npimitate.io.config_file import config_to_toml
 
@@ -94,8 +97,10 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     from npimitate.progress import Progress
     from npimitate.report.markdown import summary_table
 
-    require_demo_source(config.demo)
-    check_run_target(out, force)  # before the progress display starts
+    with checking_input():
+        require_demo_source(config.demo)
+        check_demonstration(config)  # a malformed recording stops here, not minutes in
+        check_run_target(out, force)  # before the progress display starts
     with Progress() as progress:
         report = run_lift_experiment(
             config, out, force=force, progress=progress.callback, log=progress.log
@@ -138,3 +143,12 @@ def lift_config(ctx: click.Context, quick: bool, config_file: Path | None):
             if message.startswith(f"{field}:"):
                 raise click.BadParameter(message.split(": ", 1)[1], param_hint=option) from None
         raise
+
+
+def check_demonstration(config) -> None:
+    """Read and retarget ``config.demo`` as the run will (``load_demonstration``), so that a
+    recording the run cannot use is refused before any work: a ``ValueError`` naming it."""
+    from npimitate.experiment.demonstration import load_demonstration
+
+    rules = {k: v for k, v in config.retargeting.items() if k in ("balance_limit", "speed_limit")}
+    load_demonstration(config.demo, seed=config.seed, **rules)

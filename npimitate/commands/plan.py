@@ -68,6 +68,7 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     """
     import dataclasses
 
+    from npimitate.errors import checking_input
     from npimitate.experiment.demonstration import require_demo_source
     from npimitate.experiment.planning_runs import plan_until_lift
     from npimitate.experiment.run_keys import RunKeys
@@ -80,8 +81,9 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     from npimitate.report.figures.planning import save_planning_figure
     from npimitate.sim.robot import validate_mass
 
-    validate_mass(mass, name="--mass")
-    require_demo_source(demo)
+    with checking_input():
+        validate_mass(mass, name="--mass")
+        require_demo_source(demo)
     servo = servo_from_options(servo)
     retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
     config = PlannerConfig.quick(plan_posterior=True) if quick else PlannerConfig()
@@ -91,7 +93,8 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
     with open_run_folder(out, force=force) as folder:
         with Progress() as progress:
             progress.callback("teacher: latent posture space", 0, 1)
-            loaded = load_teacher(demo, seed=seed, **retargeting)
+            with checking_input():
+                loaded = load_teacher(demo, seed=seed, **retargeting)
             latent, teacher = loaded.latent, loaded.path
             progress.callback("teacher: latent posture space", 1, 1)
             runs, kept = plan_until_lift(

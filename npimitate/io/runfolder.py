@@ -42,11 +42,13 @@ from typing import Any
 
 import numpy as np
 
+from npimitate.errors import BadInput
+
 MANIFEST = "run.json"
 MANIFEST_SCHEMA = "npimitate.run/1"
 
 
-class RunFolderError(ValueError):
+class RunFolderError(BadInput):
     """A run folder that cannot be written, or read as complete (a user error: exit 2)."""
 
 

@@ -118,3 +118,31 @@ def test_lift_offers_at_most_twelve_options_of_its_own(capsys):
     options = [line.split()[0] for line in capsys.readouterr().out.splitlines()
                if line.startswith("  -") and not line.startswith("  -h")]  # fmt: skip
     assert len(options) <= 12, options
+
+
+def test_a_fault_of_the_program_is_an_internal_error_with_its_traceback_logged(
+    tmp_path, monkeypatch, capsys
+):
+    """A ValueError from inside the run is no user's fault: exit 1, one line naming the log."""
+    import pytest
+
+    from npimitate.cli import main
+    from npimitate.experiment import run_writer
+
+    def broken(*args, **kwargs):
+        raise ValueError("operands could not be broadcast together")
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(run_writer, "run_lift_experiment", broken)
+    argv = ["lift", "--quick", "--demo", "synthetic", "--out", str(tmp_path / "run")]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("npimitate: internal error: operands"), err
+    logs = list((tmp_path / "cache" / "npimitate" / "logs").glob("npimitate-error-*.log"))
+    assert len(logs) == 1 and str(logs[0]) in err[0]
+    assert "Traceback" in logs[0].read_text() and "broken" in logs[0].read_text()
+    with pytest.raises(ValueError, match="broadcast"):
+        main(["--debug", *argv])  # the traceback itself, for a developer
+    bad = ["lift", "--quick", "--demo", str(tmp_path / "missing.bvh"), "--out", str(tmp_path / "r")]
+    assert main(bad) == 2  # bad input stays bad input
+    assert "missing.bvh" in capsys.readouterr().err
