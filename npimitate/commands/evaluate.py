@@ -27,9 +27,10 @@ from npimitate.commands.options import SEED, mass_list, mean_option, noise_optio
 @click.option("--demo", default=None,
               help="The demonstration of the plans (rebuilds the latent space); default: the one "
               "their plan.json records.")  # fmt: skip
-@click.option("--masses", "sweep", default=",".join(f"{m:g}" for m in FULL_SWEEP_KG),
+@click.option("--sweep-masses", "sweep", default=",".join(f"{m:g}" for m in FULL_SWEEP_KG),
               show_default=True, callback=mass_list,
-              help="Comma-separated masses (kg) to sweep.")  # fmt: skip
+              help="Comma-separated masses (kg) of the open-loop and closed-loop sweeps, as "
+              "lift's --sweep-masses.")  # fmt: skip
 @click.option("--perturbed-runs", type=click.IntRange(0, 1000), default=20, show_default=True,
               help="Runs of the heaviest plan's mass under small action perturbations, by the "
               "policy closed loop and by that plan open loop (lift's robustness; the same "

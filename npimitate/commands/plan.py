@@ -53,7 +53,8 @@ from npimitate.commands.options import (
 @click.option(
     "--plan-attempts", type=click.IntRange(1, 10), default=1, show_default=True,
     help="Planning runs: a plan that does not do the lift within the trial budget is planned "
-    "again from the teacher with a fresh planning key, as lift's --plan-attempts.",
+    "again from the teacher with a fresh planning key, as lift does (its plan_attempts "
+    "setting, 3 by default).",
 )  # fmt: skip
 @servo_options
 @retargeting_options

@@ -425,7 +425,7 @@ def test_a_tampered_plan_folder_is_refused_naming_the_file(edit, command, tmp_pa
     {**FIELD_EDITS, **FILE_EDITS}[edit](plan)
     argv = [command, "--plan", str(plan), "--out", str(tmp_path / "o")]
     if command == "evaluate":
-        argv += ["--masses", "0", "--perturbed-runs", "0"]
+        argv += ["--sweep-masses", "0", "--perturbed-runs", "0"]
     assert main(argv) == 2
     message = one_line(capsys)
     assert str(plan) in message and "run.json" in message

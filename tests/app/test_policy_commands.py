@@ -179,9 +179,9 @@ def test_bad_masses_is_a_one_line_error(masses, tmp_path, capsys):
     plan = tmp_path / "plan"
     plan.mkdir()
     out = tmp_path / "out"
-    assert main(["evaluate", "--plan", str(plan), "--masses", masses, "--out", str(out)]) == 2
+    assert main(["evaluate", "--plan", str(plan), "--sweep-masses", masses, "--out", str(out)]) == 2
     err = one_line_error(capsys)
-    assert "--masses" in err
+    assert "--sweep-masses" in err
     assert not out.exists()
 
 
@@ -297,7 +297,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     plan, steps = plan_folder
     out = tmp_path / "evaluation"
     sweep = [0.0, 0.25]
-    assert main(["evaluate", "--plan", str(plan), "--masses", "0,0.25", "--out", str(out)]) == 0
+    argv = ["evaluate", "--plan", str(plan), "--sweep-masses", "0,0.25", "--out", str(out)]
+    assert main(argv) == 0
     assert str(out / "evaluation.json") in capsys.readouterr().out
     result = json.loads((out / "evaluation.json").read_text())
     assert set(result) == {
@@ -396,7 +397,7 @@ def test_evaluate_compares_the_policy_with_a_plan_for_an_untrained_mass(
     plan, _ = plan_folder
     other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
     out = tmp_path / "evaluation"
-    argv = ["evaluate", "--plan", str(plan), "--compare-plan", str(other), "--masses", "0",
+    argv = ["evaluate", "--plan", str(plan), "--compare-plan", str(other), "--sweep-masses", "0",
             "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     assert "COP RMSE to the 0.25 kg plan" in capsys.readouterr().out
@@ -416,7 +417,7 @@ def test_evaluate_sweeps_the_heavier_plan_open_loop(plan_folder, tmp_path, capsy
     plan, _ = plan_folder
     other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
     out = tmp_path / "evaluation"
-    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--masses", "0,0.25",
+    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--sweep-masses", "0,0.25",
             "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     result = json.loads((out / "evaluation.json").read_text())
@@ -437,7 +438,7 @@ def test_evaluate_with_the_load_input_replays_a_plan_given_at_two_loads(plan_fol
     plan, steps = plan_folder
     other = relabelled_plan(plan, tmp_path / "plan-0.5kg", 0.5)
     out = tmp_path / "evaluation"
-    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--masses", "0,0.25",
+    argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--sweep-masses", "0,0.25",
             "--inputs", "cop+load+phase", "--policy-noise", "0.001", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     result = json.loads((out / "evaluation.json").read_text())
