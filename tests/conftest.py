@@ -14,9 +14,9 @@ os.environ.setdefault("PYTHONHASHSEED", "0")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-import npimitate  # noqa: E402  (enables float64 in JAX)
+import npimitate  # noqa: E402
 
-npimitate.configure()
+npimitate.configure()  # 64-bit floats, the XLA flags and the compilation cache
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP_DIR = REPO.parent / "shared" / "mocap"

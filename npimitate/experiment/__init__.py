@@ -75,35 +75,7 @@ _MODULES = {
 }
 _WHERE = {name: module for module, names in _MODULES.items() for name in names.split()}
 
-__all__ = [
-    # the configuration
-    "DEFAULT_COMPARE_KG", "DEFAULT_TRAIN_KG", "FULL_SWEEP_KG", "QUICK_SWEEP_KG",
-    "LiftExperimentConfig",
-    # the teacher
-    "Teacher", "load_teacher",
-    # the policy's state and its histories
-    "COP_FILTER", "DEFAULT_POLICY_INPUTS", "POLICY_INPUTS", "History", "filter_cop",
-    "history_from_arrays", "history_from_plan", "policy_features", "stack_histories",
-    "start_load", "starts_with_posture", "state_names", "uses_phase",
-    # the lift test
-    "LIFT_TOLERANCE", "completed_lifts", "lift_completed", "lift_gap", "lift_key_poses",
-    "lift_radius", "lift_test", "plan_completes_lift",
-    # planning
-    "PlanningRun", "plan_masses", "plan_until_lift",
-    # the policy's choice, fit and controller
-    "DEFAULT_POLICY_MEAN", "DEFAULT_POLICY_NOISE", "ENTROPY_MARGIN_NATS", "POLICY_MEANS",
-    "POLICY_NOISE_GRID", "POLICY_NOISE_VARIANCE", "SELECTED_PRIOR_MEANS", "check_policy_mean",
-    "check_policy_noise", "choose_noise", "choose_policy", "fit_policies",
-    "fit_policy_as_configured", "gate_threshold", "noise_prior", "noise_variances",
-    "policy_controller", "prior_means_for", "prior_means_of", "select_policy_noise",
-    "KERNELS", "kernel_prior", "parse_kernel_names",
-    # the evaluation
-    "BLEND_MIN_GAP", "ComparisonRuns", "cop_rmse", "fallback_share", "history_blend",
-    "history_separation", "mean_history_blend", "open_loop_sweep", "policy_sweep",
-    "policy_vs_plan",
-    # the whole run
-    "LiftResult", "run_lift", "run_lift_experiment", "write_lift_result",
-]  # fmt: skip
+__all__ = sorted(_WHERE)
 
 
 def __getattr__(name: str):
@@ -115,4 +87,4 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+    return sorted({*globals(), *_WHERE})

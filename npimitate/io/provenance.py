@@ -67,12 +67,13 @@ class PlanOrigin:
         return dict(self.retargeting or ())
 
 
-def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
-    """The origin recorded in ``folder/plan.json``.
+def plan_summary(folder: str | os.PathLike) -> dict:
+    """``folder/plan.json``, checked (``check_plan_summary``), its demonstration found here with
+    the recorded hash.
 
     Raises:
-        ValueError: there is no ``plan.json``, or it is not a readable record of a plan's origin
-            (the message names the file, and the key where one is wrong).
+        ValueError: there is no ``plan.json``, or it is not a readable record of a plan (the
+            message names the file, and the key where one is wrong).
     """
     path = Path(folder) / SUMMARY_FILE
     if not path.is_file():
@@ -82,6 +83,16 @@ def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
         )
     record = check_plan_summary(path)
     _check_demo_file(path, record)
+    return record
+
+
+def plan_origin(folder: str | os.PathLike) -> PlanOrigin:
+    """The origin recorded in ``folder/plan.json`` (``plan_summary``).
+
+    Raises:
+        ValueError: as ``plan_summary``.
+    """
+    record = plan_summary(folder)
     robot = record.get("robot")
     retargeting = retargeting_from_records(record.get("balance"), record.get("pace"))
     return PlanOrigin(
@@ -191,8 +202,7 @@ def read_checked_plan(folder: str | os.PathLike, option: str = "--plan"):
     require_complete(folder, option)
     path = Path(folder) / SUMMARY_FILE
     try:
-        plan_origin(folder)  # the summary's keys and the demonstration's file
-        summary = check_plan_summary(path)
+        summary = plan_summary(folder)
         ds = read_plan(folder)
     except (OSError, ValueError) as err:
         raise ValueError(f"{option}: {err}") from None

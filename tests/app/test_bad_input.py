@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import text_mutations
 import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -469,23 +470,10 @@ BVH_TOKENS = ["{", "}", "ROOT", "JOINT", "End Site", "OFFSET", "CHANNELS", "MOTI
 
 @settings(max_examples=25, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
-@given(edits=st.lists(st.tuples(st.sampled_from(["insert", "replace_word", "drop_line"]),
-                                st.integers(0, 100_000), st.sampled_from(BVH_TOKENS)),
-                      min_size=1, max_size=3))  # fmt: skip
+@given(edits=text_mutations.edits(BVH_TOKENS, ("insert", "replace_word", "drop_line"),
+                                  max_size=3, where=100_000))  # fmt: skip
 def test_demo_on_a_mutated_recording_is_a_run_or_one_line(edits, tmp_path, capsys):
-    text = bvh_text(frames=12)
-    for op, where, token in edits:
-        if op == "insert":
-            i = where % (len(text) + 1)
-            text = text[:i] + token + text[i:]
-        elif op == "replace_word":
-            words = text.split(" ")
-            words[where % len(words)] = token
-            text = " ".join(words)
-        else:
-            lines = text.split("\n")
-            del lines[where % len(lines)]
-            text = "\n".join(lines)
+    text = text_mutations.mutate(bvh_text(frames=12), edits)
     path = tmp_path / "mutated.bvh"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
     out = tmp_path / "out"

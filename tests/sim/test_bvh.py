@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 import pytest
+import text_mutations
 from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from npimitate.sim.bvh import (
     BVHError,
@@ -201,37 +201,9 @@ _TOKENS = [
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    edits=st.lists(
-        st.tuples(
-            st.sampled_from(["delete", "insert", "replace_token", "drop_line", "dup_line"]),
-            st.integers(0, 10_000),
-            st.sampled_from(_TOKENS),
-        ),
-        min_size=1,
-        max_size=4,
-    )
-)
+@given(edits=text_mutations.edits(_TOKENS))
 def test_mutated_files_give_a_valid_motion_or_a_bvh_error(edits):
-    text = SMALL
-    for op, where, token in edits:
-        if op == "delete":
-            i = where % len(text) if text else 0
-            text = text[:i] + text[i + 1 :]
-        elif op == "insert":
-            i = where % (len(text) + 1)
-            text = text[:i] + token + text[i:]
-        elif op == "replace_token":
-            words = text.split(" ")
-            words[where % len(words)] = token
-            text = " ".join(words)
-        else:
-            lines = text.split("\n")
-            i = where % len(lines)
-            lines = (
-                lines[:i] + lines[i + 1 :] if op == "drop_line" else (lines[: i + 1] + lines[i:])
-            )
-            text = "\n".join(lines)
+    text = text_mutations.mutate(SMALL, edits)
     try:
         m = parse_bvh(text, source="mutated.bvh")
     except BVHError as exc:
