@@ -67,3 +67,9 @@ def test_every_cited_section_of_the_docs_exists():
     missing = [f"{path}: {doc}, {section!r}" for path, doc, section in citations
                if not (REPO / doc).is_file() or section not in headings(doc)]  # fmt: skip
     assert not missing, "cited sections that do not exist: " + "; ".join(missing)
+
+
+def test_the_notebooks_readme_describes_every_notebook_and_no_other():
+    folder = Path(__file__).resolve().parents[1] / "notebooks"
+    named = set(re.findall(r"\*\*`([\w-]+\.ipynb)`\*\*", (folder / "README.md").read_text()))
+    assert named == {path.name for path in folder.glob("*.ipynb")}

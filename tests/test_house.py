@@ -130,3 +130,73 @@ def test_the_layers_import_downward():
         if _layer(imported) not in LAYERS[_layer(name)]
     ]
     assert not crossings, "; ".join(crossings)
+
+
+ROOMS = {
+    "cli": {"commands", "runtime", "errors", "progress"},
+    "commands": {"experiment", "io", "report", "runtime", "errors", "progress"},
+    "experiment": {"io", "report", "runtime", "errors", "progress"},
+    "io": {"errors"},
+    "report": {"io", "errors"},
+}
+"""What each room of the application may import beside itself and the three layers below it:
+cli -> commands -> experiment -> {io, report}. ``io`` reads the configuration's types from the
+experiment's non-stage modules (``lift_config``, ``demonstration``), nothing that runs a stage."""
+
+
+def _room(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in ROOMS else None
+
+
+def test_the_application_rooms_import_downward():
+    modules = package_modules()
+    allowed_experiment = {"npimitate.experiment.lift_config", "npimitate.experiment.demonstration",
+                          "npimitate.experiment"}  # fmt: skip
+    crossings = []
+    for name, path in modules.items():
+        room = _room(name)
+        if room is None:
+            continue
+        for imported in imports_of(path, name, set(modules)):
+            target = _room(imported) or imported.split(".")[1] if "." in imported else None
+            if _layer(imported) != "app" or target in (room, None) or target in ROOMS[room]:
+                continue
+            if room == "io" and imported in allowed_experiment:
+                continue
+            crossings.append(f"{name} imports {imported}")
+    assert not crossings, "; ".join(crossings)
+
+
+def test_no_stage_imports_another_stage():
+    modules = package_modules()
+    stages = {m for m in modules if m.startswith("npimitate.experiment.stages.")}
+    assert len(stages) >= 12
+    crossings = [
+        f"{name} imports {imported}"
+        for name in stages
+        for imported in imports_of(modules[name], name, set(modules))
+        if imported in stages or imported == "npimitate.experiment.lift_result"
+    ]
+    assert not crossings, "; ".join(crossings)
+    readers = [name for name in stages if "LiftExperimentConfig" in modules[name].read_text()]
+    assert not readers, f"stages that read the whole configuration: {readers}"
+
+
+def test_run_lift_calls_the_stages_in_their_documented_order():
+    """The order of ``npimitate.experiment.stages``' docstring is the order ``run_lift`` calls
+    them in."""
+    stages_doc = (REPO / "npimitate/experiment/stages/__init__.py").read_text()
+    order = re.search(r"\n\n(teacher ->[^\n]+\n[^\n]*)\n", stages_doc).group(1).split("->")
+    order = [word.strip() for word in order]
+    tree = ast.parse((REPO / "npimitate/experiment/lift_result.py").read_text())
+    run_lift = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "run_lift")
+    calls = sorted(
+        (node.lineno, node.func.id.removesuffix("_stage"))
+        for node in ast.walk(run_lift)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+        and node.func.id.endswith("_stage")
+    )  # fmt: skip
+    called = [name for _, name in calls]
+    called = sorted(set(called), key=called.index)
+    assert called == order

@@ -11,7 +11,15 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.options import SEED, demo_option, mass_list, servo_options
+from npimitate.commands.options import (
+    SEED,
+    command_config,
+    config_options,
+    demo_option,
+    echo_config,
+    mass_list,
+    servo_options,
+)
 
 # option -> the LiftExperimentConfig field it sets (an error in a field names its option)
 OPTION_FIELDS = {
@@ -27,12 +35,6 @@ OPTION_FIELDS = {
 
 @click.command("lift")
 @demo_option()
-@click.option(
-    "--quick",
-    is_flag=True,
-    help="Small configuration (fewer exploration rollouts, coarser sweep, fewer NUTS draws): "
-    "a few minutes on 2 cores, for tests and notebooks.",
-)
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seeds every random step.")
 @click.option(
     "--out",
@@ -59,19 +61,11 @@ OPTION_FIELDS = {
 )  # fmt: skip
 @servo_options
 @click.option("--no-filmstrip", is_flag=True, help="Skip rendering the robot filmstrip (figure 7).")
-@click.option(
-    "--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
-    help="A TOML file of LiftExperimentConfig settings (see --print-config); the options above "
-    "override it.",
-)  # fmt: skip
-@click.option(
-    "--print-config", is_flag=True,
-    help="Print the configuration these options make as TOML, and exit.",
-)  # fmt: skip
+@config_options
 @click.pass_context
-def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force: bool,
-         train_masses, compare_mass, sweep_masses, servo: str,
-         no_filmstrip: bool, config_file: Path | None, print_config: bool) -> None:  # fmt: skip
+def lift(ctx: click.Context, demo: str, seed: int, out: Path, force: bool, train_masses,
+         compare_mass, sweep_masses, servo: str, no_filmstrip: bool, quick: bool,
+         config_file: Path | None, print_config: bool) -> None:  # fmt: skip
     """Teacher -> latent space -> plans -> GP policy -> mass sweeps -> report.
 
     Plans stable motions for the training masses by inference in the planning DBN, learns a
@@ -82,11 +76,9 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     from npimitate.errors import checking_input
 
     with checking_input():
-        config = lift_config(ctx, quick, config_file)
+        config = command_config(ctx, OPTION_FIELDS)
     if print_config:
-        from npimitate.io.config_file import config_to_toml
-
-        click.echo(config_to_toml(config), nl=False)
+        echo_config(config)
         return
 
     from rich.console import Console
@@ -109,40 +101,6 @@ def lift(ctx: click.Context, demo: str, quick: bool, seed: int, out: Path, force
     console.print(summary_table(report))
     seconds = report["seconds_total"]
     console.print(f"wrote {out}/report.json, report.md and figures/ in {seconds:.0f} s")
-
-
-def lift_config(ctx: click.Context, quick: bool, config_file: Path | None):
-    """The ``LiftExperimentConfig`` of the command line: the defaults (or ``--quick``'s), then
-    ``--config``, then every option given on the command line."""
-    import dataclasses
-
-    from npimitate.experiment.lift_config import LiftExperimentConfig
-    from npimitate.sim.robot import SERVO_PROFILES
-
-    base = LiftExperimentConfig.quick() if quick else LiftExperimentConfig()
-    if config_file is not None:
-        from npimitate.io.config_file import read_config
-
-        base = read_config(config_file, base)
-    given = {}
-    for option, field in OPTION_FIELDS.items():
-        name = option.lstrip("-").replace("-", "_")
-        if ctx.get_parameter_source(name) != click.core.ParameterSource.COMMANDLINE:
-            continue
-        value = ctx.params[name]
-        if field == "servo":
-            value = SERVO_PROFILES[value]
-        elif field == "filmstrip":
-            value = not value
-        given[field] = value
-    try:
-        return dataclasses.replace(base, **given)
-    except ValueError as err:
-        message = str(err)
-        for option, field in OPTION_FIELDS.items():
-            if message.startswith(f"{field}:"):
-                raise click.BadParameter(message.split(": ", 1)[1], param_hint=option) from None
-        raise
 
 
 def check_demonstration(config) -> None:

@@ -1,6 +1,14 @@
-"""Command-line options shared by several ``npimitate`` commands, and their checks."""
+"""Command-line options shared by several ``npimitate`` commands, and their checks.
+
+Every command that runs part of the experiment reads one ``LiftExperimentConfig``
+(``command_config``): the defaults or ``--quick``'s, then ``--config FILE``, then the options
+given on its command line, each of which sets the configuration field of its name
+(``config_options`` adds the three shared options; ``--print-config`` prints the result).
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import click
 
@@ -44,8 +52,10 @@ def mass_list(ctx: click.Context | None, param: click.Parameter | None, text: st
         raise click.BadParameter(f"{str(err).removeprefix('masses: ')} (in {text!r})") from None
 
 
-def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str):
-    """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float)."""
+def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text: str | None):
+    """Click callback: ``"select"``, ``"map"`` or a finite variance > 0 (float); unset: None."""
+    if text is None:
+        return None
     from npimitate.experiment.policy_choice import check_policy_noise
 
     word = text.strip().lower()
@@ -57,21 +67,21 @@ def policy_noise(ctx: click.Context | None, param: click.Parameter | None, text:
         ) from None
 
 
-def noise_option(default: str):
-    """The ``--policy-noise`` option with its default (``"select"`` where the command can run
-    the robot)."""
+def noise_option():
+    """The ``--policy-noise`` option (default: the configuration's)."""
     return click.option(
-        "--policy-noise", default=default, show_default=True, callback=policy_noise,
+        "--policy-noise", default=None, callback=policy_noise,
         help="The GP policy's noise variance on standardised actions: 'select' picks the "
         "largest of npimitate.experiment.POLICY_NOISE_GRID whose policy still lifts every "
         "training mass closed loop; a number holds it fixed; 'map' fits it by type-II MAP as "
-        "the paper did (on noiseless histories MAP drives it to ~0; see docs/results.md).",
+        "the paper did (on noiseless histories MAP drives it to ~0; see docs/results.md). Default: "
+        "the configuration's, 'select'.",
     )  # fmt: skip
 
 
-def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
-    """The ``--policy-mean`` option: the GP policy's prior mean (``"select"`` only where the
-    command can run the robot)."""
+def mean_option(choices=POLICY_MEANS):
+    """The ``--policy-mean`` option: the GP policy's prior mean (default: the
+    configuration's)."""
     text = (
         "The GP policy's prior mean: 'zero' is the paper's (away from its histories the policy "
         "reverts to the motion's average posture); 'posture' makes the GP learn the step from "
@@ -83,8 +93,8 @@ def mean_option(choices=POLICY_MEANS, default: str = DEFAULT_POLICY_MEAN):
             "then 'posture'"
         )
     return click.option(
-        "--policy-mean", type=click.Choice(choices), default=default, show_default=True,
-        help=text + ".",
+        "--policy-mean", type=click.Choice(choices), default=None,
+        help=text + f" (default: the configuration's, {DEFAULT_POLICY_MEAN!r}).",
     )  # fmt: skip
 
 
@@ -160,3 +170,81 @@ def retargeting_from_options(balance_limit, max_joint_speed, lean_axis=None) -> 
         name = "--balance-limit" if str(err).startswith("balance") else "--max-joint-speed"
         raise click.BadParameter(str(err).split(": ", 1)[1], param_hint=name) from None
     return options
+
+
+def config_options(command):
+    """``--quick``, ``--config FILE`` and ``--print-config``: the configuration every experiment
+    command reads (``command_config``), with the same names and defaults as ``lift``'s."""
+    command = click.option(
+        "--print-config", is_flag=True,
+        help="Print the configuration these options make as TOML, and exit.",
+    )(command)  # fmt: skip
+    command = click.option(
+        "--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+        help="A TOML file of LiftExperimentConfig settings (see --print-config); the options "
+        "given override it.",
+    )(command)  # fmt: skip
+    return click.option(
+        "--quick", is_flag=True,
+        help="Small configuration (fewer exploration rollouts, coarser sweep, fewer NUTS draws): "
+        "a few minutes on 2 cores, for tests and notebooks.",
+    )(command)  # fmt: skip
+
+
+def _field_value(field: str, value):
+    from npimitate.sim.robot import SERVO_PROFILES
+
+    if field == "servo":
+        return SERVO_PROFILES[value]
+    if field == "filmstrip":
+        return not value  # --no-filmstrip
+    return value
+
+
+def command_config(ctx: click.Context, fields: dict[str, str]):
+    """The ``LiftExperimentConfig`` of a command line: the defaults (or ``--quick``'s), then
+    ``--config``, then every option of ``fields`` (option -> field; ``planner.NAME`` and
+    ``retargeting.NAME`` set a planner setting or a retargeting rule) given on the command line.
+    A value the configuration refuses is a ``click.BadParameter`` naming its option."""
+    import dataclasses
+
+    from npimitate.experiment.lift_config import LiftExperimentConfig
+
+    params = ctx.params
+    base = LiftExperimentConfig.quick() if params.get("quick") else LiftExperimentConfig()
+    if params.get("config_file") is not None:
+        from npimitate.io.config_file import read_config
+
+        base = read_config(params["config_file"], base)
+    given, planner, retargeting = {}, {}, dict(base.retargeting)
+    for option, field in fields.items():
+        name = option.lstrip("-").replace("-", "_")
+        if ctx.get_parameter_source(name) != click.core.ParameterSource.COMMANDLINE:
+            continue
+        value = _field_value(field, params[name])
+        if field.startswith("planner."):
+            planner[field.removeprefix("planner.")] = value
+        elif field.startswith("retargeting."):
+            retargeting[field.removeprefix("retargeting.")] = None if value is _OFF else value
+        else:
+            given[field] = value
+    try:
+        if planner:
+            given["planner"] = dataclasses.replace(base.planner, **planner)
+        if retargeting != base.retargeting:
+            given["retargeting"] = retargeting
+        return dataclasses.replace(base, **given)
+    except (TypeError, ValueError) as err:
+        message = str(err)
+        for option, field in fields.items():
+            if message.startswith(f"{field.split('.')[-1]}:") or message.startswith(f"{field}:"):
+                raise click.BadParameter(message.split(": ", 1)[1], param_hint=option) from None
+        raise click.BadParameter(message, param_hint="the options") from None
+
+
+def echo_config(config) -> None:
+    """``--print-config``: the configuration as TOML on standard output."""
+    from npimitate.io.config_file import config_to_toml
+
+    click.echo(config_to_toml(config), nl=False)
+

@@ -23,58 +23,73 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.choices import DEFAULT_DEMO
 from npimitate.commands.options import (
     SEED,
-    retargeting_from_options,
+    command_config,
+    config_options,
+    demo_option,
+    echo_config,
     retargeting_options,
-    servo_from_options,
     servo_options,
 )
+
+# option -> the LiftExperimentConfig field it sets (lift's names; an error names its option)
+OPTION_FIELDS = {
+    "--demo": "demo",
+    "--seed": "seed",
+    "--plan-attempts": "plan_attempts",
+    "--max-trials": "planner.max_trials",
+    "--servo": "servo",
+    "--balance-limit": "retargeting.balance_limit",
+    "--max-joint-speed": "retargeting.speed_limit",
+    "--lean-axis": "retargeting.lean_axis",
+}
 
 
 @click.command("plan")
 @click.option("--mass", "mass", type=float, required=True, help="Object mass in kg (0-5).")
-@click.option(
-    "--demo", "demo", default=DEFAULT_DEMO, show_default=True,
-    help="Demonstration: 'synthetic' (synthetic) or a BVH file.",
-)  # fmt: skip
+@demo_option()
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the whole run.")
 @click.option(
     "--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
     help="Run folder (default runs/plan-<mass>kg).",
 )  # fmt: skip
 @click.option("--force", is_flag=True, help="Replace an existing non-empty --out folder.")
+@click.option("--max-trials", type=int, default=None,
+              help="The planner's trial budget (default: the configuration's).")  # fmt: skip
 @click.option(
-    "--quick", is_flag=True,
-    help="Small planner settings (PlannerConfig.quick(), with the plan posterior).",
-)  # fmt: skip
-@click.option("--max-trials", type=int, default=None, help="Override the trial budget.")
-@click.option(
-    "--plan-attempts", type=click.IntRange(1, 10), default=1, show_default=True,
-    help="Planning runs: a plan that does not do the lift within the trial budget is planned "
-    "again from the teacher with a fresh planning key, as lift does (its plan_attempts "
-    "setting, 3 by default).",
+    "--plan-attempts", type=int, default=None,
+    help="Planning runs (1-10): a plan that does not do the lift within the trial budget is "
+    "planned again from the teacher with a fresh planning key (default: the configuration's, "
+    "as lift's).",
 )  # fmt: skip
 @servo_options
 @retargeting_options
-def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick: bool,
-         max_trials: int | None, plan_attempts: int, servo: str, balance_limit,
-         max_joint_speed, lean_axis) -> None:  # fmt: skip
+@config_options
+@click.pass_context
+def plan(ctx: click.Context, mass: float, demo: str, seed: int, out: Path | None, force: bool,
+         max_trials: int | None, plan_attempts: int | None, servo: str, balance_limit,
+         max_joint_speed, lean_axis, quick: bool, config_file: Path | None,
+         print_config: bool) -> None:  # fmt: skip
     """Plan a stable lift for one mass: explore, learn the sensor dynamics, infer the plan.
 
     Planning goes on until an executed plan stands and does the demonstrated lift (or the trial
     budget is spent); a plan that stood without lifting is kept if no later one lifts, with
-    completes_lift false in plan.json.
+    completes_lift false in plan.json. The planner, the robot and the retargeting are the
+    configuration's (lift's: the same --config file serves both).
     """
-    import dataclasses
-
     from npimitate.errors import checking_input
+
+    with checking_input():
+        config = command_config(ctx, OPTION_FIELDS)
+    if print_config:
+        echo_config(config)
+        return
+
     from npimitate.experiment.demonstration import require_demo_source
     from npimitate.experiment.planning_runs import plan_until_lift
     from npimitate.experiment.run_keys import RunKeys
     from npimitate.experiment.teacher import load_teacher
-    from npimitate.inference.planner_config import PlannerConfig
     from npimitate.io.plan_io import trials_dataset, write_plan_folder
     from npimitate.io.provenance import plan_origin_record
     from npimitate.io.runfolder import open_run_folder
@@ -84,23 +99,20 @@ def plan(mass: float, demo: str, seed: int, out: Path | None, force: bool, quick
 
     with checking_input():
         validate_mass(mass, name="--mass")
-        require_demo_source(demo)
-    servo = servo_from_options(servo)
-    retargeting = retargeting_from_options(balance_limit, max_joint_speed, lean_axis)
-    config = PlannerConfig.quick(plan_posterior=True) if quick else PlannerConfig()
-    if max_trials is not None:
-        config = dataclasses.replace(config, max_trials=max_trials)
+        require_demo_source(config.demo)
+    demo, seed, servo = config.demo, config.seed, config.servo
     out = out or Path(f"runs/plan-{mass:g}kg")
     with open_run_folder(out, force=force) as folder:
         with Progress() as progress:
             progress.callback("teacher: latent posture space", 0, 1)
             with checking_input():
-                loaded = load_teacher(demo, seed=seed, **retargeting)
+                loaded = load_teacher(demo, latent_dim=config.latent_dim, seed=seed,
+                                      **config.retargeting)  # fmt: skip
             latent, teacher = loaded.latent, loaded.path
             progress.callback("teacher: latent posture space", 1, 1)
             runs, kept = plan_until_lift(
-                mass, teacher, latent, key=RunKeys.from_seed(seed).plan(0), attempts=plan_attempts,
-                config=config,
+                mass, teacher, latent, key=RunKeys.from_seed(seed).plan(0),
+                attempts=config.plan_attempts, config=config.planner,
                 progress=progress.callback, log=progress.log, servo=servo,
             )  # fmt: skip
             origin = plan_origin_record(loaded, demo=demo, seed=seed, servo=servo)

@@ -19,8 +19,10 @@ names for a reader who wants the whole experiment at hand:
   controller;
 - ``npimitate.experiment.evaluation``: the mass sweeps and the comparison with a plan;
 - ``npimitate.models.kernels``: the policy's kernels by name;
+- ``npimitate.experiment.stages``: the stages, one module each, in the order ``run_lift`` calls
+  them;
 - ``npimitate.experiment.lift_result``: the whole run in memory, ``run_lift``, and its
-  ``LiftResult``;
+  ``LiftResult``; ``npimitate.experiment.lift_report`` builds ``report.json`` from it;
 - ``npimitate.experiment.run_writer``: the run folder written from it, ``run_lift_experiment``.
 
 Nothing in the package imports these names from here; each is loaded from its module on first

@@ -37,6 +37,11 @@ from npimitate.sim.lift_task import CONTROL_DT
 from npimitate.sim.robot import COMPLIANT, ServoProfile
 from npimitate.sim.rollout import rollout
 
+HOLDING_KG = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5)
+"""The holding map's masses, with the planned ones: every 0.25 kg up to 1.5 kg and 0.5 kg steps
+beyond (each posture is held at every lean of the lean axis too, so a finer grid costs
+minutes)."""
+
 HOLD_STEPS = 94  # control steps held still (3 s at the 32 ms control period)
 HOLDING_LEANS_RAD = (0.1, 0.2)
 """The leans of the legs each disc posture is tried at, where the latent space has a lean axis:

@@ -10,6 +10,7 @@ import numpy as np
 
 from npimitate.experiment.demonstration import DEFAULT_DEMO, check_retargeting
 from npimitate.experiment.histories import DEFAULT_POLICY_INPUTS, policy_features
+from npimitate.experiment.holding import HOLDING_KG
 from npimitate.experiment.policy_choice import (
     DEFAULT_POLICY_MEAN,
     DEFAULT_POLICY_NOISE,
@@ -310,3 +311,20 @@ class LiftExperimentConfig:
         )
         settings.update(overrides)
         return cls(**settings)
+
+    def swept_masses(self) -> list[float]:
+        """The evaluation sweeps' masses. The training masses are always swept: "does the policy
+        hold what it was trained on" must be measured, not inferred from the neighbouring masses
+        of a coarse sweep."""
+        return sorted({float(m) for m in (*self.sweep_masses_kg, *self.train_masses_kg)})
+
+    def planned_masses(self) -> list[float]:
+        """The masses a run plans, in planning order: the training masses, then the comparison
+        mass."""
+        return list(dict.fromkeys([*self.train_masses_kg, self.compare_mass_kg]))
+
+    def holding_masses(self) -> list[float]:
+        """The masses the holding map holds: ``HOLDING_KG`` up to the heaviest swept mass, that
+        one, and every planned mass."""
+        top = max(self.swept_masses())
+        return sorted({float(m) for m in (*HOLDING_KG, top, *self.planned_masses()) if m <= top})

@@ -1,9 +1,7 @@
-"""The whole lift experiment in memory: ``run_lift(config)`` runs every stage and returns one
-``LiftResult``; ``LiftResult.report()`` is ``report.json``'s dict. Writing it to a run folder is
+"""The whole lift experiment in memory: ``run_lift(config)`` runs every stage
+(``npimitate.experiment.stages``) and returns one ``LiftResult``; ``LiftResult.report()`` is
+``report.json``'s dict (``npimitate.experiment.lift_report``). Writing it to a run folder is
 ``npimitate.experiment.run_writer``'s job.
-
-teacher -> holding maps -> plans -> histories -> policy (MAP, NUTS) -> sweeps -> comparison ->
-limit probe -> perturbed runs -> calibration.
 """
 
 from __future__ import annotations
@@ -12,40 +10,42 @@ import dataclasses
 import time
 
 import jax
-import numpy as np
 
 from npimitate.errors import NoStablePlanError
-from npimitate.experiment.evaluation import ComparisonRuns
-from npimitate.experiment.histories import History, history_from_plan
+from npimitate.experiment.baselines import BaselineRuns
+from npimitate.experiment.calibration import Calibration
+from npimitate.experiment.histories import History
 from npimitate.experiment.lift_config import LiftExperimentConfig
-from npimitate.experiment.lift_stages import (
-    PROBE_INDEX,
+from npimitate.experiment.lift_report import lift_report
+from npimitate.experiment.perturbation import Robustness
+from npimitate.experiment.run_keys import RunKeys
+from npimitate.experiment.stage_results import (
+    Comparison,
+    Evaluation,
     HoldingStage,
     LimitProbe,
-    PlannedMass,
-    holding_stage,
-    plan_stage,
-    planned_masses,
-    probe_stage,
-)
-from npimitate.experiment.policy_stages import (
-    Evaluation,
     NutsStage,
+    PlannedMass,
     PolicyFit,
-    baselines_stage,
-    calibration_stage,
-    comparison_stage,
-    evaluation_stage,
-    fit_policy_stage,
-    nuts_stage,
-    robustness_stage,
 )
-from npimitate.experiment.run_keys import RunKeys
-from npimitate.experiment.teacher import Teacher, load_teacher
+from npimitate.experiment.stages.baselines import baselines_stage
+from npimitate.experiment.stages.calibration import calibration_stage
+from npimitate.experiment.stages.comparison import comparison_stage
+from npimitate.experiment.stages.evaluation import evaluation_stage
+from npimitate.experiment.stages.histories import histories_stage
+from npimitate.experiment.stages.holding import holding_stage
+from npimitate.experiment.stages.nuts import NutsSettings, nuts_stage
+from npimitate.experiment.stages.plans import plans_stage
+from npimitate.experiment.stages.policy import PolicySettings, policy_stage
+from npimitate.experiment.stages.probe import probe_stage
+from npimitate.experiment.stages.robustness import robustness_stage
+from npimitate.experiment.stages.teacher import teacher_stage
+from npimitate.experiment.teacher import Teacher
 from npimitate.inference.balance import UNBALANCED
 from npimitate.progress import ProgressCallback, silent
-from npimitate.report.posteriors import plan_posterior_checks
-from npimitate.report.schema import SCHEMA, versions
+
+# The limit probe's planning key is ``RunKeys.plan(PROBE_INDEX)``, apart from the masses'.
+PROBE_INDEX = 99
 
 
 class TrainingPlanError(NoStablePlanError):
@@ -71,12 +71,11 @@ class LiftResult:
     fit: PolicyFit
     nuts: NutsStage | None
     evaluation: Evaluation
-    comparison: dict
-    comparison_runs: ComparisonRuns
+    comparison: Comparison
     probe: LimitProbe | None
-    robustness: dict | None
-    calibration: dict | None
-    baselines: dict
+    robustness: Robustness | None
+    calibration: Calibration | None
+    baselines: BaselineRuns
     seconds: float
 
     @property
@@ -94,68 +93,15 @@ class LiftResult:
         return {**self.plans, **({} if probe is None else {probe.mass_kg: probe})}
 
     def report(self) -> dict:
-        """``report.json`` (schema ``npimitate.lift/5``, see ``npimitate.report.schema``)."""
-        demo, latent = self.teacher.demo, self.teacher.latent
-        return {
-            "schema": SCHEMA,
-            "demo": {
-                "source": str(demo.source),
-                "frames": int(demo.frames),
-                "synthetic": bool(demo.synthetic),
-                "balance": self.teacher.balance_record(),
-                "pace": demo.pace_record(),
-            },
-            "latent": {
-                "dim": int(latent.latent_dim),
-                "explained_variance": [float(v) for v in latent.explained_variance],
-            },
-            "plans": [planned.record() for planned in self.plans.values()],
-            "open_loop": self.evaluation.open_loop,
-            "open_loop_heavier": self.evaluation.heavier,
-            "policy": self.evaluation.policy,
-            "holdout_mse": self.fit.holdout_mse,
-            "policy_vs_plan": self.comparison,
-            "limit_probe": None if self.probe is None else self.probe.record,
-            "robustness": self.robustness,
-            "calibration": self.calibration,
-            "baselines": self.baselines,
-            "posterior_checks": {
-                "policy_nuts": None if self.nuts is None else self.nuts.checks,
-                "plans": [
-                    plan_posterior_checks(m, planned.result.posterior)
-                    for m, planned in self.plans.items()
-                ],
-            },
-            "robot_limit": None if self.holding is None else self.holding.robot_limit,
-            "robot": self.config.servo.as_dict(),
-            "seed": int(self.config.seed),
-            "config": dataclasses.asdict(self.config),
-            "seconds_total": float(self.seconds),
-            "versions": versions(),
-        }
+        """``report.json`` (``lift_report``)."""
+        return lift_report(self)
 
 
-def run_lift(
-    config: LiftExperimentConfig, *, progress: ProgressCallback = silent, log=print
-) -> LiftResult:
-    """Run every stage of the lift experiment (the module docstring) and return its result.
-
-    Raises:
-        TrainingPlanError: a training mass has no stable plan within the planner's budget.
-    """
-    started = time.perf_counter()
-    keys = RunKeys.from_seed(config.seed)
-    teacher = teacher_stage(config, progress=progress, log=log)
-    latent, path = teacher.latent, teacher.path
-    holding = holding_stage(config, latent, path, progress=progress, log=log)
-    plans = {}
-    for i, m in enumerate(planned_masses(config)):
-        plans[m] = plan_stage(
-            config, m, path, latent, keys.plan(i), holding=holding, progress=progress, log=log
-        )
-    for m in config.train_masses_kg:
+def require_training_plans(plans: dict[float, PlannedMass], train_masses_kg, teacher: Teacher):
+    """Raise ``TrainingPlanError`` where a training mass has no stable plan."""
+    for m in train_masses_kg:
         reason = plans[m].result.reason
-        if plans[m].result.reason.startswith(UNBALANCED):
+        if reason.startswith(UNBALANCED):
             raise TrainingPlanError(
                 f"the training mass {m:g} kg: {reason}; the policy cannot be trained", teacher,
                 plans, unbalanced=True,
@@ -166,65 +112,101 @@ def run_lift(
                 f"({reason}); the policy cannot be trained",
                 teacher, plans,
             )  # fmt: skip
-    histories = [
-        history_from_plan(
-            plans[m].result, latent.latent_dim, inputs=config.policy_inputs, servo=config.servo
-        )
-        for m in config.train_masses_kg
-    ]
+
+
+def run_lift(
+    config: LiftExperimentConfig, *, progress: ProgressCallback = silent, log=print
+) -> LiftResult:
+    """Run every stage of the lift experiment, in order, and return its result. This is the one
+    reader of ``config``: each stage gets the settings it needs and nothing else.
+
+    Raises:
+        TrainingPlanError: a training mass has no stable plan within the planner's budget.
+    """
+    started = time.perf_counter()
+    keys = RunKeys.from_seed(config.seed)
     staged = dict(progress=progress, log=log)
-    compare = plans.get(config.compare_mass_kg)
-    held_out = None
-    if compare is not None and compare.result.stable and \
-            config.compare_mass_kg not in config.train_masses_kg:  # fmt: skip
-        held_out = history_from_plan(
-            compare.result, latent.latent_dim, inputs=config.policy_inputs, servo=config.servo
-        )
-    fit = fit_policy_stage(
-        config, histories, latent, path, keys.policy, held_out=held_out, **staged
-    )
-    nuts = nuts_stage(config, histories, keys.nuts, fit, **staged)
-    nominal = plans[config.train_masses_kg[0]]
-    heaviest = plans[max(config.train_masses_kg)]
-    evaluation = evaluation_stage(config, latent, nominal, fit, histories, **staged)
+    servo, trained = config.servo, config.train_masses_kg
+
+    teacher = teacher_stage(config.demo, latent_dim=config.latent_dim, seed=config.seed,
+                            retargeting=config.retargeting, **staged)  # fmt: skip
+    latent, path = teacher.latent, teacher.path
+    holding = holding_stage(
+        latent, path, masses_kg=config.holding_masses(), train_masses_kg=trained,
+        grid=config.holding_grid, servo=servo, **staged,
+    )  # fmt: skip
+    plans = plans_stage(
+        config.planned_masses(), path, latent, keys, planner=config.planner,
+        attempts=config.plan_attempts, servo=servo, holding=holding, **staged,
+    )  # fmt: skip
+    require_training_plans(plans, trained, teacher)
+    nominal, heaviest = plans[trained[0]], plans[max(trained)]
+    histories, held_out = histories_stage(
+        plans, train_masses_kg=trained, compare_mass_kg=config.compare_mass_kg,
+        latent_dim=latent.latent_dim, inputs=config.policy_inputs, servo=servo,
+    )  # fmt: skip
+    fit = policy_stage(histories, latent, path, keys.policy, policy_settings(config), servo=servo,
+                       held_out=held_out, **staged)  # fmt: skip
+    nuts = nuts_stage(histories, keys.nuts, fit, nuts_settings(config), **staged)
+    gate = dict(entropy_margin=config.entropy_margin, entropy_threshold=config.entropy_threshold)
+    evaluation = evaluation_stage(latent, path, nominal.result.plan, fit, histories,
+                                  masses_kg=config.swept_masses(), servo=servo, **gate,
+                                  **staged)  # fmt: skip
     controller = evaluation.controller
-    comparison, comparison_runs = comparison_stage(config, latent, plans, nominal, controller)
+    compared = plans[config.compare_mass_kg].result
+    lightest = plans[min(trained)].result
+    comparison = comparison_stage(
+        latent, controller, nominal.result.plan, mass_kg=config.compare_mass_kg,
+        plan_states=compared.history_states, plan_stable=compared.stable,
+        training_states=() if len(trained) < 2 else
+        (lightest.history_states, heaviest.result.history_states),
+        heavier_plan=heaviest.result.plan if heaviest.mass_kg > nominal.mass_kg else None,
+        servo=servo,
+    )  # fmt: skip
     probe = None
     if config.probe_limit:
-        probe = probe_stage(config, evaluation.policy, path, latent, plans,
-                            keys.plan(PROBE_INDEX), holding=holding, **staged)  # fmt: skip
+        probe = probe_stage(
+            evaluation.policy, path, latent, plans, keys.plan(PROBE_INDEX),
+            planner=config.planner, attempts=config.plan_attempts, servo=servo,
+            holding=holding, **staged,
+        )  # fmt: skip
     robustness = robustness_stage(
-        config, latent, path, heaviest, controller, keys.perturbations, **staged
-    )
+        latent, path, heaviest.result.plan, heaviest.mass_kg, controller, keys.perturbations,
+        runs=config.perturbed_runs,
+        scale=config.perturbation_scale, servo=servo, **staged,
+    )  # fmt: skip
+    perturbations = dict(scale=config.perturbation_scale, start_sigma_rad=config.start_sigma_rad)
     calibration = calibration_stage(
-        config, latent, path, nominal, controller, histories, nuts, keys.calibration, **staged
-    )
+        latent, path, nominal, controller, histories, nuts, keys.calibration,
+        masses_kg=config.calibration_masses_kg, draws=config.calibration_draws,
+        runs=config.calibration_runs, holdout_every=config.holdout_every, servo=servo,
+        **perturbations, **gate, **staged,
+    )  # fmt: skip
     # the perturbations of every baseline: a key of their own, folded from the robustness key
     baselines = baselines_stage(
-        config, latent, path, evaluation, fit, histories,
-        jax.random.fold_in(keys.perturbations, 1), **staged,
+        latent, path, evaluation, fit, histories, jax.random.fold_in(keys.perturbations, 1),
+        masses_kg=config.baseline_masses_kg, runs=config.baseline_runs,
+        train_masses_kg=trained, servo=servo, **perturbations, **staged,
     )  # fmt: skip
     return LiftResult(
-        config, teacher, holding, plans, histories, fit, nuts, evaluation, comparison,
-        comparison_runs, probe, robustness, calibration, baselines, time.perf_counter() - started,
+        config, teacher, holding, plans, histories, fit, nuts, evaluation, comparison, probe,
+        robustness, calibration, baselines, time.perf_counter() - started,
     )  # fmt: skip
 
 
-def teacher_stage(
-    config: LiftExperimentConfig, *, progress: ProgressCallback = silent, log=print
-) -> Teacher:
-    """The demonstration, retargeted as configured, and its latent space (``load_teacher``)."""
-    progress("teacher and latent space", 0, 1)
-    teacher = load_teacher(
-        config.demo, latent_dim=config.latent_dim, seed=config.seed, **config.retargeting
-    )
-    demo, latent = teacher.demo, teacher.latent
-    progress("teacher and latent space", 1, 1)
-    log(
-        f"teacher: {demo.source} ({demo.frames} frames"
-        + (", synthetic" if demo.synthetic else "")
-        + f"), {100 * float(np.sum(latent.explained_variance)):.1f} % variance in "
-        f"{latent.posture_dim} latent dims"
-        + (" (and the lean of the legs)" if latent.added_axes else "")
-    )
-    return teacher
+def policy_settings(config: LiftExperimentConfig) -> PolicySettings:
+    """The policy stage's settings of ``config``."""
+    return PolicySettings(
+        kernel=config.kernel, restarts=config.policy_restarts, noise=config.policy_noise,
+        mean=config.policy_mean, holdout_every=config.holdout_every,
+        entropy_margin=config.entropy_margin, inputs=config.policy_inputs,
+    )  # fmt: skip
+
+
+def nuts_settings(config: LiftExperimentConfig) -> NutsSettings:
+    """The NUTS stage's settings of ``config``."""
+    return NutsSettings(
+        chains=config.nuts_chains, warmup=config.nuts_warmup, samples=config.nuts_samples,
+        points=config.nuts_points, holdout_every=config.holdout_every, kernel=config.kernel,
+        inputs=config.policy_inputs,
+    )  # fmt: skip

@@ -12,6 +12,7 @@ import numpy as np
 
 from npimitate.experiment.lift_criterion import lift_test, plan_completes_lift
 from npimitate.experiment.run_keys import RunKeys
+from npimitate.experiment.stage_results import PlannedMass
 from npimitate.experiment.teacher import Teacher
 from npimitate.inference.balance import UnbalancedDemonstrationError, learn_balance
 from npimitate.inference.planner_config import PlannerConfig
@@ -86,6 +87,39 @@ def plan_until_lift(
                 f"trials; planning again from the teacher (attempt {attempt + 2} of {attempts})"
             )
     return runs, kept
+
+
+def plan_mass(
+    mass: float, teacher_path: np.ndarray, latent_space, key: jax.Array, *, attempts: int,
+    planner: PlannerConfig, servo: ServoProfile, held: bool | None = None,
+    progress: ProgressCallback = silent, log=print,
+) -> PlannedMass:  # fmt: skip
+    """Plan ``mass`` with ``attempts`` planning runs (``plan_until_lift``), logging the outcome. A
+    mass that no posture near the offering pose holds still (``held`` False, from the run's
+    holding map) is planned once: no plan of it can end the lift."""
+    if attempts > 1 and held is False:
+        log(
+            f"plan {mass:g} kg: planned once, not {attempts} times: no posture near "
+            "the offering pose holds it still (holding map)"
+        )
+        attempts = 1  # no plan of it can end the lift: a second planning run is time lost
+    runs, kept = plan_until_lift(
+        mass, teacher_path, latent_space, key=key, attempts=attempts, config=planner,
+        progress=progress, log=log, servo=servo,
+    )  # fmt: skip
+    planned = PlannedMass(float(mass), tuple(runs), kept)
+    result = planned.result
+    log(
+        f"plan {mass:g} kg: {'stable' if result.stable else 'NOT stable'} after "
+        f"{result.plan_trials} trials, {result.seconds:.1f} s"
+        + (f" (planning run {kept + 1} of {len(runs)})" if len(runs) > 1 else "")
+    )
+    if result.stable and not planned.completes_lift:
+        log(
+            f"plan {mass:g} kg: warning: stable but it does not do the demonstrated lift "
+            "(it never nears the teacher's deepest or final posture); see report.json plans"
+        )
+    return planned
 
 
 def plan_masses(

@@ -15,7 +15,7 @@ Artifacts (all written atomically; nothing pickled):
   poses holds still (``npimitate.experiment.holding``), summarised in ``report.json``'s
   ``robot_limit``;
 - ``figures/*.png``: the paper's figures 2-7 redrawn from this run
-  (``npimitate.report.run_figures``).
+  (``npimitate.experiment.run_figures``).
 
 ``run_lift_experiment(config, out)`` runs the experiment and writes its folder, which appears only
 once complete (``npimitate.io.runfolder``).
@@ -26,13 +26,12 @@ from __future__ import annotations
 import datetime
 from pathlib import Path
 
-import numpy as np
-
 from npimitate.errors import NoStablePlanError
-from npimitate.experiment.histories import state_names
 from npimitate.experiment.lift_config import LiftExperimentConfig
+from npimitate.experiment.lift_report import policy_map_record
 from npimitate.experiment.lift_result import LiftResult, TrainingPlanError, run_lift
-from npimitate.experiment.lift_stages import PlannedMass
+from npimitate.experiment.run_figures import draw_run_figures
+from npimitate.experiment.stage_results import PlannedMass
 from npimitate.experiment.teacher import Teacher
 from npimitate.io.datasets import evaluation_dataset, latent_dataset
 from npimitate.io.plan_io import lift_plan_folder, write_plan_folder
@@ -40,7 +39,6 @@ from npimitate.io.provenance import plan_origin_record
 from npimitate.io.runfolder import atomic_path, open_run_folder, write_json, write_text
 from npimitate.progress import ProgressCallback, silent
 from npimitate.report.markdown import render_markdown
-from npimitate.report.run_figures import draw_run_figures
 
 
 def write_teacher(folder: Path, teacher: Teacher) -> None:
@@ -82,23 +80,9 @@ def write_plans(folder: Path, plans: dict[float, PlannedMass], teacher: Teacher,
 
 def write_policy(folder: Path, result: LiftResult) -> None:
     """``policy/policy_map.json`` and, with NUTS, ``policy/policy_nuts.nc``."""
-    config, fit = result.config, result.fit
-    policy = fit.policy
     (folder / "policy").mkdir(parents=True, exist_ok=True)
-    write_json(
-        folder / "policy" / "policy_map.json",
-        {
-            **fit.description(config),
-            "state": state_names(config.policy_inputs, result.teacher.latent.latent_dim),
-            "restarts_agree": bool(policy.restarts_agree),
-            "evidence": {k: v.tolist() for k, v in policy.evidence().items()},
-            "optimisation": [r.to_dict() for r in policy.restarts],
-            "hyperparameters": [
-                {k: np.asarray(v).tolist() for k, v in h.items()} for h in policy.hyperparameters
-            ],
-            "holdout_mse": fit.holdout_mse,
-        },
-    )
+    write_json(folder / "policy" / "policy_map.json",
+               policy_map_record(result.fit, result.teacher.latent.latent_dim))  # fmt: skip
     if result.nuts is not None:
         with atomic_path(folder / "policy" / "policy_nuts.nc") as tmp:
             result.nuts.posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")

@@ -196,3 +196,48 @@ def test_every_retargeting_key_reads_back():
         retargeting={"balance_limit": 0.0, "speed_limit": None, "lean_axis": False}
     )
     assert config_from_toml(config_to_toml(config)) == config
+
+
+def printed(argv, capsys) -> str:
+    assert main([*argv, "--print-config"]) == 0
+    return capsys.readouterr().out
+
+
+def test_every_experiment_command_reads_the_same_configuration(tmp_path, capsys):
+    """``plan``, ``fit-policy`` and ``evaluate`` read lift's configuration: the same defaults,
+    ``--quick`` and file, and options of lift's names setting the same fields."""
+    from plan_folders import write_fake_plan
+
+    assert printed(["plan", "--mass", "0"], capsys) == printed(["lift"], capsys)
+    assert printed(["plan", "--mass", "0", "--quick"], capsys) == printed(["lift", "--quick"],
+                                                                         capsys)  # fmt: skip
+    settings_file = tmp_path / "run.toml"
+    settings_file.write_text("seed = 7\nnuts_samples = 50\nplan_attempts = 2\n")
+    lift = printed(["lift", "--config", str(settings_file)], capsys)
+    assert "nuts_samples = 50" in lift and "seed = 7" in lift
+    assert printed(["plan", "--mass", "0", "--config", str(settings_file)], capsys) == lift
+    # an option given overrides the file, as lift's do
+    again = printed(["plan", "--mass", "0", "--config", str(settings_file), "--plan-attempts",
+                     "4", "--max-trials", "9"], capsys)  # fmt: skip
+    assert "plan_attempts = 4" in again and "max_trials = 9" in again
+    # on plan folders: the plans' demonstration and seed, and the file's other settings
+    plan = write_fake_plan(tmp_path / "plan")
+    for command in ("fit-policy", "evaluate"):
+        argv = [command, "--plan", str(plan), "--config", str(settings_file), "--policy-noise",
+                "0.05", "--out", str(tmp_path / "out")]  # fmt: skip
+        text = printed(argv, capsys)
+        assert 'demo = "synthetic"' in text and "seed = 0" in text
+        assert "nuts_samples = 50" in text and "policy_noise = 0.05" in text
+        reread = tmp_path / f"{command}.toml"
+        reread.write_text(text)
+        assert printed(["lift", "--config", str(reread)], capsys) == text  # lift reads it back
+
+
+def test_a_seed_the_plans_contradict_is_refused(tmp_path, capsys):
+    from plan_folders import write_fake_plan
+
+    plan = write_fake_plan(tmp_path / "plan")
+    argv = ["fit-policy", "--plan", str(plan), "--seed", "3", "--out", str(tmp_path / "out")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--seed" in err[0] and "plan.json" in err[0]

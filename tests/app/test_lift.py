@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -35,6 +36,53 @@ def report(tmp_path_factory):
     argv = ["lift", "--quick", "--config", str(config), "--no-filmstrip", "--out", str(out)]
     assert main(argv) == 0  # the default demonstration
     return json.loads((out / "report.json").read_text()), out
+
+
+GOLDEN_KEYS = Path(__file__).parent / "golden" / "report_keys.json"
+
+
+def key_types(value):
+    """The keys and value types of a JSON document: a dict's keys with theirs, a list as the
+    types of its elements (one entry where they agree), a leaf as its JSON type."""
+    if isinstance(value, dict):
+        return {k: key_types(v) for k, v in value.items()}
+    if isinstance(value, list):
+        kinds = [key_types(v) for v in value]
+        unique = [k for i, k in enumerate(kinds) if k not in kinds[:i]]
+        return unique[:1] if len(unique) == 1 else unique
+    if value is None:
+        return "null"
+    return {bool: "boolean", int: "number", float: "number", str: "string"}[type(value)]
+
+
+def type_differences(got, want, path="report") -> list[str]:
+    """Where ``got`` and ``want`` (``key_types``) differ: a key missing or added, or a type
+    changed. A null on either side matches any type (a value the run's outcome may leave out),
+    and so does an empty list."""
+    if "null" in (got, want) or [] in (got, want):
+        return []
+    if isinstance(got, dict) and isinstance(want, dict):
+        out = [f"{path}.{k}: missing" for k in want.keys() - got.keys()]
+        out += [f"{path}.{k}: not in the golden keys" for k in got.keys() - want.keys()]
+        for k in got.keys() & want.keys():
+            out += type_differences(got[k], want[k], f"{path}.{k}")
+        return out
+    if isinstance(got, list) and isinstance(want, list):
+        return [d for g in got for d in
+                min((type_differences(g, w, f"{path}[]") for w in want), key=len)]  # fmt: skip
+    return [] if got == want else [f"{path}: {got} where the golden keys have {want}"]
+
+
+def test_report_json_has_the_golden_keys_and_types(report, request):
+    """The report builder (``npimitate.experiment.lift_report``) against its golden file; after
+    an intended change to report.json rewrite it with ``--update-golden`` and read the diff."""
+    data, _ = report
+    data = {k: v for k, v in data.items() if k not in ("config", "versions")}  # their own tests
+    got = key_types(data)
+    if request.config.getoption("--update-golden"):
+        GOLDEN_KEYS.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+    differences = type_differences(got, json.loads(GOLDEN_KEYS.read_text()))
+    assert not differences, "\n".join(differences[:20])
 
 
 def test_report_has_the_contract_keys(report):
@@ -136,7 +184,7 @@ def test_report_has_the_contract_keys(report):
     limit = data["robot_limit"]
     assert set(limit) >= {"max_held_kg", "hold_s", "masses_kg", "poses"}
     # the holding map's masses: its grid up to the sweep's top, and every planned mass
-    from npimitate.experiment.lift_stages import HOLDING_KG
+    from npimitate.experiment.holding import HOLDING_KG
 
     top = max(data["policy"]["masses_kg"])
     planned = {p["mass_kg"] for p in data["plans"]}

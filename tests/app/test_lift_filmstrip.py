@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from npimitate.experiment import ComparisonRuns, open_loop_sweep
-from npimitate.report.run_figures import draw_filmstrip, filmstrip_or_warning
+from npimitate.experiment.run_figures import draw_filmstrip, filmstrip_or_warning
 from npimitate.sim.lift_task import STAND_POSE
 
 

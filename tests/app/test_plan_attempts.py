@@ -17,9 +17,11 @@ import pytest
 
 from npimitate.experiment import LiftExperimentConfig, planning_runs
 from npimitate.experiment.holding import HoldingMap
-from npimitate.experiment.lift_stages import PROBE_INDEX, HoldingStage, plan_stage, probe_stage
+from npimitate.experiment.lift_result import PROBE_INDEX
 from npimitate.experiment.run_keys import RunKeys
 from npimitate.experiment.run_writer import write_plans
+from npimitate.experiment.stage_results import HoldingStage
+from npimitate.experiment.stages.probe import probe_stage
 
 
 def key_id(key) -> tuple:
@@ -33,7 +35,7 @@ def planning_key(seed: int, index: int, attempt: int) -> tuple:
 
 @dataclasses.dataclass
 class Outcome:
-    """What the stand-in planner returns: only the fields ``plan_stage`` reads."""
+    """What the stand-in planner returns: only the fields planning reads."""
 
     mass_kg: float
     stable: bool
@@ -83,9 +85,11 @@ def plan_with(monkeypatch, tmp_path, outcomes, attempts, seed=3, holding=None):
     config = LiftExperimentConfig(seed=seed, plan_attempts=attempts)
     run = types.SimpleNamespace(config=config, written={}, seeds=seeds,
                                 teacher=Teacher(demo=Demonstration()))  # fmt: skip
-    planned = plan_stage(config, 1.0, np.zeros((5, 2)), None, RunKeys.from_seed(seed).plan(1),
-                         holding=holding,
-                         log=lambda message: None)  # fmt: skip
+    held = None if holding is None else holding.maps["offering"].holds(1.0)
+    planned = planning_runs.plan_mass(
+        1.0, np.zeros((5, 2)), None, RunKeys.from_seed(seed).plan(1), planner=config.planner,
+        attempts=attempts, servo=config.servo, held=held, log=lambda message: None,
+    )  # fmt: skip
     write_plans(tmp_path / "run", {1.0: planned}, run.teacher, config)
     summary = json.loads((tmp_path / "run" / "plans" / "1p00kg" / "plan.json").read_text())
     run.written = {str(folder): seed for folder, seed in written.items()}
@@ -176,7 +180,8 @@ def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     teacher = np.zeros((5, 2))
     probe_key = RunKeys.from_seed(3).plan(PROBE_INDEX)
     probe = probe_stage(
-        run.config, policy_run, teacher, None, plans, probe_key, log=lambda message: None
+        policy_run, teacher, None, plans, probe_key, planner=run.config.planner,
+        attempts=run.config.plan_attempts, servo=run.config.servo, log=lambda message: None,
     )
     assert probe.record == {"mass_kg": 1.0, "stable_plan_exists": True,
                             "plan_completes_lift": True, "verdict": "policy's limit",
@@ -187,7 +192,8 @@ def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     # a mass the run has not planned is planned for the probe
     policy_run = {**policy_run, "stable_range_kg": [0.0, 1.0]}
     probe = probe_stage(
-        run.config, policy_run, teacher, None, plans, probe_key, log=lambda message: None
+        policy_run, teacher, None, plans, probe_key, planner=run.config.planner,
+        attempts=run.config.plan_attempts, servo=run.config.servo, log=lambda message: None,
     )
     assert probe.record["mass_kg"] == 1.1 and probe.record["planned"] is True
     assert probe.record["verdict"].startswith("robot's limit")  # it stood without lifting

@@ -35,7 +35,10 @@ def test_existing_non_empty_folder_is_refused_without_force(tmp_path, capsys):
 @pytest.mark.slow
 def test_quick_plan_writes_every_artifact(tmp_path):
     out = tmp_path / "plan"
-    assert main(["plan", "--mass", "0", "--quick", "--max-trials", "1", "--out", str(out)]) == 0
+    with_posterior = tmp_path / "posterior.toml"
+    with_posterior.write_text("[planner]\nplan_posterior = true\n")  # --quick's has none
+    argv = ["plan", "--mass", "0", "--quick", "--config", str(with_posterior), "--max-trials", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
     summary = json.loads((out / "plan.json").read_text())
     assert PLAN_KEYS <= set(summary)
     assert summary["mass_kg"] == 0.0 and summary["trials"] == 1

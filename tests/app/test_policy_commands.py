@@ -25,8 +25,9 @@ from npimitate.experiment.demonstration import DEFAULT_DEMO
 from npimitate.sim.robot import COMPLIANT
 
 COMMANDS = ("fit-policy", "evaluate")
-POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "prior_mean", "noise", "noise_variance",
-               "restarts_agree", "optimisation", "hyperparameters", "holdout_mse"}  # fmt: skip
+POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "mean", "prior_mean", "noise",
+               "noise_variance", "noise_selection", "state", "restarts_agree", "evidence",
+               "optimisation", "hyperparameters", "holdout_mse"}  # fmt: skip
 HOLDOUT_KEYS = {"gp", "linear", "n_train", "n_test"}
 
 
@@ -221,13 +222,16 @@ def test_kernel_lists_parse_in_order_and_unknown_names_are_named():
         parse_kernel_names(" , ")
 
 
-def test_select_noise_needs_the_robot(tmp_path, capsys):
+@pytest.mark.parametrize("command", COMMANDS)
+def test_plans_in_other_latent_dimensions_than_their_teacher_are_refused(command, tmp_path,
+                                                                         capsys):  # fmt: skip
+    """The fake plan acts in 2 latent dimensions; the synthetic lift's latent space, rebuilt
+    from its plan.json, has 3 (the lean of the legs added)."""
     plan = write_fake_plan(tmp_path / "plan")
     out = tmp_path / "out"
-    argv = ["fit-policy", "--plan", str(plan), "--policy-noise", "select", "--out", str(out)]
-    assert main(argv) == 2
+    assert main([command, "--plan", str(plan), "--out", str(out)]) == 2
     err = one_line_error(capsys)
-    assert "--policy-noise" in err and "evaluate" in err
+    assert "--plan" in err and "2 latent dimensions" in err and "in 3" in err
     assert not out.exists()
 
 
@@ -257,18 +261,18 @@ def check_holdout(holdout, total_steps):
 
 
 @pytest.mark.slow
-def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_path, capsys):
+def test_fit_policy_writes_policy_map_json_with_the_options_given(plan_folder, tmp_path, capsys):
     plan, steps = plan_folder
     out = tmp_path / "policy"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    argv = ["fit-policy", "--plan", str(plan), "--kernel", "matern52", "--inputs", "posture+cop",
-            "--restarts", "2", "--policy-noise", "map", "--policy-mean", "posture",
+    argv = ["fit-policy", "--plan", str(plan), "--kernel", "matern52",
+            "--policy-inputs", "posture+cop", "--policy-noise", "map", "--policy-mean", "posture",
             "--out", str(out), "--force"]  # fmt: skip
     assert main(argv) == 0
-    assert str(out / "policy.json") in capsys.readouterr().out
+    assert str(out / "policy_map.json") in capsys.readouterr().out
     assert not (out / "notes.txt").exists()  # --force replaces the folder as a whole
-    summary = json.loads((out / "policy.json").read_text())
+    summary = json.loads((out / "policy_map.json").read_text())
     assert set(summary) == POLICY_KEYS
     assert summary["trained_on_kg"] == [0.0]
     assert summary["kernel"] == "matern52"
@@ -279,7 +283,7 @@ def test_fit_policy_writes_policy_json_with_the_options_given(plan_folder, tmp_p
     d_a = xr.open_dataset(plan / "plan.nc", engine="h5netcdf")["plan"].shape[1]  # with the lean
     assert len(summary["optimisation"]) == d_a  # one record per action dimension
     for record in summary["optimisation"]:
-        assert len(record["restart_losses"]) == 2  # --restarts 2
+        assert len(record["restart_losses"]) == 2  # lift's policy_restarts, 2
         assert record["loss"] <= min(v for v in record["restart_losses"] if v is not None)
     hyperparameters = summary["hyperparameters"]
     assert len(hyperparameters) == d_a  # one GP per latent action dimension
@@ -439,7 +443,8 @@ def test_evaluate_with_the_load_input_replays_a_plan_given_at_two_loads(plan_fol
     other = relabelled_plan(plan, tmp_path / "plan-0.5kg", 0.5)
     out = tmp_path / "evaluation"
     argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--sweep-masses", "0,0.25",
-            "--inputs", "cop+load+phase", "--policy-noise", "0.001", "--out", str(out)]  # fmt: skip
+            "--policy-inputs", "cop+load+phase", "--policy-noise", "0.001",
+            "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     result = json.loads((out / "evaluation.json").read_text())
     policy, open_loop = result["policy"], result["open_loop"]

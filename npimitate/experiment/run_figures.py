@@ -85,7 +85,7 @@ def draw_run_figures(
             "posture to draw its field over")  # fmt: skip
     labelled = {f"{h.mass_kg:g} kg plan": h.posture_and_cop() for h in histories}
     m = config.compare_mass_kg
-    runs_at_m = result.comparison_runs
+    runs_at_m = result.comparison.runs
     policy_states = np.column_stack(
         [np.asarray(latent.encode(runs_at_m.policy.joint_angles[0])), runs_at_m.policy.cop[0]]
     )
@@ -128,7 +128,7 @@ def draw_run_figures(
         fig = plot_holding_map(result.holding.maps, result.teacher.path)
         out.save("Robot's limit: holding maps near the lift's key poses", "holding_map.png", fig)
     if result.calibration is not None:
-        fig = plot_calibration(result.calibration)
+        fig = plot_calibration(result.calibration.record())
         out.save("Calibration: predicted against measured lift success", "calibration.png", fig)
     progress("figures", 6, 6)
     return out.captions
