@@ -12,8 +12,9 @@ To keep every jitted function at one shape across planning trials the GP is a sp
 with a fixed number ``n`` of training pairs and a fixed number ``m`` of inducing inputs chosen among
 them (``APPROXIMATIONS``): the deterministic training conditional (DTC, projected process), the
 variational free energy (VFE: DTC's predictions, its evidence less the trace of ``K_nn - Q_nn``
-over twice the noise, Titsias 2009; the planner's default, ``PlannerConfig``) or the fully independent training conditional
-(FITC: the diagonal of ``K_nn - Q_nn`` added to the noise, Snelson & Ghahramani 2006). Each one's
+over twice the noise, Titsias 2009; the planner's default, ``PlannerConfig``) or the fully
+independent training conditional (FITC: the diagonal of ``K_nn - Q_nn`` added to the noise,
+Snelson & Ghahramani 2006). Each one's
 marginal likelihood costs ``O(n m^2)`` and a prediction ``O(m^2)``, which is what makes rolling the
 model through every step of the motion inside the planning DBN cheap.
 
