@@ -19,10 +19,20 @@ A table sits in a document between the lines ``<!-- table:NAME -->`` and
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 from pathlib import Path
+
+from npimitate.report.tables import (
+    load_records,
+    plans_lift,
+    range_to,
+    results_table,
+    run_stopped,
+    seeds_label,
+    span,
+    trials_per_seed,
+)
 
 DOCS = Path(__file__).resolve().parent
 RUNS = DOCS / "runs"
@@ -30,198 +40,7 @@ DOCUMENTS = (DOCS.parent / "README.md", DOCS / "results.md")
 
 
 def _load(folder: str) -> dict[str, dict]:
-    paths = sorted((RUNS / folder).glob("*.json"), key=lambda p: (len(p.stem), p.stem))
-    return {p.stem: json.loads(p.read_text()) for p in paths}
-
-
-def _span(values, spec=".2f") -> str:
-    values = [v for v in values if v is not None]
-    if not values:
-        return "none"
-    lo, hi = format(min(values), spec), format(max(values), spec)
-    return lo if lo == hi else f"{lo} to {hi}" if min(values) < 0 else f"{lo}-{hi}"
-
-
-def _swept(record: dict) -> list[tuple[float, bool]]:
-    """(mass, completed) of the policy's sweep, from a report.json or an evaluation.json."""
-    masses = record["policy"].get("masses_kg", record.get("masses_kg"))
-    return list(zip(masses, record["policy"]["stable"], strict=True))
-
-
-def _lifts_to_1kg(record: dict) -> bool:
-    """The policy completes every swept mass from 0 to 1.0 kg."""
-    return all(ok for m, ok in _swept(record) if m <= 1.0 + 1e-9)
-
-
-def _range_to(record: dict) -> float | None:
-    """The heaviest mass of the policy's run of completed lifts from 0 kg."""
-    top = None
-    for m, ok in _swept(record):
-        if not ok:
-            break
-        top = m
-    return top
-
-
-def _cop_closer(record: dict) -> bool:
-    versus = record["policy_vs_plan"]
-    return versus["cop_rmse_policy"] < versus["cop_rmse_open_loop"]
-
-
-def _stopped(record: dict) -> bool:
-    """The record is a run's manifest: the run stopped before it learned a policy."""
-    return record.get("status") == "failed"
-
-
-def _plans_lift(record: dict, masses=(0.0, 1.0)) -> bool:
-    by = {p["mass_kg"]: p for p in record["plans"]}
-    return all(m in by and by[m]["completes_lift"] for m in masses)
-
-
-def _trials(records: dict[str, dict], mass: float) -> str:
-    """The kept planning run's trials of ``mass`` per seed, with the planning runs where more
-    than one was needed (``trials/runs``)."""
-    cells = []
-    for r in records.values():
-        plan = next((p for p in r["plans"] if p["mass_kg"] == mass), None)
-        if plan is None:
-            cells.append("-")
-            continue
-        runs = plan.get("attempts", 1)
-        cells.append(f"{plan['trials']}" + (f"/{runs}" if runs > 1 else ""))
-    return ", ".join(cells)
-
-
-def _baseline(record: dict, name: str) -> dict | None:
-    return (record.get("baselines") or {}).get("controllers", {}).get(name)
-
-
-def _reach(records, name) -> str:
-    rows = [_baseline(r, name) for r in records.values()]
-    rows = [row for row in rows if row is not None]
-    if not rows:
-        return "not run"
-    censored = sum(row["censored"] for row in rows)
-    reach = [row["max_stable_mass_kg"] for row in rows]
-    if all(m is None for m in reach):
-        return "none lifts 0 kg"
-    failed = sum(m is None for m in reach)
-    return (f"to {_span(reach, '.1f')} kg"
-            + (f" ({censored} at the sweep's top)" if censored else "")
-            + (f"; {failed} lift none" if failed else ""))  # fmt: skip
-
-
-COMPARED = ("lightest_plan", "heaviest_plan", "nearest_plan", "linear_policy", "gp_cop_frozen")
-
-
-def _perturbed(records) -> dict[str, str]:
-    totals = {name: [] for name in (*COMPARED, "gp_policy")}
-    for r in records.values():
-        for name in totals:
-            row = _baseline(r, name)
-            totals[name].append(None if row is None else row["perturbed_total"])
-    runs = [r.get("baselines") for r in records.values() if r.get("baselines")]
-    if not runs or any(v is None for v in totals["gp_policy"]):
-        return {"beats_all": "not run", "beats_frozen": "not run", "counts": "not run"}
-    n = len(records)
-    per_seed = runs[0]["perturbed_runs"] * len(runs[0]["perturbed_masses_kg"])
-    gp = totals["gp_policy"]
-    beats_all = sum(all(g > totals[b][i] for b in COMPARED) for i, g in enumerate(gp))
-    beats_frozen = sum(g > f for g, f in zip(gp, totals["gp_cop_frozen"], strict=True))
-    counts = ", ".join(f"{LABELS[name]} {sum(totals[name])}" for name in (*COMPARED, "gp_policy"))
-    return {
-        "beats_all": f"{beats_all} of {n}",
-        "beats_frozen": f"{beats_frozen} of {n}",
-        "counts": f"of {per_seed * n}: {counts}",
-    }
-
-
-LABELS = {"lightest_plan": "0 kg plan", "heaviest_plan": "1.0 kg plan",
-          "nearest_plan": "nearest plan", "linear_policy": "linear policy",
-          "gp_cop_frozen": "GP, COP frozen", "gp_policy": "GP policy"}  # fmt: skip
-
-
-def _column(seeds: dict[str, dict]) -> dict[str, str]:
-    """The figures of one set of seeds' ``report.json`` records, by row."""
-    runs = {name: r for name, r in seeds.items() if not _stopped(r)}
-    stopped = [f"{name.removeprefix('seed')} ({r['error']})" for name, r in seeds.items()
-               if _stopped(r)]  # fmt: skip
-    n = len(runs)
-    if not n:
-        return {"runs": f"0 of {len(seeds)}; stopped: seed " + "; seed ".join(stopped)}
-    open_loop = [r["open_loop"]["max_stable_mass_kg"] for r in runs.values()]
-    fails = sum(m is not None and m < 1.0 for m in open_loop)
-    reach = [_range_to(r) for r in runs.values()]
-    gp_better = sum(r["holdout_mse"]["gp"] < r["holdout_mse"]["linear"] for r in runs.values())
-    perturbed = _perturbed(runs)
-    return {
-        "runs": f"{n} of {len(seeds)}"
-        + (f"; stopped: seed {'; seed '.join(stopped)}" if stopped else ""),
-        "plans": f"{sum(_plans_lift(r) for r in seeds.values())} of {len(seeds)} "
-        f"(trials per seed, 0 kg: {_trials(seeds, 0.0)}; 1.0 kg: {_trials(seeds, 1.0)})",
-        "open_loop": f"{fails} of {n} (lifts to {_span(open_loop, '.1f')} kg)",
-        "lifts": f"{sum(map(_lifts_to_1kg, runs.values()))} of {n} "
-        + (f"(to {_span(reach, '.1f')} kg)" if any(m is not None for m in reach)
-           else "(none lifts 0 kg)"),
-        "mse": f"{gp_better} of {n} "
-        f"(GP {_span([r['holdout_mse']['gp'] for r in runs.values()], '.1e')}, "
-        f"linear {_span([r['holdout_mse']['linear'] for r in runs.values()], '.2f')})",
-        "cop": f"{sum(map(_cop_closer, runs.values()))} of {n} (policy "
-        f"{_span([r['policy_vs_plan']['cop_rmse_policy'] for r in runs.values()], '.3f')}, "
-        f"0 kg plan "
-        f"{_span([r['policy_vs_plan']['cop_rmse_open_loop'] for r in runs.values()], '.3f')})",
-        "beats_all": perturbed["beats_all"],
-        "beats_frozen": perturbed["beats_frozen"],
-        "perturbed": perturbed["counts"],
-        **{f"reach_{name}": _reach(runs, name) for name in (*COMPARED, "gp_policy")},
-        "limit": f"{_span([r['robot_limit']['max_held_kg'] for r in runs.values()], '.1f')} kg",
-        "variance": _span([sum(r["latent"]["explained_variance"]) for r in runs.values()],
-                          ".3f"),  # fmt: skip
-        "seconds": _span([r["seconds_total"] for r in runs.values()], ".0f"),
-    }
-
-
-ROWS = (
-    ("runs", "runs that learn a policy (the rows below are over these)", ""),
-    ("plans", "0 kg and 1.0 kg plans that do the lift within the planner's budget (3 planning "
-              "runs x 10 trials; trials/runs where more than one run was needed)", "all"),
-    ("open_loop", "the open-loop 0 kg plan fails below 1.0 kg", "fails above 0.4 kg"),
-    ("lifts", "the policy lifts every mass 0-1.0 kg", "0-1.2 kg"),
-    ("mse", "GP hold-out MSE below the linear fit's (interleaved steps)", "0.023 / 0.339"),
-    ("cop", "COP at 0.5 kg closer to the 0.5 kg plan's than the open-loop 0 kg plan's",
-     "match closely"),
-    ("beats_all", "perturbed lifts: the GP policy completes more than every baseline",
-     "not reported"),
-    ("beats_frozen", "perturbed lifts: the GP policy completes more than with its COP frozen",
-     "not reported"),
-    ("perturbed", "perturbed lifts completed, all seeds", "not reported"),
-    ("reach_heaviest_plan", "unperturbed: the 1.0 kg plan open loop lifts from 0 kg", ""),
-    ("reach_nearest_plan", "unperturbed: the nearest plan by sensed load lifts from 0 kg", ""),
-    ("reach_linear_policy", "unperturbed: the linear policy closed loop lifts from 0 kg",
-     "not run closed loop"),
-    ("reach_gp_cop_frozen", "unperturbed: the GP with its COP frozen lifts from 0 kg", ""),
-    ("limit", "heaviest mass a posture near the final pose holds still", "1.2 kg"),
-    ("variance", "variance explained by 2 latent dimensions", "0.98"),
-    ("seconds", "seconds per run (up to four at a time on 2 cores)", ""),
-)  # fmt: skip
-
-
-def _table(columns: list[tuple[str, dict[str, dict]]]) -> str:
-    columns = [(head, _column(seeds)) for head, seeds in columns if seeds]
-    head = "| result | paper | " + " | ".join(h for h, _ in columns) + " |\n|---|---|"
-    head += "---|" * len(columns)
-    lines = [f"| {label} | {paper} | " + " | ".join(c.get(key, "") for _, c in columns) + " |"
-             for key, label, paper in ROWS]  # fmt: skip
-    return head + "\n" + "\n".join(lines)
-
-
-def _seeds_label(records: dict) -> str:
-    seeds = sorted(int(name.removeprefix("seed")) for name in records)
-    if not seeds:
-        return "no seeds"
-    if seeds == list(range(seeds[0], seeds[-1] + 1)):
-        return f"seeds {seeds[0]}-{seeds[-1]}"
-    return "seeds " + ", ".join(map(str, seeds))
+    return load_records(RUNS / folder)
 
 
 def default_table() -> str:
@@ -230,14 +49,14 @@ def default_table() -> str:
     default, other = _load("default"), _load("servo_other")
     name = next(iter(default.values()))["robot"]["servo_profile"] if default else "?"
     other_name = next(iter(other.values()))["robot"]["servo_profile"] if other else "?"
-    return _table([(f"default (`{name}` servos), {_seeds_label(default)}", default),
-                   (f"`--servo {other_name}`, {_seeds_label(other)}", other)])  # fmt: skip
+    return results_table([(f"default (`{name}` servos), {seeds_label(default)}", default),
+                   (f"`--servo {other_name}`, {seeds_label(other)}", other)])  # fmt: skip
 
 
 def quick_table() -> str:
     """The same rows for ``lift --quick`` over its seeds (``quick/``)."""
     quick = _load("quick")
-    return _table([(f"`--quick`, {_seeds_label(quick)}", quick)])
+    return results_table([(f"`--quick`, {seeds_label(quick)}", quick)])
 
 
 def balance_table() -> str:
@@ -249,13 +68,13 @@ def balance_table() -> str:
     lines = []
     for label, seeds in (("lean learned from static holds (sensors only)", learned),
                          ("centre of mass computed from the model (pre-lean)", prelean)):
-        runs = {k: r for k, r in seeds.items() if not _stopped(r)}
-        reach = [_range_to(r) for r in runs.values()]
+        runs = {k: r for k, r in seeds.items() if not run_stopped(r)}
+        reach = [range_to(r) for r in runs.values()]
         lines.append(
-            f"| {label} | {sum(_plans_lift(r) for r in seeds.values())} of {len(seeds)} "
-            f"| {_trials(seeds, 0.0)} | {_trials(seeds, 1.0)} "
-            f"| {_span([r['open_loop']['max_stable_mass_kg'] for r in runs.values()], '.1f')} "
-            f"| {_span(reach, '.1f')} |"
+            f"| {label} | {sum(plans_lift(r) for r in seeds.values())} of {len(seeds)} "
+            f"| {trials_per_seed(seeds, 0.0)} | {trials_per_seed(seeds, 1.0)} "
+            f"| {span([r['open_loop']['max_stable_mass_kg'] for r in runs.values()], '.1f')} "
+            f"| {span(reach, '.1f')} |"
         )
     head = ("| balance | 0 and 1.0 kg plans that lift | trials, 0 kg (trials/runs) | trials, "
             "1.0 kg | open-loop 0 kg plan lifts to (kg) | policy lifts from 0 kg to (kg) |"
@@ -266,7 +85,7 @@ def balance_table() -> str:
 def lean_table() -> str:
     """Per training mass over the default's seeds: the static holds, the COP's slope against the
     lean they measured, the lean prior they gave and the plan's own lean."""
-    runs = {k: r for k, r in _load("default").items() if not _stopped(r)}
+    runs = {k: r for k, r in _load("default").items() if not run_stopped(r)}
     lines = []
     for mass in (0.0, 1.0):
         plans = [p for r in runs.values() for p in r["plans"] if p["mass_kg"] == mass]
@@ -276,14 +95,14 @@ def lean_table() -> str:
         prior = [x["prior"] for x in leans]
         slopes = [b for x in prior for b in x["cop_per_rad"]]
         lines.append(
-            f"| {mass:g} | {_span([x['holds'] for x in prior], 'd')} "
-            f"({_span([x['tipped'] for x in prior], 'd')} tipped) "
-            f"| {_span(slopes, '.1f')} "
-            f"| {_span([x['prior_lean_rad']['mean'] for x in prior], '.3f')} / "
-            f"{_span([x['prior_lean_rad']['max'] for x in prior], '.3f')} "
+            f"| {mass:g} | {span([x['holds'] for x in prior], 'd')} "
+            f"({span([x['tipped'] for x in prior], 'd')} tipped) "
+            f"| {span(slopes, '.1f')} "
+            f"| {span([x['prior_lean_rad']['mean'] for x in prior], '.3f')} / "
+            f"{span([x['prior_lean_rad']['max'] for x in prior], '.3f')} "
             f"| {leans[0]['prior_scale_rad']:g} "
-            f"| {_span([x['plan_lean_rad']['mean'] for x in leans], '.3f')} / "
-            f"{_span([x['plan_lean_rad']['max'] for x in leans], '.3f')} |"
+            f"| {span([x['plan_lean_rad']['mean'] for x in leans], '.3f')} / "
+            f"{span([x['plan_lean_rad']['max'] for x in leans], '.3f')} |"
         )
     head = ("| mass (kg) | static holds per seed | COP per rad of lean | prior lean, mean / max "
             "over the motion (rad) | prior scale (rad) | plan's lean, mean / max (rad) |\n|"
@@ -373,8 +192,8 @@ def planner_balance_table() -> str:
             f"| {label} | {light} of {len(seeds)} | {heavy} of {len(seeds)} "
             f"| {both} of {len(seeds)} "
             f"| {trials(0.0)} | {trials(1.0)} "
-            f"| {'none' if not ranges else _span(ranges, 'g') + ' kg'} "
-            f"| {_span(leans, '.2f') if leans else '-'} |"
+            f"| {'none' if not ranges else span(ranges, 'g') + ' kg'} "
+            f"| {span(leans, '.2f') if leans else '-'} |"
         )
     head = ("| planner | 0 kg plans that lift | 1.0 kg plans that lift | both | trials, 0 kg "
             "(10: budget spent) | trials, 1.0 kg | the lifting 0 kg plans lift open loop "

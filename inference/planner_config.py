@@ -106,7 +106,9 @@ class PlannerConfig:
             width (``fit_plan_posterior(check_scale=...)``; both fits, and every plan's, share one
             compiled program, so the check costs a second or two); None: one fit, unchecked.
         predictive_paths: Monte Carlo paths of the model's prediction for an executed plan.
-        time_limit_s: wall-time bound; the loop stops with "no stable plan" past it.
+        time_limit_s: a wall-time bound; the loop stops with "no stable plan" past it. None (the
+            default): none, so that ``max_trials`` alone decides, and a run gives the same
+            result on a busy machine as on an idle one.
     """
 
     max_trials: int = 10
@@ -156,7 +158,7 @@ class PlannerConfig:
     posterior_draws: int = 100
     posterior_check_scale: float | None = 5.0
     predictive_paths: int = 64
-    time_limit_s: float | None = 240.0
+    time_limit_s: float | None = None
 
     def __post_init__(self) -> None:
         positive_ints = (

@@ -18,6 +18,7 @@ it uses the policy mean and reports ``confident=False``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -40,7 +41,9 @@ class RuntimePolicy:
     """Jitted / NumPy callable ``state (d_s,) -> (mean (d_a,), variance (d_a,))`` of a GP policy.
 
     The NumPy path reuses internal buffers, so one instance must not be called from several
-    threads at once (the returned arrays are new on every call).
+    threads at once (the returned arrays are new on every call); ``copy.deepcopy`` gives one
+    with buffers of its own (sharing the read-only arrays and the compiled programs), for
+    another thread.
 
     Args:
         fit: a ``GPPolicyFit`` with exact posteriors (``fit_gp_policy``).
@@ -65,6 +68,16 @@ class RuntimePolicy:
         if self._fast:
             self._build_numpy(fit.posteriors, sx, mx, sy)
         self._build_jax(fit, sx, mx, sy, my)
+
+    def __deepcopy__(self, memo) -> RuntimePolicy:
+        new = copy.copy(self)
+        if self._fast:  # the buffers a call writes; ``_phi_s``, ``_phi_sq`` are views of ``_phi``
+            d = self.state_dim
+            new._phi = self._phi.copy()
+            new._phi_s, new._phi_sq = new._phi[:d], new._phi[d : 2 * d]
+            new._e = np.empty_like(self._e)
+        memo[id(self)] = new
+        return new
 
     # ---- NumPy single-state path (squared exponential)
     def _build_numpy(self, posts, sx, mx, sy):

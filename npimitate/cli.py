@@ -20,6 +20,7 @@ from pathlib import Path
 import click
 
 from npimitate import __version__, configure
+from npimitate.commands.choices import THREADS_VARIABLE
 from npimitate.errors import BadInput, NoStablePlanError, one_line
 from npimitate.runtime import restart_with_fixed_hash_seed
 
@@ -32,6 +33,9 @@ COMMANDS: dict[str, str] = {
     "evaluate": "npimitate.commands.evaluate:evaluate",
     "lift": "npimitate.commands.lift:lift",
     "hold-map": "npimitate.commands.hold_map:hold_map",
+    "play": "npimitate.commands.play:play",
+    "sweep": "npimitate.commands.sweep:sweep",
+    "table": "npimitate.commands.table:table",
 }
 
 
@@ -74,7 +78,10 @@ def configured(command: click.Command) -> click.Command:
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="npimitate")
-def cli() -> None:
+@click.option("--threads", type=click.IntRange(1, 256), default=None,
+              help="Threads of the batched simulations (default: every core; the environment "
+              "variable NPIMITATE_THREADS). Results never depend on it.")  # fmt: skip
+def cli(threads: int | None) -> None:
     """Teach a simulated humanoid to lift objects of unseen mass from one demonstration.
 
     After Grimes & Rao, "Learning Nonparametric Policies by Imitation" (IROS 2008).
@@ -82,6 +89,8 @@ def cli() -> None:
     (default ~/.cache/npimitate/jax; 'off' switches the cache off). 'npimitate --debug CMD ...'
     shows the traceback of an internal error instead of writing it to a log file.
     """
+    if threads is not None:
+        os.environ[THREADS_VARIABLE] = str(threads)  # read by npimitate.sim.rollout
 
 
 def main(argv: list[str] | None = None) -> int:

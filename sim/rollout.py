@@ -84,6 +84,27 @@ def _hold_after_failure(values: np.ndarray, fail_step: np.ndarray) -> np.ndarray
     return np.take_along_axis(values, last.reshape(last.shape + (1,) * (values.ndim - 2)), axis=1)
 
 
+THREADS_VARIABLE = "NPIMITATE_THREADS"
+"""The environment variable that sets the simulation threads (``npimitate --threads N`` sets it;
+unset: every core)."""
+
+
+def rollout_threads(nthread: int | None = None) -> int:
+    """The threads a batch of episodes runs on: ``nthread``, else ``NPIMITATE_THREADS``, else
+    every core. A row's result never depends on it."""
+    if nthread is None:
+        text = os.environ.get(THREADS_VARIABLE, "").strip()
+        try:
+            nthread = int(text) if text else os.cpu_count() or 1
+        except ValueError:
+            raise ValueError(
+                f"{THREADS_VARIABLE}: expected a positive integer, got {text!r}"
+            ) from None
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or nthread < 1:
+        raise ValueError(f"nthread: expected a positive number of threads, got {nthread!r}")
+    return nthread
+
+
 def rollout(
     actions: np.ndarray,
     masses: np.ndarray,
@@ -93,7 +114,8 @@ def rollout(
     bounds: FailureBounds | None = None,
     servo: ServoProfile = COMPLIANT,
 ) -> RolloutResult:
-    """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default all).
+    """Run ``B`` open-loop episodes with ``mujoco.rollout`` on ``nthread`` threads (default
+    ``rollout_threads()``).
 
     ``actions (B, T, 25)``: joint position targets (rad) per control step; ``masses (B,)`` kg, one
     per row (each row gets its own copy of the model). Every row starts from the settled start at
@@ -109,11 +131,7 @@ def rollout(
     a = validate_targets(a, a.shape, "actions")
     q0 = validate_pose(pose)
     bounds = bounds or FailureBounds()
-    if nthread is None:
-        nthread = os.cpu_count() or 1
-    if nthread < 1:
-        raise ValueError(f"nthread: expected a positive number of threads, got {nthread}")
-
+    nthread = rollout_threads(nthread)
     base, kin = shared_model(servo)
     T, S = a.shape[1], kin.substeps
     models, states, warmstarts = [], [], []

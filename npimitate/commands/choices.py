@@ -17,3 +17,4 @@ DEFAULT_POLICY_NOISE = "select"  # npimitate.experiment.policy_choice
 POLICY_NOISE_VARIANCE = 1e-2  # npimitate.experiment.policy_choice
 SERVO_NAMES = ("compliant", "rigid")  # npimitate.sim.robot.SERVO_PROFILES
 FULL_SWEEP_KG = tuple(round(0.1 * i, 1) for i in range(26))  # npimitate.experiment.lift_config
+THREADS_VARIABLE = "NPIMITATE_THREADS"  # npimitate.sim.rollout.THREADS_VARIABLE

@@ -209,7 +209,9 @@ def fit_policy(ctx: click.Context, out, force, plans, demo, seed, kernel, policy
 
     Every holdout_every-th time step is held out; writes policy_map.json (lift's policy/
     policy_map.json): how the policy was chosen, the MAP hyperparameters, whether the restarts
-    agree, and the hold-out MSE of the GP and of the linear least-squares baseline.
+    agree, and the hold-out MSE of the GP and of the linear least-squares baseline; and
+    policy.nc, the policy to run again (npimitate play), with the first --plan as its nominal
+    plan.
     """
     read = read_plans(ctx, plans, POLICY_FIELDS, out, force)
     if read is None:
@@ -218,8 +220,10 @@ def fit_policy(ctx: click.Context, out, force, plans, demo, seed, kernel, policy
     from npimitate.errors import checking_input
     from npimitate.experiment.lift_report import policy_map_record
     from npimitate.experiment.lift_result import policy_settings
+    from npimitate.experiment.policy_choice import policy_controller
     from npimitate.experiment.run_keys import RunKeys
     from npimitate.experiment.stages.policy import policy_stage
+    from npimitate.io.policy_file import write_policy_file
     from npimitate.io.runfolder import open_run_folder, write_json
 
     with checking_input():
@@ -230,6 +234,12 @@ def fit_policy(ctx: click.Context, out, force, plans, demo, seed, kernel, policy
             policy_settings(config), servo=config.servo, log=lambda message: None,
         )  # fmt: skip
         write_json(folder / "policy_map.json", policy_map_record(fit, teacher.latent.latent_dim))
+        controller = policy_controller(
+            teacher.latent, fit.policy, histories, histories[0].actions,
+            margin=config.entropy_margin, threshold=config.entropy_threshold, servo=config.servo,
+        )  # fmt: skip
+        write_policy_file(folder / "policy.nc", fit.policy, controller, teacher.path,
+                          fit.description, config.servo)  # fmt: skip
         holdout = fit.holdout_mse
         click.echo(
             f"hold-out MSE: GP {holdout['gp']:.4g}, linear {holdout['linear']:.4g} "

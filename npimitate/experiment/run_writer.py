@@ -8,9 +8,10 @@ Artifacts (all written atomically; nothing pickled):
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;
   where a mass was planned more than once (``plan_attempts``), the planning runs not kept are
   plan folders of their own, ``plans/<mass>kg/attempt-<n>/``;
-- ``policy/policy_map.json`` (MAP hyperparameters, restarts, evidence), ``policy/policy_nuts.nc``
+- ``policy/policy_map.json`` (MAP hyperparameters, restarts, evidence), ``policy/policy.nc``
+  (the fitted policy, to run again: ``npimitate play``), ``policy/policy_nuts.nc``
   (InferenceData of NUTS over the hyperparameters);
-- ``evaluation.nc``: sensor traces of both sweeps;
+- ``evaluation.nc``: sensor traces and MuJoCo ``qpos`` of every sweep;
 - ``holding_map.json``: which swept masses each posture near the lift's deepest and offering
   poses holds still (``npimitate.experiment.holding``), summarised in ``report.json``'s
   ``robot_limit``;
@@ -35,6 +36,7 @@ from npimitate.experiment.stage_results import PlannedMass
 from npimitate.experiment.teacher import Teacher
 from npimitate.io.datasets import evaluation_dataset, latent_dataset
 from npimitate.io.plan_io import lift_plan_folder, write_plan_folder
+from npimitate.io.policy_file import write_policy_file
 from npimitate.io.provenance import plan_origin_record
 from npimitate.io.runfolder import atomic_path, open_run_folder, write_json, write_text
 from npimitate.progress import ProgressCallback, silent
@@ -79,10 +81,14 @@ def write_plans(folder: Path, plans: dict[float, PlannedMass], teacher: Teacher,
 
 
 def write_policy(folder: Path, result: LiftResult) -> None:
-    """``policy/policy_map.json`` and, with NUTS, ``policy/policy_nuts.nc``."""
+    """``policy/policy_map.json``, ``policy/policy.nc`` (the policy to run again,
+    ``npimitate.io.policy_file``) and, with NUTS, ``policy/policy_nuts.nc``."""
     (folder / "policy").mkdir(parents=True, exist_ok=True)
     write_json(folder / "policy" / "policy_map.json",
                policy_map_record(result.fit, result.teacher.latent.latent_dim))  # fmt: skip
+    write_policy_file(folder / "policy" / "policy.nc", result.fit.policy,
+                      result.evaluation.controller, result.teacher.path, result.fit.description,
+                      result.config.servo)  # fmt: skip
     if result.nuts is not None:
         with atomic_path(folder / "policy" / "policy_nuts.nc") as tmp:
             result.nuts.posterior.idata.to_netcdf(str(tmp), engine="h5netcdf")

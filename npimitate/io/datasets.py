@@ -34,6 +34,16 @@ def latent_dataset(demo, latent, z):
     )
 
 
+def qpos_of(states: np.ndarray) -> np.ndarray:
+    """MuJoCo's ``qpos`` (the free base's position and quaternion, then every joint) of full
+    physics states ``(..., nstate)`` (``mjSTATE_FULLPHYSICS``: time, qpos, qvel, ...)."""
+    from npimitate.sim.lift_task import shared_model
+    from npimitate.sim.robot import COMPLIANT
+
+    _, kin = shared_model(COMPLIANT)
+    return np.asarray(states)[..., kin.qpos_start : kin.qpos_start + kin.nq]
+
+
 def evaluation_dataset(sweeps) -> xr.Dataset:
     """``evaluation.nc`` of ``npimitate.experiment.sweeps.MassSweeps``: joint angles and sensor
     traces of every sweep, per mass, the lifts each completed, and the steps at which the policy's
@@ -55,6 +65,8 @@ def evaluation_dataset(sweeps) -> xr.Dataset:
         for field, dims in fields.items():
             data[f"{name}_{field}"] = (dims, np.asarray(getattr(result, field)))
         data[f"{name}_completed_lift"] = ("mass", np.asarray(lifted, dtype=bool))
+        if result.states is not None:  # MuJoCo's qpos: the whole body, to replay a lift
+            data[f"{name}_qpos"] = (("mass", "time", "qpos"), qpos_of(result.states))
     data["policy_gated"] = (("mass", "time"), np.asarray(sweeps.gated, dtype=bool))
     masses = sweeps.masses_kg
     return xr.Dataset(
@@ -64,5 +76,6 @@ def evaluation_dataset(sweeps) -> xr.Dataset:
                "(heavier_plan_*) and closed-loop GP policy, per mass (kg); cop in [-1, 1] "
                "(heel to toe), pitch_rate in rad/s, joint angles in rad; "
                "fail_step -1: no fall; policy_gated: the entropy gate handed that step to "
-               "the nominal 0 kg plan"},
+               "the nominal 0 kg plan; *_qpos: MuJoCo's qpos after each step (mj_forward of it "
+               "redraws the robot)"},
     )  # fmt: skip

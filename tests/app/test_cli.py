@@ -3,6 +3,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
+from npimitate.cli import main
+
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -78,8 +82,9 @@ def test_the_options_names_are_those_of_the_modules_that_define_them():
     from npimitate.commands import choices
     from npimitate.experiment import demonstration, histories, lift_config, policy_choice
     from npimitate.models import gp_policy, kernels
-    from npimitate.sim import robot
+    from npimitate.sim import robot, rollout
 
+    assert choices.THREADS_VARIABLE == rollout.THREADS_VARIABLE
     assert choices.DEFAULT_DEMO == demonstration.DEFAULT_DEMO
     assert choices.POLICY_INPUTS == histories.POLICY_INPUTS
     assert choices.DEFAULT_POLICY_INPUTS == histories.DEFAULT_POLICY_INPUTS
@@ -146,3 +151,17 @@ def test_a_fault_of_the_program_is_an_internal_error_with_its_traceback_logged(
     bad = ["lift", "--quick", "--demo", str(tmp_path / "missing.bvh"), "--out", str(tmp_path / "r")]
     assert main(bad) == 2  # bad input stays bad input
     assert "missing.bvh" in capsys.readouterr().err
+
+
+def test_threads_sets_the_simulations_threads_and_is_checked(monkeypatch, capsys):
+    from npimitate.sim.rollout import THREADS_VARIABLE, rollout_threads
+
+    monkeypatch.delenv(THREADS_VARIABLE, raising=False)
+    assert main(["--threads", "3", "lift", "--quick", "--print-config"]) == 0
+    assert rollout_threads() == 3
+    monkeypatch.setenv(THREADS_VARIABLE, "many")
+    with pytest.raises(ValueError, match=THREADS_VARIABLE):
+        rollout_threads()
+    capsys.readouterr()
+    assert main(["--threads", "0", "lift", "--print-config"]) == 2
+    assert "--threads" in capsys.readouterr().err

@@ -294,3 +294,71 @@ def test_existing_run_folder_is_refused(report, capsys):
     _, out = report
     assert main(["lift", "--quick", "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
+
+
+def test_the_policy_file_plays_the_runs_policy_again(report, capsys):
+    """Known answer: the policy reloaded from policy/policy.nc, closed loop at a swept mass,
+    does step for step what the run's sweep recorded there (evaluation.nc)."""
+    import numpy as np
+    import xarray as xr
+
+    from npimitate.experiment.playback import play
+    from npimitate.io.datasets import qpos_of
+    from npimitate.io.policy_file import read_policy_file
+
+    _, out = report
+    policy = read_policy_file(out / "policy" / "policy.nc")
+    with xr.open_dataset(out / "evaluation.nc", engine="h5netcdf") as ds:
+        swept = ds.sel(mass=0.5).load()
+    result, lifted = play(policy, 0.5)
+    np.testing.assert_array_equal(result.joint_angles[0], swept["policy_joint_angles"].values)
+    assert lifted == bool(swept["policy_completed_lift"])
+    np.testing.assert_array_equal(swept["policy_qpos"].values, qpos_of(result.states[0]))
+    assert main(["play", str(out), "--mass", "0.5"]) == 0
+    said = capsys.readouterr().out
+    assert said.startswith("0.5 kg: ") and ("completed the lift" in said) == lifted
+
+
+def test_a_changed_or_foreign_policy_file_is_refused(report, tmp_path, capsys):
+    import xarray as xr
+
+    from npimitate.io.policy_file import read_policy_file
+
+    _, out = report
+    with xr.open_dataset(out / "policy" / "policy.nc", engine="h5netcdf") as ds:
+        ds = ds.load()
+    changed = ds.copy(deep=True)
+    changed["nominal_actions"].values[0, 0] += 1e-9
+    changed.to_netcdf(tmp_path / "changed.nc", engine="h5netcdf")
+    with pytest.raises(ValueError, match="does not match its sha256"):
+        read_policy_file(tmp_path / "changed.nc")
+    ds.assign_attrs(format="npimitate.policy/0").to_netcdf(tmp_path / "old.nc", engine="h5netcdf")
+    with pytest.raises(ValueError, match="not a policy file of format npimitate.policy/1"):
+        read_policy_file(tmp_path / "old.nc")
+    # through the command: a folder whose policy.nc changed is refused by its manifest, exit 2
+    (tmp_path / "run").mkdir()
+    assert main(["play", str(tmp_path / "run"), "--mass", "0.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "RUN" in err[0]
+
+
+def test_play_writes_a_gif_of_the_lift(report, tmp_path, render):
+    import imageio.v3 as iio
+
+    _, out = report
+    video = tmp_path / "lift.gif"
+    assert main(["play", str(out), "--mass", "0.0", "--video", str(video)]) == 0
+    frames = iio.imread(video)
+    assert frames.ndim == 4 and frames.shape[-1] in (3, 4) and len(frames) > 100
+    assert main(["play", str(out), "--mass", "0.0", "--video", str(video)]) == 2  # no --force
+
+
+def test_a_video_the_command_cannot_write_is_refused_before_the_lift(report, tmp_path, capsys,
+                                                                     monkeypatch):  # fmt: skip
+    _, out = report
+    assert main(["play", str(out), "--mass", "0", "--video", str(tmp_path / "x.avi")]) == 2
+    assert ".mp4 or .gif" in capsys.readouterr().err
+    monkeypatch.setenv("MUJOCO_GL", "nonsense")
+    assert main(["play", str(out), "--mass", "0", "--video", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "MUJOCO_GL" in err[0]

@@ -252,6 +252,14 @@ def plan_folder(tmp_path_factory):
     return out, steps
 
 
+def summary_description(summary: dict) -> dict:
+    """The keys of ``policy_map.json`` that say how the policy was made (the policy file's
+    ``description``)."""
+    keys = ("trained_on_kg", "kernel", "inputs", "mean", "prior_mean", "noise", "noise_variance",
+            "noise_selection")  # fmt: skip
+    return {k: summary[k] for k in keys}
+
+
 def check_holdout(holdout, total_steps):
     assert set(holdout) == HOLDOUT_KEYS
     for key in ("gp", "linear"):
@@ -274,6 +282,10 @@ def test_fit_policy_writes_policy_map_json_with_the_options_given(plan_folder, t
     assert not (out / "notes.txt").exists()  # --force replaces the folder as a whole
     summary = json.loads((out / "policy_map.json").read_text())
     assert set(summary) == POLICY_KEYS
+    from npimitate.io.policy_file import read_policy_file
+
+    policy = read_policy_file(out / "policy.nc")  # the policy to play again
+    assert policy.description == summary_description(summary) and policy.fit.prior_mean == "posture"
     assert summary["trained_on_kg"] == [0.0]
     assert summary["kernel"] == "matern52"
     assert summary["inputs"] == "posture+cop"

@@ -309,6 +309,26 @@ def test_posture_prior_mean_is_the_zero_mean_gp_of_the_step(rng):
     np.testing.assert_allclose(zero.predict(query[-1:])[0][0], A.mean(0), atol=0.05)
 
 
+def test_a_deep_copy_answers_as_the_original_with_buffers_of_its_own(rng):
+    """The NumPy path writes into views of one buffer; a copy (one per thread) must keep its
+    views on its own buffer, or its answers go wrong."""
+    import copy
+    from concurrent.futures import ThreadPoolExecutor
+
+    X, Y = draw_gp(rng, 80)
+    policy = RuntimePolicy(fit_gp_policy(X, Y, rng_key=jax.random.PRNGKey(0), restarts=1))
+    states = rng.normal(size=(200, 2))
+    expected = [policy(s) for s in states]
+    twin = copy.deepcopy(policy)
+    assert twin._phi is not policy._phi and twin._phi_s.base is twin._phi
+    with ThreadPoolExecutor(2) as pool:  # both at once, one instance each
+        answers = list(pool.map(lambda p: [p(s) for s in states], [policy, twin]))
+    for got in answers:
+        for (m, v), (em, ev) in zip(got, expected, strict=True):
+            np.testing.assert_array_equal(m, em)
+            np.testing.assert_array_equal(v, ev)
+
+
 def test_runtime_paths_add_the_posture_prior_mean(rng):
     S, A = stepping_data(rng)
     fit = fit_gp_policy(S, A, rng_key=jax.random.PRNGKey(0), restarts=1, prior_mean="posture")
