@@ -158,6 +158,9 @@ PARETO_K_BAD_SHARE = 0.1
 R_HAT_MAX = 1.01
 #: Bulk and tail ESS per chain below which the draws are too few to summarise the posterior.
 ESS_PER_CHAIN_MIN = 100
+#: Bulk and tail ESS below which the draws are too few, whatever the chains: Vehtari et al.
+#: (2021) ask 100 per chain of at least four chains.
+ESS_MIN = 400
 
 
 def posterior_checks(
@@ -166,6 +169,7 @@ def posterior_checks(
     *,
     r_hat_max: float = R_HAT_MAX,
     ess_per_chain_min: float = ESS_PER_CHAIN_MIN,
+    ess_min: float = ESS_MIN,
     max_bad_share: float = PARETO_K_BAD_SHARE,
 ) -> dict:
     """Every ArviZ check of an MCMC posterior, and whether it passes them all.
@@ -173,7 +177,8 @@ def posterior_checks(
     ``convergence_summary`` (worst r-hat, worst bulk and tail ESS, divergences, draws) and, where
     ``idata`` has a ``log_likelihood`` group, PSIS-LOO's Pareto k per observed variable: the
     largest k and the share of points with k > ``PARETO_K_BAD``. ``failures`` names each check
-    that fails (r-hat above ``r_hat_max``, an ESS below ``ess_per_chain_min`` per chain, any
+    that fails (r-hat above ``r_hat_max``, an ESS below ``ess_per_chain_min`` per chain or below
+``ess_min`` in all, any
     divergence, ``loo_problems``); ``passes`` is true when there are none. The numbers are plain
     floats and ints, for ``report.json``.
     """
@@ -182,10 +187,11 @@ def posterior_checks(
     failures = []
     if not summary["r_hat_max"] <= r_hat_max:  # NaN (one chain) fails too
         failures.append(f"r-hat {summary['r_hat_max']:.3f} > {r_hat_max}")
+    least = max(ess_min, ess_per_chain_min * chains)
     for kind in ("bulk", "tail"):
         ess = summary[f"ess_{kind}_min"]
-        if not ess >= ess_per_chain_min * chains:
-            failures.append(f"{kind} ESS {ess:.0f} < {ess_per_chain_min * chains:.0f}")
+        if not ess >= least:
+            failures.append(f"{kind} ESS {ess:.0f} < {least:.0f}")
     if summary["divergences"]:
         failures.append(f"{summary['divergences']} divergent transitions")
     loo_checks = {}

@@ -21,6 +21,9 @@ DYNAMICS_PRIOR_MEANS = ("zero", "linear")
 
 # The planning DBNs a plan can be the MAP of (``npimitate.inference.planning_steps.PLAN_MODELS``).
 PLAN_MODEL_NAMES: tuple[str, ...] = ("mean_rollout", "state_space")
+PLAN_GUIDES: tuple[str, ...] = ("delta", "normal", "lowrank")
+"""The plan search's guides (``PlannerConfig.plan_guide``): ``AutoDelta``,
+``AutoNormal``, ``AutoLowRankMultivariateNormal``."""
 
 
 LARGEST = {
@@ -94,6 +97,10 @@ class PlannerConfig:
             ``"mean_rollout"`` (``planning_dbn``: the dynamics' mean rolled forward, its variance
             penalised; with VFE it planned the 1.0 kg lift on 5 of 5 seeds where the state-space
             DBN did on 3 of 5, its plans further from the teacher, docs/results.md).
+        plan_guide: the guide of the plan's SVI (``PLAN_GUIDES``): ``"delta"`` (the default,
+            ``AutoDelta``: the plan is the DBN's MAP), ``"normal"`` (``AutoNormal``) or
+            ``"lowrank"`` (``AutoLowRankMultivariateNormal``), whose median is then the plan
+            (``npimitate.inference.map.map_estimate``).
         plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
             MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
             quarter of the run).
@@ -152,6 +159,7 @@ class PlannerConfig:
     map_learning_rate: float = 0.002
     plan_basis_steps: float | None = 6.0
     plan_model: str = "state_space"
+    plan_guide: str = "delta"
     plan_posterior: bool = True
     posterior_rank: int = 4
     posterior_steps: int = 3000
@@ -209,6 +217,10 @@ class PlannerConfig:
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
         dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
+        if self.plan_guide not in PLAN_GUIDES:
+            raise ValueError(
+                f"PlannerConfig.plan_guide must be one of {PLAN_GUIDES}, got {self.plan_guide!r}"
+            )
         if self.plan_model not in PLAN_MODEL_NAMES:
             raise ValueError(
                 f"PlannerConfig.plan_model must be one of {PLAN_MODEL_NAMES}, "

@@ -14,6 +14,7 @@ import numpyro
 import numpyro.distributions as dist
 import optax
 from numpyro import handlers
+from numpyro.infer.autoguide import AutoDelta, AutoLowRankMultivariateNormal, AutoNormal
 
 from npimitate.inference.map import map_estimate
 from npimitate.inference.planner_config import (
@@ -233,6 +234,11 @@ def smooth_plan_dbn(
         dbn(teacher, initial_state, transition, **dbn_kwargs)
 
 
+PLAN_GUIDE_CLASSES = {"delta": AutoDelta, "normal": AutoNormal,
+                      "lowrank": AutoLowRankMultivariateNormal}  # fmt: skip
+"""``PlannerConfig.plan_guide`` -> the autoguide class."""
+
+
 def infer_plan(
     teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan,
     lean_dims: int = 0,
@@ -251,6 +257,7 @@ def infer_plan(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
         optimizer=_adam(float(config.map_learning_rate)),
+        guide=PLAN_GUIDE_CLASSES[config.plan_guide],
         **dbn_kwargs(config, teacher, lean_dims),
     )
     s0 = jnp.asarray(initial_state)

@@ -186,8 +186,8 @@ def config_options(command):
     )(command)  # fmt: skip
     return click.option(
         "--quick", is_flag=True,
-        help="Small configuration (fewer exploration rollouts, coarser sweep, fewer NUTS draws): "
-        "a few minutes on 2 cores, for tests and notebooks.",
+        help="Small configuration (fewer exploration rollouts, coarser sweep, shorter NUTS "
+        "runs): a few minutes on 2 cores, for tests and notebooks.",
     )(command)  # fmt: skip
 
 

@@ -171,8 +171,8 @@ class LiftExperimentConfig:
     policy_mean: str = DEFAULT_POLICY_MEAN
     holdout_every: int = 5
     nuts_chains: int = 2
-    nuts_warmup: int = 200
-    nuts_samples: int = 200
+    nuts_warmup: int = 300
+    nuts_samples: int = 600
     nuts_points: int = 120
     entropy_threshold: float | None = None
     entropy_margin: float = ENTROPY_MARGIN_NATS
@@ -288,8 +288,9 @@ class LiftExperimentConfig:
     @classmethod
     def quick(cls, **overrides) -> LiftExperimentConfig:
         """A small configuration for tests, notebooks and ``--quick`` (a few minutes on 2 cores):
-        a small planner without plan posteriors, coarse sweeps, short NUTS, a small calibration,
-        and the policy's noise held at the largest of ``POLICY_NOISE_GRID``."""
+        a small planner without plan posteriors, coarse sweeps, short NUTS (too short to pass
+        its checks, so no calibration), and the policy's noise held at the largest of
+        ``POLICY_NOISE_GRID``."""
         settings = dict(
             sweep_masses_kg=QUICK_SWEEP_KG,
             planner=PlannerConfig.quick(),
@@ -297,6 +298,7 @@ class LiftExperimentConfig:
             # the noise that "select" tries first, held: no closed-loop selection over the grid
             policy_noise=max(POLICY_NOISE_GRID),
             nuts_chains=2,
+            # short NUTS: its ESS falls short of the checks' 400, so --quick runs no calibration
             nuts_warmup=100,
             nuts_samples=100,
             nuts_points=60,

@@ -11,6 +11,9 @@ import pytest
 
 from npimitate.cli import main
 
+# one worker runs every test of this module: the module's run fixture is made once
+pytestmark = pytest.mark.xdist_group("lift_run")
+
 REPORT_KEYS = {
     "schema", "demo", "latent", "plans", "open_loop", "open_loop_heavier", "policy", "holdout_mse",
     "policy_vs_plan", "limit_probe", "robustness", "calibration", "posterior_checks", "robot_limit",
@@ -124,22 +127,27 @@ def test_report_has_the_contract_keys(report):
     assert set(nuts["loo"]) == {f"a{j}.y" for j in range(data["latent"]["dim"])} and len(
         nuts["loo"]) == 3  # fmt: skip
     # the calibration: a probability and a rate per mass, scored against each other
+    # where NUTS passes its checks; a posterior that fails them predicts nothing
     cal, config = data["calibration"], data["config"]
-    assert cal["masses_kg"] == config["calibration_masses_kg"]
-    assert len(cal["draws"]) == config["calibration_draws"]
-    assert cal["runs"] == config["calibration_runs"] == len(cal["measured"])
-    for name in ("predicted_probability", "measured_rate"):
-        assert all(0.0 <= v <= 1.0 for v in cal[name]) and len(cal[name]) == len(cal["masses_kg"])
-    measured = [sum(run[i] for run in cal["measured"]) / cal["runs"]
-                for i in range(len(cal["masses_kg"]))]
-    assert cal["measured_rate"] == pytest.approx(measured)
-    squared = [(p - y) ** 2 for run in cal["measured"]
-               for p, y in zip(cal["predicted_probability"], run, strict=True)]  # fmt: skip
-    assert cal["brier"] == pytest.approx(sum(squared) / len(squared))
-    one_try = [(float(p) - y) ** 2 for run in cal["measured"]
-               for p, y in zip(cal["unperturbed"], run, strict=True)]  # fmt: skip
-    assert cal["brier_unperturbed"] == pytest.approx(sum(one_try) / len(one_try))
-    assert (out / "figures" / "calibration.png").is_file()
+    if not nuts["passes"]:
+        assert cal is None and not (out / "figures" / "calibration.png").exists()
+    else:
+        assert cal["masses_kg"] == config["calibration_masses_kg"]
+        assert len(cal["draws"]) == config["calibration_draws"]
+        assert cal["runs"] == config["calibration_runs"] == len(cal["measured"])
+        for name in ("predicted_probability", "measured_rate"):
+            assert all(0.0 <= v <= 1.0 for v in cal[name])
+            assert len(cal[name]) == len(cal["masses_kg"])
+        measured = [sum(run[i] for run in cal["measured"]) / cal["runs"]
+                    for i in range(len(cal["masses_kg"]))]
+        assert cal["measured_rate"] == pytest.approx(measured)
+        squared = [(p - y) ** 2 for run in cal["measured"]
+                   for p, y in zip(cal["predicted_probability"], run, strict=True)]  # fmt: skip
+        assert cal["brier"] == pytest.approx(sum(squared) / len(squared))
+        one_try = [(float(p) - y) ** 2 for run in cal["measured"]
+                   for p, y in zip(cal["unperturbed"], run, strict=True)]  # fmt: skip
+        assert cal["brier_unperturbed"] == pytest.approx(sum(one_try) / len(one_try))
+        assert (out / "figures" / "calibration.png").is_file()
     # every baseline beside the GP, run over the same sweep and the same perturbed masses
     baselines = data["baselines"]
     assert set(baselines["controllers"]) == {
@@ -342,14 +350,24 @@ def test_a_changed_or_foreign_policy_file_is_refused(report, tmp_path, capsys):
     assert len(err) == 1 and "RUN" in err[0]
 
 
-def test_play_writes_a_gif_of_the_lift(report, tmp_path, render):
+def test_play_writes_its_video_from_the_lifts_states(report, tmp_path, render, monkeypatch):
+    """The command hands the lift's physics states to the writer; the writer makes a gif of one
+    frame per state (here on the first ten, to keep the test short)."""
     import imageio.v3 as iio
 
+    from npimitate.commands import play
+
     _, out = report
+    handed = {}
+    monkeypatch.setattr(play, "write_video", lambda path, states, mass: handed.update(
+        path=path, states=states, mass=mass))  # fmt: skip
     video = tmp_path / "lift.gif"
-    assert main(["play", str(out), "--mass", "0.0", "--video", str(video)]) == 0
+    assert main(["play", str(out), "--mass", "0.25", "--video", str(video)]) == 0
+    assert handed["path"] == video and handed["mass"] == 0.25 and handed["states"].ndim == 2
+    monkeypatch.undo()
+    play.write_video(video, handed["states"][:10], 0.25)
     frames = iio.imread(video)
-    assert frames.ndim == 4 and frames.shape[-1] in (3, 4) and len(frames) > 100
+    assert frames.shape[0] == 10 and frames.ndim == 4 and frames.shape[-1] in (3, 4)
     assert main(["play", str(out), "--mass", "0.0", "--video", str(video)]) == 2  # no --force
 
 

@@ -24,6 +24,9 @@ from npimitate.experiment import (
 from npimitate.experiment.demonstration import DEFAULT_DEMO
 from npimitate.sim.robot import COMPLIANT
 
+# one worker runs every test of this module: the module's run fixture is made once
+pytestmark = pytest.mark.xdist_group("plan_folder")
+
 COMMANDS = ("fit-policy", "evaluate")
 POLICY_KEYS = {"trained_on_kg", "kernel", "inputs", "mean", "prior_mean", "noise",
                "noise_variance", "noise_selection", "state", "restarts_agree", "evidence",

@@ -162,3 +162,10 @@ def test_posterior_checks_pass_mixed_chains_and_name_each_failure(rng):
 
     diverged = posterior_checks(_draws_idata(rng, diverging=3))
     assert diverged["failures"] == ["3 divergent transitions"]
+
+    # 2 chains x 150 independent draws: ESS about 300, enough per chain, too few in all
+    few = _draws_idata(rng)
+    few = few.isel(chain=slice(0, 2), draw=slice(0, 150))
+    short = posterior_checks(few)
+    assert short["ess_bulk_min"] < 400 and "bulk ESS" in " ".join(short["failures"])
+    assert any(f.endswith("< 400") for f in short["failures"])

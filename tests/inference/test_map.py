@@ -35,6 +35,30 @@ def test_recovers_closed_form_mode_and_reuses_compilation(rng):
     assert again.params["mu"] == pytest.approx(y.mean() + 1.0, abs=0.02)
 
 
+@pytest.mark.parametrize("name", ["delta", "normal", "lowrank"])
+def test_every_plan_guide_runs_and_finds_the_posterior_of_a_known_model(name, rng):
+    """``PlannerConfig.plan_guide``'s guides: on a Gaussian mean with a flat prior the MAP, the
+    Gaussian's median and the low-rank Gaussian's median are all the sample mean."""
+    from npimitate.inference.planner_config import PLAN_GUIDES, PlannerConfig
+    from npimitate.inference.planning_steps import PLAN_GUIDE_CLASSES
+
+    assert set(PLAN_GUIDE_CLASSES) == set(PLAN_GUIDES)
+    y = rng.normal(3.0, 2.0, size=200)
+
+    def model(y):
+        mu = numpyro.sample("mu", dist.Normal(jnp.zeros(2), 10.0).to_event(1))
+        numpyro.sample("y", dist.Normal(mu[0] + mu[1], 2.0), obs=y)
+        numpyro.sample("z", dist.Normal(mu[0] - mu[1], 2.0), obs=y[::-1] - 3.0)
+
+    fit = map_estimate(model, jax.random.PRNGKey(0), jnp.asarray(y), num_steps=3000,
+                       restarts=2, guide=PLAN_GUIDE_CLASSES[PlannerConfig(plan_guide=name)
+                                                            .plan_guide])  # fmt: skip
+    expected = np.array([(y.mean() + y.mean() - 3.0) / 2, (y.mean() - y.mean() + 3.0) / 2])
+    np.testing.assert_allclose(fit.params["mu"], expected, atol=0.05)
+    with pytest.raises(ValueError, match="plan_guide"):
+        PlannerConfig(plan_guide="laplace")
+
+
 def test_init_values_start_restart_zero_exactly(rng):
     y = rng.normal(size=20)
     res = map_estimate(

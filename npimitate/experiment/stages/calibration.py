@@ -26,8 +26,13 @@ def calibration_stage(
     """Per mass, the share of ``draws`` NUTS draws whose policy (gated as the MAP policy's
     controller) completes the lift against the share of ``runs`` perturbed lifts the MAP policy
     completes, and the Brier score (``npimitate.experiment.calibration``), its perturbations drawn
-    from ``key`` (``RunKeys.calibration``); None without NUTS or without draws."""
+    from ``key`` (``RunKeys.calibration``); None without NUTS, without draws, or where the NUTS
+    posterior fails its checks (a posterior that failed them predicts nothing)."""
     if nuts is None or not draws:
+        return None
+    if not nuts.checks["passes"]:
+        log("calibration: not run: the policy's NUTS posterior fails its checks ("
+            + "; ".join(nuts.checks["failures"]) + ")")  # fmt: skip
         return None
     train_s, train_a, _, _ = stack_histories(histories, holdout_every)
 
