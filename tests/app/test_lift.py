@@ -28,6 +28,7 @@ sweep_masses_kg = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5]
 holding_grid = 3
 baseline_masses_kg = [0.0, 1.0]
 baseline_runs = 2
+perturbed_runs = 2
 """
 
 

@@ -316,7 +316,8 @@ def test_evaluate_writes_evaluation_json(plan_folder, tmp_path, capsys):
     plan, steps = plan_folder
     out = tmp_path / "evaluation"
     sweep = [0.0, 0.25]
-    argv = ["evaluate", "--plan", str(plan), "--sweep-masses", "0,0.25", "--out", str(out)]
+    argv = ["evaluate", "--plan", str(plan), "--sweep-masses", "0,0.25", "--perturbed-runs", "2",
+            "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     assert str(out / "evaluation.json") in capsys.readouterr().out
     result = json.loads((out / "evaluation.json").read_text())
@@ -417,6 +418,7 @@ def test_evaluate_compares_the_policy_with_a_plan_for_an_untrained_mass(
     other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
     out = tmp_path / "evaluation"
     argv = ["evaluate", "--plan", str(plan), "--compare-plan", str(other), "--sweep-masses", "0",
+            "--perturbed-runs", "0",
             "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     assert "COP RMSE to the 0.25 kg plan" in capsys.readouterr().out
@@ -437,6 +439,7 @@ def test_evaluate_sweeps_the_heavier_plan_open_loop(plan_folder, tmp_path, capsy
     other = relabelled_plan(plan, tmp_path / "plan-0.25kg", 0.25)
     out = tmp_path / "evaluation"
     argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--sweep-masses", "0,0.25",
+            "--perturbed-runs", "0",
             "--policy-noise", "0.01", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     result = json.loads((out / "evaluation.json").read_text())
@@ -458,6 +461,7 @@ def test_evaluate_with_the_load_input_replays_a_plan_given_at_two_loads(plan_fol
     other = relabelled_plan(plan, tmp_path / "plan-0.5kg", 0.5)
     out = tmp_path / "evaluation"
     argv = ["evaluate", "--plan", str(plan), "--plan", str(other), "--sweep-masses", "0,0.25",
+            "--perturbed-runs", "0",
             "--policy-inputs", "cop+load+phase", "--policy-noise", "0.001",
             "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
