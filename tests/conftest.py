@@ -51,3 +51,12 @@ def pytest_addoption(parser):
         "--update-golden", action="store_true",
         help="rewrite the golden files (tests/app/golden) from the current code, not check them",
     )  # fmt: skip
+
+
+LONGEST_FIRST = ("tests/test_notebooks.py",)
+"""Test files whose tests take minutes each: collected first, so that parallel workers start
+them first and the run does not end waiting on one of them started last."""
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: not item.nodeid.startswith(LONGEST_FIRST))  # a stable sort
