@@ -29,7 +29,8 @@ def test_the_tables_are_written_from_the_records():
 def test_the_readme_gives_the_two_commands_first_and_stays_short():
     lines = (REPO / "README.md").read_text().splitlines()
     head = "\n".join(lines[:20])
-    assert 'pip install -e ".[dev]" && npimitate lift' in head and "\npytest\n" in head
+    assert "pip install -e . && npimitate lift" in head
+    assert 'pip install -e ".[dev]" && pytest' in head
     assert len(lines) <= 160
 
 

@@ -381,3 +381,17 @@ def test_a_video_the_command_cannot_write_is_refused_before_the_lift(report, tmp
     assert main(["play", str(out), "--mass", "0", "--video", str(tmp_path / "x.gif")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "MUJOCO_GL" in err[0]
+
+
+def test_the_readmes_gymnasium_snippet_drives_the_environment_with_the_runs_policy(report):
+    import re
+
+    _, out = report
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    snippet = re.findall(r"```python\n(.*?)```", readme, re.S)[1]
+    policy = '"runs/lift/policy/policy.nc"'
+    assert policy in snippet
+    namespace: dict = {}
+    exec(snippet.replace(policy, repr(str(out / "policy" / "policy.nc"))), namespace)
+    assert namespace["info"]["reason"] in ("fell", "time limit") and namespace["done"]
+    assert namespace["info"]["mass_kg"] == 0.7
