@@ -7,8 +7,8 @@ The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``
 --seed N``), ``servo_other/seedN.json`` (the same with the other servo profile),
 ``quick/seedN.json`` (``lift --quick``), ``com_prelean/seedN.json`` (``lift`` with the
 retargeting's centre-of-mass pre-lean in place of the learned lean), ``single/NAME.json`` (one
-``lift`` each) and
-``posture_phase/seedN.json`` (``--inputs posture+cop+phase``, a hypothesis of docs/results.md)
+``lift`` each) and ``posture_phase/seedN.json`` (``--policy-inputs posture+cop+phase``, a
+hypothesis of docs/results.md)
 and ``calibration/NAME.json`` (``report.json`` of a ``lift`` with its calibration) and
 ``planner_balance/NAME.json`` (``python studies/planner_balance.py``, rows of seeds) and
 ``planning/seedN.json`` (``python benchmarks/planning.py --seed N`` over planning models).
