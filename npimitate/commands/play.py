@@ -95,4 +95,8 @@ def write_video(path: Path, states, mass: float) -> None:
         if path.suffix.lower() == ".gif":
             iio.imwrite(tmp, frames, extension=".gif", duration=CONTROL_DT * 1000, loop=0)
         else:
-            iio.imwrite(tmp, frames, extension=".mp4", plugin="FFMPEG", fps=1 / CONTROL_DT)
+            import warnings
+
+            with warnings.catch_warnings():  # the ffmpeg child is exec'd at once: no JAX in it
+                warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+                iio.imwrite(tmp, frames, extension=".mp4", plugin="FFMPEG", fps=1 / CONTROL_DT)
