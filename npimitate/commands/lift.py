@@ -13,10 +13,9 @@ import click
 
 from npimitate.commands.options import (
     SEED,
-    command_config,
     config_options,
+    config_or_print,
     demo_option,
-    echo_config,
     mass_list,
     servo_options,
 )
@@ -75,11 +74,9 @@ def lift(ctx: click.Context, demo: str, seed: int, out: Path, force: bool, train
     """
     from npimitate.errors import checking_input
 
-    with checking_input():
-        config = command_config(ctx, OPTION_FIELDS)
-    if print_config:
-        echo_config(config)
-        return
+    config = config_or_print(ctx, OPTION_FIELDS)
+    if config is None:
+        return  # --print-config
 
     from rich.console import Console
 

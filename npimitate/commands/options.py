@@ -242,6 +242,19 @@ def command_config(ctx: click.Context, fields: dict[str, str]):
         raise click.BadParameter(message, param_hint="the options") from None
 
 
+def config_or_print(ctx: click.Context, fields: dict[str, str]):
+    """The command's ``command_config`` (a bad value: one line, exit 2); None after
+    ``--print-config`` printed it, when the command has nothing more to do."""
+    from npimitate.errors import checking_input
+
+    with checking_input():
+        config = command_config(ctx, fields)
+    if ctx.params.get("print_config"):
+        echo_config(config)
+        return None
+    return config
+
+
 def echo_config(config) -> None:
     """``--print-config``: the configuration as TOML on standard output."""
     from npimitate.io.config_file import config_to_toml

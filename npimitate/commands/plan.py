@@ -25,10 +25,9 @@ import click
 
 from npimitate.commands.options import (
     SEED,
-    command_config,
     config_options,
+    config_or_print,
     demo_option,
-    echo_config,
     retargeting_options,
     servo_options,
 )
@@ -80,11 +79,9 @@ def plan(ctx: click.Context, mass: float, demo: str, seed: int, out: Path | None
     """
     from npimitate.errors import checking_input
 
-    with checking_input():
-        config = command_config(ctx, OPTION_FIELDS)
-    if print_config:
-        echo_config(config)
-        return
+    config = config_or_print(ctx, OPTION_FIELDS)
+    if config is None:
+        return  # --print-config
 
     from npimitate.experiment.demonstration import require_demo_source
     from npimitate.experiment.planning_runs import plan_until_lift

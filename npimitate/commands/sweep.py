@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from npimitate.commands.options import command_config, config_options
+from npimitate.commands.options import config_options, config_or_print
 
 
 def seed_list(ctx, param, text: str):
@@ -48,15 +48,13 @@ def sweep(ctx: click.Context, out: Path, seeds, settings, scheduler, workers, dr
     in OUT/failed/NAME.txt with its traceback while the others go on; then OUT/table.md over
     every complete run (npimitate table) and OUT/sweep.json. The base configuration is lift's
     (--quick, --config)."""
-    from npimitate.commands.options import echo_config
     from npimitate.errors import checking_input
     from npimitate.experiment.sweep_runs import is_complete, parse_setting, sweep_runs
 
+    base = config_or_print(ctx, {})
+    if base is None:
+        return  # --print-config
     with checking_input():
-        base = command_config(ctx, {})
-        if print_config:
-            echo_config(base)
-            return
         grid = [parse_setting(text) for text in settings]
         runs = sweep_runs(base, seeds, grid)
     if dry_run:
