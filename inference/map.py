@@ -60,6 +60,10 @@ class MapResult:
         restart_params: site name -> constrained values of every kept restart ``(restarts, ...)``.
         deterministic: ``numpyro.deterministic`` sites evaluated at ``params``.
         dropped: number of starts dropped for a non-finite loss (and replaced).
+        converged: with a ``tolerance``, whether the best restart's loss settled within it
+            before ``num_steps``; None without one.
+        steps: SVI steps the best restart took (``num_steps`` without a tolerance); its
+            ``losses`` row is NaN after them.
     """
 
     params: dict[str, np.ndarray]
@@ -70,6 +74,8 @@ class MapResult:
     restart_params: dict[str, np.ndarray]
     deterministic: dict[str, np.ndarray]
     dropped: int
+    converged: bool | None = None
+    steps: int = 0
 
 
 # --------------------------------------------------------------------------- site discovery
@@ -96,15 +102,21 @@ def _latent_sites(model, rng_key, args, kwargs) -> dict[str, dict]:
 _COMPILED = ProgramCache()
 
 
-def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSignature):
-    """The jitted ``(keys, u0: restarts x unconstrained, dyn_leaves) -> (values, losses, final)``,
-    cached: one ``numpyro.infer.SVI`` run per restart, all restarts under one ``vmap``."""
-    key = (model, hashable(guide), hashable(elbo), hashable(optimizer), num_steps,
-           *signature.key())  # fmt: skip
+def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSignature,
+                     tolerance: float | None = None, check_every: int = 50):  # fmt: skip
+    """The jitted ``(keys, u0: restarts x unconstrained, dyn_leaves) -> (values, losses, final,
+    steps, converged)``, cached: one ``numpyro.infer.SVI`` run per restart, all restarts under one
+    ``vmap``. Without a ``tolerance`` every restart takes ``num_steps`` steps; with one, steps run
+    in blocks of ``check_every`` until a block's mean loss differs from the block before by at most
+    ``tolerance * max(1, |mean|)`` (``num_steps`` at most, rounded up to whole blocks)."""
+    key = (model, hashable(guide), hashable(elbo), hashable(optimizer), num_steps, tolerance,
+           check_every, *signature.key())  # fmt: skip
     hit = _COMPILED.get(key)
     if hit is not None:
         return hit
     rebuild = signature.rebuilder()
+    blocks = -(-num_steps // check_every) if tolerance is not None else 1
+    block_steps = check_every if tolerance is not None else num_steps
 
     def run_one(rng_key, u0, dyn_leaves):
         args, kwargs = rebuild(dyn_leaves)
@@ -116,10 +128,28 @@ def _compiled_runner(model, guide, elbo, optimizer, num_steps, signature: CallSi
         def step(svi_state, _):
             return svi.update(svi_state, *args, **kwargs)
 
-        state, losses = jax.lax.scan(step, state, None, length=num_steps)
+        def block(carry):
+            svi_state, done, previous, losses, _ = carry
+            svi_state, block_losses = jax.lax.scan(step, svi_state, None, length=block_steps)
+            losses = jax.lax.dynamic_update_slice(losses, block_losses, (done,))
+            mean = jnp.mean(block_losses)
+            settled = jnp.abs(mean - previous) <= tolerance * jnp.maximum(1.0, jnp.abs(mean))
+            return svi_state, done + block_steps, mean, losses, settled
+
+        def more(carry):
+            _, done, _, _, settled = carry
+            return (done < blocks * block_steps) & ~settled
+
+        empty = jnp.full((blocks * block_steps,), jnp.nan)
+        if tolerance is None:
+            state, losses = jax.lax.scan(step, state, None, length=num_steps)
+            steps, converged = jnp.asarray(num_steps), jnp.asarray(False)
+        else:
+            carry = (state, jnp.asarray(0), jnp.asarray(jnp.inf), empty, jnp.asarray(False))
+            state, steps, _, losses, converged = jax.lax.while_loop(more, block, carry)
         params = svi.get_params(state)
         values = svi_guide.median(params)
-        return values, losses, svi.evaluate(state, *args, **kwargs)
+        return values, losses, svi.evaluate(state, *args, **kwargs), steps, converged
 
     runner = jax.jit(jax.vmap(run_one, in_axes=(0, 0, None)))
     _COMPILED.put(key, runner)
@@ -169,6 +199,8 @@ def map_estimate(
     max_attempts: int = 3,
     guide: Callable = AutoDelta,
     elbo=None,
+    tolerance: float | None = None,
+    check_every: int = 50,
     **kwargs,
 ) -> MapResult:
     """Maximum a posteriori values of the latent sites of ``model(*args, **kwargs)``.
@@ -191,6 +223,10 @@ def map_estimate(
             guide (``AutoNormal``, ``AutoLowRankMultivariateNormal``) fits that approximation
             from the same starts, and ``params`` is its median.
         elbo: the ``numpyro.infer`` ELBO (default ``Trace_ELBO()``).
+        tolerance: run each restart until its loss settles: blocks of ``check_every`` SVI
+            steps, stopped when a block's mean loss moves by at most ``tolerance`` times its
+            magnitude (at least 1) from the block before, ``num_steps`` at most. None: exactly
+            ``num_steps`` steps. ``MapResult.converged`` and ``steps`` say how it ended.
 
     Returns:
         ``MapResult`` with the best restart's constrained ``params`` and the loss traces.
@@ -200,11 +236,13 @@ def map_estimate(
         MapEstimateError: every start ended with a non-finite loss.
     """
     require_x64()
-    if restarts < 1 or num_steps < 1 or max_attempts < 1:
+    if restarts < 1 or num_steps < 1 or max_attempts < 1 or check_every < 1:
         raise ValueError(
-            f"restarts, num_steps and max_attempts must be >= 1; got {restarts}, {num_steps}, "
-            f"{max_attempts}"
+            f"restarts, num_steps, max_attempts and check_every must be >= 1; got {restarts}, "
+            f"{num_steps}, {max_attempts}, {check_every}"
         )
+    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be None or a finite number > 0; got {tolerance!r}")
     optimizer = DEFAULT_OPTIMIZER if optimizer is None else optimizer
     elbo = DEFAULT_ELBO if elbo is None else elbo
     k_trace, k_starts = jax.random.split(rng_key)
@@ -217,9 +255,11 @@ def map_estimate(
             )
 
     signature = CallSignature.of(args, kwargs)
-    runner = _compiled_runner(model, guide, elbo, optimizer, num_steps, signature)
+    runner = _compiled_runner(
+        model, guide, elbo, optimizer, num_steps, signature, tolerance, check_every
+    )
 
-    kept_values, kept_losses, kept_final = [], [], []
+    kept_values, kept_losses, kept_final, kept_steps, kept_converged = [], [], [], [], []
     dropped = 0
     for attempt in range(max_attempts):
         u0 = _initial_unconstrained(
@@ -232,12 +272,13 @@ def map_estimate(
             keep_first=attempt == 0,
         )
         round_key = jax.random.fold_in(k_starts, max_attempts + attempt)
-        values, losses, final = runner(
+        values, losses, final, steps, converged = runner(
             jax.random.split(round_key, restarts), u0, signature.dynamic
         )
-        losses = np.asarray(losses)
-        final = np.asarray(final)
-        ok = np.isfinite(final) & np.isfinite(losses).all(axis=1)
+        losses, final = np.asarray(losses), np.asarray(final)
+        steps, converged = np.asarray(steps), np.asarray(converged)
+        taken = np.arange(losses.shape[1])[None, :] < steps[:, None]
+        ok = np.isfinite(final) & np.where(taken, np.isfinite(losses), True).all(axis=1)
         for name in values:
             ok &= np.isfinite(np.asarray(values[name]).reshape(restarts, -1)).all(axis=1)
         need = restarts - len(kept_final)
@@ -246,6 +287,8 @@ def map_estimate(
             kept_values.append({name: values[name][i] for name in values})
             kept_losses.append(losses[i])
             kept_final.append(final[i])
+            kept_steps.append(int(steps[i]))
+            kept_converged.append(bool(converged[i]))
         if len(kept_final) == restarts:
             break
     if not kept_final:
@@ -276,6 +319,8 @@ def map_estimate(
         restart_params=restart_params,
         deterministic=deterministic,
         dropped=dropped,
+        converged=kept_converged[best] if tolerance is not None else None,
+        steps=kept_steps[best],
     )
 
 

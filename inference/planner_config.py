@@ -85,7 +85,15 @@ class PlannerConfig:
         dynamics_restarts, dynamics_steps, dynamics_learning_rate: hyperparameter MAP; each
             trial after the first starts its first restart at the previous MAP (same shapes, so
             the compiled program is reused).
-        map_restarts, map_steps, map_learning_rate: plan MAP (AutoDelta).
+        map_restarts, map_steps, map_learning_rate, map_tolerance: the plan's SVI (its guide
+            ``plan_guide``): ``map_restarts`` starts, each run until its loss settles within
+            ``map_tolerance`` (relative, ``npimitate.inference.map.map_estimate``),
+            ``map_steps`` at most; ``map_tolerance`` None runs exactly ``map_steps``. Adam's
+            step ``map_learning_rate`` halves every ``map_halflife`` steps (None: constant).
+        plan_reach: the plan's prior about the best motion executed so far: its departure
+            weights are ``Normal(executed, plan_reach)`` (latent units; ``smooth_plan_dbn``),
+            so the optimum stays where the learned model has seen the robot move. None: no such
+            term (the steps x learning rate then bound how far the MAP moves).
         plan_basis_steps: the MAP searches plans whose departure from the teacher is a sum of
             smooth bumps ``plan_basis_steps`` control steps apart (``plan_basis``), so it cannot
             put a jump between neighbouring steps that the servos could not follow and a policy
@@ -151,12 +159,16 @@ class PlannerConfig:
     dynamics_steps: int = 120
     dynamics_learning_rate: float = 0.05
     map_restarts: int = 2
-    # The MAP starts from the best motion executed so far; steps x learning rate (Adam moves each
-    # coordinate by at most about the learning rate per step) bounds how far it may move from it,
-    # a trust region: a MAP free to go further follows the learned model into regions it has
-    # never seen, and the executed plan falls where the exploration did not.
-    map_steps: int = 200
-    map_learning_rate: float = 0.002
+    # The MAP starts from the best motion executed so far, and the plan's prior is centred there
+    # (plan_reach): a MAP free to go further follows the learned model into regions it has never
+    # seen, and the executed plan falls where the exploration did not. 0.2 is about how far the
+    # earlier trust region (200 Adam steps of 0.002) moved the plans (docs/results.md, "The plan
+    # is the model's MAP").
+    map_steps: int = 5000
+    map_learning_rate: float = 0.01
+    map_tolerance: float | None = 1e-5
+    map_halflife: int | None = 500
+    plan_reach: float | None = 0.2
     plan_basis_steps: float | None = 6.0
     plan_model: str = "state_space"
     plan_guide: str = "delta"
@@ -212,10 +224,14 @@ class PlannerConfig:
             raise ValueError(
                 f"PlannerConfig.lean_ramp_steps must be >= 0, got {self.lean_ramp_steps!r}"
             )
-        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale"):
+        for name in ("sigma_final", "sigma_smooth", "plan_basis_steps", "posterior_check_scale",
+                     "map_tolerance", "plan_reach", "map_halflife"):  # fmt: skip
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0 or None, got {value!r}")
+        if self.plan_reach is not None and self.plan_basis_steps is None:
+            raise ValueError("PlannerConfig.plan_reach needs plan_basis_steps (the reach is a "
+                             "prior on the smooth plan's departure weights)")  # fmt: skip
         dynamics_kernel(self.dynamics_kernel)  # names the choices when unknown
         if self.plan_guide not in PLAN_GUIDES:
             raise ValueError(

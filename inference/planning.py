@@ -177,7 +177,7 @@ def plan_for_mass(
     trials: list[TrialRecord] = []
     nan_like = np.full((teacher.shape[0], len(initial_state)), np.nan)
 
-    def record(kind, actions, result, row, predicted=(nan_like, nan_like)):
+    def record(kind, actions, result, row, predicted=(nan_like, nan_like), fit=None):
         states = observed_states(latent_space, result, row)
         failed, fail_step = bool(result.failed[row]), int(result.fail_step[row])
         if not np.all(np.isfinite(states)):  # a diverged simulation is a failed trial
@@ -187,6 +187,8 @@ def plan_for_mass(
             index=len(trials), kind=kind, actions=np.asarray(actions), states=states,
             joint_angles=np.asarray(result.joint_angles[row]), failed=failed,
             fail_step=fail_step, predicted_mean=predicted[0], predicted_var=predicted[1],
+            map_converged=None if fit is None else fit.converged,
+            map_steps=0 if fit is None else fit.steps,
         )  # fmt: skip
         trials.append(trial)
         steps = valid_steps(failed, fail_step, states)
@@ -243,15 +245,16 @@ def plan_for_mass(
         )  # fmt: skip
 
         report(trial_number, "plan")
-        plan = infer_plan(
+        fit = infer_plan(
             teacher, initial_state, dynamics, plan_key, config=config,
             init_plan=best_actions(trials, teacher, plan), lean_dims=lean_dims,
         )  # fmt: skip
+        plan = fit.plan
         predicted = predict_plan(dynamics, initial_state, plan, pred_key, config.predictive_paths)
 
         report(trial_number, "execute")
         executed = rollout_latent_actions(latent_space, plan[None], mass, env=env)
-        trial = record("plan", plan, executed, 0, predicted)
+        trial = record("plan", plan, executed, 0, predicted, fit)
         if settle(trial):
             break
 

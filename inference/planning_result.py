@@ -26,6 +26,8 @@ class TrialRecord:
         joint_angles: ``(T, 25)``; failed, fail_step (-1 if none);
         predicted_mean, predicted_var: ``(T, d_s)`` the model's prediction for this action
             sequence (NaN for exploration rollouts).
+        map_converged, map_steps: how the MAP that made a plan ended (``PlanFit``); None and 0
+            for exploration rollouts.
     """
 
     index: int
@@ -37,6 +39,8 @@ class TrialRecord:
     fail_step: int
     predicted_mean: np.ndarray
     predicted_var: np.ndarray
+    map_converged: bool | None = None
+    map_steps: int = 0
 
 
 @dataclasses.dataclass(frozen=True)

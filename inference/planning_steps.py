@@ -4,6 +4,7 @@ the MAP plan of the planning DBN (eq. 3) and the model's prediction for it."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 
@@ -102,9 +103,13 @@ PLAN_MODELS: dict[str, Callable] = dict(
 
 
 @functools.cache
-def _adam(learning_rate: float) -> optax.GradientTransformation:
-    # map_estimate caches its compiled program per optimiser object: reuse one per step size
-    return optax.adam(learning_rate)
+def _adam(learning_rate: float, halflife: int | None = None) -> optax.GradientTransformation:
+    """Adam at ``learning_rate``, halved every ``halflife`` steps where one is given (so that a
+    run to a tolerance settles instead of circling the optimum at a constant step). One object
+    per setting: ``map_estimate`` caches its compiled program per optimiser object."""
+    if halflife is None:
+        return optax.adam(learning_rate)
+    return optax.adam(optax.exponential_decay(learning_rate, halflife, 0.5))
 
 
 _condition = jax.jit(condition_sensor_dynamics, static_argnames=("kernel", "approximation"))
@@ -213,25 +218,45 @@ def plan_basis(steps: int, spacing: float) -> np.ndarray:
 
 
 def smooth_plan_dbn(
-    teacher, initial_state, transition, *, basis, dbn: Callable = planning_dbn, **dbn_kwargs
-) -> None:
+    teacher, initial_state, transition, *, basis, dbn: Callable = planning_dbn,
+    executed_weights=None, reach=None, **dbn_kwargs,
+) -> None:  # fmt: skip
     """A planning DBN (``dbn``: ``planning_dbn`` or ``state_space_dbn``) searched over smooth
     plans: ``actions = teacher + basis @ weights``.
 
-    The log joint is the planning DBN's at those actions, nothing added: the site
-    ``departure_weights (K, d_a)`` carries no prior of its own (its placeholder Normal, which
-    the MAP driver needs to draw a site, is cancelled by a factor), and ``actions`` is fixed to
-    the plan it makes, so the imitation prior, the constraints and every extra objective score
-    it as they score any plan.
+    With ``reach`` (latent units) and ``executed_weights (K, d_a)`` (the weights of a motion
+    the robot executed), the site ``departure_weights`` has the prior
+    ``Normal(executed_weights, reach)``: the robot trusts its learned model near what it has
+    executed, so the plan's optimum lies about ``reach`` from there at most unless the rest of
+    the network pulls harder. Without them the site carries no prior of its own (its
+    placeholder Normal, which the MAP driver needs to draw a site, is cancelled by a factor).
+    ``actions`` is fixed to the plan it makes, so the imitation prior, the constraints and every
+    extra objective score it as they score any plan.
     """
     shape = (basis.shape[1], teacher.shape[1])
-    placeholder = dist.Normal(jnp.zeros(shape), 1.0).to_event(2)
-    weights = numpyro.sample("departure_weights", placeholder)
-    numpyro.factor("departure_weights_flat", -placeholder.log_prob(weights))
+    if reach is None:
+        placeholder = dist.Normal(jnp.zeros(shape), 1.0).to_event(2)
+        weights = numpyro.sample("departure_weights", placeholder)
+        numpyro.factor("departure_weights_flat", -placeholder.log_prob(weights))
+    else:
+        near = dist.Normal(jnp.broadcast_to(executed_weights, shape), reach).to_event(2)
+        weights = numpyro.sample("departure_weights", near)
     actions = teacher + basis @ weights
     numpyro.deterministic("plan", actions)
     with handlers.condition(data={"actions": actions}):
         dbn(teacher, initial_state, transition, **dbn_kwargs)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanFit:
+    """A plan ``(T, d_a)`` and how its MAP ended: ``converged`` (None without a
+    ``PlannerConfig.map_tolerance``), the SVI ``steps`` taken and the final ``loss`` (the
+    negative log joint)."""
+
+    plan: np.ndarray
+    converged: bool | None
+    steps: int
+    loss: float
 
 
 PLAN_GUIDE_CLASSES = {"delta": AutoDelta, "normal": AutoNormal,
@@ -242,9 +267,11 @@ PLAN_GUIDE_CLASSES = {"delta": AutoDelta, "normal": AutoNormal,
 def infer_plan(
     teacher, initial_state, dynamics, rng_key, *, config: PlannerConfig, init_plan,
     lean_dims: int = 0,
-) -> np.ndarray:
+) -> PlanFit:
     """MAP plan ``(T, d_a)`` of the planning DBN (eq. 3), started at ``init_plan`` (projected onto
-    the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set).
+    the smooth plans of ``plan_basis`` when ``config.plan_basis_steps`` is set), with how its SVI
+    ended (``PlanFit``). With ``config.plan_reach`` the plan's prior is centred on
+    ``init_plan`` (``smooth_plan_dbn``), the best motion executed so far.
 
     ``config.plan_model`` picks the DBN (``PLAN_MODELS``): ``"mean_rollout"`` rolls the learned
     dynamics' mean forward (``planning_dbn``); ``"state_space"`` makes the sensor states latent
@@ -256,7 +283,8 @@ def infer_plan(
     common = dict(
         restarts=config.map_restarts,
         num_steps=config.map_steps,
-        optimizer=_adam(float(config.map_learning_rate)),
+        tolerance=config.map_tolerance,
+        optimizer=_adam(float(config.map_learning_rate), config.map_halflife),
         guide=PLAN_GUIDE_CLASSES[config.plan_guide],
         **dbn_kwargs(config, teacher, lean_dims),
     )
@@ -276,14 +304,16 @@ def infer_plan(
         fit = map_estimate(
             dbn, rng_key, jnp.asarray(teacher), s0, dynamics, init_values=init, **common
         )
-        return np.asarray(fit.params["actions"])
+        return PlanFit(np.asarray(fit.params["actions"]), fit.converged, fit.steps, fit.loss)
     if dbn is not planning_dbn:
         common["dbn"] = dbn
+    if config.plan_reach is not None:
+        common.update(executed_weights=jnp.asarray(start), reach=float(config.plan_reach))
     fit = map_estimate(
         smooth_plan_dbn, rng_key, jnp.asarray(teacher), s0, dynamics,
         basis=jnp.asarray(basis), init_values=init, **common,
     )  # fmt: skip
-    return np.asarray(fit.deterministic["plan"])
+    return PlanFit(np.asarray(fit.deterministic["plan"]), fit.converged, fit.steps, fit.loss)
 
 
 @jax.jit

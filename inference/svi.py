@@ -16,8 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from numpyro.infer import SVI, Predictive, Trace_ELBO
-from numpyro.infer.autoguide import AutoLowRankMultivariateNormal
+from numpyro.infer.autoguide import AutoContinuous, AutoLowRankMultivariateNormal
 from numpyro.infer.initialization import init_to_value
+from numpyro.infer.util import potential_energy
 
 from npimitate.inference.compiled import CallSignature, ProgramCache, hashable, require_x64
 
@@ -109,7 +110,9 @@ def fit_plan_posterior(
 
     ``PlanPosterior.diagnostics``: ``elbo_level`` and ``elbo_change_se`` (``elbo_trend``),
     ``sd_over_init_scale``, and ``converged``: with ``check_scale``, both ELBOs levelled off and
-    both fits found the same width (ratio within ``SD_AGREEMENT``); None without it.
+    both fits found the same width (ratio within ``SD_AGREEMENT``); None without it. ``khat``
+    and ``khat_passes``: PSIS's Pareto k of the guide against the model over ``num_draws``
+    draws (``pareto_khat``), and whether it is at most ``KHAT_MAX``.
 
     Calls with the same model, rank, step size, steps, draws and static arguments share one
     compiled program whatever the array arguments' values (``_compiled_fit``; pass the same
@@ -127,7 +130,7 @@ def fit_plan_posterior(
         raise ValueError(f"check_scale: expected a positive factor other than 1, got {check_scale}")
     fit_key, draw_key = jax.random.split(rng_key)
     signature = CallSignature.of(args, kwargs)
-    init_state, run_steps, draw_sites, svi = _compiled_fit(
+    init_state, run_steps, draw_sites, log_weights, svi = _compiled_fit(
         model, guide, rank, learning_rate, num_steps, num_draws, signature
     )
     guide = svi.guide
@@ -150,6 +153,9 @@ def fit_plan_posterior(
         return params, losses, latent, sd
 
     params, losses, draws_latent, sd = fit(init_scale)
+    khat = None
+    if log_weights is not None:
+        khat = pareto_khat(log_weights(jax.random.fold_in(draw_key, 2), params, signature.dynamic))
     draws = draw_sites(jax.random.fold_in(draw_key, 1), draws_latent, signature.dynamic)
     draws = {name: np.asarray(v) for name, v in {**draws, **draws_latent}.items()}
     # the guide is Gaussian in unconstrained space; its median is its location (the mean for
@@ -161,6 +167,10 @@ def fit_plan_posterior(
         "elbo_change_se": trend["change_se"],
         "sd_over_init_scale": float(np.median(sd) / init_scale),
         "converged": None,  # not checked: one fit cannot tell a learned width from its start
+        # PSIS's Pareto k of the guide against the model (pareto_khat); None: a guide that
+        # is not one Gaussian over all sites
+        "khat": khat,
+        "khat_passes": None if khat is None else bool(khat <= KHAT_MAX),
     }
     if check_scale is not None:
         # the same fit from a starting width check_scale times larger: a fitted width is the
@@ -178,6 +188,24 @@ def fit_plan_posterior(
     )
 
 
+KHAT_MAX = 0.7
+"""Pareto k of the importance weights ``p / q`` above which the guide is no usable approximation
+of the posterior (Yao, Vehtari, Simpson & Gelman 2018, "Yes, but did it work?")."""
+
+
+def pareto_khat(log_weights) -> float:
+    """PSIS's Pareto k (``arviz.psislw``) of importance log weights ``log p - log q`` of draws
+    from a guide ``q``; infinite where a weight is not finite. Below 0.5 the guide is a good
+    approximation of ``p``, up to ``KHAT_MAX`` a usable one."""
+    import arviz as az  # ArviZ is imported only where a check is made
+
+    log_w = np.asarray(log_weights, dtype=float)
+    if not np.all(np.isfinite(log_w)):
+        return float("inf")
+    _, khat = az.psislw(log_w - log_w.max())
+    return float(np.asarray(khat))
+
+
 _COMPILED = ProgramCache()
 
 
@@ -192,6 +220,9 @@ def _compiled_fit(
       ``init_values`` with marginal widths ``init_scale``;
     - ``run_steps(svi_state, dyn_leaves) -> (svi_state, losses)``: ``num_steps`` SVI steps;
     - ``draw_sites(key, latent_draws, dyn_leaves) -> model sites`` at guide draws;
+    - ``log_weights(key, params, dyn_leaves) -> (num_draws,)``: for an ``AutoContinuous`` guide
+      (else None), ``log p(x(u), data) + log|J| - log q(u)`` at ``num_draws`` draws ``u ~ q`` in
+      unconstrained space (``numpyro.infer.util.potential_energy``), PSIS's input;
 
     and the ``SVI`` whose guide they share. The guide's structure comes from the first call:
     a model whose latent supports depend on the values of array arguments is not supported.
@@ -230,7 +261,22 @@ def _compiled_fit(
         args, kwargs = rebuild(dynamic)
         return Predictive(model, posterior_samples=latent)(rng_key, *args, **kwargs)
 
-    programs = (init_state, run_steps, draw_sites, svi)
+    log_weights = None
+    if isinstance(guide, AutoContinuous):
+
+        @jax.jit
+        def log_weights(rng_key, params, dynamic):
+            args, kwargs = rebuild(dynamic)
+            posterior = guide.get_posterior(params)
+            u = posterior.sample(rng_key, (num_draws,))
+
+            def one(u):
+                energy = potential_energy(model, args, kwargs, guide._unpack_latent(u))
+                return -energy - posterior.log_prob(u)
+
+            return jax.vmap(one)(u)
+
+    programs = (init_state, run_steps, draw_sites, log_weights, svi)
     _COMPILED.put(key, programs)
     return programs
 

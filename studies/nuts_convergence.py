@@ -1,12 +1,14 @@
 """Does NUTS over the policy's hyperparameters pass its checks at lift's settings, seed by seed?
 
-    python studies/nuts_convergence.py --runs DIR --out FILE.json
+    python studies/nuts_convergence.py --runs DIR --out FILE.json [--chains C] [--warmup W]
+        [--samples S]
 
 For every lift run folder under ``--runs`` (``npimitate sweep DIR --seeds 0-9 --quick`` makes
 ten), the policy's histories are rebuilt from the run's 0 kg and 1.0 kg plans and NUTS runs on
 them exactly as ``lift``'s NUTS stage would with the default configuration (its chains, warm-up,
 draws and thinned steps, the MAP fit's noise held as ``--quick`` holds it). The record lists each
-run's checks (``npimitate.inference.diagnostics.posterior_checks``) and seconds.
+run's checks (``npimitate.inference.diagnostics.posterior_checks``) and seconds. ``--chains``,
+``--warmup`` and ``--samples`` replace the default's to compare settings on the same histories.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
+    for name in ("chains", "warmup", "samples"):
+        parser.add_argument(f"--{name}", type=int, default=None)
     args = parser.parse_args()
     npimitate.configure()
     from npimitate.commands.fit_policy import load_histories
@@ -32,7 +36,8 @@ def main() -> None:
     from npimitate.experiment.stage_results import PolicyFit
     from npimitate.experiment.stages.nuts import nuts_stage
 
-    config = LiftExperimentConfig()
+    chosen = {f"nuts_{k}": getattr(args, k) for k in ("chains", "warmup", "samples")}
+    config = LiftExperimentConfig(**{k: v for k, v in chosen.items() if v is not None})
     settings = nuts_settings(config)
     rows = {}
     for folder in sorted(p.parent for p in args.runs.glob("*/report.json")):

@@ -70,7 +70,7 @@ def lift(ctx: click.Context, demo: str, seed: int, out: Path, force: bool, train
     Plans stable motions for the training masses by inference in the planning DBN, learns a
     Gaussian-process policy from their histories, and compares the open-loop 0 kg plan with the
     closed-loop policy over a sweep of object masses. Writes report.json (schema
-    npimitate.lift/5), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
+    npimitate.lift/6), report.md, figures/ (the paper's figures 2-7) and InferenceData (netCDF).
     """
     from npimitate.errors import checking_input
 

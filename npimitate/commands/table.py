@@ -9,10 +9,11 @@ import click
 
 def run_reports(folder: Path) -> dict[str, dict]:
     """Every lift run's ``report.json`` under ``folder`` (or a ``*.json`` record in it, as
-    ``docs/runs/`` keeps them), by its path relative to ``folder``."""
+    ``docs/runs/`` keeps them), by its path relative to ``folder``: the schemas from
+    ``npimitate.lift/5`` on (``npimitate.report.schema``), whose keys the tables read."""
     import json
 
-    from npimitate.report.schema import SCHEMA
+    from npimitate.report.schema import READABLE_SCHEMAS
 
     found = {}
     for path in sorted(folder.rglob("*.json")):
@@ -20,7 +21,7 @@ def run_reports(folder: Path) -> dict[str, dict]:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
-        if isinstance(record, dict) and record.get("schema") == SCHEMA:
+        if isinstance(record, dict) and record.get("schema") in READABLE_SCHEMAS:
             found[str(path.relative_to(folder))] = record
     return found
 

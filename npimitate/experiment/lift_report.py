@@ -27,9 +27,20 @@ def plan_record(planned) -> dict:
         "balance_holds": 0 if result.balance is None else result.balance.holds,
         "lean": result.lean_record(),
         "seconds": planned.seconds,
+        # how each MAP plan's SVI of the attempt kept ended, trial by trial (converged: None
+        # where PlannerConfig.map_tolerance is None and a fixed number of steps ran)
+        "map": [
+            {"converged": t.map_converged, "steps": int(t.map_steps)}
+            for t in result.trials
+            if t.kind == "plan" and t.map_steps
+        ],
         # the low-rank SVI posterior's checks (inference.svi.fit_plan_posterior)
         "posterior_converged": (  # None: no posterior, or not checked
             None if result.posterior is None else result.posterior.diagnostics["converged"]
+        ),
+        # PSIS's Pareto k of the posterior's guide against the DBN (at most 0.7 passes)
+        "posterior_khat": (
+            None if result.posterior is None else result.posterior.diagnostics.get("khat")
         ),
     }
 
@@ -57,7 +68,7 @@ def _record_or_none(stage):
 
 
 def lift_report(result) -> dict:
-    """``report.json`` (schema ``npimitate.lift/5``) of a ``LiftResult``."""
+    """``report.json`` (schema ``npimitate.lift/6``) of a ``LiftResult``."""
     demo, latent = result.teacher.demo, result.teacher.latent
     sweeps = result.evaluation.sweeps
     return {

@@ -2,7 +2,7 @@
 
 Artifacts (all written atomically; nothing pickled):
 
-- ``report.json`` (schema ``npimitate.lift/5``, see ``npimitate.report.schema``), ``report.md``;
+- ``report.json`` (schema ``npimitate.lift/6``, see ``npimitate.report.schema``), ``report.md``;
 - ``demo.json``, ``latent_path.nc``: the teacher and its latent space;
 - ``plans/<mass>kg/``: ``plan.nc`` (plan and history), ``trials.nc`` (every trial) and
   ``plan_posterior.nc`` (ArviZ InferenceData of the plan posterior), for every planned mass;

@@ -9,7 +9,8 @@ import numpy as np
 
 def plan_posterior_checks(mass_kg: float, posterior) -> dict:
     """``posterior_checks.plans[]`` of one plan: its ``PlanPosterior.diagnostics`` as JSON
-    numbers and booleans, ``passes`` its ``converged`` (null: not checked or no posterior)."""
+    numbers and booleans; ``passes``: its ``converged`` (two starts agree) and, where PSIS's
+    Pareto k was computed, ``khat_passes`` (null: not checked or no posterior)."""
     if posterior is None:
         return {"mass_kg": float(mass_kg), "fitted": False, "passes": None}
     values = {
@@ -17,8 +18,10 @@ def plan_posterior_checks(mass_kg: float, posterior) -> dict:
         for name, v in posterior.diagnostics.items()
         if v is not None
     }
-    return {"mass_kg": float(mass_kg), "fitted": True, **values,
-            "passes": posterior.diagnostics.get("converged")}  # fmt: skip
+    verdicts = [posterior.diagnostics.get(k) for k in ("converged", "khat_passes")]
+    verdicts = [bool(v) for v in verdicts if v is not None]
+    passes = all(verdicts) if verdicts else None
+    return {"mass_kg": float(mass_kg), "fitted": True, **values, "passes": passes}
 
 
 def posterior_lines(report: dict) -> list[str]:
@@ -43,16 +46,18 @@ def posterior_lines(report: dict) -> list[str]:
             "",
         ]
     lines += ["| plan posterior (low-rank SVI) | ELBO levelled off | width ratio of two starts "
-              "| verdict |", "|---|---|---|---|"]  # fmt: skip
+              "| Pareto k (PSIS, at most 0.7) | verdict |", "|---|---|---|---|---|"]  # fmt: skip
     for plan in checks.get("plans", []):
         if not plan.get("fitted"):
-            cells = ["—", "—", "no posterior (no stable plan)"]
+            cells = ["—", "—", "—", "no posterior (no stable plan)"]
         else:
             ratio = plan.get("sd_ratio_between_starts")
             passes = plan.get("passes")
             verdict = "not checked" if passes is None else "passes" if passes else "**fails**"
+            khat = plan.get("khat")
             cells = [str(plan.get("elbo_level", "—")),
-                     "—" if ratio is None else f"{ratio:.2f}", verdict]  # fmt: skip
+                     "—" if ratio is None else f"{ratio:.2f}",
+                     "—" if khat is None else f"{khat:.2f}", verdict]  # fmt: skip
         lines.append(f"| {plan['mass_kg']:.2f} kg | " + " | ".join(cells) + " |")
     return lines
 

@@ -1,16 +1,17 @@
 """The lift experiment's report: ``report.json`` (a contract), ``report.md`` and a summary table.
 
-``report.json`` carries the schema ``npimitate.lift/5``; its keys are read by tests and users
-(``/5`` adds ``baselines`` and the plans' ``exploration_rollouts``, ``balance_holds`` and
-``lean`` to ``/4``, which added ``calibration`` to ``/3``, which added ``posterior_checks`` to
-``/2``, which added ``robustness`` and the servo profile's ``robot.servo_profile`` and
-``robot.servo_interpolate`` to ``/1``):
+``report.json`` carries the schema ``npimitate.lift/6``; its keys are read by tests and users
+(``/6`` adds the plans' ``map`` and ``posterior_khat`` to ``/5``, which added ``baselines``
+and the plans' ``exploration_rollouts``, ``balance_holds`` and ``lean`` to ``/4``, which added
+``calibration`` to ``/3``, which added ``posterior_checks`` to ``/2``, which added
+``robustness`` and the servo profile's ``robot.servo_profile`` and ``robot.servo_interpolate``
+to ``/1``):
 
     schema, demo {source, frames, synthetic}, latent {dim, explained_variance},
     plans [{mass_kg, stable, completes_lift, trials, attempts, exploration_rollouts,
             balance_holds, lean {prior {holds, tipped, frames, leans_rad, knot_lean_rad,
             prior_lean_rad, cop_per_rad, ...}, prior_scale_rad, plan_lean_rad} or null, seconds,
-            posterior_converged}],
+            map [{converged, steps}], posterior_converged, posterior_khat}],
     open_loop {plan_mass_kg, masses_kg, stable, max_stable_mass_kg},
     open_loop_heavier {plan_mass_kg, masses_kg, stable, max_stable_mass_kg} or null,
     policy {trained_on_kg, kernel, mean, prior_mean, noise, noise_variance, noise_selection,
@@ -111,7 +112,9 @@ from __future__ import annotations
 
 from importlib import metadata
 
-SCHEMA = "npimitate.lift/5"
+SCHEMA = "npimitate.lift/6"
+READABLE_SCHEMAS = ("npimitate.lift/5", SCHEMA)
+"""The schemas whose reports ``npimitate table`` reads (a newer one only adds keys)."""
 
 # What the paper reports (section IV), quoted for comparison; never used as a result.
 PAPER = {

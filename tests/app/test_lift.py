@@ -92,7 +92,7 @@ def test_report_json_has_the_golden_keys_and_types(report, request):
 def test_report_has_the_contract_keys(report):
     data, out = report
     assert REPORT_KEYS <= set(data)
-    assert data["schema"] == "npimitate.lift/5"
+    assert data["schema"] == "npimitate.lift/6"
     assert set(data["demo"]) >= {"source", "frames", "synthetic"} and not data["demo"]["synthetic"]
     assert set(data["open_loop"]) >= {"plan_mass_kg", "masses_kg", "stable", "max_stable_mass_kg"}
     assert set(data["policy"]) >= {

@@ -59,6 +59,30 @@ def test_every_plan_guide_runs_and_finds_the_posterior_of_a_known_model(name, rn
         PlannerConfig(plan_guide="laplace")
 
 
+def test_a_tolerance_runs_until_the_loss_settles_and_says_so(rng):
+    """With ``tolerance`` the SVI stops once a block's mean loss settles: at the closed-form
+    mode, in fewer steps than allowed, with the losses after the stop NaN; with too few steps
+    allowed it says it did not converge; without one it runs every step and says nothing."""
+    import optax
+
+    y = rng.normal(3.0, 2.0, size=200)
+    decaying = optax.adam(optax.exponential_decay(0.05, 200, 0.5))
+    fit = map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=20_000, restarts=2,
+                       optimizer=decaying, tolerance=1e-8, check_every=50)  # fmt: skip
+    assert fit.converged is True and 0 < fit.steps < 20_000 and fit.steps % 50 == 0
+    assert fit.params["mu"] == pytest.approx(y.mean(), abs=1e-3)
+    assert fit.params["sigma"] == pytest.approx(y.std(), rel=1e-3)
+    best = fit.losses[fit.best]
+    assert np.isfinite(best[: fit.steps]).all() and np.isnan(best[fit.steps :]).all()
+    short = map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=100, restarts=2,
+                         optimizer=decaying, tolerance=1e-8, check_every=50)  # fmt: skip
+    assert short.converged is False and short.steps == 100
+    fixed = map_estimate(normal_model, jax.random.PRNGKey(0), y, num_steps=100, restarts=2)
+    assert fixed.converged is None and fixed.steps == 100
+    with pytest.raises(ValueError, match="tolerance"):
+        map_estimate(normal_model, jax.random.PRNGKey(0), y, tolerance=0.0)
+
+
 def test_init_values_start_restart_zero_exactly(rng):
     y = rng.normal(size=20)
     res = map_estimate(

@@ -248,10 +248,13 @@ def test_the_state_space_plan_is_the_joint_map_of_actions_and_states():
         return jnp.asarray(A) @ state + jnp.asarray(B) @ action, jnp.full(4, 1e-3)
 
     config = PlannerConfig(plan_model="state_space", map_steps=300, map_learning_rate=0.01,
-                           map_restarts=1, plan_basis_steps=5.0)  # fmt: skip
-    plan = infer_plan(teacher, s0, transition, jax.random.PRNGKey(0), config=config,
-                      init_plan=teacher)  # fmt: skip
+                           map_tolerance=None, plan_reach=None, map_restarts=1,
+                           plan_basis_steps=5.0)  # fmt: skip
+    fit = infer_plan(teacher, s0, transition, jax.random.PRNGKey(0), config=config,
+                     init_plan=teacher)  # fmt: skip
+    plan = fit.plan
     assert plan.shape == (T, 2) and np.all(np.isfinite(plan))
+    assert fit.converged is None and fit.steps == 300  # no tolerance: the steps asked for
     basis = plan_basis(T, 5.0)
     weights = np.linalg.lstsq(basis, plan - teacher, rcond=None)[0]
     np.testing.assert_allclose(basis @ weights + teacher, plan, atol=1e-8)  # a smooth plan
@@ -313,3 +316,56 @@ def test_the_lean_axes_take_the_lean_scale():
     assert kwargs["final_dims"] == 2 and kwargs["constrained"] == (-2, -1)
     with pytest.raises(ValueError, match="lean_dims"):
         lean_axes(teacher, 3)
+
+
+def test_the_reach_prior_makes_the_plan_the_models_optimum_whatever_the_steps():
+    """``plan_reach``: the departure weights' prior ``Normal(executed, reach)``. On a model whose
+    log joint is a quadratic in the weights (no transition, a fixed final-pose target), the plan
+    run to ``map_tolerance`` is the closed-form mode, the same from two step sizes, and the
+    report says it converged; with no reach and no tolerance the plan depends on the steps."""
+    import jax
+    import jax.numpy as jnp
+    from numpyro.infer.util import log_density
+
+    from npimitate.inference.planning_steps import (
+        dbn_kwargs,
+        infer_plan,
+        plan_basis,
+        smooth_plan_dbn,
+    )
+
+    rng = np.random.default_rng(2)
+    T = 24
+    teacher = np.cumsum(0.1 * rng.normal(size=(T, 2)), axis=0)
+    s0 = np.zeros(4)
+
+    def transition(state, action):
+        return jnp.zeros(4), jnp.full(4, 1e-2)
+
+    executed = teacher + 0.3
+    plans = []
+    for rate in (0.01, 0.03):
+        config = PlannerConfig(plan_model="mean_rollout", map_steps=20_000, map_restarts=1,
+                               map_learning_rate=rate, map_halflife=400, map_tolerance=1e-9,
+                               plan_basis_steps=6.0, plan_reach=0.1)  # fmt: skip
+        fit = infer_plan(teacher, s0, transition, jax.random.PRNGKey(0), config=config,
+                         init_plan=executed)  # fmt: skip
+        assert fit.converged is True and 0 < fit.steps < 20_000
+        plans.append(fit.plan)
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-4)
+    # the mode: the gradient of the log joint in the weights vanishes there
+    basis = plan_basis(T, 6.0)
+    start = np.linalg.lstsq(basis, executed - teacher, rcond=None)[0]
+    weights = np.linalg.lstsq(basis, plans[0] - teacher, rcond=None)[0]
+    kwargs = {**dbn_kwargs(config, teacher), "basis": jnp.asarray(basis),
+              "executed_weights": jnp.asarray(start), "reach": 0.1}  # fmt: skip
+
+    def joint(w):
+        return log_density(smooth_plan_dbn, (jnp.asarray(teacher), jnp.asarray(s0), transition),
+                           kwargs, {"departure_weights": w})[0]  # fmt: skip
+
+    gradient = np.asarray(jax.grad(joint)(jnp.asarray(weights)))
+    assert np.abs(gradient).max() < 1e-2 * np.abs(jax.grad(joint)(jnp.asarray(start))).max()
+    assert not np.allclose(weights, start, atol=1e-3)  # it moved, and stopped at the mode
+    with pytest.raises(ValueError, match="plan_reach needs plan_basis_steps"):
+        PlannerConfig(plan_reach=0.1, plan_basis_steps=None)

@@ -201,6 +201,9 @@ def test_svi_posterior_recovers_the_exact_gaussian_posterior_of_a_linear_system(
     assert posterior.diagnostics["converged"]
     assert 0.9 < posterior.diagnostics["sd_ratio_between_starts"] < 1.1
     assert posterior.diagnostics["sd_over_init_scale"] > 10
+    # the guide is nearly the exact posterior (its location jitters by a fraction of the width in
+    # each of T x D_A dimensions): PSIS's k of its weights says it is usable
+    assert posterior.diagnostics["khat"] <= 0.7 and posterior.diagnostics["khat_passes"]
 
 
 def test_an_autonormal_guide_finds_the_mean_field_widths_of_a_linear_system():
@@ -222,6 +225,8 @@ def test_an_autonormal_guide_finds_the_mean_field_widths_of_a_linear_system():
     assert 0.9 < np.median(ratio) < 1.1 and 0.8 < ratio.min() and ratio.max() < 1.2, ratio
     exact_sd = np.sqrt(np.diag(cov)).reshape(T, D_A)
     assert np.median(mean_field_sd / exact_sd) < 0.9  # the closed forms differ on this system
+    # an AutoNormal is no single Gaussian over all sites: no Pareto k is computed
+    assert posterior.diagnostics["khat"] is None
     assert np.all(np.abs(posterior.mean["actions"] - best) < 0.3 * mean_field_sd)
 
 
@@ -237,6 +242,8 @@ def test_posterior_check_flags_a_width_that_depends_on_the_start():
     )  # fmt: skip
     assert posterior.diagnostics["sd_ratio_between_starts"] > 3
     assert not posterior.diagnostics["converged"]
+    # a guide far narrower than the posterior: heavy-tailed importance weights
+    assert posterior.diagnostics["khat"] > 0.7 and not posterior.diagnostics["khat_passes"]
     with pytest.raises(ValueError, match="check_scale"):
         fit_plan_posterior(planning_dbn, jax.random.PRNGKey(1), *args, check_scale=1.0,
                            sigma_e=0.5, sigma_c=0.2)  # fmt: skip
