@@ -5,7 +5,8 @@
 
 The records are in ``docs/runs/``: ``default/seedN.json`` (``report.json`` of ``npimitate lift
 --seed N``), ``servo_other/seedN.json`` (the same with the other servo profile),
-``quick/seedN.json`` (``lift --quick``), ``com_prelean/seedN.json`` (``lift`` with the
+``quick/seedN.json`` (``lift --quick``), ``quick_trust_region/seedN.json`` (the same with the
+plan MAP's trust region, docs/results.md), ``com_prelean/seedN.json`` (``lift`` with the
 retargeting's centre-of-mass pre-lean in place of the learned lean), ``single/NAME.json`` (one
 ``lift`` each) and ``posture_phase/seedN.json`` (``--policy-inputs posture+cop+phase``, a
 hypothesis of docs/results.md)
@@ -54,9 +55,11 @@ def default_table() -> str:
 
 
 def quick_table() -> str:
-    """The same rows for ``lift --quick`` over its seeds (``quick/``)."""
-    quick = _load("quick")
-    return results_table([(f"`--quick`, {seeds_label(quick)}", quick)])
+    """The same rows for ``lift --quick`` over its seeds (``quick/``), beside the same with the
+    plan MAP's trust region in place of its reach prior (``quick_trust_region/``)."""
+    quick, trust = _load("quick"), _load("quick_trust_region")
+    return results_table([(f"`--quick`, {seeds_label(quick)}", quick),
+                          (f"`--quick`, trust-region plans, {seeds_label(trust)}", trust)])
 
 
 def balance_table() -> str:

@@ -109,9 +109,10 @@ class PlannerConfig:
             ``AutoDelta``: the plan is the DBN's MAP), ``"normal"`` (``AutoNormal``) or
             ``"lowrank"`` (``AutoLowRankMultivariateNormal``), whose median is then the plan
             (``npimitate.inference.map.map_estimate``).
-        plan_posterior: fit the low-rank SVI posterior of a stable plan (False: the plan is the
-            MAP alone, with no posterior; ``quick()``'s setting, where its compilation is a
-            quarter of the run).
+        plan_posterior: fit the low-rank SVI posterior of a stable plan (False, the default: the
+            plan is the MAP alone). Off by default because it fails its check: PSIS's Pareto k
+            of the low-rank Gaussian against the DBN was 9.4-16.2 on the plans measured, far
+            past the 0.7 that makes it usable (docs/results.md, "The posteriors' checks").
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan. The
             width needs many constant-size Adam steps to settle: on seed 0, 300 steps left the
             two starts' widths a factor 2.5 apart for the full 0.5 kg plan, 3000 brought them
@@ -162,7 +163,7 @@ class PlannerConfig:
     # The MAP starts from the best motion executed so far, and the plan's prior is centred there
     # (plan_reach): a MAP free to go further follows the learned model into regions it has never
     # seen, and the executed plan falls where the exploration did not. 0.2 is about how far the
-    # earlier trust region (200 Adam steps of 0.002) moved the plans (docs/results.md, "The plan
+    # trust region of 200 Adam steps of 0.002 moved the plans (docs/results.md, "The plan
     # is the model's MAP").
     map_steps: int = 5000
     map_learning_rate: float = 0.01
@@ -172,7 +173,7 @@ class PlannerConfig:
     plan_basis_steps: float | None = 6.0
     plan_model: str = "state_space"
     plan_guide: str = "delta"
-    plan_posterior: bool = True
+    plan_posterior: bool = False
     posterior_rank: int = 4
     posterior_steps: int = 3000
     posterior_draws: int = 100

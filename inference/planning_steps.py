@@ -208,7 +208,7 @@ def plan_basis(steps: int, spacing: float) -> np.ndarray:
     """``(steps, K)`` smooth bumps for a plan's departure from the teacher: Gaussians of width
     ``spacing`` with centres ``spacing`` steps apart (both ends included), normalised to sum to 1
     at every step, so a departure ``basis @ w`` is a smooth blend of the ``w`` and never larger
-    than the largest of them (the MAP's trust region is the same as without the basis)."""
+    than the largest of them (so the reach prior on the weights, ``plan_reach``, bounds it)."""
     if steps < 2 or not spacing > 0:
         raise ValueError(f"plan_basis needs steps >= 2 and spacing > 0, got {steps}, {spacing}")
     centres = np.linspace(0.0, steps - 1.0, int(np.ceil((steps - 1) / spacing)) + 1)

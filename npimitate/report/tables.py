@@ -159,7 +159,34 @@ def _column(seeds: dict[str, dict]) -> dict[str, str]:
         "variance": span([sum(r["latent"]["explained_variance"]) for r in runs.values()],
                           ".3f"),  # fmt: skip
         "seconds": span([r["seconds_total"] for r in runs.values()], ".0f"),
+        "whole": _whole_plan_mse(runs),
+        "map": _map_settled(seeds),
     }
+
+
+def _whole_plan_mse(runs: dict[str, dict]) -> str:
+    """The hold-out MSE on the compare mass's plan held out whole, GP against linear."""
+    pairs = [(r["holdout_mse"]["gp_whole"], r["holdout_mse"]["linear_whole"])
+             for r in runs.values() if "gp_whole" in r["holdout_mse"]]  # fmt: skip
+    if not pairs:
+        return ""
+    better = sum(gp < linear for gp, linear in pairs)
+    return (f"{better} of {len(pairs)} (GP {span([g for g, _ in pairs], '.1e')}, "
+            f"linear {span([lin for _, lin in pairs], '.2f')})")  # fmt: skip
+
+
+def _map_settled(seeds: dict[str, dict]) -> str:
+    """How many of the MAP plans (every plan trial of every planned mass) settled within the
+    planner's tolerance, and their SVI steps; empty for records without the count."""
+    fits = [m for r in seeds.values() for p in r["plans"] for m in p.get("map") or []]
+    if not fits:
+        return ""
+    if all(m["converged"] is None for m in fits):
+        return f"no tolerance: {span([m['steps'] for m in fits], '.0f')} steps each"
+    settled = [m["steps"] for m in fits if m["converged"]]
+    stopped = [m["steps"] for m in fits if not m["converged"]]
+    return (f"{len(settled)} of {len(fits)} (in {span(settled, '.0f')} steps"
+            + (f"; the rest stopped at {span(stopped, '.0f')})" if stopped else ")"))
 
 
 ROWS = (
@@ -184,6 +211,8 @@ ROWS = (
     ("limit", "heaviest mass a posture near the final pose holds still", "1.2 kg"),
     ("variance", "variance explained by 2 latent dimensions", "0.98"),
     ("seconds", "seconds per run (up to four at a time on 2 cores)", ""),
+    ("whole", "GP hold-out MSE below the linear fit's (the 0.5 kg plan held out whole)", ""),
+    ("map", "MAP plans whose SVI settled within the planner's tolerance", "not reported"),
 )  # fmt: skip
 
 
