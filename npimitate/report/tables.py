@@ -177,7 +177,10 @@ def _whole_plan_mse(runs: dict[str, dict]) -> str:
 
 def _map_settled(seeds: dict[str, dict]) -> str:
     """How many of the MAP plans (every plan trial of every planned mass) settled within the
-    planner's tolerance, and their SVI steps; empty for records without the count."""
+    planner's tolerance, and their SVI steps; records from before the count (``npimitate.lift/5``)
+    planned with a trust region of 200 steps."""
+    if not any("map" in p for r in seeds.values() for p in r["plans"]):
+        return "not recorded (a trust region: 200 steps)"
     fits = [m for r in seeds.values() for p in r["plans"] for m in p.get("map") or []]
     if not fits:
         return ""

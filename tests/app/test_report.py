@@ -135,10 +135,16 @@ def test_report_md_marks_a_posterior_that_fails_its_checks():
     wide = SimpleNamespace(
         diagnostics={"elbo_level": np.True_, "sd_ratio_between_starts": 1.6, "converged": False}
     )
+    # the two starts agree, but PSIS's Pareto k says the guide is no approximation of the DBN
+    heavy = SimpleNamespace(
+        diagnostics={"elbo_level": True, "sd_ratio_between_starts": 1.02, "converged": True,
+                     "khat": 9.4, "khat_passes": False}
+    )  # fmt: skip
     plans = [plan_posterior_checks(0.0, None), plan_posterior_checks(0.5, unchecked),
-             plan_posterior_checks(1.0, wide)]  # fmt: skip
+             plan_posterior_checks(1.0, wide), plan_posterior_checks(1.5, heavy)]  # fmt: skip
     assert plans[0] == {"mass_kg": 0.0, "fitted": False, "passes": None}
     assert plans[2]["elbo_level"] is True and plans[2]["passes"] is False
+    assert plans[3]["khat"] == 9.4 and plans[3]["passes"] is False
     json.dumps(plans)  # plain JSON values
     nuts = {"r_hat_max": 1.08, "ess_bulk_min": 35.0, "ess_tail_min": 60.0, "divergences": 2,
             "draws": 400, "loo": {"a0.y": {"pareto_k_max": 0.4}, "a1.y": {"pareto_k_max": 0.9}},
@@ -146,9 +152,10 @@ def test_report_md_marks_a_posterior_that_fails_its_checks():
     lines = posterior_lines({"posterior_checks": {"policy_nuts": nuts, "plans": plans}})
     assert "| policy hyperparameters, NUTS (400 draws) | 1.080 | 35 | 60 | 2 | 0.90 | " \
            "**fails**: r-hat 1.080 > 1.01; 2 divergent transitions |" in lines
-    assert "| 0.00 kg | — | — | no posterior (no stable plan) |" in lines
-    assert "| 0.50 kg | True | — | not checked |" in lines
-    assert "| 1.00 kg | True | 1.60 | **fails** |" in lines
+    assert "| 0.00 kg | — | — | — | no posterior (no stable plan) |" in lines
+    assert "| 0.50 kg | True | — | — | not checked |" in lines
+    assert "| 1.00 kg | True | 1.60 | — | **fails** |" in lines
+    assert "| 1.50 kg | True | 1.02 | 9.40 | **fails** |" in lines
     off = posterior_lines({"posterior_checks": {"policy_nuts": None, "plans": []}})
     assert "NUTS over the policy's hyperparameters was not run." in off
 
