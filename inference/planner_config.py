@@ -111,7 +111,7 @@ class PlannerConfig:
             (``npimitate.inference.map.map_estimate``).
         plan_posterior: fit the low-rank SVI posterior of a stable plan (False, the default: the
             plan is the MAP alone). Off by default because it fails its check: PSIS's Pareto k
-            of the low-rank Gaussian against the DBN was 9.4-16.2 on the plans measured, far
+            of the low-rank Gaussian against the DBN was 12.1-16.2 on six plans, far
             past the 0.7 that makes it usable (docs/results.md, "The posteriors' checks").
         posterior_rank, posterior_steps, posterior_draws: low-rank SVI of the final plan. The
             width needs many constant-size Adam steps to settle: on seed 0, 300 steps left the

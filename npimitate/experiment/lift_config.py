@@ -109,7 +109,9 @@ class LiftExperimentConfig:
         policy_restarts: type-II MAP restarts of the GP hyperparameters.
         holdout_every: every k-th time step of the histories is held out for the MSE comparison.
         nuts_chains, nuts_warmup, nuts_samples: NUTS over the policy's hyperparameters
-            (0 samples: skipped).
+            (0 samples: skipped). 2 x 1200 draws after 300 warm-up steps passed r-hat 1.01 and
+            bulk and tail ESS 400 on 8 of 8 seeds' histories where 2 x 600 passed on 7
+            (docs/results.md, "The posteriors' checks").
         nuts_points: NUTS sees an evenly thinned subset of at most this many training steps (each
             leapfrog step factorises the kernel matrix; the MAP policy uses every step).
         policy_noise: the GP policy's noise variance on standardised actions: ``"select"``
@@ -172,7 +174,7 @@ class LiftExperimentConfig:
     holdout_every: int = 5
     nuts_chains: int = 2
     nuts_warmup: int = 300
-    nuts_samples: int = 600
+    nuts_samples: int = 1200
     nuts_points: int = 120
     entropy_threshold: float | None = None
     entropy_margin: float = ENTROPY_MARGIN_NATS
