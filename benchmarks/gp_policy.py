@@ -143,7 +143,7 @@ def main(
     npimitate.configure()
     rng = np.random.default_rng(seed)
     if plans:
-        from npimitate.commands.fit_policy import load_histories
+        from npimitate.experiment.plan_records import load_histories
 
         histories = load_histories(plans, phase=True)
         S = np.vstack([h.states for h in histories])

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import mujoco
@@ -36,7 +38,7 @@ from npimitate.sim.robot import (
     validate_mass,
 )
 
-__all__ = ["RolloutResult", "closed_loop", "rollout"]
+__all__ = ["RolloutResult", "closed_loop", "rollout", "run_episodes"]
 
 
 class RolloutResult(NamedTuple):
@@ -226,3 +228,42 @@ def closed_loop(
         reached_final_pose=reached,
         states=states,
     )
+
+
+def run_episodes(controller, jobs: Sequence[Callable], *, nthread: int | None = None,
+                 done: Callable[[int], None] | None = None) -> list:  # fmt: skip
+    """``[job(c) for job in jobs]``, the jobs spread over ``rollout_threads(nthread)`` threads.
+
+    Each job runs one or more closed-loop episodes with the controller ``c`` it is given
+    (``closed_loop(c, ...)``) and returns what it needs of them; ``c`` is reset before every job.
+    On one thread ``c`` is ``controller`` itself; on several, each thread runs its jobs with a
+    ``copy.deepcopy`` of ``controller`` of its own, made once. MuJoCo's ``mj_step`` releases the
+    GIL, so the physics of two episodes runs at once. A job's result does not depend on the
+    thread count, since every episode starts from ``reset()``. ``done(i)`` is called in the
+    calling thread as job ``i`` finishes, in order (progress reports).
+    """
+    jobs = list(jobs)
+    threads = min(rollout_threads(nthread), max(len(jobs), 1))
+    results = []
+    if threads == 1:
+        for i, job in enumerate(jobs):
+            controller.reset()
+            results.append(job(controller))
+            if done is not None:
+                done(i)
+        return results
+    own = threading.local()
+
+    def run(job):
+        mine = getattr(own, "controller", None)
+        if mine is None:
+            mine = own.controller = copy.deepcopy(controller)
+        mine.reset()
+        return job(mine)
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for i, result in enumerate(pool.map(run, jobs)):
+            results.append(result)
+            if done is not None:
+                done(i)
+    return results

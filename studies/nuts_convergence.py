@@ -29,9 +29,9 @@ def main() -> None:
         parser.add_argument(f"--{name}", type=int, default=None)
     args = parser.parse_args()
     npimitate.configure()
-    from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment.lift_config import LiftExperimentConfig
     from npimitate.experiment.lift_result import nuts_settings
+    from npimitate.experiment.plan_records import load_histories
     from npimitate.experiment.run_keys import RunKeys
     from npimitate.experiment.stage_results import PolicyFit
     from npimitate.experiment.stages.nuts import nuts_stage

@@ -68,7 +68,7 @@ def main() -> None:
     import numpy as np
 
     from npimitate import experiment as ex
-    from npimitate.commands.fit_policy import load_histories
+    from npimitate.experiment.plan_records import load_histories
     from npimitate.inference.exploration import explore_around
     from npimitate.io.provenance import lift_run_origin
     from npimitate.io.runfolder import write_json

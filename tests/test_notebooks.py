@@ -2,8 +2,9 @@
 
 Each notebook is executed in a fresh kernel by nbclient (MPLBACKEND=Agg, no display; the notebooks
 switch to the inline backend themselves, so their figures come out as PNG outputs, which the test
-checks). The notebooks are stored without outputs; this test also fails if one was committed with
-outputs.
+checks), in the notebooks' folder as Jupyter runs it: two of them read the plan folders in
+``notebooks/plans/``. The notebooks are stored without outputs; this test also fails if one was
+committed with outputs.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ RUNS = [
 
 
 @pytest.mark.parametrize("name", RUNS)
-def test_notebook_runs_top_to_bottom(name, monkeypatch, tmp_path):
+def test_notebook_runs_top_to_bottom(name, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
     book = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
@@ -50,8 +51,9 @@ def test_notebook_runs_top_to_bottom(name, monkeypatch, tmp_path):
         book,
         timeout=CELL_TIMEOUT_S,
         kernel_name="python3",
-        resources={"metadata": {"path": str(tmp_path)}},
+        resources={"metadata": {"path": str(NOTEBOOKS)}},
     )
+    before = sorted(NOTEBOOKS.rglob("*"))
     try:
         client.execute()
     except nbclient.exceptions.CellExecutionError as error:
@@ -71,3 +73,5 @@ def test_notebook_runs_top_to_bottom(name, monkeypatch, tmp_path):
                  and o.get("data", {}).get("text/plain", "").startswith("<Figure")]  # fmt: skip
     assert images and not text_only, f"{name}.ipynb: {len(text_only)} figures shown as text only"
     assert os.environ["MPLBACKEND"] == "Agg"
+    # the notebooks read their folder and write nothing into it
+    assert sorted(NOTEBOOKS.rglob("*")) == before, f"{name}.ipynb wrote into notebooks/"

@@ -17,52 +17,15 @@ from npimitate.commands.options import (
 )
 
 
-def load_histories(plan_folders, *, phase: bool = False, inputs: str | None = None,
-                   origin=None):  # fmt: skip
-    """``History`` objects from folders written by ``npimitate plan`` or ``lift`` (their
-    ``plan.nc``); ``phase`` appends the motion's phase to the states, ``inputs`` (a
-    ``POLICY_INPUTS`` choice) sets their columns (``history_from_arrays``).
-
-    Every folder must lie in a complete, unchanged run folder and hold a plan.json that agrees
-    with its plan.nc (``provenance.read_checked_plan``), and all must share one origin
-    (``provenance.common_origin``); ``origin``: theirs, already checked (``plans_config``).
-    """
-    from npimitate.experiment.histories import history_from_arrays
-    from npimitate.io.provenance import read_checked_plan
-    from npimitate.sim.robot import COMPLIANT
-
-    origin = origin or origin_of_plans(plan_folders)
-    servo = origin.servo or COMPLIANT  # the robot the plans ran on: its reset load
-    histories = []
-    for folder in plan_folders:
-        ds = read_checked_plan(folder)
-        if not int(ds.attrs["stable"]):
-            raise ValueError(f"--plan {folder}: that plan is not stable; only stable plans train")
-        histories.append(
-            history_from_arrays(
-                float(ds.attrs["mass_kg"]),
-                ds["plan"].values,
-                ds["history_states"].values,
-                ds["initial_state"].values,
-                ds["plan"].shape[1],  # the latent dimensions the plan acts in
-                phase=phase,
-                inputs=inputs,
-                servo=servo,
-            )  # fmt: skip
-        )
-    return histories
-
-
 def origin_of_plans(plan_folders):
-    """``npimitate.io.provenance.common_origin`` of the plans, each of which must lie in a complete
-    run folder (``runfolder.require_complete``); a refusal is a ``--plan`` error."""
-    from npimitate.io.provenance import common_origin
-    from npimitate.io.runfolder import require_complete
+    """``npimitate.experiment.plan_records.origin_of_plans``, a refusal as a ``--plan`` error."""
+    from npimitate.errors import BadInput
+    from npimitate.experiment.plan_records import origin_of_plans as checked_origin
 
-    for folder in plan_folders:
-        require_complete(folder, "--plan")
     try:
-        return common_origin(plan_folders)
+        return checked_origin(plan_folders)
+    except BadInput:
+        raise  # an incomplete run folder: its own message names it
     except ValueError as err:
         raise click.BadParameter(str(err), param_hint="--plan") from None
 
@@ -183,6 +146,7 @@ def read_plans(ctx: click.Context, plans, fields: dict[str, str], out, force: bo
     ``--print-config`` printed the configuration. ``--out`` is checked first
     (``check_run_target``), before any work."""
     from npimitate.errors import checking_input
+    from npimitate.experiment.plan_records import load_histories
     from npimitate.io.runfolder import check_run_target
 
     with checking_input():

@@ -15,6 +15,8 @@ names for a reader who wants the whole experiment at hand:
   histories;
 - ``npimitate.experiment.lift_criterion``: the lift test;
 - ``npimitate.experiment.planning_runs``: the planning runs of each mass, ``plan_masses``;
+- ``npimitate.experiment.plan_records``: histories read back from plan folders,
+  ``load_histories``;
 - ``npimitate.experiment.policy_choice``: the policy's noise and prior mean, its fit and its
   controller;
 - ``npimitate.experiment.evaluation``: the mass sweeps and the comparison with a plan;
@@ -54,6 +56,9 @@ _MODULES = {
     ),
     "npimitate.experiment.lift_result": (
         "LiftResult run_lift"
+    ),
+    "npimitate.experiment.plan_records": (
+        "load_histories origin_of_plans"
     ),
     "npimitate.experiment.planning_runs": (
         "PlanningRun plan_masses plan_until_lift"

@@ -37,7 +37,7 @@ from npimitate.inference.keys import numpy_generator
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import STAND_POSE, LiftTask, Observation
 from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import closed_loop, rollout
+from npimitate.sim.rollout import closed_loop, rollout, run_episodes
 from npimitate.sim.sensors import foot_load
 
 BASELINES = ("lightest_plan", "heaviest_plan", "nearest_plan", "linear_policy",
@@ -259,15 +259,27 @@ def run_baselines(
     lifted, perturbed = {}, {}
     total = len(controllers) * (len(masses_kg) + runs * len(perturbed_masses_kg))
     done = 0
+
+    def lift(mass, r=None):
+        def job(c):
+            pose = None if r is None else starts[r]
+            runner = c if r is None else PerturbedController(c, offsets[r])
+            result = closed_loop(runner, np.array([mass]), steps, pose=pose, servo=servo)
+            return bool(completed_lifts(result, latent_space, teacher)[0])
+
+        return job
+
     for name, controller in controllers.items():
-        outcomes = [] if name not in known else list(known[name])
-        for mass in [] if name in known else masses_kg:
+        if name in known:
+            outcomes = list(known[name])
+        else:
             progress(f"baselines: {name}", done, total)
-            controller.reset()
-            result = closed_loop(controller, np.array([mass]), steps, servo=servo)
-            outcomes.append(completed_lifts(result, latent_space, teacher)[0])
-            done += 1
-        done += len(masses_kg) if name in known else 0
+            outcomes = run_episodes(
+                controller, [lift(float(m)) for m in masses_kg],
+                done=lambda i, name=name, start=done: progress(f"baselines: {name}", start + i + 1,
+                                                               total),
+            )  # fmt: skip
+        done += len(masses_kg)
         lifted[name] = np.array(outcomes, dtype=bool)
         if not runs:
             continue
@@ -279,18 +291,15 @@ def run_baselines(
             ])  # fmt: skip
             done += runs * len(perturbed_masses_kg)
             continue
-        table = np.zeros((runs, len(perturbed_masses_kg)), dtype=bool)
-        for r in range(runs):
-            for i, mass in enumerate(perturbed_masses_kg):
-                progress(f"baselines: {name}, perturbed", done, total)
-                controller.reset()
-                result = closed_loop(
-                    PerturbedController(controller, offsets[r]), np.array([mass]), steps,
-                    pose=starts[r], servo=servo,
-                )  # fmt: skip
-                table[r, i] = completed_lifts(result, latent_space, teacher)[0]
-                done += 1
-        perturbed[name] = table
+        masses = [float(m) for m in perturbed_masses_kg]
+        progress(f"baselines: {name}, perturbed", done, total)
+        outcomes = run_episodes(
+            controller, [lift(m, r) for r in range(runs) for m in masses],
+            done=lambda i, name=name, start=done: progress(f"baselines: {name}, perturbed",
+                                                           start + i + 1, total),
+        )  # fmt: skip
+        done += runs * len(masses)
+        perturbed[name] = np.array(outcomes, dtype=bool).reshape(runs, len(masses))
     progress("baselines", total, total)
     return BaselineRuns(
         masses_kg=[float(m) for m in masses_kg],

@@ -34,7 +34,7 @@ from npimitate.inference.keys import numpy_generator
 from npimitate.progress import ProgressCallback, silent
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import closed_loop
+from npimitate.sim.rollout import closed_loop, run_episodes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,18 +151,24 @@ def measured_success(controller, masses_kg: Sequence[float], latent_space, teach
     teacher = np.asarray(teacher, dtype=float)
     offsets = action_offsets(teacher, runs, scale, rng)
     starts = STAND_POSE[None, :] + start_offsets(runs, start_sigma_rad, rng)
-    out = np.zeros((runs, len(masses_kg)), dtype=bool)
-    for r in range(runs):
-        progress("calibration: perturbed lifts", r, runs)
-        for i, mass in enumerate(masses_kg):
-            controller.reset()
+
+    def lift(r, mass):
+        def job(c):
             result = closed_loop(
-                PerturbedController(controller, offsets[r]), np.array([mass]), len(teacher),
+                PerturbedController(c, offsets[r]), np.array([mass]), len(teacher),
                 pose=starts[r], servo=servo,
             )  # fmt: skip
-            out[r, i] = completed_lifts(result, latent_space, teacher)[0]
-    progress("calibration: perturbed lifts", runs, runs)
-    return out
+            return bool(completed_lifts(result, latent_space, teacher)[0])
+
+        return job
+
+    masses = [float(m) for m in masses_kg]
+    progress("calibration: perturbed lifts", 0, runs)
+    outcomes = run_episodes(
+        controller, [lift(r, m) for r in range(runs) for m in masses],
+        done=lambda i: progress("calibration: perturbed lifts", (i + 1) // len(masses), runs),
+    )  # fmt: skip
+    return np.array(outcomes, dtype=bool).reshape(runs, len(masses))
 
 
 def calibrate(controller, controller_of: Callable, posterior, states, actions,

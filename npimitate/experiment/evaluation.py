@@ -15,7 +15,7 @@ from npimitate.experiment.histories import History
 from npimitate.inference.joint_targets import joint_targets
 from npimitate.sim.lift_task import STAND_POSE
 from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import closed_loop, rollout
+from npimitate.sim.rollout import closed_loop, rollout, run_episodes
 
 
 def open_loop_sweep(latent_space, plan: np.ndarray, masses_kg: Sequence[float], *,
@@ -34,21 +34,24 @@ def policy_sweep(controller: PolicyController, masses_kg: Sequence[float], steps
     """Run the closed-loop controller at each mass on the robot with ``servo``.
 
     Returns ``(RolloutResult, actions (B, T, d_a), states (B, T, d_s), gated (B, T))``; rows of
-    the controller records after a failure are padded with NaN.
+    the controller records after a failure are padded with NaN. The masses run on
+    ``rollout_threads()`` threads (``run_episodes``), each with a copy of ``controller``.
     """
-    results, actions, states, gated = [], [], [], []
-    for mass in masses_kg:
-        controller.reset()
-        results.append(closed_loop(controller, np.array([mass]), steps, servo=servo))
-        d_a = controller.nominal_actions.shape[1]
-        a = np.full((steps, d_a), np.nan)
-        s = np.full((steps, controller.state_dim), np.nan)
-        g = np.zeros(steps, dtype=bool)
-        n = len(controller.actions)
-        a[:n], s[:n], g[:n] = controller.actions, controller.states, controller.gated
-        actions.append(a)
-        states.append(s)
-        gated.append(g)
+
+    def sweep(mass):
+        def job(c):
+            result = closed_loop(c, np.array([mass]), steps, servo=servo)
+            a = np.full((steps, c.nominal_actions.shape[1]), np.nan)
+            s = np.full((steps, c.state_dim), np.nan)
+            g = np.zeros(steps, dtype=bool)
+            n = len(c.actions)
+            a[:n], s[:n], g[:n] = c.actions, c.states, c.gated
+            return result, a, s, g
+
+        return job
+
+    runs = run_episodes(controller, [sweep(float(m)) for m in masses_kg])
+    results, actions, states, gated = zip(*runs, strict=True)
     return concat_rollouts(results), np.stack(actions), np.stack(states), np.stack(gated)
 
 
@@ -158,9 +161,8 @@ def policy_vs_plan(latent_space, controller: PolicyController, nominal_actions: 
             f"plan_states: expected (T, d_s) with the COP in column {d}, got {plan_states.shape}"
         )
     mass = float(plan_mass_kg)
-    controller.reset()
-    policy_result, *_ = policy_sweep(controller, [mass], len(nominal_actions), servo=servo)
-    policy_actions = controller.actions.copy()
+    policy_result, actions, *_ = policy_sweep(controller, [mass], len(nominal_actions), servo=servo)
+    policy_actions = actions[0][np.all(np.isfinite(actions[0]), axis=1)]  # the steps it took
     open_result = open_loop_sweep(latent_space, nominal_actions, [mass], servo=servo)
     heavier_result = None
     if heavier_actions is not None:

@@ -21,7 +21,7 @@ from npimitate.inference.exploration import explore_around, rollout_latent_actio
 from npimitate.inference.keys import numpy_generator
 from npimitate.sim.environment import SimulatedLift
 from npimitate.sim.robot import COMPLIANT, ServoProfile
-from npimitate.sim.rollout import closed_loop
+from npimitate.sim.rollout import closed_loop, run_episodes
 
 CORRELATION_STEPS = 30.0
 RAMP_STEPS = 20.0
@@ -93,11 +93,14 @@ def perturbed_lifts(latent_space, teacher: np.ndarray, controller: PolicyControl
         latent_space, plan_actions[None] + offsets, mass_kg, env=SimulatedLift(servo=servo)
     )
     plan_ok = completed_lifts(opened, latent_space, teacher)
-    policy_ok = []
-    for offset in offsets:
-        controller.reset()
-        result = closed_loop(
-            PerturbedController(controller, offset), np.array([mass_kg]), steps, servo=servo
-        )
-        policy_ok.append(bool(completed_lifts(result, latent_space, teacher)[0]))
+
+    def lift(offset):
+        def job(c):
+            result = closed_loop(PerturbedController(c, offset), np.array([mass_kg]), steps,
+                                 servo=servo)  # fmt: skip
+            return bool(completed_lifts(result, latent_space, teacher)[0])
+
+        return job
+
+    policy_ok = run_episodes(controller, [lift(offset) for offset in offsets])
     return Robustness(float(mass_kg), float(scale), policy_ok, [bool(v) for v in plan_ok])

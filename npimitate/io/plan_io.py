@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from npimitate.inference.planning_result import TrialRecord
 from npimitate.inference.svi import plan_inference_data
 from npimitate.io.runfolder import atomic_path, write_json
 from npimitate.models.dynamics import state_names
@@ -229,6 +230,24 @@ def read_trials(folder: str | os.PathLike) -> xr.Dataset:
     if not path.is_file():
         raise FileNotFoundError(f"no {TRIALS_FILE} in {folder}; run `npimitate plan` first")
     return load_netcdf(path, "trials file")
+
+
+def read_trial_records(folder: str | os.PathLike) -> list[TrialRecord]:
+    """The planning loop's rollouts of a plan folder's ``trials.nc`` as ``TrialRecord`` objects,
+    in order (what the planner saw: a study of its dynamics model refits from them). How each
+    plan's MAP ended is not in the file: ``map_converged`` None."""
+    ds = read_trials(folder)
+    return [
+        TrialRecord(
+            index=int(i), kind=str(ds["kind"].values[i]),
+            actions=ds["actions"].values[i], states=ds["states"].values[i],
+            joint_angles=ds["joint_angles"].values[i], failed=bool(ds["failed"].values[i]),
+            fail_step=int(ds["fail_step"].values[i]),
+            predicted_mean=ds["predicted_mean"].values[i],
+            predicted_var=ds["predicted_var"].values[i],
+        )  # fmt: skip
+        for i in range(ds.sizes["trial"])
+    ]
 
 
 def read_history(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, float]:

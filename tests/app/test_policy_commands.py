@@ -485,13 +485,13 @@ def test_policy_vs_plan_of_the_nominal_plan_at_its_own_mass_is_zero_for_the_open
     """Known answer: the simulator is deterministic, so the open-loop plan re-run at the mass
     it was planned for repeats its executed COP trace exactly; the blends place the plan and
     the open loop on the lighter history (0)."""
-    from npimitate.commands.fit_policy import load_histories
     from npimitate.experiment import (
         fit_policies,
         load_teacher,
         policy_controller,
         policy_vs_plan,
     )
+    from npimitate.experiment.plan_records import load_histories
     from npimitate.io.plan_io import read_plan
     from npimitate.io.provenance import plan_origin
 
