@@ -15,8 +15,9 @@ cache on for a second run in the same user environment.
 Stages: ``teacher`` (loading, retargeting and the latent fit), ``holding map``, ``plan M kg:
 explore|fit|plan|execute|posterior`` per planned mass, ``policy`` (MAP fits and the closed-loop
 selection), ``nuts``, ``sweeps`` (open and closed loop), ``comparison and robustness``,
-``calibration`` (the posterior draws' and the perturbed lifts' rollouts), ``figures`` (with the
-filmstrip), and ``other`` (histories, writing files).
+``calibration`` (the posterior draws' and the perturbed lifts' rollouts), ``baselines`` (every
+baseline controller's lifts, unperturbed and perturbed), ``figures`` (with the filmstrip), and
+``other`` (histories, writing files).
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def stage_of(label: str) -> str:
                           ("GP policy (type-II", "policy"), ("GP policy (NUTS", "nuts"),
                           ("open-loop", "sweeps"), ("closed-loop", "sweeps"),
                           ("robustness", "comparison and robustness"),
-                          ("calibration", "calibration"), ("figures", "figures")):
+                          ("calibration", "calibration"), ("baselines", "baselines"),
+                          ("figures", "figures")):
         if label.startswith(prefix):
             return stage
     return "other"

@@ -43,6 +43,7 @@ COUNTS: dict[str, tuple[int, int]] = {
     "latent_dim": (1, 8),
     # each attempt's planning seed is the run's + 1000 (mass index + 1) + 100 attempt
     "plan_attempts": (1, 10),
+    "probe_attempts": (1, 10),
     "policy_restarts": (1, 20),
     "holdout_every": (2, 100),
     "nuts_chains": (1, 8),
@@ -132,6 +133,10 @@ class LiftExperimentConfig:
             motion (see ``POLICY_INPUTS``).
         probe_limit: plan at the first mass above the policy's stable range, to tell whether the
             policy or the robot is the limit.
+        probe_attempts: planning runs of the probe's mass (as ``plan_attempts``; its plan trains
+            nothing, and its verdict says how many runs found none). One by default: on the
+            default run of seed 0 the probe's three runs of 10 trials, each MAP run to its
+            tolerance, took 602 of the run's 967 s and found no plan (docs/results.md, "Speed").
         holding_grid: points per axis of the grid over the lift test's disc around the offering
             pose, each held still with every swept mass (``npimitate.experiment.holding``): the
             heaviest mass the robot can end a lift with. 0 skips it.
@@ -180,6 +185,7 @@ class LiftExperimentConfig:
     entropy_margin: float = ENTROPY_MARGIN_NATS
     policy_inputs: str = DEFAULT_POLICY_INPUTS
     probe_limit: bool = True
+    probe_attempts: int = 1
     holding_grid: int = 7
     perturbed_runs: int = 20
     perturbation_scale: float = 0.1

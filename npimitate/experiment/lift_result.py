@@ -167,7 +167,7 @@ def run_lift(
     if config.probe_limit:
         probe = probe_stage(
             evaluation.policy, path, latent, plans, keys.plan(PROBE_INDEX),
-            planner=config.planner, attempts=config.plan_attempts, servo=servo,
+            planner=config.planner, attempts=config.probe_attempts, servo=servo,
             holding=holding, **staged,
         )  # fmt: skip
     robustness = robustness_stage(

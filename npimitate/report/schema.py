@@ -21,7 +21,8 @@ to ``/1``):
     policy_vs_plan {mass_kg, plan_stable, cop_rmse_policy, cop_rmse_open_loop,
                     cop_rmse_open_loop_heavier (with a heavier training plan),
                     history_blend {plan, policy, open_loop[, open_loop_heavier]} or null},
-    limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned} or null,
+    limit_probe {mass_kg, stable_plan_exists, plan_completes_lift, verdict, planned,
+                 planning_runs} or null,
     robustness {mass_kg, scale, runs, policy_completed, plan_completed, policy, plan} or null,
     calibration {masses_kg, predicted_probability, measured_rate, brier, unperturbed,
                  brier_unperturbed, draws, runs, scale, start_sigma_rad, predicted, measured}
@@ -68,7 +69,8 @@ the closed-loop check at the training masses tried, in order (null where nothing
 
 ``limit_probe.planned`` is false where the first mass above the policy's range is one the run
 had planned already (a training mass the policy fails at, or the comparison mass): that plan
-answers, unchanged.
+answers, unchanged (``planning_runs`` null); else ``planning_runs`` counts the probe's planning
+runs (at most ``LiftExperimentConfig.probe_attempts``).
 
 ``policy.fallback_share`` is, per swept mass, the share of the executed control steps at which the
 entropy gate handed control to the nominal 0 kg plan: where it is high, what lifted the object was

@@ -185,7 +185,7 @@ def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     )
     assert probe.record == {"mass_kg": 1.0, "stable_plan_exists": True,
                             "plan_completes_lift": True, "verdict": "policy's limit",
-                            "planned": False}  # fmt: skip
+                            "planned": False, "planning_runs": None}  # fmt: skip
     assert probe.planned is None and seeds == [
         planning_key(3, 1, 0)
     ]  # no planning run beyond the training's
@@ -197,8 +197,23 @@ def test_the_limit_probe_reuses_a_plan_the_run_made(monkeypatch, tmp_path):
     )
     assert probe.record["mass_kg"] == 1.1 and probe.record["planned"] is True
     assert probe.record["verdict"].startswith("robot's limit")  # it stood without lifting
-    assert probe.planned.mass_kg == 1.1
+    assert probe.planned.mass_kg == 1.1 and probe.record["planning_runs"] == 1
     assert seeds == [planning_key(3, 1, 0), planning_key(3, PROBE_INDEX, 0)]  # the probe's key
+    # two attempts: the probe plans again from the teacher, as a training mass would
+    outcomes.extend([(True, False), (True, False)])
+    probe = probe_stage(
+        policy_run, teacher, None, plans, probe_key, planner=run.config.planner, attempts=2,
+        servo=run.config.servo, log=lambda message: None,
+    )
+    assert probe.record["planning_runs"] == 2
+    assert seeds[-2:] == [planning_key(3, PROBE_INDEX, 0), planning_key(3, PROBE_INDEX, 1)]
+
+
+def test_the_run_plans_the_probe_with_its_own_attempts():
+    assert LiftExperimentConfig().probe_attempts == 1
+    assert LiftExperimentConfig().plan_attempts == 3
+    with pytest.raises(ValueError, match="probe_attempts"):
+        LiftExperimentConfig(probe_attempts=0)
 
 
 def test_the_plan_command_plans_again_and_keeps_the_lifting_run(monkeypatch, tmp_path):

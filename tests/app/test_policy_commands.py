@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import shutil
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -244,12 +245,16 @@ def test_plans_in_other_latent_dimensions_than_their_teacher_are_refused(command
 # out stable (0.25 kg did not, 2026-12), so the two-plan cases above use written plan files.
 
 
+NOTEBOOK_PLANS = Path(__file__).resolve().parents[2] / "notebooks" / "plans"
+
+
 @pytest.fixture(scope="module")
 def plan_folder(tmp_path_factory):
-    """A quick one-trial plan for 0 kg, built once for this module."""
+    """The default planner's 0 kg plan that the notebooks read (``npimitate plan --mass 0
+    --seed 0``, a complete run folder), copied once for this module."""
     out = tmp_path_factory.mktemp("plans") / "plan-0kg"
-    assert main(["plan", "--mass", "0", "--quick", "--max-trials", "1", "--out", str(out)]) == 0
-    assert json.loads((out / "plan.json").read_text())["stable"], "the quick 0 kg plan failed"
+    shutil.copytree(NOTEBOOK_PLANS / "0kg", out)
+    assert json.loads((out / "plan.json").read_text())["stable"], "the 0 kg plan is not stable"
     with xr.open_dataset(out / "plan.nc", engine="h5netcdf") as ds:
         steps = ds.sizes["time"]
     return out, steps

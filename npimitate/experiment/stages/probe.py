@@ -50,5 +50,6 @@ def probe_stage(
         verdict = "robot's limit (no stable plan found)"
     record = {"mass_kg": float(mass), "stable_plan_exists": bool(answer.result.stable),
               "plan_completes_lift": answer.completes_lift, "verdict": verdict,
-              "planned": planned is not None}  # fmt: skip
+              "planned": planned is not None,
+              "planning_runs": None if planned is None else len(planned.runs)}  # fmt: skip
     return LimitProbe(record, planned)
