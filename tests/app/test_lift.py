@@ -22,17 +22,13 @@ REPORT_KEYS = {
 
 
 # --quick, smaller still where the contract does not depend on the size: a coarser holding map
-# and sweep, fewer perturbed baseline lifts, a plan MAP that stops at 1e-4 of its loss (the
-# fast tier's budget)
+# and sweep, fewer perturbed baseline lifts (the fast tier's budget)
 SMALLER = """
 sweep_masses_kg = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5]
 holding_grid = 3
 baseline_masses_kg = [0.0, 1.0]
 baseline_runs = 2
 perturbed_runs = 2
-
-[planner]
-map_tolerance = 1e-4
 """
 
 

@@ -36,8 +36,7 @@ def test_existing_non_empty_folder_is_refused_without_force(tmp_path, capsys):
 def test_quick_plan_writes_every_artifact(tmp_path):
     out = tmp_path / "plan"
     with_posterior = tmp_path / "posterior.toml"
-    # --quick's has no posterior; a MAP stopped at 1e-4 of its loss: the files do not need more
-    with_posterior.write_text("[planner]\nplan_posterior = true\nmap_tolerance = 1e-4\n")
+    with_posterior.write_text("[planner]\nplan_posterior = true\n")  # --quick's has none
     argv = ["plan", "--mass", "0", "--quick", "--config", str(with_posterior), "--max-trials", "1"]
     assert main([*argv, "--out", str(out)]) == 0
     summary = json.loads((out / "plan.json").read_text())
